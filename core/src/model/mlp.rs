@@ -1,0 +1,358 @@
+//! The DeepSDF decoder in its f32 reference form.
+//!
+//! `f(p, z) = w5 . relu(W4 relu(W3 relu(W2 relu(W1p p + W1z z + b1) + b2) + b3) + b4) + b5`
+//! with `p` a point in the model frame and `z` the latent code.
+//!
+//! # Layout and summation order (why results are bit-identical everywhere)
+//! Every weight matrix is stored input-major (`w[i][j]`: input `i`, output `j`). The forward
+//! pass is a sequence of axpy updates `acc[j] += x[i] * w[i][j]` with `i` ascending, so each
+//! output keeps one accumulator added to in a fixed order. The backward pass needs
+//! `g_in[i] = sum_j w[i][j] g_out[j]`; it runs `j` ascending with one accumulator per point,
+//! vectorised across the points of a block. Neither order depends on the block size, the
+//! vector width or the target, and no fused multiply-add is used, so the same inputs give the
+//! same bits on x86_64, wasm32 and the Cortex-M4F.
+//!
+//! While the code is fixed (the pose step) `W1z z + b1` is a constant: [`Mlp::code_bias`]
+//! computes it once per solve and every per-point call takes it as input.
+
+use crate::rng::SplitMix64;
+
+/// Points processed together by the batched kernels (weights are loaded once per block).
+pub const BLOCK: usize = 8;
+
+/// Number of linear layers of the decoder.
+pub const LAYERS: usize = 5;
+
+/// Hidden layers with an `H x H` weight matrix (layers 2, 3 and 4).
+const INNER: usize = 3;
+
+/// The decoder's weights for latent size `L` and hidden width `H`.
+///
+/// About `4 * (3H + LH + 3H^2 + 5H + 1 + L)` bytes (233 KB at the default `L = 64`,
+/// `H = 128`): keep it in a `static` or a `Box`, not on a small stack.
+#[derive(Clone, Debug)]
+pub struct Mlp<const L: usize, const H: usize> {
+    /// Layer 1, point part: `w1p[axis][out]`.
+    pub w1p: [[f32; H]; 3],
+    /// Layer 1, code part: `w1z[k][out]`.
+    pub w1z: [[f32; H]; L],
+    /// Layer 1 bias.
+    pub b1: [f32; H],
+    /// Layers 2 to 4: `w[layer][in][out]`.
+    pub w: [[[f32; H]; H]; INNER],
+    /// Layers 2 to 4 biases.
+    pub b: [[f32; H]; INNER],
+    /// Output layer weights.
+    pub w5: [f32; H],
+    /// Output layer bias.
+    pub b5: f32,
+    /// The mean of the trained codes: the starting code when nothing better is known.
+    pub mean_code: [f32; L],
+}
+
+/// `W1z z + b1` for one code: the constant part of layer 1 during a pose solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CodeBias<const H: usize>(pub [f32; H]);
+
+/// Scratch for the batched backward pass: the pre-activations of one block.
+///
+/// About `4 * 4 * H * BLOCK` bytes (16 KB at `H = 128`); owned by the caller so the memory is
+/// static and accounted for.
+#[derive(Clone, Debug)]
+pub struct Scratch<const H: usize> {
+    /// Pre-activations of the hidden layers: `act[layer][point][unit]`.
+    act: [[[f32; H]; BLOCK]; 4],
+    /// Back-propagated gradient, unit-major (`g[unit][point]`) so blocks vectorise over points.
+    g: [[f32; BLOCK]; H],
+    /// Second gradient buffer (the layer below).
+    g2: [[f32; BLOCK]; H],
+}
+
+impl<const H: usize> Scratch<H> {
+    /// Zeroed scratch.
+    pub const fn new() -> Self {
+        Self {
+            act: [[[0.0; H]; BLOCK]; 4],
+            g: [[0.0; BLOCK]; H],
+            g2: [[0.0; BLOCK]; H],
+        }
+    }
+}
+
+impl<const H: usize> Default for Scratch<H> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Value and gradients of the SDF at one point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SdfGrad {
+    /// f(p, z).
+    pub sdf: f32,
+    /// df/dp.
+    pub dp: [f32; 3],
+}
+
+#[inline(always)]
+fn relu(x: f32) -> f32 {
+    if x > 0.0 {
+        x
+    } else {
+        0.0
+    }
+}
+
+impl<const L: usize, const H: usize> Mlp<L, H> {
+    /// All-zero weights (a valid, if useless, model: f = 0 everywhere).
+    pub const fn zeroed() -> Self {
+        Self {
+            w1p: [[0.0; H]; 3],
+            w1z: [[0.0; H]; L],
+            b1: [0.0; H],
+            w: [[[0.0; H]; H]; INNER],
+            b: [[0.0; H]; INNER],
+            w5: [0.0; H],
+            b5: 0.0,
+            mean_code: [0.0; L],
+        }
+    }
+
+    /// Number of f32 parameters (weights, biases and the mean code), the blob's payload.
+    pub const PARAMS: usize = 3 * H + L * H + H + INNER * (H * H + H) + H + 1 + L;
+
+    /// Fills the weights in place with a seeded He-uniform initialisation (biases uniform in
+    /// +-0.05, mean code 0). Used for golden vectors and as the trainer's starting point.
+    pub fn fill_random(&mut self, seed: u64) {
+        let mut rng = SplitMix64::new(seed);
+        let he = |fan_in: usize| libm::sqrtf(6.0 / fan_in as f32);
+        let a1 = he(3 + L);
+        for row in self.w1p.iter_mut().chain(self.w1z.iter_mut()) {
+            row.iter_mut().for_each(|v| *v = rng.uniform(-a1, a1));
+        }
+        self.b1
+            .iter_mut()
+            .for_each(|v| *v = rng.uniform(-0.05, 0.05));
+        let a = he(H);
+        for (layer, bias) in self.w.iter_mut().zip(self.b.iter_mut()) {
+            for row in layer.iter_mut() {
+                row.iter_mut().for_each(|v| *v = rng.uniform(-a, a));
+            }
+            bias.iter_mut().for_each(|v| *v = rng.uniform(-0.05, 0.05));
+        }
+        self.w5.iter_mut().for_each(|v| *v = rng.uniform(-a, a));
+        self.b5 = rng.uniform(-0.05, 0.05);
+        self.mean_code = [0.0; L];
+    }
+
+    /// `W1z z + b1`, accumulated from `b1` with `k` ascending.
+    pub fn code_bias(&self, z: &[f32; L]) -> CodeBias<H> {
+        let mut acc = self.b1;
+        for (&zk, row) in z.iter().zip(self.w1z.iter()) {
+            axpy(&mut acc, zk, row);
+        }
+        CodeBias(acc)
+    }
+
+    /// Layer-1 pre-activation for a point: the code bias, then `p_x`, `p_y`, `p_z` terms.
+    #[inline(always)]
+    fn layer1(&self, cb: &CodeBias<H>, p: &[f32; 3], out: &mut [f32; H]) {
+        *out = cb.0;
+        for (&pi, row) in p.iter().zip(self.w1p.iter()) {
+            axpy(out, pi, row);
+        }
+    }
+
+    /// Hidden layers 2-4 and the output for a block of points.
+    ///
+    /// `x` holds the block's layer-1 pre-activations on entry; with `keep = Some(act)` the
+    /// pre-activations of all four hidden layers are stored for the backward pass.
+    fn forward_block(
+        &self,
+        x: &mut [[f32; H]; BLOCK],
+        n: usize,
+        mut keep: Option<&mut [[[f32; H]; BLOCK]; 4]>,
+        out: &mut [f32],
+    ) {
+        if let Some(act) = keep.as_deref_mut() {
+            act[0] = *x;
+        }
+        let mut y = [[0.0f32; H]; BLOCK];
+        for ((w, b), slot) in self.w.iter().zip(self.b.iter()).zip(1usize..) {
+            for (yp, xp) in y.iter_mut().zip(x.iter()).take(n) {
+                *yp = *b;
+                for (&xi, row) in xp.iter().zip(w.iter()) {
+                    axpy(yp, relu(xi), row);
+                }
+            }
+            if let Some(act) = keep.as_deref_mut() {
+                if let Some(a) = act.get_mut(slot) {
+                    *a = y;
+                }
+            }
+            core::mem::swap(x, &mut y);
+        }
+        for (o, xp) in out.iter_mut().zip(x.iter()).take(n) {
+            let mut s = self.b5;
+            for (&xi, &wi) in xp.iter().zip(self.w5.iter()) {
+                s += relu(xi) * wi;
+            }
+            *o = s;
+        }
+    }
+
+    /// SDF values for a batch of points sharing one code.
+    ///
+    /// `out[i] = f(points[i], z)` for `i < min(points.len(), out.len())`. The result for a point
+    /// does not depend on the batch it came in.
+    pub fn forward(&self, cb: &CodeBias<H>, points: &[[f32; 3]], out: &mut [f32]) {
+        let mut x = [[0.0f32; H]; BLOCK];
+        for (pts, outs) in points.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
+            let n = pts.len().min(outs.len());
+            for (xp, p) in x.iter_mut().zip(pts.iter()) {
+                self.layer1(cb, p, xp);
+            }
+            self.forward_block(&mut x, n, None, outs);
+        }
+    }
+
+    /// f(p, z) for one point.
+    pub fn sdf(&self, cb: &CodeBias<H>, p: [f32; 3]) -> f32 {
+        let mut out = [0.0f32; 1];
+        self.forward(cb, &[p], &mut out);
+        out[0]
+    }
+
+    /// Values and gradients for a batch of points sharing one code.
+    ///
+    /// For each `i < n` (the shortest of the slices given): `out[i]` gets `f` and `df/dp`;
+    /// with `dz = Some(..)`, `dz[i]` gets `df/dz` (`L` values) from the same pass.
+    pub fn backward(
+        &self,
+        cb: &CodeBias<H>,
+        points: &[[f32; 3]],
+        out: &mut [SdfGrad],
+        mut dz: Option<&mut [[f32; L]]>,
+        scratch: &mut Scratch<H>,
+    ) {
+        let n_all = points.len().min(out.len());
+        let n_all = match dz.as_deref() {
+            Some(d) => n_all.min(d.len()),
+            None => n_all,
+        };
+        let mut x = [[0.0f32; H]; BLOCK];
+        let mut start = 0;
+        while start < n_all {
+            let n = (n_all - start).min(BLOCK);
+            let end = start + n;
+            let (Some(pts), Some(outs)) = (points.get(start..end), out.get_mut(start..end)) else {
+                return;
+            };
+            for (xp, p) in x.iter_mut().zip(pts.iter()) {
+                self.layer1(cb, p, xp);
+            }
+            let mut vals = [0.0f32; BLOCK];
+            self.forward_block(&mut x, n, Some(&mut scratch.act), &mut vals);
+            self.backward_block(scratch, n);
+            // scratch.g now holds df/d(layer-1 pre-activation), unit-major.
+            for (k, (o, &v)) in outs.iter_mut().zip(vals.iter()).enumerate() {
+                let mut dp = [0.0f32; 3];
+                for (d, row) in dp.iter_mut().zip(self.w1p.iter()) {
+                    let mut s = 0.0f32;
+                    for (&wj, gj) in row.iter().zip(scratch.g.iter()) {
+                        s += wj * gj.get(k).copied().unwrap_or(0.0);
+                    }
+                    *d = s;
+                }
+                *o = SdfGrad { sdf: v, dp };
+            }
+            if let Some(dzs) = dz.as_deref_mut().and_then(|d| d.get_mut(start..end)) {
+                self.code_grad_block(scratch, dzs);
+            }
+            start = end;
+        }
+    }
+
+    /// df/dz = W1z g for the block's points (`k` outer, so each value is one dot product).
+    fn code_grad_block(&self, scratch: &Scratch<H>, dzs: &mut [[f32; L]]) {
+        for (k, row) in self.w1z.iter().enumerate() {
+            let mut acc = [0.0f32; BLOCK];
+            for (&wj, gj) in row.iter().zip(scratch.g.iter()) {
+                for (a, &g) in acc.iter_mut().zip(gj.iter()) {
+                    *a += wj * g;
+                }
+            }
+            for (d, &a) in dzs.iter_mut().zip(acc.iter()) {
+                if let Some(slot) = d.get_mut(k) {
+                    *slot = a;
+                }
+            }
+        }
+    }
+
+    /// Back-propagates from the output to layer 1's pre-activation, leaving it in `scratch.g`.
+    fn backward_block(&self, scratch: &mut Scratch<H>, n: usize) {
+        let Scratch { act, g, g2 } = scratch;
+        // df/d(pre-activation of layer 4) = w5 * relu'(a4).
+        for (j, (gj, &w5j)) in g.iter_mut().zip(self.w5.iter()).enumerate() {
+            for (p, gp) in gj.iter_mut().enumerate() {
+                let a = if p < n {
+                    act[3].get(p).and_then(|r| r.get(j)).copied().unwrap_or(0.0)
+                } else {
+                    0.0
+                };
+                *gp = if a > 0.0 { w5j } else { 0.0 };
+            }
+        }
+        // Through layers 4, 3, 2: g_in[i] = relu'(a_in[i]) * sum_j w[i][j] g_out[j].
+        for (layer, below) in [(2usize, 2usize), (1, 1), (0, 0)] {
+            let (Some(w), Some(a_in)) = (self.w.get(layer), act.get(below)) else {
+                return;
+            };
+            for (i, (gi, row)) in g2.iter_mut().zip(w.iter()).enumerate() {
+                let mut acc = [0.0f32; BLOCK];
+                for (&wij, gj) in row.iter().zip(g.iter()) {
+                    for (a, &gv) in acc.iter_mut().zip(gj.iter()) {
+                        *a += wij * gv;
+                    }
+                }
+                for (p, (gp, &s)) in gi.iter_mut().zip(acc.iter()).enumerate() {
+                    let on = a_in.get(p).and_then(|r| r.get(i)).is_some_and(|&v| v > 0.0);
+                    *gp = if on { s } else { 0.0 };
+                }
+            }
+            core::mem::swap(g, g2);
+        }
+    }
+
+    /// Value and df/dp at one point (df/dz into `dz` when given).
+    pub fn sdf_grad(
+        &self,
+        cb: &CodeBias<H>,
+        p: [f32; 3],
+        dz: Option<&mut [f32; L]>,
+        scratch: &mut Scratch<H>,
+    ) -> SdfGrad {
+        let mut out = [SdfGrad {
+            sdf: 0.0,
+            dp: [0.0; 3],
+        }];
+        match dz {
+            Some(d) => {
+                let mut one = [[0.0f32; L]];
+                self.backward(cb, &[p], &mut out, Some(&mut one), scratch);
+                *d = one[0];
+            }
+            None => self.backward(cb, &[p], &mut out, None, scratch),
+        }
+        out[0]
+    }
+}
+
+/// `acc[j] += a * x[j]`, one accumulator per output.
+#[inline(always)]
+fn axpy<const H: usize>(acc: &mut [f32; H], a: f32, x: &[f32; H]) {
+    for (y, &xv) in acc.iter_mut().zip(x.iter()) {
+        *y += a * xv;
+    }
+}

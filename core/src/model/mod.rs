@@ -1,0 +1,18 @@
+//! The shape model: the DeepSDF decoder and its blob format.
+
+mod blob;
+mod mlp;
+
+pub use blob::{BlobHeader, ModelError, FORMAT_F32, HEADER_LEN, MAGIC, VERSION};
+pub use mlp::{CodeBias, Mlp, Scratch, SdfGrad, BLOCK, LAYERS};
+
+/// Latent code size of the default model.
+pub const DEFAULT_LATENT: usize = 64;
+/// Hidden width of the default model.
+pub const DEFAULT_HIDDEN: usize = 128;
+
+/// The decoder at the default dims.
+pub type DefaultMlp = Mlp<DEFAULT_LATENT, DEFAULT_HIDDEN>;
+
+#[cfg(test)]
+mod tests;

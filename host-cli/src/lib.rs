@@ -1,0 +1,4 @@
+//! sdftrack's host library: MCAP logs, the vehicle family, the simulator, the trainer and the
+//! evaluation, around the no_std core in `sdftrack-core`.
+
+pub use sdftrack_core as core;

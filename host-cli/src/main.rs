@@ -1,0 +1,4 @@
+//! The `sdftrack` command.
+fn main() {
+    println!("sdftrack {}", env!("CARGO_PKG_VERSION"));
+}

@@ -1,0 +1,1 @@
+//! Shared helpers for the workspace-level tests (golden vectors live in `sdftrack_core::golden`).
