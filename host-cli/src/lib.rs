@@ -2,3 +2,5 @@
 //! evaluation, around the no_std core in `sdftrack-core`.
 
 pub use sdftrack_core as core;
+
+pub mod log;
