@@ -1,9 +1,11 @@
 //! The shape model: the DeepSDF decoder and its blob format.
 
 mod blob;
+mod decoder;
 mod mlp;
 
 pub use blob::{BlobHeader, ModelError, FORMAT_F32, HEADER_LEN, MAGIC, VERSION};
+pub use decoder::SdfDecoder;
 pub use mlp::{CodeBias, Mlp, Scratch, SdfGrad, BLOCK, LAYERS};
 
 /// Latent code size of the default model.

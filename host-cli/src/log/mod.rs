@@ -4,4 +4,4 @@
 
 mod types;
 
-pub use types::{Scan, Tracklet, TrackBox};
+pub use types::{Scan, TrackBox, Tracklet};
