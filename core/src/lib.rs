@@ -43,3 +43,6 @@ pub mod rng;
 
 #[cfg(test)]
 extern crate std;
+pub mod neighbors;
+pub mod optim;
+pub mod track;

@@ -1,0 +1,191 @@
+//! Fixed-iteration solvers with static memory: the normal equations of Gauss-Newton /
+//! Levenberg-Marquardt (4 x 4 for the pose, L x L for the shape code) and the paper's SGD
+//! step schedule.
+//!
+//! Normal equations are accumulated in f32 in a fixed order by the callers and solved by a
+//! Cholesky factorisation of `A + mu * diag(A) + eps * I` through nalgebra's static-size
+//! matrices, so no allocation happens and the result is the same on every target.
+
+use nalgebra::{Const, SMatrix, SVector};
+
+/// Symmetric normal equations `A x = b` of size `N`, accumulated term by term.
+#[derive(Debug, Clone)]
+pub struct NormalEquations<const N: usize> {
+    /// The (symmetric) system matrix, J^T W J.
+    pub a: [[f32; N]; N],
+    /// The right-hand side, -J^T W r.
+    pub b: [f32; N],
+}
+
+impl<const N: usize> Default for NormalEquations<N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const N: usize> NormalEquations<N> {
+    /// All zeros.
+    pub const fn new() -> Self {
+        Self {
+            a: [[0.0; N]; N],
+            b: [0.0; N],
+        }
+    }
+
+    /// Adds a scalar residual `r` with Jacobian row `j` and weight `w`: `A += w j j^T`,
+    /// `b -= w j r`. Only the upper triangle is accumulated (the solve mirrors it).
+    pub fn add(&mut self, j: &[f32; N], r: f32, w: f32) {
+        for (i, (row, bi)) in self.a.iter_mut().zip(self.b.iter_mut()).enumerate() {
+            let wji = w * j.get(i).copied().unwrap_or(0.0);
+            *bi -= wji * r;
+            for (a, &jk) in row.iter_mut().zip(j.iter()).skip(i) {
+                *a += wji * jk;
+            }
+        }
+    }
+
+    /// Adds the Gauss-Newton terms of a quadratic prior `(w / 2) ||x + dx||^2` on the
+    /// unknowns `dx` at the current value `x`: `A += w I`, `b -= w x`.
+    pub fn add_prior(&mut self, x: &[f32; N], w: f32) {
+        for (i, (row, bi)) in self.a.iter_mut().zip(self.b.iter_mut()).enumerate() {
+            if let Some(d) = row.get_mut(i) {
+                *d += w;
+            }
+            *bi -= w * x.get(i).copied().unwrap_or(0.0);
+        }
+    }
+
+    /// Scales the whole system by `s` (e.g. 1 / number of residuals, for a mean loss).
+    pub fn scale(&mut self, s: f32) {
+        self.a.iter_mut().flatten().for_each(|v| *v *= s);
+        self.b.iter_mut().for_each(|v| *v *= s);
+    }
+
+    /// Adds another system term by term.
+    pub fn add_system(&mut self, other: &Self) {
+        for (ra, rb) in self.a.iter_mut().zip(other.a.iter()) {
+            for (x, &y) in ra.iter_mut().zip(rb.iter()) {
+                *x += y;
+            }
+        }
+        for (x, &y) in self.b.iter_mut().zip(other.b.iter()) {
+            *x += y;
+        }
+    }
+
+    /// Solves `(A + mu diag(A) + eps I) x = b` (Levenberg-Marquardt damping); `None` when the
+    /// damped matrix is not positive definite or the solution is not finite.
+    pub fn solve_damped(&self, mu: f32, eps: f32) -> Option<[f32; N]> {
+        let m = SMatrix::<f32, N, N>::from_fn(|i, k| {
+            let (r, c) = if i <= k { (i, k) } else { (k, i) };
+            let v = self
+                .a
+                .get(r)
+                .and_then(|row| row.get(c))
+                .copied()
+                .unwrap_or(0.0);
+            if i == k {
+                v + mu * v + eps
+            } else {
+                v
+            }
+        });
+        let rhs = SVector::<f32, N>::from_fn(|i, _| self.b.get(i).copied().unwrap_or(0.0));
+        let chol = nalgebra::Cholesky::<f32, Const<N>>::new(m)?;
+        let x = chol.solve(&rhs);
+        let mut out = [0.0f32; N];
+        for (o, v) in out.iter_mut().zip(x.iter()) {
+            if !v.is_finite() {
+                return None;
+            }
+            *o = *v;
+        }
+        Some(out)
+    }
+}
+
+/// The public code's pose learning-rate schedule: `lr` halved at each milestone.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepSchedule {
+    /// Initial learning rate.
+    pub lr: f32,
+    /// Iterations at which the rate is multiplied by `factor`.
+    pub milestones: [u16; 2],
+    /// Multiplier at each milestone.
+    pub factor: f32,
+}
+
+impl StepSchedule {
+    /// The learning rate at iteration `it`.
+    pub fn at(&self, it: u16) -> f32 {
+        let passed = self.milestones.iter().filter(|&&m| it >= m).count();
+        let mut lr = self.lr;
+        for _ in 0..passed {
+            lr *= self.factor;
+        }
+        lr
+    }
+}
+
+/// Smooth-L1 (Huber with the `1 / delta` scaling of PyTorch): `0.5 r^2 / delta` for
+/// `|r| < delta`, else `|r| - 0.5 delta`. Returns (loss, d loss / d r, IRLS weight), where the
+/// IRLS weight `w` makes `w r^2 / 2` match the loss's curvature-free majoriser
+/// (`1 / delta` inside, `1 / |r|` outside).
+pub fn smooth_l1(r: f32, delta: f32) -> (f32, f32, f32) {
+    let a = libm::fabsf(r);
+    if a < delta {
+        (0.5 * r * r / delta, r / delta, 1.0 / delta)
+    } else {
+        (a - 0.5 * delta, if r > 0.0 { 1.0 } else { -1.0 }, 1.0 / a)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn solves_least_squares() {
+        // Fit y = 2 x0 - x1 + 0.5 x2 + 3 x3 from exact samples.
+        let truth = [2.0f32, -1.0, 0.5, 3.0];
+        let mut ne = NormalEquations::<4>::new();
+        let mut rng = crate::rng::SplitMix64::new(1);
+        for _ in 0..50 {
+            let j = [rng.normal(), rng.normal(), rng.normal(), rng.normal()];
+            let y: f32 = j.iter().zip(truth.iter()).map(|(a, b)| a * b).sum();
+            // residual at x = 0 is -y (model j.x - y).
+            ne.add(&j, -y, 1.0);
+        }
+        let x = ne.solve_damped(0.0, 0.0).unwrap();
+        for (a, b) in x.iter().zip(truth.iter()) {
+            assert!((a - b).abs() < 1e-4, "{x:?}");
+        }
+        assert!(NormalEquations::<4>::new().solve_damped(0.0, 0.0).is_none());
+    }
+
+    #[test]
+    fn prior_shrinks() {
+        let mut ne = NormalEquations::<2>::new();
+        ne.add(&[1.0, 0.0], -1.0, 1.0);
+        ne.add(&[0.0, 1.0], -1.0, 1.0);
+        ne.add_prior(&[0.0, 0.0], 1.0);
+        let x = ne.solve_damped(0.0, 0.0).unwrap();
+        assert!((x[0] - 0.5).abs() < 1e-6 && (x[1] - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn schedule_and_huber() {
+        let s = StepSchedule {
+            lr: 0.1,
+            milestones: [100, 200],
+            factor: 0.5,
+        };
+        assert_eq!(s.at(0), 0.1);
+        assert_eq!(s.at(150), 0.05);
+        assert_eq!(s.at(250), 0.025);
+        let (l, g, w) = smooth_l1(0.01, 0.05);
+        assert!((l - 0.001).abs() < 1e-9 && (g - 0.2).abs() < 1e-6 && (w - 20.0).abs() < 1e-4);
+        let (l, g, _) = smooth_l1(-0.2, 0.05);
+        assert!((l - 0.175).abs() < 1e-7 && g == -1.0);
+    }
+}

@@ -1,0 +1,136 @@
+//! Every weight, count and switch of the tracker, with the two presets.
+
+/// Which optimiser solves the pose and the code.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Solver {
+    /// Levenberg-Marquardt with IRLS weights, a handful of iterations (sdftrack's default).
+    Fast,
+    /// Plain SGD with the public code's schedule (the paper's form).
+    Paper,
+}
+
+/// The tracker's settings. Build one with [`TrackerConfig::fast`] or [`TrackerConfig::paper`]
+/// and change fields as needed; every ablation of the paper is a field here.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackerConfig {
+    /// Optimiser for pose and code.
+    pub solver: Solver,
+    /// The box is enlarged by this factor around the predicted pose to crop the object points.
+    pub crop_scale: f32,
+    /// Crop of the first frame around the given box (1.0 = the box itself).
+    pub first_crop_scale: f32,
+    /// Drop points lower than the box bottom plus [`Self::ground_clearance`].
+    pub remove_ground: bool,
+    /// Height above the (predicted) box bottom below which points count as ground (m).
+    pub ground_clearance: f32,
+    /// At most this many points per frame are used (deterministic subsampling above it; also
+    /// capped by the tracker's capacity).
+    pub max_points: u16,
+    /// Frames with fewer points keep the predicted pose and skip the shape update.
+    pub min_points: u16,
+    /// The SDF term of the pose loss (off = "w/o shape loss": Chamfer only).
+    pub use_shape_loss: bool,
+    /// The Chamfer term of the pose loss (off = "w/o Chamfer loss").
+    pub use_chamfer: bool,
+    /// The code regulariser of the shape adaptation (off = "w/o regulariser").
+    pub use_regulariser: bool,
+    /// The code is adapted in the frames `1..=adapt_frames` only (0 = the initial code kept
+    /// throughout; `u32::MAX` = every frame).
+    pub adapt_frames: u32,
+    /// Fit the first frame's code (Eq. 3); off = start from the mean code.
+    pub init_code: bool,
+    /// Smooth-L1 threshold of the SDF residual (model units), the paper's delta.
+    pub sdf_delta: f32,
+    /// Weight of the Chamfer term, the paper's gamma.
+    pub chamfer_weight: f32,
+    /// Nearest history points farther than this (m) give no Chamfer residual.
+    pub chamfer_max_dist: f32,
+    /// Weight of the code regulariser (mean of z^2 over the code), the paper's lambda.
+    pub code_reg: f32,
+    /// Weight of the optional detection term (Eq. 7), L1 on the 4 pose parameters.
+    pub detection_weight: f32,
+    /// Detections farther than this (m) from the prediction are ignored.
+    pub detection_gate: f32,
+    /// History voxel size (m).
+    pub history_voxel: f32,
+    /// Points whose SDF after the pose solve exceeds this (m, outside the shape) are not
+    /// added to the history: clutter in the crop lies outside the object, whereas points
+    /// inside the current shape estimate are the object itself.
+    pub history_gate: f32,
+    /// Use the motion model (off = previous pose as prediction).
+    pub motion_model: bool,
+    /// Fast: Levenberg-Marquardt iterations on the SDF term alone, before the full loss.
+    /// The Chamfer term's nearest-neighbour matches only mean something near the solution
+    /// (far from it they hold the pose back like ICP on a sliding surface), so the SDF term
+    /// brings the pose into its basin first. Ignored when the shape loss is off.
+    pub coarse_iters: u16,
+    /// Fast: Levenberg-Marquardt iterations on the full pose loss.
+    pub pose_iters: u16,
+    /// Fast: Levenberg-Marquardt iterations on the code per frame.
+    pub code_iters: u16,
+    /// Fast: iterations of the first frame's code fit.
+    pub init_code_iters: u16,
+    /// Fast: initial damping.
+    pub lm_damping: f32,
+    /// Paper: SGD iterations on the pose.
+    pub sgd_pose_iters: u16,
+    /// Paper: pose learning rate (halved at 1/3 and 2/3 of the iterations).
+    pub sgd_pose_lr: f32,
+    /// Paper: SGD iterations on the code (each frame and the first-frame fit).
+    pub sgd_code_iters: u16,
+    /// Paper: code learning rate.
+    pub sgd_code_lr: f32,
+}
+
+impl TrackerConfig {
+    /// sdftrack's default: Levenberg-Marquardt with IRLS, iteration counts set by measurement.
+    pub const fn fast() -> Self {
+        Self {
+            solver: Solver::Fast,
+            crop_scale: 1.5,
+            first_crop_scale: 1.0,
+            remove_ground: true,
+            ground_clearance: 0.15,
+            max_points: u16::MAX,
+            min_points: 10,
+            use_shape_loss: true,
+            use_chamfer: true,
+            use_regulariser: true,
+            adapt_frames: u32::MAX,
+            init_code: true,
+            sdf_delta: 0.05,
+            chamfer_weight: 0.1,
+            chamfer_max_dist: 0.3,
+            code_reg: 1e-3,
+            detection_weight: 1.0,
+            detection_gate: 3.0,
+            history_voxel: 0.1,
+            history_gate: 0.4,
+            motion_model: true,
+            coarse_iters: 3,
+            pose_iters: 3,
+            code_iters: 2,
+            init_code_iters: 6,
+            lm_damping: 1e-3,
+            sgd_pose_iters: 300,
+            sgd_pose_lr: 0.1,
+            sgd_code_iters: 20,
+            sgd_code_lr: 1e-3,
+        }
+    }
+
+    /// The paper and its public code: SGD, lr 0.1, 300 pose iterations with the step
+    /// schedule, code SGD lr 1e-3 for 20 iterations, lambda 10, gamma 0.1, delta 0.05.
+    pub const fn paper() -> Self {
+        let mut c = Self::fast();
+        c.solver = Solver::Paper;
+        c.code_reg = 10.0;
+        c
+    }
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        Self::fast()
+    }
+}

@@ -1,0 +1,458 @@
+//! The per-frame loop of Algorithm 1: predict, crop, remove ground, align the pose (Eq. 5),
+//! adapt the shape (Eq. 6), update the history; the first frame fits the code (Eq. 3).
+//!
+//! # Static memory
+//! A [`Tracker`] owns everything it touches; its size is fixed by its const generics:
+//! - `P` points per frame (`12 P` bytes, plus `4 P` for their residuals); above `P` (or
+//!   `max_points`) the cropped points are subsampled with an even stride, deterministically;
+//! - the history of `N` voxels and `S = 2 N` hash slots (`20 N + 2 S` bytes);
+//! - the decoder's backward scratch (16 KB for the default decoder).
+//!
+//! [`DefaultTracker`] (P = 512, N = 4096) is about 130 KB; [`EmbeddedTracker`]
+//! (P = 256, N = 1024) about 44 KB. Neither counts the model's weights, which are borrowed.
+//!
+//! # Robustness
+//! Non-finite input points are dropped and counted; frames with fewer than `min_points`
+//! points keep the predicted pose and skip the shape update; a target that yields no points
+//! for several frames is flagged [`Health::Lost`] and coasts on the motion model. Nothing in
+//! here panics or allocates, and the same inputs give the same bits on every target.
+
+mod config;
+mod solve;
+
+pub use config::{Solver, TrackerConfig};
+
+use crate::geometry::{BoundingBox, Pose};
+use crate::model::{SdfDecoder, BLOCK};
+use crate::neighbors::VoxelHistory;
+use crate::optim::smooth_l1;
+
+/// Frames without enough points after which the target counts as lost.
+const LOST_AFTER: u16 = 5;
+
+/// How trustworthy a frame's result is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Health {
+    /// Pose solved from enough points.
+    Ok,
+    /// Fewer than `min_points` points: the predicted pose was kept.
+    FewPoints,
+    /// No point in the crop: the predicted pose was kept.
+    NoPoints,
+    /// No usable points for several frames: the target has probably left the view.
+    Lost,
+}
+
+/// What [`Tracker::step`] reports for a frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameResult {
+    /// The estimated pose.
+    pub pose: Pose,
+    /// The estimated box (pose with the first frame's size).
+    pub bbox: BoundingBox,
+    /// Points used (after crop, ground removal and subsampling).
+    pub points_used: u16,
+    /// Points in the crop before subsampling.
+    pub points_in_crop: u32,
+    /// Non-finite input points dropped.
+    pub invalid_points: u32,
+    /// Mean smooth-L1 SDF loss at the final pose.
+    pub sdf_loss: f32,
+    /// Mean Chamfer loss (m^2) at the final pose (0 without history).
+    pub chamfer_loss: f32,
+    /// Pose iterations run.
+    pub iterations: u16,
+    /// Whether the shape code was updated in this frame.
+    pub shape_updated: bool,
+    /// The frame's health.
+    pub health: Health,
+}
+
+/// The tracker of one object: decoder `D` with latent `L`, `P` points per frame, a history of
+/// `N` voxels in `S = 2 N` slots.
+pub struct Tracker<
+    'm,
+    D: SdfDecoder<L>,
+    const L: usize,
+    const P: usize,
+    const N: usize,
+    const S: usize,
+> {
+    model: &'m D,
+    cfg: TrackerConfig,
+    size: [f32; 3],
+    scale: f32,
+    pose: Pose,
+    last_motion: [f32; 4],
+    motion_sum: [f32; 4],
+    frame: u32,
+    starved: u16,
+    code: [f32; L],
+    prepared: D::Prepared,
+    history: VoxelHistory<N, S>,
+    points: [[f32; 3]; P],
+    residuals: [f32; P],
+    n_points: usize,
+    scratch: D::Scratch,
+}
+
+impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: usize>
+    core::fmt::Debug for Tracker<'_, D, L, P, N, S>
+{
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Tracker")
+            .field("frame", &self.frame)
+            .field("pose", &self.pose)
+            .field("history", &self.history.len())
+            .finish()
+    }
+}
+
+/// The default tracker: 512 points per frame, 4096 history voxels.
+pub type DefaultTracker<'m, D> = Tracker<'m, D, 64, 512, 4096, 8192>;
+/// The microcontroller tracker: 256 points per frame, 1024 history voxels.
+pub type EmbeddedTracker<'m, D> = Tracker<'m, D, 64, 256, 1024, 2048>;
+
+/// The frame a pose solve works in: world -> object -> model, with sin/cos computed once.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Frame {
+    pub pose: Pose,
+    pub sin: f32,
+    pub cos: f32,
+    pub scale: f32,
+}
+
+impl Frame {
+    pub fn new(pose: Pose, scale: f32) -> Self {
+        Self {
+            pose,
+            sin: libm::sinf(pose.yaw),
+            cos: libm::cosf(pose.yaw),
+            scale,
+        }
+    }
+
+    /// World point to object frame.
+    #[inline]
+    pub fn object(&self, p: &[f32; 3]) -> [f32; 3] {
+        let (dx, dy) = (p[0] - self.pose.x, p[1] - self.pose.y);
+        [
+            self.cos * dx + self.sin * dy,
+            -self.sin * dx + self.cos * dy,
+            p[2] - self.pose.z,
+        ]
+    }
+
+    /// Object point to model frame.
+    #[inline]
+    pub fn model(&self, o: &[f32; 3]) -> [f32; 3] {
+        [o[0] * self.scale, o[1] * self.scale, o[2] * self.scale]
+    }
+
+    /// d(object point)/d(x, y, z, yaw) as four columns.
+    #[inline]
+    pub fn jacobian(&self, o: &[f32; 3]) -> [[f32; 3]; 4] {
+        [
+            [-self.cos, self.sin, 0.0],
+            [-self.sin, -self.cos, 0.0],
+            [0.0, 0.0, -1.0],
+            [o[1], -o[0], 0.0],
+        ]
+    }
+}
+
+impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: usize>
+    Tracker<'m, D, L, P, N, S>
+{
+    /// A tracker for `model`, to be started with [`Tracker::init`].
+    pub fn new(model: &'m D, cfg: TrackerConfig) -> Self {
+        let code = model.mean_code();
+        Self {
+            model,
+            cfg,
+            size: [1.0; 3],
+            scale: 1.0,
+            pose: Pose::default(),
+            last_motion: [0.0; 4],
+            motion_sum: [0.0; 4],
+            frame: 0,
+            starved: 0,
+            code,
+            prepared: model.prepare(&code),
+            history: VoxelHistory::new(cfg.history_voxel),
+            points: [[0.0; 3]; P],
+            residuals: [0.0; P],
+            n_points: 0,
+            scratch: D::new_scratch(),
+        }
+    }
+
+    /// Starts the tracklet: frame 0 with its given box. Fits the initial code to the points in
+    /// the box (Eq. 3) and seeds the history.
+    pub fn init(&mut self, first_box: &BoundingBox, points: &[[f32; 3]]) -> FrameResult {
+        self.size = [first_box.l, first_box.w, first_box.h];
+        self.scale = first_box.model_scale();
+        self.pose = first_box.pose;
+        self.last_motion = [0.0; 4];
+        self.motion_sum = [0.0; 4];
+        self.frame = 0;
+        self.starved = 0;
+        self.history = VoxelHistory::new(self.cfg.history_voxel);
+        self.code = self.model.mean_code();
+        self.prepared = self.model.prepare(&self.code);
+        let (in_crop, invalid) = self.crop(points, first_box.pose, self.cfg.first_crop_scale);
+        let frame = Frame::new(self.pose, self.scale);
+        let mut shape_updated = false;
+        if self.n_points >= usize::from(self.cfg.min_points) && self.cfg.init_code {
+            self.fit_code_to_frame(&frame);
+            shape_updated = true;
+        }
+        let sdf_loss = self.update_residuals(&frame);
+        self.add_to_history(&frame);
+        FrameResult {
+            pose: self.pose,
+            bbox: self.bbox(),
+            points_used: self.n_points as u16,
+            points_in_crop: in_crop,
+            invalid_points: invalid,
+            sdf_loss,
+            chamfer_loss: 0.0,
+            iterations: 0,
+            shape_updated,
+            health: self.health_for(self.n_points),
+        }
+    }
+
+    /// Tracks one more frame. `detection` is an optional detector box (Eq. 7).
+    pub fn step(&mut self, points: &[[f32; 3]], detection: Option<&BoundingBox>) -> FrameResult {
+        self.frame = self.frame.saturating_add(1);
+        let predicted = self.predict();
+        let (in_crop, invalid) = self.crop(points, predicted, self.cfg.crop_scale);
+        let n = self.n_points;
+        let detection = detection.filter(|d| {
+            let (dx, dy, dz) = (
+                d.pose.x - predicted.x,
+                d.pose.y - predicted.y,
+                d.pose.z - predicted.z,
+            );
+            libm::sqrtf(dx * dx + dy * dy + dz * dz) <= self.cfg.detection_gate
+        });
+        let mut result = FrameResult {
+            pose: predicted,
+            bbox: self.bbox(),
+            points_used: n as u16,
+            points_in_crop: in_crop,
+            invalid_points: invalid,
+            sdf_loss: 0.0,
+            chamfer_loss: 0.0,
+            iterations: 0,
+            shape_updated: false,
+            health: self.health_for(n),
+        };
+        let new_pose = if n >= usize::from(self.cfg.min_points) {
+            self.starved = 0;
+            let (pose, iters, chamfer) = match self.cfg.solver {
+                Solver::Fast => self.solve_pose_lm(predicted, detection),
+                Solver::Paper => self.solve_pose_sgd(predicted, detection),
+            };
+            result.iterations = iters;
+            result.chamfer_loss = chamfer;
+            pose
+        } else {
+            self.starved = self.starved.saturating_add(1);
+            predicted
+        };
+        self.advance_motion(new_pose);
+        self.pose = new_pose;
+        result.pose = new_pose;
+        result.bbox = self.bbox();
+        result.health = self.health_for(n);
+        if n >= usize::from(self.cfg.min_points) {
+            let frame = Frame::new(self.pose, self.scale);
+            result.sdf_loss = self.update_residuals(&frame);
+            self.add_to_history(&frame);
+            if self.frame <= self.cfg.adapt_frames && self.cfg.adapt_frames > 0 {
+                self.adapt_code();
+                result.shape_updated = true;
+            }
+        }
+        result
+    }
+
+    fn health_for(&self, n: usize) -> Health {
+        if self.starved >= LOST_AFTER {
+            Health::Lost
+        } else if n == 0 {
+            Health::NoPoints
+        } else if n < usize::from(self.cfg.min_points) {
+            Health::FewPoints
+        } else {
+            Health::Ok
+        }
+    }
+
+    /// The public code's motion model: previous pose plus the mean of 0.5 * average motion
+    /// and 0.5 * last motion.
+    fn predict(&self) -> Pose {
+        if !self.cfg.motion_model || self.frame <= 1 {
+            return self.pose;
+        }
+        let k = (self.frame - 1) as f32;
+        let mut d = [0.0f32; 4];
+        for (di, (&s, &l)) in d
+            .iter_mut()
+            .zip(self.motion_sum.iter().zip(self.last_motion.iter()))
+        {
+            *di = 0.5 * (s / k) + 0.5 * l;
+        }
+        self.pose.offset(d)
+    }
+
+    fn advance_motion(&mut self, new_pose: Pose) {
+        let m = [
+            new_pose.x - self.pose.x,
+            new_pose.y - self.pose.y,
+            new_pose.z - self.pose.z,
+            crate::geometry::wrap_angle(new_pose.yaw - self.pose.yaw),
+        ];
+        self.last_motion = m;
+        for (s, &v) in self.motion_sum.iter_mut().zip(m.iter()) {
+            *s += v;
+        }
+    }
+
+    /// Crops the input into `self.points`: inside the box enlarged by `scale` at `pose`, above
+    /// the ground threshold, finite; an even-stride subsample when more than the capacity.
+    /// Returns (points in the crop, invalid points).
+    fn crop(&mut self, input: &[[f32; 3]], pose: Pose, scale: f32) -> (u32, u32) {
+        let frame = Frame::new(pose, 1.0);
+        let half = [
+            0.5 * self.size[0] * scale,
+            0.5 * self.size[1] * scale,
+            0.5 * self.size[2] * scale,
+        ];
+        let floor = -0.5 * self.size[2] + self.cfg.ground_clearance;
+        let remove_ground = self.cfg.remove_ground;
+        let keep = |p: &[f32; 3]| {
+            let o = frame.object(p);
+            libm::fabsf(o[0]) <= half[0]
+                && libm::fabsf(o[1]) <= half[1]
+                && libm::fabsf(o[2]) <= half[2]
+                && !(remove_ground && o[2] < floor)
+        };
+        let finite = |p: &[f32; 3]| p.iter().all(|v| v.is_finite());
+        let mut invalid = 0u32;
+        let mut count = 0u32;
+        for p in input {
+            if !finite(p) {
+                invalid = invalid.saturating_add(1);
+            } else if keep(p) {
+                count = count.saturating_add(1);
+            }
+        }
+        let cap = P.min(usize::from(self.cfg.max_points)) as u64;
+        let total = u64::from(count);
+        let mut taken = 0usize;
+        for (j, p) in input.iter().filter(|p| finite(p) && keep(p)).enumerate() {
+            // Keep the j-th cropped point when floor(j * cap / total) steps: an even stride.
+            let j = j as u64;
+            let take = total <= cap || (j * cap) / total != ((j + 1) * cap) / total;
+            if take {
+                if let Some(slot) = self.points.get_mut(taken) {
+                    *slot = *p;
+                    taken += 1;
+                }
+            }
+        }
+        self.n_points = taken;
+        (count, invalid)
+    }
+
+    /// Stores each current point's SDF residual (model units) at `frame`; returns the mean
+    /// smooth-L1 loss.
+    fn update_residuals(&mut self, frame: &Frame) -> f32 {
+        let n = self.n_points;
+        let (Some(pts), Some(res)) = (self.points.get(..n), self.residuals.get_mut(..n)) else {
+            return 0.0;
+        };
+        let mut block = [[0.0f32; 3]; BLOCK];
+        for (pc, rc) in pts.chunks(BLOCK).zip(res.chunks_mut(BLOCK)) {
+            for (b, p) in block.iter_mut().zip(pc.iter()) {
+                *b = frame.model(&frame.object(p));
+            }
+            self.model
+                .eval(&self.prepared, block.get(..pc.len()).unwrap_or(&[]), rc);
+        }
+        let loss: f32 = res
+            .iter()
+            .map(|&r| smooth_l1(r, self.cfg.sdf_delta).0)
+            .sum();
+        if n > 0 {
+            loss / n as f32
+        } else {
+            0.0
+        }
+    }
+
+    /// Adds the current frame's inlier points (object frame) to the history.
+    fn add_to_history(&mut self, frame: &Frame) {
+        let gate = self.cfg.history_gate * self.scale;
+        for (p, &r) in self
+            .points
+            .iter()
+            .zip(self.residuals.iter())
+            .take(self.n_points)
+        {
+            if r <= gate {
+                let _ = self.history.insert(frame.object(p));
+            }
+        }
+    }
+
+    fn bbox(&self) -> BoundingBox {
+        BoundingBox::new(self.pose, self.size[0], self.size[1], self.size[2])
+    }
+
+    /// The current pose.
+    pub fn pose(&self) -> Pose {
+        self.pose
+    }
+
+    /// The current shape code.
+    pub fn code(&self) -> &[f32; L] {
+        &self.code
+    }
+
+    /// The box size fixed at the first frame (l, w, h).
+    pub fn size(&self) -> [f32; 3] {
+        self.size
+    }
+
+    /// Object-to-model scale.
+    pub fn model_scale(&self) -> f32 {
+        self.scale
+    }
+
+    /// The points used in the last frame (world frame).
+    pub fn object_points(&self) -> &[[f32; 3]] {
+        self.points.get(..self.n_points).unwrap_or(&[])
+    }
+
+    /// The history (object frame).
+    pub fn history(&self) -> &VoxelHistory<N, S> {
+        &self.history
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &TrackerConfig {
+        &self.cfg
+    }
+
+    /// Frames processed since [`Tracker::init`].
+    pub fn frame_index(&self) -> u32 {
+        self.frame
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,417 @@
+//! The two solves of each frame: the pose with the code fixed (Eq. 5, plus the optional
+//! detection term of Eq. 7) and the code with the pose fixed (Eq. 6; Eq. 3 on the first frame).
+//!
+//! Losses are means, as in the public code: `mean smooth_l1(f(x, z))` over the frame's points
+//! plus `gamma * mean ||x - nn(x)||^2` over the points with a history neighbour; the code adds
+//! `lambda * mean(z^2)`. `Fast` runs Levenberg-Marquardt on those losses with IRLS weights
+//! (smooth-L1's majoriser: `1 / delta` inside, `1 / |r|` outside) and accepts a step only if it
+//! lowers the loss, so every returned pose or code was evaluated; `Paper` runs plain SGD.
+
+use super::{Frame, Tracker};
+use crate::geometry::{wrap_angle, BoundingBox, Pose};
+use crate::model::{SdfDecoder, SdfGrad, BLOCK};
+use crate::optim::{smooth_l1, NormalEquations, StepSchedule};
+
+/// Damping never falls below this, nor rises above its inverse.
+const MIN_DAMPING: f32 = 1e-7;
+/// Absolute diagonal regularisation of the normal equations.
+const DIAG_EPS: f32 = 1e-9;
+
+/// Loss, gradient and Gauss-Newton system of the pose loss at one pose.
+pub(crate) struct PoseLinearisation {
+    pub loss: f32,
+    pub chamfer: f32,
+    pub grad: [f32; 4],
+    pub ne: NormalEquations<4>,
+}
+
+/// Where the code solve takes its points from.
+#[derive(Clone, Copy)]
+pub(crate) enum CodePoints {
+    /// The current frame's points at the current pose (first-frame fit, Eq. 3).
+    Frame,
+    /// The history, evenly subsampled to the frame capacity (adaptation, Eq. 6).
+    History,
+}
+
+fn dot3(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: usize>
+    Tracker<'_, D, L, P, N, S>
+{
+    pub(crate) fn linearise_pose(
+        &mut self,
+        pose: Pose,
+        detection: Option<&BoundingBox>,
+    ) -> PoseLinearisation {
+        let cfg = self.cfg;
+        self.linearise_pose_with(pose, detection, cfg.use_chamfer)
+    }
+
+    fn linearise_pose_with(
+        &mut self,
+        pose: Pose,
+        detection: Option<&BoundingBox>,
+        chamfer: bool,
+    ) -> PoseLinearisation {
+        let frame = Frame::new(pose, self.scale);
+        let cfg = self.cfg;
+        let n = self.n_points;
+        let mut ne = NormalEquations::<4>::new();
+        let mut ne_c = NormalEquations::<4>::new();
+        let mut grad = [0.0f32; 4];
+        let mut grad_c = [0.0f32; 4];
+        let (mut sdf_loss, mut chamfer_loss, mut matched) = (0.0f32, 0.0f32, 0u32);
+        let inv_n = if n > 0 { 1.0 / n as f32 } else { 0.0 };
+        let use_chamfer = chamfer && !self.history.is_empty();
+        let mut obj = [[0.0f32; 3]; BLOCK];
+        let mut mdl = [[0.0f32; 3]; BLOCK];
+        let mut out = [SdfGrad {
+            sdf: 0.0,
+            dp: [0.0; 3],
+        }; BLOCK];
+        let pts = self.points.get(..n).unwrap_or(&[]);
+        for pc in pts.chunks(BLOCK) {
+            let m = pc.len();
+            for ((o, md), p) in obj.iter_mut().zip(mdl.iter_mut()).zip(pc.iter()) {
+                *o = frame.object(p);
+                *md = frame.model(o);
+            }
+            if cfg.use_shape_loss {
+                let (Some(mp), Some(op)) = (mdl.get(..m), out.get_mut(..m)) else {
+                    continue;
+                };
+                self.model
+                    .eval_grad(&self.prepared, mp, op, None, &mut self.scratch);
+            }
+            for (o, g) in obj.iter().zip(out.iter()).take(m) {
+                let a = frame.jacobian(o);
+                if cfg.use_shape_loss {
+                    let (l, dl, w) = smooth_l1(g.sdf, cfg.sdf_delta);
+                    let j = [0, 1, 2, 3]
+                        .map(|c| a.get(c).map_or(0.0, |col| self.scale * dot3(&g.dp, col)));
+                    ne.add(&j, g.sdf, w * inv_n);
+                    for (gr, &jc) in grad.iter_mut().zip(j.iter()) {
+                        *gr += dl * inv_n * jc;
+                    }
+                    sdf_loss += l * inv_n;
+                }
+                if use_chamfer {
+                    if let Some(q) = self.history.nearest(*o, cfg.chamfer_max_dist) {
+                        matched += 1;
+                        for axis in 0..3 {
+                            let e = o.get(axis).copied().unwrap_or(0.0)
+                                - q.get(axis).copied().unwrap_or(0.0);
+                            let j = [0, 1, 2, 3].map(|c| {
+                                a.get(c)
+                                    .and_then(|col| col.get(axis))
+                                    .copied()
+                                    .unwrap_or(0.0)
+                            });
+                            ne_c.add(&j, e, 2.0);
+                            for (gr, &jc) in grad_c.iter_mut().zip(j.iter()) {
+                                *gr += 2.0 * e * jc;
+                            }
+                            chamfer_loss += e * e;
+                        }
+                    }
+                }
+            }
+        }
+        let mut loss = sdf_loss;
+        let mut chamfer_mean = 0.0;
+        if matched > 0 {
+            let w = cfg.chamfer_weight / matched as f32;
+            ne_c.scale(w);
+            ne.add_system(&ne_c);
+            for (g, &gc) in grad.iter_mut().zip(grad_c.iter()) {
+                *g += w * gc;
+            }
+            chamfer_mean = chamfer_loss / matched as f32;
+            loss += cfg.chamfer_weight * chamfer_mean;
+        }
+        if let Some(det) = detection {
+            let target = det.pose.to_array();
+            let cur = pose.to_array();
+            for c in 0..4 {
+                let mut r =
+                    cur.get(c).copied().unwrap_or(0.0) - target.get(c).copied().unwrap_or(0.0);
+                if c == 3 {
+                    r = wrap_angle(r);
+                }
+                let mut j = [0.0f32; 4];
+                if let Some(v) = j.get_mut(c) {
+                    *v = 1.0;
+                }
+                let a = libm::fabsf(r);
+                ne.add(&j, r, cfg.detection_weight / a.max(0.01));
+                if let Some(g) = grad.get_mut(c) {
+                    *g += cfg.detection_weight
+                        * if r > 0.0 {
+                            1.0
+                        } else if r < 0.0 {
+                            -1.0
+                        } else {
+                            0.0
+                        };
+                }
+                loss += cfg.detection_weight * a;
+            }
+        }
+        PoseLinearisation {
+            loss,
+            chamfer: chamfer_mean,
+            grad,
+            ne,
+        }
+    }
+
+    /// Levenberg-Marquardt on the pose, SDF-only iterations first; returns (pose, iterations,
+    /// Chamfer loss).
+    pub(super) fn solve_pose_lm(
+        &mut self,
+        start: Pose,
+        detection: Option<&BoundingBox>,
+    ) -> (Pose, u16, f32) {
+        let (mut pose, mut iters) = (start, 0);
+        if self.cfg.use_shape_loss && self.cfg.use_chamfer && self.cfg.coarse_iters > 0 {
+            let (p, i, _) = self.lm_phase(start, detection, false, self.cfg.coarse_iters);
+            pose = p;
+            iters += i;
+        }
+        let (p, i, chamfer) =
+            self.lm_phase(pose, detection, self.cfg.use_chamfer, self.cfg.pose_iters);
+        (p, iters + i, chamfer)
+    }
+
+    fn lm_phase(
+        &mut self,
+        start: Pose,
+        detection: Option<&BoundingBox>,
+        chamfer: bool,
+        max_iters: u16,
+    ) -> (Pose, u16, f32) {
+        let mut best = start;
+        let mut lin = self.linearise_pose_with(best, detection, chamfer);
+        let mut mu = self.cfg.lm_damping;
+        let mut iters = 0;
+        for _ in 0..max_iters {
+            iters += 1;
+            let Some(step) = lin.ne.solve_damped(mu, DIAG_EPS) else {
+                mu = (mu * 10.0).min(1.0 / MIN_DAMPING);
+                continue;
+            };
+            let trial = best.offset(step);
+            let cand = self.linearise_pose_with(trial, detection, chamfer);
+            if cand.loss < lin.loss {
+                best = trial;
+                lin = cand;
+                mu = (mu * 0.3).max(MIN_DAMPING);
+            } else {
+                mu = (mu * 10.0).min(1.0 / MIN_DAMPING);
+            }
+        }
+        (best, iters, lin.chamfer)
+    }
+
+    /// SGD on the pose with the public code's step schedule.
+    pub(super) fn solve_pose_sgd(
+        &mut self,
+        start: Pose,
+        detection: Option<&BoundingBox>,
+    ) -> (Pose, u16, f32) {
+        let iters = self.cfg.sgd_pose_iters;
+        let sched = StepSchedule {
+            lr: self.cfg.sgd_pose_lr,
+            milestones: [iters / 3, 2 * iters / 3],
+            factor: 0.5,
+        };
+        let mut pose = start;
+        let mut chamfer = 0.0;
+        for it in 0..iters {
+            let lin = self.linearise_pose(pose, detection);
+            chamfer = lin.chamfer;
+            let lr = sched.at(it);
+            pose = pose.offset(lin.grad.map(|g| -lr * g));
+        }
+        (pose, iters, chamfer)
+    }
+
+    /// The `i`-th of `count` code-fit points, in the model frame.
+    fn code_point(&self, src: CodePoints, frame: &Frame, i: usize, count: usize) -> [f32; 3] {
+        match src {
+            CodePoints::Frame => self
+                .points
+                .get(i)
+                .map_or([0.0; 3], |p| frame.model(&frame.object(p))),
+            CodePoints::History => {
+                let len = self.history.len();
+                let idx = (i * len).checked_div(count).unwrap_or(0);
+                self.history
+                    .point(idx)
+                    .map_or([0.0; 3], |o| frame.model(&o))
+            }
+        }
+    }
+
+    fn code_point_count(&self, src: CodePoints) -> usize {
+        match src {
+            CodePoints::Frame => self.n_points,
+            CodePoints::History => self
+                .history
+                .len()
+                .min(P)
+                .min(usize::from(self.cfg.max_points)),
+        }
+    }
+
+    /// The code loss at `z` (prepared as `prep`), forward passes only.
+    pub(crate) fn code_loss(
+        &self,
+        src: CodePoints,
+        frame: &Frame,
+        z: &[f32; L],
+        prep: &D::Prepared,
+    ) -> f32 {
+        let count = self.code_point_count(src);
+        let inv = if count > 0 { 1.0 / count as f32 } else { 0.0 };
+        let mut block = [[0.0f32; 3]; BLOCK];
+        let mut vals = [0.0f32; BLOCK];
+        let mut loss = 0.0f32;
+        let mut start = 0;
+        while start < count {
+            let m = (count - start).min(BLOCK);
+            for (k, b) in block.iter_mut().enumerate().take(m) {
+                *b = self.code_point(src, frame, start + k, count);
+            }
+            self.model
+                .eval(prep, block.get(..m).unwrap_or(&[]), &mut vals);
+            for &v in vals.iter().take(m) {
+                loss += smooth_l1(v, self.cfg.sdf_delta).0 * inv;
+            }
+            start += m;
+        }
+        loss + self.code_prior(z)
+    }
+
+    fn code_prior(&self, z: &[f32; L]) -> f32 {
+        if self.cfg.use_regulariser && L > 0 {
+            let sq: f32 = z.iter().map(|v| v * v).sum();
+            self.cfg.code_reg * sq / L as f32
+        } else {
+            0.0
+        }
+    }
+
+    /// Gauss-Newton system (or, for SGD, the gradient in `ne.b`, negated) of the code loss.
+    fn linearise_code(
+        &mut self,
+        src: CodePoints,
+        frame: &Frame,
+        ne: &mut NormalEquations<L>,
+        want_system: bool,
+    ) {
+        *ne = NormalEquations::new();
+        let count = self.code_point_count(src);
+        let inv = if count > 0 { 1.0 / count as f32 } else { 0.0 };
+        let mut block = [[0.0f32; 3]; BLOCK];
+        let mut out = [SdfGrad {
+            sdf: 0.0,
+            dp: [0.0; 3],
+        }; BLOCK];
+        let mut dz = [[0.0f32; L]; BLOCK];
+        let mut start = 0;
+        while start < count {
+            let m = (count - start).min(BLOCK);
+            for (k, b) in block.iter_mut().enumerate().take(m) {
+                *b = self.code_point(src, frame, start + k, count);
+            }
+            if let (Some(bp), Some(op), Some(dp)) =
+                (block.get(..m), out.get_mut(..m), dz.get_mut(..m))
+            {
+                self.model
+                    .eval_grad(&self.prepared, bp, op, Some(dp), &mut self.scratch);
+            }
+            for (g, j) in out.iter().zip(dz.iter()).take(m) {
+                let (_, dl, w) = smooth_l1(g.sdf, self.cfg.sdf_delta);
+                if want_system {
+                    ne.add(j, g.sdf, w * inv);
+                } else {
+                    for (b, &jk) in ne.b.iter_mut().zip(j.iter()) {
+                        *b -= dl * inv * jk;
+                    }
+                }
+            }
+            start += m;
+        }
+        if self.cfg.use_regulariser && L > 0 {
+            let w = 2.0 * self.cfg.code_reg / L as f32;
+            if want_system {
+                ne.add_prior(&self.code, w);
+            } else {
+                for (b, &zk) in ne.b.iter_mut().zip(self.code.iter()) {
+                    *b -= w * zk;
+                }
+            }
+        }
+    }
+
+    fn solve_code(&mut self, src: CodePoints, lm_iters: u16) {
+        let frame = Frame::new(self.pose, self.scale);
+        let mut ne = NormalEquations::<L>::new();
+        match self.cfg.solver {
+            super::Solver::Fast => {
+                let mut loss = self.code_loss(src, &frame, &self.code, &self.prepared);
+                let mut mu = self.cfg.lm_damping;
+                let mut stale = true;
+                for _ in 0..lm_iters {
+                    if stale {
+                        self.linearise_code(src, &frame, &mut ne, true);
+                        stale = false;
+                    }
+                    let Some(step) = ne.solve_damped(mu, DIAG_EPS) else {
+                        mu = (mu * 10.0).min(1.0 / MIN_DAMPING);
+                        continue;
+                    };
+                    let mut trial = self.code;
+                    for (t, &s) in trial.iter_mut().zip(step.iter()) {
+                        *t += s;
+                    }
+                    let prep = self.model.prepare(&trial);
+                    let cand = self.code_loss(src, &frame, &trial, &prep);
+                    if cand < loss {
+                        self.code = trial;
+                        self.prepared = prep;
+                        loss = cand;
+                        stale = true;
+                        mu = (mu * 0.3).max(MIN_DAMPING);
+                    } else {
+                        mu = (mu * 10.0).min(1.0 / MIN_DAMPING);
+                    }
+                }
+            }
+            super::Solver::Paper => {
+                let lr = self.cfg.sgd_code_lr;
+                for _ in 0..self.cfg.sgd_code_iters {
+                    self.linearise_code(src, &frame, &mut ne, false);
+                    for (z, &b) in self.code.iter_mut().zip(ne.b.iter()) {
+                        *z += lr * b;
+                    }
+                    self.prepared = self.model.prepare(&self.code);
+                }
+            }
+        }
+    }
+
+    /// Eq. 3: the first frame's code from the points in the given box.
+    pub(super) fn fit_code_to_frame(&mut self, _frame: &Frame) {
+        self.solve_code(CodePoints::Frame, self.cfg.init_code_iters);
+    }
+
+    /// Eq. 6: the code adapted to the whole history at the current pose.
+    pub(super) fn adapt_code(&mut self) {
+        self.solve_code(CodePoints::History, self.cfg.code_iters);
+    }
+}

@@ -1,0 +1,289 @@
+//! Tracker tests on an analytic decoder: a rounded box whose half extents are the code, so
+//! ground truth, gradients and the right code are known exactly.
+
+use super::solve::CodePoints;
+use super::*;
+use crate::model::SdfGrad;
+use crate::rng::SplitMix64;
+use std::vec::Vec;
+
+/// `f(p, z)` = rounded box with half extents `BASE + z` (model frame), radius 0.03.
+struct BoxDecoder {
+    mean: [f32; 3],
+}
+
+const BASE: [f32; 3] = [0.44, 0.2, 0.16];
+const RADIUS: f32 = 0.03;
+
+fn box_sdf(p: &[f32; 3], z: &[f32; 3]) -> (f32, [f32; 3], [f32; 3]) {
+    let q: [f32; 3] = core::array::from_fn(|i| p[i].abs() - (BASE[i] + z[i]) + RADIUS);
+    let outside: [f32; 3] = q.map(|v| v.max(0.0));
+    let len = libm::sqrtf(outside.iter().map(|v| v * v).sum());
+    let (sdf, dq) = if len > 0.0 {
+        (len - RADIUS, outside.map(|v| v / len))
+    } else {
+        let (k, m) =
+            q.iter().enumerate().fold(
+                (0, f32::MIN),
+                |(bk, bm), (i, &v)| if v > bm { (i, v) } else { (bk, bm) },
+            );
+        let mut dq = [0.0; 3];
+        dq[k] = 1.0;
+        (m - RADIUS, dq)
+    };
+    let dp = core::array::from_fn(|i| if p[i] >= 0.0 { dq[i] } else { -dq[i] });
+    (sdf, dp, dq.map(|v| -v))
+}
+
+impl SdfDecoder<3> for BoxDecoder {
+    type Prepared = [f32; 3];
+    type Scratch = ();
+    fn new_scratch() {}
+    fn prepare(&self, z: &[f32; 3]) -> [f32; 3] {
+        *z
+    }
+    fn eval(&self, z: &[f32; 3], points: &[[f32; 3]], out: &mut [f32]) {
+        for (o, p) in out.iter_mut().zip(points) {
+            *o = box_sdf(p, z).0;
+        }
+    }
+    fn eval_grad(
+        &self,
+        z: &[f32; 3],
+        points: &[[f32; 3]],
+        out: &mut [SdfGrad],
+        dz: Option<&mut [[f32; 3]]>,
+        _: &mut (),
+    ) {
+        let mut dz = dz;
+        for (i, (o, p)) in out.iter_mut().zip(points).enumerate() {
+            let (sdf, dp, dzz) = box_sdf(p, z);
+            *o = SdfGrad { sdf, dp };
+            if let Some(d) = dz.as_deref_mut() {
+                d[i] = dzz;
+            }
+        }
+    }
+    fn mean_code(&self) -> [f32; 3] {
+        self.mean
+    }
+}
+
+type T<'m> = Tracker<'m, BoxDecoder, 3, 512, 4096, 8192>;
+
+/// The true object: 4.4 x 2.0 x 1.6 m at model scale 0.2, with a code offset `z`.
+fn surface_points(z: [f32; 3], n: usize, rng: &mut SplitMix64) -> Vec<[f32; 3]> {
+    // Project random points onto the rounded box; keep the top and sides (no bottom).
+    let mut out = Vec::new();
+    while out.len() < n {
+        let mut p = [
+            rng.uniform(-0.5, 0.5),
+            rng.uniform(-0.25, 0.25),
+            rng.uniform(-0.2, 0.2),
+        ];
+        for _ in 0..4 {
+            let (f, g, _) = box_sdf(&p, &z);
+            for i in 0..3 {
+                p[i] -= f * g[i];
+            }
+        }
+        if box_sdf(&p, &z).0.abs() < 1e-5 && p[2] > -0.1 {
+            out.push(p.map(|v| v / 0.2));
+        }
+    }
+    out
+}
+
+fn scan(truth: Pose, obj: &[[f32; 3]]) -> Vec<[f32; 3]> {
+    obj.iter().map(|p| truth.to_world(*p)).collect()
+}
+
+fn true_pose(t: usize) -> Pose {
+    pose_at_speed(t, 1.0)
+}
+
+/// `speed` m per frame along a gentle left turn.
+fn pose_at_speed(t: usize, speed: f32) -> Pose {
+    let yaw = 0.3 + 0.02 * t as f32;
+    let mut x = 10.0f32;
+    let mut y = 5.0f32;
+    for k in 0..t {
+        let a = 0.3 + 0.02 * k as f32;
+        x += speed * libm::cosf(a);
+        y += speed * libm::sinf(a);
+    }
+    Pose::new(x, y, -0.9, yaw)
+}
+
+fn first_box() -> BoundingBox {
+    BoundingBox::new(true_pose(0), 4.4, 2.0, 1.6)
+}
+
+#[test]
+fn fast_recovers_known_motion() {
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut rng = SplitMix64::new(1);
+    let obj = surface_points([0.0; 3], 600, &mut rng);
+    let mut tr = T::new(&dec, TrackerConfig::fast());
+    tr.init(&first_box(), &scan(true_pose(0), &obj));
+    for t in 1..30 {
+        let truth = true_pose(t);
+        let r = tr.step(&scan(truth, &obj), None);
+        let dpos = libm::sqrtf(
+            (r.pose.x - truth.x).powi(2)
+                + (r.pose.y - truth.y).powi(2)
+                + (r.pose.z - truth.z).powi(2),
+        );
+        let dyaw = crate::geometry::wrap_angle(r.pose.yaw - truth.yaw)
+            .abs()
+            .to_degrees();
+        assert_eq!(r.health, Health::Ok);
+        assert!(
+            dpos < 0.02 && dyaw < 0.5,
+            "frame {t}: {dpos} m, {dyaw} deg ({:?} vs {truth:?})",
+            r.pose
+        );
+    }
+}
+
+#[test]
+fn paper_preset_tracks_too() {
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut rng = SplitMix64::new(2);
+    let obj = surface_points([0.0; 3], 300, &mut rng);
+    // The paper's SGD moves slowly (mean losses, lr 0.1): a 3 m/s target.
+    let mut tr = T::new(&dec, TrackerConfig::paper());
+    tr.init(&first_box(), &scan(pose_at_speed(0, 0.3), &obj));
+    for t in 1..6 {
+        let truth = pose_at_speed(t, 0.3);
+        let r = tr.step(&scan(truth, &obj), None);
+        let dpos = libm::sqrtf((r.pose.x - truth.x).powi(2) + (r.pose.y - truth.y).powi(2));
+        assert!(dpos < 0.05, "frame {t}: {dpos} m");
+    }
+}
+
+#[test]
+fn pose_gradient_matches_finite_differences() {
+    let dec = BoxDecoder {
+        mean: [0.01, -0.01, 0.0],
+    };
+    let mut rng = SplitMix64::new(3);
+    let obj = surface_points([0.0; 3], 400, &mut rng);
+    let mut tr = T::new(&dec, TrackerConfig::fast());
+    tr.init(&first_box(), &scan(true_pose(0), &obj));
+    // Load frame 1's points and evaluate the loss around a perturbed pose.
+    let truth = true_pose(1);
+    tr.frame = 1;
+    tr.crop(&scan(truth, &obj), truth, 1.5);
+    let at = truth.offset([0.07, -0.05, 0.03, 0.02]);
+    let det = BoundingBox::new(truth.offset([0.2, 0.1, 0.0, 0.05]), 4.4, 2.0, 1.6);
+    let lin = tr.linearise_pose(at, Some(&det));
+    assert!(lin.chamfer > 0.0);
+    for c in 0..4 {
+        let h = if c == 3 { 2e-4 } else { 5e-4 };
+        let mut d = [0.0; 4];
+        d[c] = h;
+        let lp = tr.linearise_pose(at.offset(d), Some(&det)).loss;
+        d[c] = -h;
+        let lm = tr.linearise_pose(at.offset(d), Some(&det)).loss;
+        let fd = (lp - lm) / (2.0 * h);
+        let g = lin.grad[c];
+        assert!(
+            (g - fd).abs() <= 0.03 * fd.abs().max(g.abs()) + 1e-4,
+            "param {c}: analytic {g} vs fd {fd}"
+        );
+    }
+}
+
+#[test]
+fn shape_adaptation_lowers_history_residual() {
+    // Wider and lower than the mean shape; the box (which fixes the model scale) fits it.
+    let truth_code = [0.0, 0.03, -0.02];
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut rng = SplitMix64::new(4);
+    let obj = surface_points(truth_code, 600, &mut rng);
+    let mut cfg = TrackerConfig::fast();
+    cfg.init_code = false;
+    let mut tr = T::new(&dec, cfg);
+    tr.init(
+        &BoundingBox::new(true_pose(0), 4.4, 2.3, 1.4),
+        &scan(true_pose(0), &obj),
+    );
+    let frame = Frame::new(tr.pose(), tr.model_scale());
+    let before = tr.code_loss(CodePoints::History, &frame, &[0.0; 3], &[0.0; 3]);
+    tr.adapt_code();
+    let after = tr.code_loss(CodePoints::History, &frame, tr.code(), tr.code());
+    assert!(after < 0.5 * before, "history loss {before} -> {after}");
+    for (z, t) in tr.code().iter().zip(truth_code.iter()) {
+        assert!(
+            (z - t).abs() < 0.01,
+            "code {:?} vs {truth_code:?}",
+            tr.code()
+        );
+    }
+}
+
+#[test]
+fn empty_tiny_nan_and_oversized_frames() {
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut rng = SplitMix64::new(5);
+    let obj = surface_points([0.0; 3], 2000, &mut rng);
+    let mut tr = T::new(&dec, TrackerConfig::fast());
+    let init = tr.init(&first_box(), &scan(true_pose(0), &obj));
+    assert_eq!(init.points_used, 512, "over capacity: subsampled to P");
+    assert!(init.points_in_crop > 1500);
+    // Two good frames give a motion estimate.
+    tr.step(&scan(true_pose(1), &obj), None);
+    let p2 = tr.step(&scan(true_pose(2), &obj), None).pose;
+    let code = *tr.code();
+    // Empty: the prediction is kept and the shape is not touched.
+    let r = tr.step(&[], None);
+    assert_eq!(r.health, Health::NoPoints);
+    assert!(!r.shape_updated);
+    assert_eq!(*tr.code(), code);
+    assert!(
+        (r.pose.x - p2.x - (p2.x - true_pose(1).x)).abs() < 0.1,
+        "constant-velocity coast"
+    );
+    // Tiny and NaN-filled.
+    let few: Vec<[f32; 3]> = scan(true_pose(4), &obj[..5]);
+    let mut junk = few.clone();
+    junk.extend([
+        [f32::NAN, 0.0, 0.0],
+        [f32::INFINITY, 1.0, 2.0],
+        [0.0, f32::NEG_INFINITY, 0.0],
+    ]);
+    let r = tr.step(&junk, None);
+    assert_eq!(r.health, Health::FewPoints);
+    assert_eq!(r.invalid_points, 3);
+    assert!(r.points_used <= 5);
+    assert!(!r.shape_updated);
+    let all_nan = [[f32::NAN; 3]; 100];
+    for _ in 0..5 {
+        tr.step(&all_nan, None);
+    }
+    assert_eq!(tr.step(&all_nan, None).health, Health::Lost);
+    assert!(tr.pose().x.is_finite() && tr.pose().yaw.is_finite());
+}
+
+#[test]
+fn identical_bits_on_every_run() {
+    let dec = BoxDecoder {
+        mean: [0.01, 0.0, 0.0],
+    };
+    let run = || {
+        let mut rng = SplitMix64::new(6);
+        let obj = surface_points([0.02, 0.01, 0.0], 700, &mut rng);
+        let mut tr = T::new(&dec, TrackerConfig::fast());
+        tr.init(&first_box(), &scan(true_pose(0), &obj));
+        (1..10)
+            .map(|t| {
+                tr.step(&scan(true_pose(t), &obj), None)
+                    .pose
+                    .to_array()
+                    .map(f32::to_bits)
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(run(), run());
+}
