@@ -4,3 +4,4 @@
 pub use sdftrack_core as core;
 
 pub mod log;
+pub mod pipeline;

@@ -287,3 +287,13 @@ fn identical_bits_on_every_run() {
     };
     assert_eq!(run(), run());
 }
+
+#[test]
+fn static_memory_budget() {
+    use crate::model::DefaultMlp;
+    let default = core::mem::size_of::<DefaultTracker<'_, DefaultMlp>>();
+    let embedded = core::mem::size_of::<EmbeddedTracker<'_, DefaultMlp>>();
+    std::println!("DefaultTracker: {default} bytes, EmbeddedTracker: {embedded} bytes");
+    assert!(default <= 256 * 1024, "{default}");
+    assert!(embedded <= 64 * 1024, "{embedded}");
+}

@@ -1,0 +1,165 @@
+//! Tracking a decoded tracklet: the one loop every shell runs (CLI, eval, wasm, firmware
+//! checks), so they cannot drift apart.
+
+use crate::log::Tracklet;
+use sdftrack_core::geometry::BoundingBox;
+use sdftrack_core::model::SdfDecoder;
+use sdftrack_core::track::{DefaultTracker, FrameResult, TrackerConfig};
+use std::fmt;
+
+/// What to track and how.
+#[derive(Debug, Clone)]
+pub struct TrackOptions {
+    /// Tracker settings.
+    pub config: TrackerConfig,
+    /// The track id whose first box starts the tracker (default: "target" when present, else
+    /// the first box of the first scan).
+    pub track_id: Option<String>,
+    /// A first box given by hand (`--init`), instead of the log's.
+    pub init: Option<BoundingBox>,
+    /// Keep each frame's object points (for the output log).
+    pub keep_points: bool,
+}
+
+impl Default for TrackOptions {
+    fn default() -> Self {
+        Self {
+            config: TrackerConfig::fast(),
+            track_id: None,
+            init: None,
+            keep_points: false,
+        }
+    }
+}
+
+/// Why a tracklet could not be tracked.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TrackError {
+    /// The log has no scans.
+    NoScans,
+    /// No first box: none in the log for the first scan and no `--init`.
+    NoFirstBox,
+    /// The requested track id has no box in the first scan.
+    UnknownTrack(String),
+}
+
+impl fmt::Display for TrackError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::NoScans => write!(f, "the log has no point-cloud scans"),
+            Self::NoFirstBox => write!(
+                f,
+                "no box for the first scan: give one with --init x,y,z,yaw,l,w,h"
+            ),
+            Self::UnknownTrack(id) => write!(f, "track id {id:?} has no box in the first scan"),
+        }
+    }
+}
+
+impl std::error::Error for TrackError {}
+
+/// One tracked frame.
+#[derive(Debug, Clone)]
+pub struct TrackedFrame {
+    /// Log time of the scan.
+    pub time_ns: u64,
+    /// The tracker's result.
+    pub result: FrameResult,
+    /// The points used (world frame), when `keep_points`.
+    pub object_points: Vec<[f32; 3]>,
+    /// The shape code after this frame.
+    pub code: Vec<f32>,
+}
+
+/// A whole tracked tracklet.
+#[derive(Debug, Clone)]
+pub struct TrackRun {
+    /// The tracked id.
+    pub track_id: String,
+    /// The first box.
+    pub first_box: BoundingBox,
+    /// Per-frame results, frame 0 (the given box) included.
+    pub frames: Vec<TrackedFrame>,
+    /// The history's points at the end (object frame, metres).
+    pub history: Vec<[f32; 3]>,
+    /// Object-to-model scale of the track.
+    pub model_scale: f32,
+    /// Wall time of the tracking loop alone (s).
+    pub seconds: f64,
+}
+
+impl TrackRun {
+    /// The final shape code.
+    pub fn final_code(&self) -> &[f32] {
+        self.frames.last().map_or(&[], |f| f.code.as_slice())
+    }
+}
+
+/// Picks the track id and first box.
+pub fn first_box(t: &Tracklet, opts: &TrackOptions) -> Result<(String, BoundingBox), TrackError> {
+    if t.scans.is_empty() {
+        return Err(TrackError::NoScans);
+    }
+    if let Some(b) = opts.init {
+        return Ok((opts.track_id.clone().unwrap_or_else(|| "init".into()), b));
+    }
+    let boxes = t.boxes.first().ok_or(TrackError::NoFirstBox)?;
+    let pick = match &opts.track_id {
+        Some(id) => boxes
+            .iter()
+            .find(|b| &b.track_id == id)
+            .ok_or_else(|| TrackError::UnknownTrack(id.clone()))?,
+        None => boxes
+            .iter()
+            .find(|b| b.track_id == "target")
+            .or_else(|| boxes.first())
+            .ok_or(TrackError::NoFirstBox)?,
+    };
+    Ok((pick.track_id.clone(), pick.bbox))
+}
+
+/// Tracks one object through the tracklet with `model`.
+pub fn track<D: SdfDecoder<64>>(
+    model: &D,
+    t: &Tracklet,
+    opts: &TrackOptions,
+) -> Result<TrackRun, TrackError> {
+    let (track_id, first) = first_box(t, opts)?;
+    let mut tracker: Box<DefaultTracker<'_, D>> = Box::new(DefaultTracker::new(model, opts.config));
+    let start = std::time::Instant::now();
+    let mut frames = Vec::with_capacity(t.scans.len());
+    for (i, scan) in t.scans.iter().enumerate() {
+        let result = if i == 0 {
+            tracker.init(&first, &scan.points)
+        } else {
+            tracker.step(&scan.points, None)
+        };
+        frames.push(TrackedFrame {
+            time_ns: scan.time_ns,
+            result,
+            object_points: if opts.keep_points {
+                tracker.object_points().to_vec()
+            } else {
+                Vec::new()
+            },
+            code: tracker.code().to_vec(),
+        });
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    Ok(TrackRun {
+        track_id,
+        first_box: first,
+        frames,
+        history: tracker.history().points().collect(),
+        model_scale: tracker.model_scale(),
+        seconds,
+    })
+}
+
+/// The ground-truth box of `track_id` in each scan (None where the log has none).
+pub fn ground_truth(t: &Tracklet, track_id: &str) -> Vec<Option<BoundingBox>> {
+    t.boxes
+        .iter()
+        .map(|bs| bs.iter().find(|b| b.track_id == track_id).map(|b| b.bbox))
+        .collect()
+}
