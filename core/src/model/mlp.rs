@@ -179,12 +179,7 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
         }
         let mut y = [[0.0f32; H]; BLOCK];
         for ((w, b), slot) in self.w.iter().zip(self.b.iter()).zip(1usize..) {
-            for (yp, xp) in y.iter_mut().zip(x.iter()).take(n) {
-                *yp = *b;
-                for (&xi, row) in xp.iter().zip(w.iter()) {
-                    axpy(yp, relu(xi), row);
-                }
-            }
+            dense_block(w, b, x, &mut y);
             if let Some(act) = keep.as_deref_mut() {
                 if let Some(a) = act.get_mut(slot) {
                     *a = y;
@@ -309,16 +304,13 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
             let (Some(w), Some(a_in)) = (self.w.get(layer), act.get(below)) else {
                 return;
             };
-            for (i, (gi, row)) in g2.iter_mut().zip(w.iter()).enumerate() {
-                let mut acc = [0.0f32; BLOCK];
-                for (&wij, gj) in row.iter().zip(g.iter()) {
-                    for (a, &gv) in acc.iter_mut().zip(gj.iter()) {
-                        *a += wij * gv;
-                    }
-                }
-                for (p, (gp, &s)) in gi.iter_mut().zip(acc.iter()).enumerate() {
+            transposed_block(w, g, g2);
+            for (i, gi) in g2.iter_mut().enumerate() {
+                for (p, gp) in gi.iter_mut().enumerate() {
                     let on = a_in.get(p).and_then(|r| r.get(i)).is_some_and(|&v| v > 0.0);
-                    *gp = if on { s } else { 0.0 };
+                    if !on {
+                        *gp = 0.0;
+                    }
                 }
             }
             core::mem::swap(g, g2);
@@ -347,6 +339,110 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
         }
         out[0]
     }
+}
+
+/// Outputs computed together by [`dense_block`]: a tile of `TILE` outputs for all `BLOCK`
+/// points stays in registers while the weight rows stream past once.
+const TILE: usize = 4;
+
+/// Rows of the transposed product computed together by [`transposed_block`] (independent
+/// accumulator chains, so the adds pipeline).
+const ROWS: usize = 4;
+
+/// `y[p][j] = b[j] + sum_i relu(x[p][i]) w[i][j]` for every lane `p` of the block, `i`
+/// ascending: the same order as [`axpy`], register-tiled over `TILE` outputs.
+#[inline(always)]
+fn dense_block<const H: usize>(
+    w: &[[f32; H]; H],
+    b: &[f32; H],
+    x: &[[f32; H]; BLOCK],
+    y: &mut [[f32; H]; BLOCK],
+) {
+    let mut h = [[0.0f32; BLOCK]; H];
+    for (p, xp) in x.iter().enumerate() {
+        for (hi, &xv) in h.iter_mut().zip(xp.iter()) {
+            if let Some(slot) = hi.get_mut(p) {
+                *slot = relu(xv);
+            }
+        }
+    }
+    let mut j0 = 0;
+    while j0 + TILE <= H {
+        let mut acc = [tile(b, j0); BLOCK];
+        for (row, hi) in w.iter().zip(h.iter()) {
+            let wt = tile(row, j0);
+            for (a, &xv) in acc.iter_mut().zip(hi.iter()) {
+                for (av, &wv) in a.iter_mut().zip(wt.iter()) {
+                    *av += xv * wv;
+                }
+            }
+        }
+        for (yp, a) in y.iter_mut().zip(acc.iter()) {
+            if let Some(dst) = yp.get_mut(j0..j0 + TILE) {
+                dst.copy_from_slice(a);
+            }
+        }
+        j0 += TILE;
+    }
+    // Outputs past the last whole tile (H not a multiple of TILE), same order.
+    for j in j0..H {
+        for (p, yp) in y.iter_mut().enumerate() {
+            let mut s = b.get(j).copied().unwrap_or(0.0);
+            for (row, hi) in w.iter().zip(h.iter()) {
+                s += hi.get(p).copied().unwrap_or(0.0) * row.get(j).copied().unwrap_or(0.0);
+            }
+            if let Some(slot) = yp.get_mut(j) {
+                *slot = s;
+            }
+        }
+    }
+}
+
+/// `g_in[i][p] = sum_j w[i][j] g[j][p]`, `j` ascending, `ROWS` rows at a time.
+#[inline(always)]
+fn transposed_block<const H: usize>(
+    w: &[[f32; H]; H],
+    g: &[[f32; BLOCK]; H],
+    g_in: &mut [[f32; BLOCK]; H],
+) {
+    let mut rows = w.chunks_exact(ROWS);
+    let mut outs = g_in.chunks_exact_mut(ROWS);
+    for (wr, out) in (&mut rows).zip(&mut outs) {
+        let mut acc = [[0.0f32; BLOCK]; ROWS];
+        for (j, gj) in g.iter().enumerate() {
+            for (a, row) in acc.iter_mut().zip(wr.iter()) {
+                let wij = row.get(j).copied().unwrap_or(0.0);
+                for (av, &gv) in a.iter_mut().zip(gj.iter()) {
+                    *av += wij * gv;
+                }
+            }
+        }
+        for (o, a) in out.iter_mut().zip(acc.iter()) {
+            *o = *a;
+        }
+    }
+    for (row, o) in rows
+        .remainder()
+        .iter()
+        .zip(outs.into_remainder().iter_mut())
+    {
+        let mut acc = [0.0f32; BLOCK];
+        for (&wij, gj) in row.iter().zip(g.iter()) {
+            for (av, &gv) in acc.iter_mut().zip(gj.iter()) {
+                *av += wij * gv;
+            }
+        }
+        *o = acc;
+    }
+}
+
+#[inline(always)]
+fn tile<const H: usize>(row: &[f32; H], j0: usize) -> [f32; TILE] {
+    let mut t = [0.0f32; TILE];
+    if let Some(s) = row.get(j0..j0 + TILE) {
+        t.copy_from_slice(s);
+    }
+    t
 }
 
 /// `acc[j] += a * x[j]`, one accumulator per output.
