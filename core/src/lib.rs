@@ -16,6 +16,8 @@
 //! - [`rng`], [`crc32`]: platform-independent building blocks.
 //! - [`geometry`]: poses, boxes, the world / object / model frames.
 //! - [`model`]: the decoder (f32 reference form) with hand-written gradients, and the blob.
+//! - [`metrics`]: 3D IoU, Success / Precision, Accuracy / Robustness, streaming and
+//!   allocation-free (usable live in the browser).
 //! - [`golden`]: the seeded golden-vector cases every target runs in the cross-target check.
 //!
 //! ## Determinism
@@ -38,6 +40,7 @@
 pub mod crc32;
 pub mod geometry;
 pub mod golden;
+pub mod metrics;
 pub mod model;
 pub mod rng;
 
