@@ -52,7 +52,9 @@ pub extern "C" fn sdftrack_golden_case_name_ptr(index: u32) -> *const u8 {
 /// Length in bytes of case `index`'s name; 0 when there is no such case.
 #[no_mangle]
 pub extern "C" fn sdftrack_golden_case_name_len(index: u32) -> u32 {
-    CASES.get(index as usize).map_or(0, |(name, _)| name.len() as u32)
+    CASES
+        .get(index as usize)
+        .map_or(0, |(name, _)| name.len() as u32)
 }
 
 /// Runs case `index` into the values buffer; returns how many values it produced, or -1 when

@@ -84,7 +84,13 @@ fn exercise(mlp: &mut DefaultMlp, scratch: &mut sdftrack_core::model::Scratch<12
         dp: [0.0; 3],
     }; 16];
     let mut dz = [[0.0f32; DEFAULT_LATENT]; 16];
-    mlp.backward(&cb, points, grads.get_mut(..n).unwrap_or(&mut []), None, scratch);
+    mlp.backward(
+        &cb,
+        points,
+        grads.get_mut(..n).unwrap_or(&mut []),
+        None,
+        scratch,
+    );
     mlp.backward(
         &cb,
         points,
@@ -92,7 +98,9 @@ fn exercise(mlp: &mut DefaultMlp, scratch: &mut sdftrack_core::model::Scratch<12
         Some(dz.get_mut(..n).unwrap_or(&mut [])),
         scratch,
     );
-    grads.iter().for_each(|g| sink_f32(g.sdf + g.dp[0] + g.dp[1] + g.dp[2]));
+    grads
+        .iter()
+        .for_each(|g| sink_f32(g.sdf + g.dp[0] + g.dp[1] + g.dp[2]));
     dz.iter().flatten().for_each(|&v| sink_f32(v));
 
     let p = points.first().copied().unwrap_or([0.0; 3]);

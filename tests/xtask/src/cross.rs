@@ -1,0 +1,212 @@
+//! `cargo xtask cross`: the golden cases natively, in wasm32 (Node) and on a Cortex-M4F
+//! (QEMU), compared bit for bit; the panic-never link; the firmware footprint.
+
+use crate::cases::CASES;
+use crate::compare::diff;
+use crate::footprint::Footprint;
+use crate::golden_stream::{self, CaseValues};
+use crate::process::{capture, describe, run_inherit, tail};
+use crate::setup;
+use anyhow::{bail, Context, Result};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// Limit for one Node or QEMU run of all cases (a few seconds normally).
+const RUN_LIMIT: Duration = Duration::from_secs(300);
+
+/// The QEMU machine: an MPS2 board with the AN386 FPGA image (Cortex-M4 with FPU).
+const QEMU_ARGS: &[&str] = &[
+    "-machine",
+    "mps2-an386",
+    "-cpu",
+    "cortex-m4",
+    "-nographic",
+    "-semihosting-config",
+    "enable=on,target=native",
+];
+
+fn workspace_root() -> PathBuf {
+    // tests/xtask -> the workspace root.
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .ancestors()
+        .nth(2)
+        .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+}
+
+/// A `cargo` command for another target: the flags of a host build (e.g. `RUSTFLAGS` with
+/// `-C target-cpu=native`) must not leak into wasm32 or thumbv7em builds.
+fn cargo(dir: &Path) -> Command {
+    let mut cmd = Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()));
+    cmd.current_dir(dir)
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_ENCODED_RUSTFLAGS")
+        .env_remove("CARGO_BUILD_TARGET");
+    cmd
+}
+
+/// Runs the whole check; `Err` on any failure.
+pub fn run() -> Result<()> {
+    let root = workspace_root();
+    let t0 = Instant::now();
+
+    println!("== setup");
+    setup::rustup_targets()?;
+    setup::debian_tool("qemu-system-arm", "qemu-system-arm")?;
+    setup::debian_tool("node", "nodejs")?;
+
+    println!("== native (x86_64, in process)");
+    let mut native = CaseValues::new();
+    for case in CASES {
+        let v = (case.native)();
+        println!("  {}: {} values", case.name, v.len());
+        native.insert(case.name.to_string(), v);
+    }
+
+    println!("== wasm32 (Node)");
+    let wasm = wasm_values(&root)?;
+
+    println!("== thumbv7em-none-eabihf (QEMU mps2-an386, Cortex-M4F)");
+    let firmware_dir = root.join("tests/firmware");
+    let elf_dir = firmware_dir.join("target/thumbv7em-none-eabihf/release");
+    run_inherit(
+        cargo(&firmware_dir).args(["build", "--release", "--bin", "golden"]),
+        "building the golden firmware",
+    )?;
+    let golden_elf = elf_dir.join("golden");
+    let firmware = firmware_values(&golden_elf)?;
+
+    println!("== compare");
+    let mut failures = Vec::new();
+    let mut compared = 0usize;
+    for case in CASES {
+        let reference = native.get(case.name).map(Vec::as_slice).unwrap_or(&[]);
+        let mut agree = true;
+        for (target, values) in [("wasm32", &wasm), ("thumbv7em", &firmware)] {
+            match values.get(case.name) {
+                None => {
+                    failures.push(format!("case {}: {target} did not emit it", case.name));
+                    agree = false;
+                }
+                Some(v) => {
+                    if let Some(report) = diff(case.name, ("native", reference), (target, v)) {
+                        failures.push(report);
+                        agree = false;
+                    }
+                    compared += v.len().min(reference.len());
+                }
+            }
+        }
+        println!(
+            "  {}: {} values, native = wasm32 = thumbv7em: {}",
+            case.name,
+            reference.len(),
+            if agree { "bit-identical" } else { "MISMATCH" }
+        );
+    }
+    for (target, values) in [("wasm32", &wasm), ("thumbv7em", &firmware)] {
+        for name in values.keys() {
+            if !CASES.iter().any(|c| c.name == name) {
+                failures.push(format!(
+                    "{target} emitted case {name}, which xtask's case list lacks"
+                ));
+            }
+        }
+    }
+    println!(
+        "  compared {compared} values against native ({} cases x 2 targets)",
+        CASES.len()
+    );
+
+    println!("== panic-never link of the decoder API");
+    match panic_check(&firmware_dir) {
+        Ok(()) => println!("  panic_check linked: no panic path in the decoder API"),
+        Err(e) => failures.push(format!("{e:#}")),
+    }
+
+    println!(
+        "== Cortex-M4F golden image footprint ({})",
+        golden_elf.display()
+    );
+    println!("{}", Footprint::of_elf(&golden_elf)?);
+
+    if !failures.is_empty() {
+        for f in &failures {
+            eprintln!("{}", f.trim_end());
+        }
+        bail!("{} check(s) failed", failures.len());
+    }
+    println!(
+        "cross: OK ({compared} values compared, {:.0} s)",
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+fn wasm_values(root: &Path) -> Result<CaseValues> {
+    run_inherit(
+        cargo(root).args([
+            "build",
+            "--release",
+            "-p",
+            "sdftrack-wasm",
+            "--target",
+            "wasm32-unknown-unknown",
+        ]),
+        "building the wasm module",
+    )?;
+    let target_dir =
+        std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root.join("target"), PathBuf::from);
+    let module = target_dir.join("wasm32-unknown-unknown/release/sdftrack_wasm.wasm");
+    let mut cmd = Command::new("node");
+    cmd.arg(root.join("tests/node/golden.mjs")).arg(&module);
+    let out = capture(&mut cmd, RUN_LIMIT)?;
+    if out.code != Some(0) {
+        bail!(
+            "`{}` exited with {:?}:\n{}",
+            describe(&cmd),
+            out.code,
+            tail(&out.stderr, 20)
+        );
+    }
+    golden_stream::parse(&out.stdout, "wasm32")
+}
+
+fn firmware_values(elf: &Path) -> Result<CaseValues> {
+    let mut cmd = Command::new("qemu-system-arm");
+    cmd.args(QEMU_ARGS).arg("-kernel").arg(elf);
+    let out = capture(&mut cmd, RUN_LIMIT)?;
+    // The firmware exits through semihosting: 0 when every case ran and every write succeeded.
+    if out.code != Some(0) {
+        bail!(
+            "`{}` exited with {:?} (firmware failure or QEMU error):\n{}\n{}",
+            describe(&cmd),
+            out.code,
+            tail(&out.stdout, 5),
+            tail(&out.stderr, 20)
+        );
+    }
+    golden_stream::parse(&out.stdout, "thumbv7em").context("reading the firmware's output")
+}
+
+fn panic_check(firmware_dir: &Path) -> Result<()> {
+    let mut cmd = cargo(firmware_dir);
+    cmd.args(["build", "--release", "--bin", "panic_check"]);
+    let out = capture(&mut cmd, Duration::from_secs(1200))?;
+    if out.code == Some(0) {
+        return Ok(());
+    }
+    if out.stderr.contains("panic-never") {
+        bail!(
+            "panic_check failed to link: a panic path remains in the decoder API it calls \
+             (tests/firmware/src/bin/panic_check.rs).\n{}",
+            tail(&out.stderr, 15)
+        );
+    }
+    bail!(
+        "`{}` failed ({:?}):\n{}",
+        describe(&cmd),
+        out.code,
+        tail(&out.stderr, 30)
+    )
+}
