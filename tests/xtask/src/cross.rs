@@ -45,6 +45,13 @@ fn cargo(dir: &Path) -> Command {
     cmd
 }
 
+/// `cargo` in `tests/firmware`, building into `tests/firmware/target`.
+fn firmware_cargo(dir: &Path) -> Command {
+    let mut cmd = cargo(dir);
+    cmd.env_remove("CARGO_TARGET_DIR");
+    cmd
+}
+
 /// Runs the whole check; `Err` on any failure.
 pub fn run() -> Result<()> {
     let root = workspace_root();
@@ -55,7 +62,19 @@ pub fn run() -> Result<()> {
     setup::debian_tool("qemu-system-arm", "qemu-system-arm")?;
     setup::debian_tool("node", "nodejs")?;
 
-    println!("== native (x86_64, in process)");
+    // The host build's vector units (e.g. with RUSTFLAGS="-C target-cpu=native"): results
+    // must not depend on them.
+    let host_simd = if cfg!(target_feature = "avx512f") {
+        "AVX-512"
+    } else if cfg!(target_feature = "avx2") {
+        "AVX2"
+    } else {
+        "baseline"
+    };
+    println!(
+        "== native ({}, {host_simd} build, in process)",
+        std::env::consts::ARCH
+    );
     let mut native = CaseValues::new();
     for case in CASES {
         let v = (case.native)();
@@ -68,9 +87,10 @@ pub fn run() -> Result<()> {
 
     println!("== thumbv7em-none-eabihf (QEMU mps2-an386, Cortex-M4F)");
     let firmware_dir = root.join("tests/firmware");
+    // Its own target folder (also when CARGO_TARGET_DIR points the host build elsewhere).
     let elf_dir = firmware_dir.join("target/thumbv7em-none-eabihf/release");
     run_inherit(
-        cargo(&firmware_dir).args(["build", "--release", "--bin", "golden"]),
+        firmware_cargo(&firmware_dir).args(["build", "--release", "--bin", "golden"]),
         "building the golden firmware",
     )?;
     let golden_elf = elf_dir.join("golden");
@@ -190,7 +210,7 @@ fn firmware_values(elf: &Path) -> Result<CaseValues> {
 }
 
 fn panic_check(firmware_dir: &Path) -> Result<()> {
-    let mut cmd = cargo(firmware_dir);
+    let mut cmd = firmware_cargo(firmware_dir);
     cmd.args(["build", "--release", "--bin", "panic_check"]);
     let out = capture(&mut cmd, Duration::from_secs(1200))?;
     if out.code == Some(0) {

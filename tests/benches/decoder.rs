@@ -1,0 +1,169 @@
+//! Decoder throughput: forward and backward (with and without df/dz) of the default-dims
+//! model on batches of points, against a single-threaded SGEMM of the same shapes.
+//!
+//! `cargo bench -p sdftrack-tests --bench decoder` (add `RUSTFLAGS="-C target-cpu=native"`
+//! for the wide vector units; the core never uses FMA, so results stay bit-identical).
+//!
+//! FLOPs count 2 per multiply-add of the real work per point (the per-code `W1z z + b1` is
+//! done once per batch and left out):
+//! - forward: `3H` (layer 1, point part) + `3H^2` (layers 2-4) + `H` (output);
+//! - backward: forward + `3H^2` (back through layers 4-2) + `3H` (df/dp);
+//! - backward with df/dz: + `LH`.
+//!
+//! The reference is `matrixmultiply::sgemm` of `[batch x H] * [H x H]` on one thread (it
+//! picks AVX/FMA kernels at run time whatever the build flags), as the practical peak of
+//! this machine for the decoder's dominant shape.
+// A benchmark reports numbers; indexing and unwrap on its own fixed buffers are fine here.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)]
+
+use sdftrack_core::model::{DefaultMlp, Scratch, SdfGrad, DEFAULT_HIDDEN, DEFAULT_LATENT};
+use sdftrack_core::rng::SplitMix64;
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+const BATCH: usize = 1024;
+const H: usize = DEFAULT_HIDDEN;
+const L: usize = DEFAULT_LATENT;
+/// Samples per measurement (the median is reported).
+const SAMPLES: usize = 7;
+/// Minimum time of one sample.
+const SAMPLE_TIME: Duration = Duration::from_millis(150);
+
+/// Median seconds per call of `f`.
+fn measure(mut f: impl FnMut()) -> f64 {
+    // Warm-up, and the number of calls that fills one sample.
+    let start = Instant::now();
+    let mut calls = 0u32;
+    while start.elapsed() < SAMPLE_TIME {
+        f();
+        calls += 1;
+    }
+    let mut times: Vec<f64> = (0..SAMPLES)
+        .map(|_| {
+            let t = Instant::now();
+            for _ in 0..calls {
+                f();
+            }
+            t.elapsed().as_secs_f64() / f64::from(calls)
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    times[SAMPLES / 2]
+}
+
+fn main() {
+    // One thread: the decoder is single-threaded, so the reference must be too.
+    std::env::set_var("MATMUL_NUM_THREADS", "1");
+    let native = cfg!(target_feature = "avx2");
+    println!(
+        "decoder bench: L={L} H={H}, batch {BATCH} points, build: {}",
+        if native {
+            "with AVX2 (target-cpu=native or similar)"
+        } else {
+            "x86-64 baseline (SSE2)"
+        }
+    );
+
+    let mut mlp = Box::new(DefaultMlp::zeroed());
+    mlp.fill_random(7);
+    let mut rng = SplitMix64::new(11);
+    let mut z = [0.0f32; L];
+    z.iter_mut().for_each(|v| *v = 0.3 * rng.normal());
+    let cb = mlp.code_bias(&z);
+    let points: Vec<[f32; 3]> = (0..BATCH)
+        .map(|_| [0; 3].map(|_: i32| rng.uniform(-0.6, 0.6)))
+        .collect();
+    let mut sdf = vec![0.0f32; BATCH];
+    let mut grads = vec![
+        SdfGrad {
+            sdf: 0.0,
+            dp: [0.0; 3]
+        };
+        BATCH
+    ];
+    let mut dz = vec![[0.0f32; L]; BATCH];
+    let mut scratch = Box::new(Scratch::<H>::new());
+
+    let fwd_macs = 3 * H + 3 * H * H + H;
+    let bwd_macs = fwd_macs + 3 * H * H + 3 * H;
+    let bwd_dz_macs = bwd_macs + L * H;
+
+    // SGEMM reference: C[BATCH x H] = A[BATCH x H] * B[H x H], row-major.
+    let a: Vec<f32> = (0..BATCH * H).map(|_| rng.uniform(-1.0, 1.0)).collect();
+    let b: Vec<f32> = (0..H * H).map(|_| rng.uniform(-1.0, 1.0)).collect();
+    let mut c = vec![0.0f32; BATCH * H];
+    let t_gemm = measure(|| {
+        sgemm(&a, &b, &mut c);
+        black_box(&c);
+    });
+    let gemm_gflops = 2.0 * (BATCH * H * H) as f64 / t_gemm / 1e9;
+
+    let t_fwd = measure(|| {
+        mlp.forward(&cb, black_box(&points), &mut sdf);
+        black_box(&sdf);
+    });
+    let t_bwd = measure(|| {
+        mlp.backward(&cb, black_box(&points), &mut grads, None, &mut scratch);
+        black_box(&grads);
+    });
+    let t_bwd_dz = measure(|| {
+        mlp.backward(
+            &cb,
+            black_box(&points),
+            &mut grads,
+            Some(&mut dz),
+            &mut scratch,
+        );
+        black_box(&dz);
+    });
+
+    println!(
+        "{:<22} {:>10} {:>12} {:>9} {:>10}",
+        "kernel", "ns/point", "MAC/point", "GFLOP/s", "of SGEMM"
+    );
+    for (name, t, macs) in [
+        ("forward", t_fwd, fwd_macs),
+        ("backward (no dz)", t_bwd, bwd_macs),
+        ("backward + dz", t_bwd_dz, bwd_dz_macs),
+    ] {
+        let gflops = 2.0 * (macs * BATCH) as f64 / t / 1e9;
+        println!(
+            "{name:<22} {:>10.1} {macs:>12} {gflops:>9.2} {:>9.1}%",
+            t / BATCH as f64 * 1e9,
+            100.0 * gflops / gemm_gflops
+        );
+    }
+    println!(
+        "{:<22} {:>10.1} {:>12} {gemm_gflops:>9.2} {:>9.1}%",
+        "sgemm [Bx128]*[128x128]",
+        t_gemm / BATCH as f64 * 1e9,
+        H * H,
+        100.0
+    );
+}
+
+/// `c = a * b` for row-major `a: [BATCH x H]`, `b: [H x H]`, `c: [BATCH x H]`.
+#[allow(unsafe_code)]
+fn sgemm(a: &[f32], b: &[f32], c: &mut [f32]) {
+    assert!(a.len() == BATCH * H && b.len() == H * H && c.len() == BATCH * H);
+    // SAFETY: the asserts above make every access within the three buffers for these dims
+    // and row-major strides (row stride H, column stride 1); `c` does not alias `a` or `b`.
+    unsafe {
+        matrixmultiply::sgemm(
+            BATCH,
+            H,
+            H,
+            1.0,
+            a.as_ptr(),
+            H as isize,
+            1,
+            b.as_ptr(),
+            H as isize,
+            1,
+            0.0,
+            c.as_mut_ptr(),
+            H as isize,
+            1,
+        );
+    }
+}
