@@ -1,0 +1,253 @@
+//! `sdftrack eval`: every configuration of the paper's tables over a suite of tracklets.
+//!
+//! Tracklets run in parallel (rayon), each one independently; results are gathered in suite
+//! order and pooled sequentially, so nothing depends on the thread count. The difficulty split
+//! is computed from the data (LiDAR_SOT: mean ground-truth object points over the first 10
+//! frames, thirds), not taken from the simulator, so any directory of logs can be scored.
+
+use crate::log::Tracklet;
+use crate::pipeline::{ground_truth, track, TrackOptions, TrackRun};
+use rayon::prelude::*;
+use sdftrack_core::metrics::TrackingMetrics;
+use sdftrack_core::model::DefaultMlp;
+use sdftrack_core::track::TrackerConfig;
+use serde::Serialize;
+
+/// How a configuration's shape is reconstructed for ACD/Recall.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ShapeSource {
+    /// The zero level set of the decoder at the final code.
+    Decoder,
+    /// The aggregated (history) points themselves: the model-free baseline.
+    Aggregated,
+}
+
+/// One row of the tables.
+#[derive(Debug, Clone)]
+pub struct EvalConfig {
+    /// Row name.
+    pub name: String,
+    /// Tracker settings.
+    pub config: TrackerConfig,
+    /// Shape reconstruction.
+    pub shape: ShapeSource,
+    /// Run on every `subset`-th tracklet only (1 = all), for slow presets.
+    pub subset: usize,
+}
+
+/// The baseline's tracker settings: point-to-point ICP against the aggregated history with the
+/// same motion model and crop (the SDF term and the code are not used).
+pub fn baseline_config() -> TrackerConfig {
+    let mut c = TrackerConfig::fast();
+    c.use_shape_loss = false;
+    c.init_code = false;
+    c.adapt_frames = 0;
+    c.coarse_iters = 0;
+    c.pose_iters = 10;
+    c.chamfer_max_dist = 0.5;
+    c
+}
+
+/// The rows of the paper's tables (Tables 3-4, Fig. 3) plus the baseline.
+pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
+    let row = |name: &str, config: TrackerConfig| EvalConfig { name: name.into(), config, shape: ShapeSource::Decoder, subset: 1 };
+    let fast = TrackerConfig::fast();
+    let mut rows = vec![row("full (fast)", fast)];
+    let mut paper = row("full (paper)", TrackerConfig::paper());
+    paper.subset = paper_subset.max(1);
+    rows.push(paper);
+    rows.push(row("w/o shape loss", TrackerConfig { use_shape_loss: false, ..fast }));
+    rows.push(row("w/o Chamfer loss", TrackerConfig { use_chamfer: false, ..fast }));
+    rows.push(row("w/o regulariser", TrackerConfig { use_regulariser: false, ..fast }));
+    rows.push(EvalConfig { name: "baseline (ICP)".into(), config: baseline_config(), shape: ShapeSource::Aggregated, subset: 1 });
+    for n in [0u32, 1, 5, 10] {
+        rows.push(row(&format!("adapt first {n}"), TrackerConfig { adapt_frames: n, ..fast }));
+    }
+    rows
+}
+
+/// Per-tracklet facts the split and the bins need.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrackletInfo {
+    /// File name.
+    pub name: String,
+    /// Frames.
+    pub frames: usize,
+    /// Mean ground-truth object points over the first 10 frames.
+    pub mean_points_first10: f64,
+    /// Mean distance of the target from the sensor (m).
+    pub mean_distance: f64,
+    /// "easy", "medium" or "hard".
+    pub difficulty: &'static str,
+}
+
+/// Mean distance from the sensor: the simulator records the sensor positions in its metadata
+/// (`sensor_xy`); without them, the log frame's origin is taken as the sensor (sensor-frame
+/// logs such as KITTI).
+fn mean_distance(t: &Tracklet, gt: &[Option<sdftrack_core::geometry::BoundingBox>]) -> f64 {
+    let sensor: Vec<[f64; 2]> = t
+        .metadata
+        .get("sdftrack.sim")
+        .and_then(|m| m.get("sensor_xy"))
+        .and_then(|s| serde_json::from_str::<Vec<[f64; 2]>>(s).ok())
+        .unwrap_or_default();
+    let (mut sum, mut n) = (0.0, 0usize);
+    for (i, b) in gt.iter().enumerate() {
+        if let Some(b) = b {
+            let s = sensor.get(i).copied().unwrap_or([0.0, 0.0]);
+            sum += (f64::from(b.pose.x) - s[0]).hypot(f64::from(b.pose.y) - s[1]);
+            n += 1;
+        }
+    }
+    if n > 0 {
+        sum / n as f64
+    } else {
+        0.0
+    }
+}
+
+/// Facts of one tracklet for the target track.
+pub fn tracklet_info(name: &str, t: &Tracklet, track_id: &str) -> TrackletInfo {
+    let gt = ground_truth(t, track_id);
+    let mut counts = Vec::new();
+    for (scan, b) in t.scans.iter().zip(gt.iter()).take(10) {
+        if let Some(b) = b {
+            counts.push(scan.points.iter().filter(|p| b.contains(**p, 1.0)).count() as f64);
+        }
+    }
+    let mean_points_first10 = if counts.is_empty() { 0.0 } else { counts.iter().sum::<f64>() / counts.len() as f64 };
+    TrackletInfo { name: name.into(), frames: t.scans.len(), mean_points_first10, mean_distance: mean_distance(t, &gt), difficulty: "medium" }
+}
+
+/// LiDAR_SOT's split: sort by mean points over the first 10 frames; lowest third hard, middle
+/// medium, top easy (ties broken by suite order, so the split is deterministic).
+pub fn assign_difficulty(infos: &mut [TrackletInfo]) {
+    let mut order: Vec<usize> = (0..infos.len()).collect();
+    order.sort_by(|&a, &b| infos[a].mean_points_first10.total_cmp(&infos[b].mean_points_first10).then(a.cmp(&b)));
+    let n = infos.len();
+    for (rank, &i) in order.iter().enumerate() {
+        infos[i].difficulty = if rank * 3 < n {
+            "hard"
+        } else if rank * 3 < 2 * n {
+            "medium"
+        } else {
+            "easy"
+        };
+    }
+}
+
+/// Per-frame scores of one tracked tracklet (frame 0 left out).
+#[derive(Debug, Clone, Serialize)]
+pub struct TrackletScore {
+    /// Index in the suite.
+    pub index: usize,
+    /// IoU per frame (frames 1..).
+    pub ious: Vec<f32>,
+    /// Centre distance per frame (m).
+    pub dists: Vec<f32>,
+    /// Shape scores (None when the log has no ground truth for them).
+    pub shape: Option<crate::shape_eval::ShapeScores>,
+    /// Frames tracked (frame 0 included).
+    pub frames: usize,
+    /// Tracking wall time (s).
+    pub seconds: f64,
+}
+
+/// Scores a run against the log's ground truth.
+pub fn score_run(index: usize, t: &Tracklet, run: &TrackRun, model: &DefaultMlp, shape: ShapeSource) -> TrackletScore {
+    let gt = ground_truth(t, &run.track_id);
+    let mut ious = Vec::new();
+    let mut dists = Vec::new();
+    for (f, g) in run.frames.iter().zip(gt.iter()).skip(1) {
+        if let Some(g) = g {
+            ious.push(sdftrack_core::metrics::iou_3d(g, &f.result.bbox));
+            dists.push(sdftrack_core::metrics::center_distance(g, &f.result.bbox));
+        }
+    }
+    let shape = crate::shape_eval::score_tracklet_shape(t, run, model, shape);
+    TrackletScore { index, ious, dists, shape, frames: run.frames.len(), seconds: run.seconds }
+}
+
+/// Pooled numbers of one group of tracklets.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct GroupScores {
+    /// Tracklets in the group.
+    pub tracklets: usize,
+    /// Frames scored.
+    pub frames: usize,
+    /// Success (x100).
+    pub success: f64,
+    /// Precision (x100).
+    pub precision: f64,
+    /// Accuracy: mean IoU (x100).
+    pub accuracy: f64,
+    /// Robustness (x100).
+    pub robustness: f64,
+    /// ACD against the true surface (m^2 x100), mean over tracklets.
+    pub acd: f64,
+    /// Recall@0.2 m against the true surface (%).
+    pub recall: f64,
+    /// ACD against the aggregated ground-truth points (m^2 x100).
+    pub acd_points: f64,
+    /// Recall against the aggregated ground-truth points (%).
+    pub recall_points: f64,
+    /// Frames per second per object on one core (tracking loop only).
+    pub fps: f64,
+}
+
+/// Pools scores (in the given order).
+pub fn pool<'a>(scores: impl IntoIterator<Item = &'a TrackletScore>) -> GroupScores {
+    let mut m = TrackingMetrics::new();
+    let (mut n, mut frames, mut tracked, mut secs) = (0usize, 0usize, 0usize, 0.0f64);
+    let (mut acd, mut rec, mut acdp, mut recp, mut ns) = (0.0, 0.0, 0.0, 0.0, 0usize);
+    for s in scores {
+        for (&i, &d) in s.ious.iter().zip(s.dists.iter()) {
+            m.push(i, d);
+        }
+        m.end_tracklet();
+        n += 1;
+        frames += s.ious.len();
+        tracked += s.frames;
+        secs += s.seconds;
+        if let Some(sh) = &s.shape {
+            acd += sh.acd_surface;
+            rec += sh.recall_surface;
+            acdp += sh.acd_points;
+            recp += sh.recall_points;
+            ns += 1;
+        }
+    }
+    let div = |v: f64| if ns > 0 { v / ns as f64 } else { f64::NAN };
+    GroupScores {
+        tracklets: n,
+        frames,
+        success: m.success(),
+        precision: m.precision(),
+        accuracy: 100.0 * m.accuracy(),
+        robustness: 100.0 * m.robustness(),
+        acd: div(acd) * 100.0,
+        recall: div(rec),
+        acd_points: div(acdp) * 100.0,
+        recall_points: div(recp),
+        fps: if secs > 0.0 { tracked as f64 / secs } else { 0.0 },
+    }
+}
+
+/// Runs one configuration over the suite (in parallel, deterministic).
+pub fn run_config(cfg: &EvalConfig, model: &DefaultMlp, suite: &[(String, Tracklet)], progress: &(dyn Fn() + Sync)) -> Vec<TrackletScore> {
+    let picked: Vec<usize> = (0..suite.len()).filter(|i| i % cfg.subset.max(1) == 0).collect();
+    let mut scores: Vec<TrackletScore> = picked
+        .par_iter()
+        .filter_map(|&i| {
+            let (_, t) = &suite[i];
+            let opts = TrackOptions { config: cfg.config, ..TrackOptions::default() };
+            let run = track(model, t, &opts).ok()?;
+            let s = score_run(i, t, &run, model, cfg.shape);
+            progress();
+            Some(s)
+        })
+        .collect();
+    scores.sort_by_key(|s| s.index);
+    scores
+}
