@@ -2,6 +2,15 @@
 //! and by the wasm build. This module compiles without the `cli` feature and for
 //! wasm32-unknown-unknown.
 
+mod error;
 mod types;
+mod writer;
 
+pub use error::LogError;
 pub use types::{Scan, TrackBox, Tracklet};
+pub use writer::{
+    boxes_json, point_cloud_json, timestamp_json, triangle_mesh_json, write_tracklet_file,
+    write_tracklet_to_vec, yaw_quaternion, LogWriter, GT_BOX_COLOR, OBJECT_FRAME, POINT_CLOUD_NAME,
+    POINT_CLOUD_SCHEMA, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, TOPIC_GT_BOXES, TOPIC_GT_SHAPE,
+    TOPIC_POINTS,
+};

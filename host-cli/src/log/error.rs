@@ -1,0 +1,139 @@
+//! The one error type of the log module: every variant renders as one line that says what is
+//! wrong, and file-level wrappers prefix the path ("FILE: what").
+
+use std::fmt;
+
+/// What went wrong reading or writing an MCAP tracklet log.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LogError {
+    /// The bytes do not start with the MCAP magic.
+    NotMcap,
+    /// The file ends before a record or the footer is complete.
+    Truncated(String),
+    /// A chunk, data section or summary CRC does not match its content.
+    CrcMismatch(String),
+    /// No channel carries point clouds.
+    NoPointCloud,
+    /// `points_topic` (or `boxes_topic`) names a topic that is not in the file.
+    TopicNotFound(String),
+    /// Several channels could be the scans (or the boxes); the caller must pick one.
+    SeveralCandidates {
+        /// "point-cloud" or "box".
+        what: &'static str,
+        /// The candidate topics.
+        topics: Vec<String>,
+    },
+    /// A point-cloud field needed for x, y or z has a type we cannot read.
+    UnsupportedFieldType {
+        /// Topic of the channel.
+        topic: String,
+        /// Field name (x, y or z).
+        field: String,
+        /// The type as the message states it.
+        ty: String,
+    },
+    /// The first scan has no box, so there is nothing to start tracking from.
+    NoFirstBoxes {
+        /// The box topic searched ("" when there is no box channel).
+        topic: String,
+        /// Log time of the first scan.
+        log_time: u64,
+    },
+    /// A message could not be decoded.
+    BadMessage {
+        /// Topic of its channel.
+        topic: String,
+        /// Its log time (ns).
+        log_time: u64,
+        /// Why.
+        why: String,
+    },
+    /// A chunk uses a compression this build cannot decode.
+    UnsupportedCompression(String),
+    /// Any other MCAP container error (from the `mcap` crate).
+    Mcap(String),
+    /// A file system error.
+    Io(String),
+    /// An error about one file: "PATH: inner".
+    File {
+        /// The path as given.
+        path: String,
+        /// What went wrong with it.
+        inner: Box<LogError>,
+    },
+}
+
+impl LogError {
+    /// Wraps this error with the path of the file it is about.
+    pub fn in_file(self, path: &std::path::Path) -> LogError {
+        LogError::File {
+            path: path.display().to_string(),
+            inner: Box::new(self),
+        }
+    }
+
+    /// The error without any file wrapper (handy for matching in tests and callers).
+    pub fn root(&self) -> &LogError {
+        match self {
+            LogError::File { inner, .. } => inner.root(),
+            other => other,
+        }
+    }
+}
+
+impl fmt::Display for LogError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            LogError::NotMcap => write!(f, "not an MCAP file (no MCAP magic at the start)"),
+            LogError::Truncated(what) => write!(f, "truncated MCAP file: {what}"),
+            LogError::CrcMismatch(what) => write!(f, "CRC mismatch: {what}"),
+            LogError::NoPointCloud => write!(
+                f,
+                "no point-cloud channel (foxglove.PointCloud json or sensor_msgs/msg/PointCloud2 cdr)"
+            ),
+            LogError::TopicNotFound(t) => write!(f, "topic {t} is not in the file"),
+            LogError::SeveralCandidates { what, topics } => write!(
+                f,
+                "several candidate {what} channels ({}); choose one with --{}-topic",
+                topics.join(", "),
+                if *what == "box" { "boxes" } else { "points" }
+            ),
+            LogError::UnsupportedFieldType { topic, field, ty } => write!(
+                f,
+                "{topic}: unsupported type {ty} for point field {field}"
+            ),
+            LogError::NoFirstBoxes { topic, log_time } => {
+                if topic.is_empty() {
+                    write!(
+                        f,
+                        "no boxes for the first scan (log time {log_time}): the file has no SceneUpdate channel with cubes"
+                    )
+                } else {
+                    write!(
+                        f,
+                        "no boxes for the first scan (log time {log_time}) on {topic}"
+                    )
+                }
+            }
+            LogError::BadMessage {
+                topic,
+                log_time,
+                why,
+            } => write!(f, "bad message on {topic} at log time {log_time}: {why}"),
+            LogError::UnsupportedCompression(c) => {
+                write!(f, "unsupported chunk compression {c:?}")
+            }
+            LogError::Mcap(e) => write!(f, "MCAP error: {e}"),
+            LogError::Io(e) => write!(f, "I/O error: {e}"),
+            LogError::File { path, inner } => write!(f, "{path}: {inner}"),
+        }
+    }
+}
+
+impl std::error::Error for LogError {}
+
+impl From<std::io::Error> for LogError {
+    fn from(e: std::io::Error) -> Self {
+        LogError::Io(e.to_string())
+    }
+}

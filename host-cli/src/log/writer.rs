@@ -1,0 +1,516 @@
+//! `LogWriter`: writes Foxglove JSON messages and metadata into a chunked, indexed MCAP file
+//! (or an in-memory buffer), never leaving partial output behind.
+//!
+//! A file is written to a temporary sibling and renamed into place by [`LogWriter::finish`];
+//! if the writer is dropped unfinished, or finishing fails, the temporary file is removed.
+
+use super::error::LogError;
+use super::types::{TrackBox, Tracklet};
+use base64::Engine;
+use sdftrack_core::geometry::Pose;
+use serde_json::{json, Value};
+use std::collections::BTreeMap;
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, Cursor, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// `foxglove.PointCloud` JSON schema (byte-identical copy of the Foxglove file).
+pub const POINT_CLOUD_SCHEMA: &str = include_str!("schemas/PointCloud.json");
+/// `foxglove.SceneUpdate` JSON schema (byte-identical copy of the Foxglove file).
+pub const SCENE_UPDATE_SCHEMA: &str = include_str!("schemas/SceneUpdate.json");
+/// Schema name of Foxglove point clouds.
+pub const POINT_CLOUD_NAME: &str = "foxglove.PointCloud";
+/// Schema name of Foxglove scene updates.
+pub const SCENE_UPDATE_NAME: &str = "foxglove.SceneUpdate";
+
+/// Topic of the input scans in a tracklet file.
+pub const TOPIC_POINTS: &str = "/lidar/points";
+/// Topic of the ground-truth boxes in a tracklet file.
+pub const TOPIC_GT_BOXES: &str = "/gt/boxes";
+/// Topic of the true shape (object-frame surface samples) in a tracklet file.
+pub const TOPIC_GT_SHAPE: &str = "/gt/shape";
+/// Frame of the true shape cloud: marks it as the object-frame surface, not a scan.
+pub const OBJECT_FRAME: &str = "object";
+/// Colour of ground-truth boxes in tracklet files (translucent green).
+pub const GT_BOX_COLOR: [f32; 4] = [0.1, 0.9, 0.2, 0.5];
+
+/// Where the MCAP bytes go.
+#[derive(Debug)]
+enum Sink {
+    File(BufWriter<File>),
+    Memory(Cursor<Vec<u8>>),
+}
+
+impl Write for Sink {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        match self {
+            Sink::File(f) => f.write(buf),
+            Sink::Memory(m) => m.write(buf),
+        }
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        match self {
+            Sink::File(f) => f.flush(),
+            Sink::Memory(m) => m.flush(),
+        }
+    }
+}
+
+impl Seek for Sink {
+    fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
+        match self {
+            Sink::File(f) => f.seek(pos),
+            Sink::Memory(m) => m.seek(pos),
+        }
+    }
+}
+
+/// One channel already registered: its id, the schema name it was made with, its next sequence.
+#[derive(Debug)]
+struct ChannelSlot {
+    id: u16,
+    schema: String,
+    sequence: u32,
+}
+
+/// Distinguishes temporary files of several writers in one process (no pid or clock on wasm).
+static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// Writes an MCAP log: chunked (uncompressed), with message and chunk indexes, statistics and
+/// CRCs, so validating readers (Foxglove, Python `mcap`) accept it.
+pub struct LogWriter {
+    writer: Option<mcap::Writer<Sink>>,
+    /// (final path, temporary path) for file output.
+    target: Option<(PathBuf, PathBuf)>,
+    channels: BTreeMap<String, ChannelSlot>,
+}
+
+impl std::fmt::Debug for LogWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LogWriter")
+            .field("target", &self.target)
+            .field("channels", &self.channels)
+            .finish()
+    }
+}
+
+fn mcap_err(e: mcap::McapError) -> LogError {
+    LogError::Mcap(e.to_string())
+}
+
+fn options() -> mcap::WriteOptions {
+    mcap::WriteOptions::new()
+        .compression(None)
+        .library(concat!("sdftrack ", env!("CARGO_PKG_VERSION")))
+}
+
+/// `{sec, nsec}` of a log time in nanoseconds.
+pub fn timestamp_json(time_ns: u64) -> Value {
+    json!({ "sec": time_ns / 1_000_000_000, "nsec": time_ns % 1_000_000_000 })
+}
+
+/// Quaternion (x, y, z, w) of a rotation by `yaw` about +z.
+pub fn yaw_quaternion(yaw: f32) -> [f64; 4] {
+    let half = f64::from(yaw) * 0.5;
+    [0.0, 0.0, half.sin(), half.cos()]
+}
+
+fn pose_json(p: &Pose) -> Value {
+    let q = yaw_quaternion(p.yaw);
+    json!({
+        "position": { "x": p.x, "y": p.y, "z": p.z },
+        "orientation": { "x": q[0], "y": q[1], "z": q[2], "w": q[3] },
+    })
+}
+
+fn color_json(c: [f32; 4]) -> Value {
+    json!({ "r": c[0], "g": c[1], "b": c[2], "a": c[3] })
+}
+
+/// A SceneEntity with every field the schema requires; the caller fills one primitive list.
+fn entity_json(time_ns: u64, frame_id: &str, id: &str) -> serde_json::Map<String, Value> {
+    let mut e = serde_json::Map::new();
+    e.insert("timestamp".into(), timestamp_json(time_ns));
+    e.insert("frame_id".into(), json!(frame_id));
+    e.insert("id".into(), json!(id));
+    e.insert("lifetime".into(), json!({ "sec": 0, "nsec": 0 }));
+    e.insert("frame_locked".into(), json!(false));
+    for key in [
+        "metadata",
+        "arrows",
+        "cubes",
+        "spheres",
+        "cylinders",
+        "lines",
+        "triangles",
+        "texts",
+        "models",
+    ] {
+        e.insert(key.into(), json!([]));
+    }
+    e
+}
+
+/// The JSON of a `foxglove.PointCloud` (FLOAT32 x, y, z, stride 12, identity pose).
+pub fn point_cloud_json(time_ns: u64, frame_id: &str, points: &[[f32; 3]]) -> Value {
+    let mut data = Vec::with_capacity(points.len() * 12);
+    for p in points {
+        for c in p {
+            data.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    json!({
+        "timestamp": timestamp_json(time_ns),
+        "frame_id": frame_id,
+        "pose": {
+            "position": { "x": 0.0, "y": 0.0, "z": 0.0 },
+            "orientation": { "x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0 },
+        },
+        "point_stride": 12,
+        "fields": [
+            { "name": "x", "offset": 0, "type": 7 },
+            { "name": "y", "offset": 4, "type": 7 },
+            { "name": "z", "offset": 8, "type": 7 },
+        ],
+        "data": base64::engine::general_purpose::STANDARD.encode(&data),
+    })
+}
+
+/// The JSON of a `foxglove.SceneUpdate` with one cube entity per box.
+pub fn boxes_json(time_ns: u64, frame_id: &str, boxes: &[TrackBox], color: [f32; 4]) -> Value {
+    let entities: Vec<Value> = boxes
+        .iter()
+        .map(|b| {
+            let mut e = entity_json(time_ns, frame_id, &b.track_id);
+            e.insert(
+                "cubes".into(),
+                json!([{
+                    "pose": pose_json(&b.bbox.pose),
+                    "size": { "x": b.bbox.l, "y": b.bbox.w, "z": b.bbox.h },
+                    "color": color_json(color),
+                }]),
+            );
+            Value::Object(e)
+        })
+        .collect();
+    json!({ "deletions": [], "entities": entities })
+}
+
+/// The JSON of a `foxglove.SceneUpdate` with one entity holding one triangle list.
+pub fn triangle_mesh_json(
+    time_ns: u64,
+    frame_id: &str,
+    entity_id: &str,
+    pose: &Pose,
+    triangles: &[[f32; 3]],
+    color: [f32; 4],
+) -> Value {
+    let points: Vec<Value> = triangles
+        .iter()
+        .map(|p| json!({ "x": p[0], "y": p[1], "z": p[2] }))
+        .collect();
+    let mut e = entity_json(time_ns, frame_id, entity_id);
+    e.insert(
+        "triangles".into(),
+        json!([{
+            "pose": pose_json(pose),
+            "points": points,
+            "color": color_json(color),
+            "colors": [],
+            "indices": [],
+        }]),
+    );
+    json!({ "deletions": [], "entities": [Value::Object(e)] })
+}
+
+impl LogWriter {
+    /// Starts a log that [`finish`](Self::finish) renames to `path`; until then the bytes go
+    /// to a temporary sibling file.
+    pub fn create(path: impl AsRef<Path>) -> Result<LogWriter, LogError> {
+        let path = path.as_ref();
+        Self::create_inner(path).map_err(|e| e.in_file(path))
+    }
+
+    fn create_inner(path: &Path) -> Result<LogWriter, LogError> {
+        let name = path
+            .file_name()
+            .ok_or_else(|| LogError::Io("the output path has no file name".into()))?
+            .to_string_lossy()
+            .into_owned();
+        let dir = path.parent().unwrap_or_else(|| Path::new(""));
+        let mut attempt = 0u32;
+        let (file, temp) = loop {
+            let n = TEMP_COUNTER.fetch_add(1, Ordering::Relaxed);
+            let temp = dir.join(format!(".{name}.tmp{n}"));
+            match OpenOptions::new().write(true).create_new(true).open(&temp) {
+                Ok(f) => break (f, temp),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && attempt < 1000 => {
+                    attempt += 1;
+                }
+                Err(e) => return Err(e.into()),
+            }
+        };
+        let mut w = LogWriter {
+            writer: None,
+            target: Some((path.to_path_buf(), temp)),
+            channels: BTreeMap::new(),
+        };
+        // On error `w` drops here and removes the temporary file.
+        w.writer = Some(
+            options()
+                .create(Sink::File(BufWriter::new(file)))
+                .map_err(mcap_err)?,
+        );
+        Ok(w)
+    }
+
+    /// Starts a log in memory; [`finish_to_vec`](Self::finish_to_vec) returns its bytes.
+    pub fn in_memory() -> Result<LogWriter, LogError> {
+        Ok(LogWriter {
+            writer: Some(
+                options()
+                    .create(Sink::Memory(Cursor::new(Vec::new())))
+                    .map_err(mcap_err)?,
+            ),
+            target: None,
+            channels: BTreeMap::new(),
+        })
+    }
+
+    fn inner(&mut self) -> Result<&mut mcap::Writer<Sink>, LogError> {
+        self.writer
+            .as_mut()
+            .ok_or_else(|| LogError::Mcap("the writer is already finished".into()))
+    }
+
+    /// Writes one message on `topic`, registering the schema and channel on first use.
+    /// A topic keeps the schema it was first used with; another one is an error.
+    #[allow(clippy::too_many_arguments)]
+    pub fn raw_message(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema_encoding: &str,
+        schema_data: &[u8],
+        message_encoding: &str,
+        time_ns: u64,
+        data: &[u8],
+    ) -> Result<(), LogError> {
+        let (id, sequence) = match self.channels.get_mut(topic) {
+            Some(slot) => {
+                if slot.schema != schema_name {
+                    return Err(LogError::Mcap(format!(
+                        "topic {topic} already carries {}, cannot write {schema_name} on it",
+                        slot.schema
+                    )));
+                }
+                slot.sequence = slot.sequence.wrapping_add(1);
+                (slot.id, slot.sequence)
+            }
+            None => {
+                let w = self.inner()?;
+                let schema_id = w
+                    .add_schema(schema_name, schema_encoding, schema_data)
+                    .map_err(mcap_err)?;
+                let id = w
+                    .add_channel(schema_id, topic, message_encoding, &BTreeMap::new())
+                    .map_err(mcap_err)?;
+                self.channels.insert(
+                    topic.to_string(),
+                    ChannelSlot {
+                        id,
+                        schema: schema_name.to_string(),
+                        sequence: 0,
+                    },
+                );
+                (id, 0)
+            }
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id: id,
+            sequence,
+            log_time: time_ns,
+            publish_time: time_ns,
+        };
+        self.inner()?
+            .write_to_known_channel(&header, data)
+            .map_err(mcap_err)
+    }
+
+    fn json_message(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema: &str,
+        time_ns: u64,
+        value: &Value,
+    ) -> Result<(), LogError> {
+        let data = serde_json::to_vec(value).map_err(|e| LogError::BadMessage {
+            topic: topic.to_string(),
+            log_time: time_ns,
+            why: e.to_string(),
+        })?;
+        self.raw_message(
+            topic,
+            schema_name,
+            "jsonschema",
+            schema.as_bytes(),
+            "json",
+            time_ns,
+            &data,
+        )
+    }
+
+    /// Writes a `foxglove.PointCloud` (FLOAT32 x, y, z; identity pose).
+    pub fn point_cloud(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        frame_id: &str,
+        points: &[[f32; 3]],
+    ) -> Result<(), LogError> {
+        let v = point_cloud_json(time_ns, frame_id, points);
+        self.json_message(topic, POINT_CLOUD_NAME, POINT_CLOUD_SCHEMA, time_ns, &v)
+    }
+
+    /// Writes a `foxglove.SceneUpdate` with one cube entity per box (id = track id).
+    pub fn boxes(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        frame_id: &str,
+        boxes: &[TrackBox],
+        color: [f32; 4],
+    ) -> Result<(), LogError> {
+        let v = boxes_json(time_ns, frame_id, boxes, color);
+        self.json_message(topic, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, time_ns, &v)
+    }
+
+    /// Writes a `foxglove.SceneUpdate` with one `TriangleListPrimitive`: `triangles` holds
+    /// three object-frame points per triangle, placed by `pose`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn triangle_mesh(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        frame_id: &str,
+        entity_id: &str,
+        pose: Pose,
+        triangles: &[[f32; 3]],
+        color: [f32; 4],
+    ) -> Result<(), LogError> {
+        let v = triangle_mesh_json(time_ns, frame_id, entity_id, &pose, triangles, color);
+        self.json_message(topic, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, time_ns, &v)
+    }
+
+    /// Writes an MCAP metadata record.
+    pub fn metadata(&mut self, name: &str, map: &BTreeMap<String, String>) -> Result<(), LogError> {
+        let record = mcap::records::Metadata {
+            name: name.to_string(),
+            metadata: map.clone(),
+        };
+        self.inner()?.write_metadata(&record).map_err(mcap_err)
+    }
+
+    /// Writes a whole tracklet: `/lidar/points`, `/gt/boxes` (where a scan has boxes),
+    /// `/gt/shape` (the true surface, frame "object", at the first scan's time) and metadata.
+    pub fn tracklet(&mut self, t: &Tracklet) -> Result<(), LogError> {
+        let t0 = t.scans.first().map_or(0, |s| s.time_ns);
+        if let Some(surface) = &t.true_surface {
+            self.point_cloud(TOPIC_GT_SHAPE, t0, OBJECT_FRAME, surface)?;
+        }
+        for (i, scan) in t.scans.iter().enumerate() {
+            self.point_cloud(TOPIC_POINTS, scan.time_ns, &scan.frame_id, &scan.points)?;
+            if let Some(b) = t.boxes.get(i).filter(|b| !b.is_empty()) {
+                self.boxes(
+                    TOPIC_GT_BOXES,
+                    scan.time_ns,
+                    &scan.frame_id,
+                    b,
+                    GT_BOX_COLOR,
+                )?;
+            }
+        }
+        for (name, map) in &t.metadata {
+            self.metadata(name, map)?;
+        }
+        Ok(())
+    }
+
+    /// Writes the summary and renames the temporary file into place (file output), or just
+    /// completes the log (memory output; the bytes are then dropped: use `finish_to_vec`).
+    pub fn finish(mut self) -> Result<(), LogError> {
+        let target = self.target.clone();
+        let result = self.finish_sink().and_then(|sink| match (sink, &target) {
+            (Sink::File(bw), Some((path, temp))) => {
+                let file = bw
+                    .into_inner()
+                    .map_err(|e| LogError::Io(e.error().to_string()))?;
+                file.sync_all()?;
+                drop(file);
+                std::fs::rename(temp, path)?;
+                Ok(())
+            }
+            _ => Ok(()),
+        });
+        match result {
+            Ok(()) => {
+                // Renamed: nothing left for Drop to remove.
+                self.target = None;
+                Ok(())
+            }
+            Err(e) => Err(match target {
+                Some((path, _)) => e.in_file(&path),
+                None => e,
+            }),
+        }
+    }
+
+    /// Completes an in-memory log and returns its bytes (same code path as file output).
+    pub fn finish_to_vec(mut self) -> Result<Vec<u8>, LogError> {
+        match self.finish_sink()? {
+            Sink::Memory(c) => Ok(c.into_inner()),
+            Sink::File(_) => Err(LogError::Io(
+                "finish_to_vec on a file writer: use finish".into(),
+            )),
+        }
+    }
+
+    fn finish_sink(&mut self) -> Result<Sink, LogError> {
+        let mut w = self
+            .writer
+            .take()
+            .ok_or_else(|| LogError::Mcap("the writer is already finished".into()))?;
+        w.finish().map_err(mcap_err)?;
+        Ok(w.into_inner())
+    }
+}
+
+impl Drop for LogWriter {
+    fn drop(&mut self) {
+        // `into_inner` marks the mcap writer finished without writing a summary, so an
+        // unfinished log is simply discarded.
+        if let Some(w) = self.writer.take() {
+            drop(w.into_inner());
+        }
+        if let Some((_, temp)) = self.target.take() {
+            let _ = std::fs::remove_file(temp);
+        }
+    }
+}
+
+/// Writes `t` to `path` as a complete tracklet log (atomically; see [`LogWriter`]).
+pub fn write_tracklet_file(path: impl AsRef<Path>, t: &Tracklet) -> Result<(), LogError> {
+    let path = path.as_ref();
+    let mut w = LogWriter::create(path)?;
+    w.tracklet(t).map_err(|e| e.in_file(path))?;
+    w.finish()
+}
+
+/// Encodes `t` as a complete tracklet log in memory.
+pub fn write_tracklet_to_vec(t: &Tracklet) -> Result<Vec<u8>, LogError> {
+    let mut w = LogWriter::in_memory()?;
+    w.tracklet(t)?;
+    w.finish_to_vec()
+}
