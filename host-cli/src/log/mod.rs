@@ -2,11 +2,23 @@
 //! and by the wasm build. This module compiles without the `cli` feature and for
 //! wasm32-unknown-unknown.
 
+mod cloud_json;
 mod error;
+mod packed;
+mod pointcloud2;
+mod reader;
+mod scene;
 mod types;
 mod writer;
+mod zstd;
 
 pub use error::LogError;
+pub use packed::Numeric;
+pub use pointcloud2::{
+    encode_pointcloud2, Pc2Field, Pc2Layout, POINT_CLOUD2_NAME, POINT_CLOUD2_SCHEMA,
+};
+pub use reader::{first_box, read_tracklet, read_tracklet_file, ReadOptions};
+pub use scene::quaternion_yaw;
 pub use types::{Scan, TrackBox, Tracklet};
 pub use writer::{
     boxes_json, point_cloud_json, timestamp_json, triangle_mesh_json, write_tracklet_file,

@@ -5,6 +5,7 @@
 //! if the writer is dropped unfinished, or finishing fails, the temporary file is removed.
 
 use super::error::LogError;
+use super::pointcloud2::{POINT_CLOUD2_NAME, POINT_CLOUD2_SCHEMA};
 use super::types::{TrackBox, Tracklet};
 use base64::Engine;
 use sdftrack_core::geometry::Pose;
@@ -402,6 +403,22 @@ impl LogWriter {
     ) -> Result<(), LogError> {
         let v = triangle_mesh_json(time_ns, frame_id, entity_id, &pose, triangles, color);
         self.json_message(topic, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, time_ns, &v)
+    }
+
+    /// Writes a CDR `sensor_msgs/msg/PointCloud2` (e.g. from [`encode_pointcloud2`]) on a
+    /// channel with the `ros2msg` schema, as ROS 2 recordings carry them.
+    ///
+    /// [`encode_pointcloud2`]: super::encode_pointcloud2
+    pub fn pointcloud2(&mut self, topic: &str, time_ns: u64, cdr: &[u8]) -> Result<(), LogError> {
+        self.raw_message(
+            topic,
+            POINT_CLOUD2_NAME,
+            "ros2msg",
+            POINT_CLOUD2_SCHEMA.as_bytes(),
+            "cdr",
+            time_ns,
+            cdr,
+        )
     }
 
     /// Writes an MCAP metadata record.

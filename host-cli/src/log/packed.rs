@@ -1,0 +1,180 @@
+//! Packed point records (Foxglove `PointCloud.data`, ROS `PointCloud2.data`): numeric field
+//! types and the extraction of x, y, z at any offset and stride.
+
+/// The numeric type of one packed field (both Foxglove's and ROS's codes map onto it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Numeric {
+    /// Unsigned 8-bit integer.
+    U8,
+    /// Signed 8-bit integer.
+    I8,
+    /// Unsigned 16-bit integer.
+    U16,
+    /// Signed 16-bit integer.
+    I16,
+    /// Unsigned 32-bit integer.
+    U32,
+    /// Signed 32-bit integer.
+    I32,
+    /// IEEE 754 single.
+    F32,
+    /// IEEE 754 double.
+    F64,
+}
+
+impl Numeric {
+    /// From a `foxglove.NumericType` code (UINT8 1 .. FLOAT64 8).
+    pub fn from_foxglove(code: u64) -> Option<Numeric> {
+        Some(match code {
+            1 => Numeric::U8,
+            2 => Numeric::I8,
+            3 => Numeric::U16,
+            4 => Numeric::I16,
+            5 => Numeric::U32,
+            6 => Numeric::I32,
+            7 => Numeric::F32,
+            8 => Numeric::F64,
+            _ => return None,
+        })
+    }
+
+    /// From a `sensor_msgs/PointField` datatype code (INT8 1 .. FLOAT64 8).
+    pub fn from_ros(code: u8) -> Option<Numeric> {
+        Some(match code {
+            1 => Numeric::I8,
+            2 => Numeric::U8,
+            3 => Numeric::I16,
+            4 => Numeric::U16,
+            5 => Numeric::I32,
+            6 => Numeric::U32,
+            7 => Numeric::F32,
+            8 => Numeric::F64,
+            _ => return None,
+        })
+    }
+
+    /// The `sensor_msgs/PointField` datatype code.
+    pub fn ros_code(self) -> u8 {
+        match self {
+            Numeric::I8 => 1,
+            Numeric::U8 => 2,
+            Numeric::I16 => 3,
+            Numeric::U16 => 4,
+            Numeric::I32 => 5,
+            Numeric::U32 => 6,
+            Numeric::F32 => 7,
+            Numeric::F64 => 8,
+        }
+    }
+
+    /// Size in bytes.
+    pub fn size(self) -> usize {
+        match self {
+            Numeric::U8 | Numeric::I8 => 1,
+            Numeric::U16 | Numeric::I16 => 2,
+            Numeric::U32 | Numeric::I32 | Numeric::F32 => 4,
+            Numeric::F64 => 8,
+        }
+    }
+
+    /// Reads one value from the start of `b` (which holds at least `size()` bytes).
+    fn read(self, b: &[u8], big_endian: bool) -> Option<f64> {
+        macro_rules! get {
+            ($t:ty, $n:expr) => {{
+                let a: [u8; $n] = b.get(..$n)?.try_into().ok()?;
+                if big_endian {
+                    <$t>::from_be_bytes(a)
+                } else {
+                    <$t>::from_le_bytes(a)
+                }
+            }};
+        }
+        Some(match self {
+            Numeric::U8 => f64::from(get!(u8, 1)),
+            Numeric::I8 => f64::from(get!(i8, 1)),
+            Numeric::U16 => f64::from(get!(u16, 2)),
+            Numeric::I16 => f64::from(get!(i16, 2)),
+            Numeric::U32 => f64::from(get!(u32, 4)),
+            Numeric::I32 => f64::from(get!(i32, 4)),
+            Numeric::F32 => f64::from(get!(f32, 4)),
+            Numeric::F64 => get!(f64, 8),
+        })
+    }
+
+    /// Writes `v` (rounded for integer types) in this type.
+    pub fn write(self, v: f64, big_endian: bool, out: &mut Vec<u8>) {
+        macro_rules! put {
+            ($x:expr) => {{
+                let x = $x;
+                out.extend_from_slice(&if big_endian {
+                    x.to_be_bytes()
+                } else {
+                    x.to_le_bytes()
+                })
+            }};
+        }
+        match self {
+            Numeric::U8 => put!(v.round() as u8),
+            Numeric::I8 => put!(v.round() as i8),
+            Numeric::U16 => put!(v.round() as u16),
+            Numeric::I16 => put!(v.round() as i16),
+            Numeric::U32 => put!(v.round() as u32),
+            Numeric::I32 => put!(v.round() as i32),
+            Numeric::F32 => put!(v as f32),
+            Numeric::F64 => put!(v),
+        }
+    }
+}
+
+/// Where one coordinate lives inside a point record.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Axis {
+    pub offset: usize,
+    pub ty: Numeric,
+}
+
+/// Extracts (x, y, z) of `count` records of `stride` bytes from `data` (missing axes read 0).
+/// Records whose coordinates are not finite (ROS's "no return" NaNs) are dropped.
+pub(crate) fn unpack(
+    data: &[u8],
+    count: usize,
+    stride: usize,
+    record_at: impl Fn(usize) -> usize,
+    axes: &[Option<Axis>; 3],
+    big_endian: bool,
+) -> Result<Vec<[f64; 3]>, String> {
+    for a in axes.iter().flatten() {
+        if a.offset + a.ty.size() > stride {
+            return Err(format!(
+                "field at offset {} ({} bytes) does not fit the point stride {stride}",
+                a.offset,
+                a.ty.size()
+            ));
+        }
+    }
+    if count > 0 && record_at(count - 1) + stride > data.len() {
+        return Err(format!(
+            "{count} points of {stride} bytes need more than the {} data bytes",
+            data.len()
+        ));
+    }
+    let mut out = Vec::with_capacity(count);
+    for i in 0..count {
+        let start = record_at(i);
+        let rec = data
+            .get(start..start + stride)
+            .ok_or_else(|| format!("point {i} lies outside the data"))?;
+        let mut p = [0.0f64; 3];
+        for (c, axis) in p.iter_mut().zip(axes) {
+            if let Some(a) = axis {
+                *c =
+                    a.ty.read(&rec[a.offset..], big_endian)
+                        .ok_or_else(|| format!("point {i} is cut short"))?;
+            }
+        }
+        if p.iter().all(|c| c.is_finite()) {
+            out.push(p);
+        }
+    }
+    Ok(out)
+}
