@@ -4,7 +4,7 @@
 //! offset  size  field
 //!      0     4  magic "SDFM"
 //!      4     2  format version (u16 LE), currently 1
-//!      6     1  number format: 0 = f32
+//!      6     1  number format: 0 = f32, 1 = int8 (payload in `quant/blob.rs`)
 //!      7     1  linear layers (5)
 //!      8     2  latent size L (u16 LE)
 //!     10     2  hidden width H (u16 LE)
@@ -75,6 +75,12 @@ pub enum ModelError {
         /// Index of the first bad parameter in payload order.
         index: usize,
     },
+    /// A parameter is outside the range its field allows (an int8 weight of -128, a bias
+    /// beyond +-2^30, a shift above 31, a non-positive scale, ...; quantised models only).
+    OutOfRange {
+        /// Index of the first bad value in payload order.
+        index: usize,
+    },
     /// The output buffer is too small to encode into.
     BufferTooSmall {
         /// Bytes needed.
@@ -99,6 +105,7 @@ impl fmt::Display for ModelError {
                 write!(f, "model checksum mismatch: stored {stored:08x}, computed {computed:08x}")
             }
             Self::NonFinite { index } => write!(f, "model parameter {index} is not finite"),
+            Self::OutOfRange { index } => write!(f, "model parameter {index} is out of range"),
             Self::BufferTooSmall { needed } => write!(f, "output buffer too small: need {needed} bytes"),
         }
     }

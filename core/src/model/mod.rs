@@ -1,8 +1,10 @@
-//! The shape model: the DeepSDF decoder and its blob format.
+//! The shape model: the DeepSDF decoder (f32 reference and quantised [`quant`] forms) and
+//! its blob format.
 
 mod blob;
 mod decoder;
 mod mlp;
+pub mod quant;
 
 pub use blob::{BlobHeader, ModelError, FORMAT_F32, HEADER_LEN, MAGIC, VERSION};
 pub use decoder::SdfDecoder;
@@ -15,6 +17,9 @@ pub const DEFAULT_HIDDEN: usize = 128;
 
 /// The decoder at the default dims.
 pub type DefaultMlp = Mlp<DEFAULT_LATENT, DEFAULT_HIDDEN>;
+
+/// The quantised decoder at the default dims.
+pub type DefaultQMlp = quant::QMlp<DEFAULT_LATENT, DEFAULT_HIDDEN>;
 
 #[cfg(test)]
 mod tests;

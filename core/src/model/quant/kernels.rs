@@ -1,0 +1,105 @@
+//! The optimised integer kernels: blocks of points, each weight row loaded once per block,
+//! `i32` accumulators, inner loops over contiguous arrays so they auto-vectorise.
+//!
+//! Integer addition is associative, so the order the compiler picks for a vectorised loop
+//! cannot change a result: every kernel here equals the scalar `i64` reference
+//! (`reference.rs`) bit for bit, which the tests check. Accumulation uses wrapping adds only
+//! so there is no overflow-panic path; the module docs prove no wrap can happen for a
+//! validated model.
+
+use super::fixed::{requant_clamp, Requant};
+use crate::model::BLOCK;
+
+/// `acc[p][j] = bias[j] + sum_i x[p][i] * w[i][j]` for the first `n` points of a block.
+///
+/// `w` is input-major (`w[i][j]`: input `i`, output `j`), so row `i` is read once per block
+/// and the inner loop is a widening multiply-add over `j`. Zero inputs (most of them after a
+/// ReLU) are skipped, which changes nothing in exact integer arithmetic.
+#[inline]
+pub fn matvec_block<const N: usize, const H: usize>(
+    w: &[[i8; H]; N],
+    bias: &[i32; H],
+    x: &[[i16; N]; BLOCK],
+    n: usize,
+    acc: &mut [[i32; H]; BLOCK],
+) {
+    for a in acc.iter_mut().take(n) {
+        *a = *bias;
+    }
+    for (i, row) in w.iter().enumerate() {
+        for (a, xp) in acc.iter_mut().zip(x.iter()).take(n) {
+            let xv = i32::from(xp.get(i).copied().unwrap_or(0));
+            if xv == 0 {
+                continue;
+            }
+            for (aj, &wj) in a.iter_mut().zip(row.iter()) {
+                *aj = aj.wrapping_add(xv * i32::from(wj));
+            }
+        }
+    }
+}
+
+/// `out[p][i] = sum_j w[i][j] * g[p][j]`: the transposed product of the backward pass, one
+/// dot product per (input, point) over a contiguous weight row.
+#[inline]
+pub fn dot_block<const N: usize, const H: usize>(
+    w: &[[i8; H]; N],
+    g: &[[i16; H]; BLOCK],
+    n: usize,
+    out: &mut [[i32; N]; BLOCK],
+) {
+    for (i, row) in w.iter().enumerate() {
+        for (o, gp) in out.iter_mut().zip(g.iter()).take(n) {
+            let s = row.iter().zip(gp.iter()).fold(0i32, |s, (&wv, &gv)| {
+                s.wrapping_add(i32::from(wv) * i32::from(gv))
+            });
+            if let Some(slot) = o.get_mut(i) {
+                *slot = s;
+            }
+        }
+    }
+}
+
+/// `y[p][j] = clamp(requant(acc[p][j], req[j]), -qmax, qmax)` for the first `n` points.
+#[inline]
+pub fn requant_block<const H: usize>(
+    acc: &[[i32; H]; BLOCK],
+    req: &[Requant; H],
+    qmax: i16,
+    n: usize,
+    y: &mut [[i16; H]; BLOCK],
+) {
+    for (yp, ap) in y.iter_mut().zip(acc.iter()).take(n) {
+        for ((yj, &aj), &r) in yp.iter_mut().zip(ap.iter()).zip(req.iter()) {
+            *yj = requant_clamp(aj, r, qmax);
+        }
+    }
+}
+
+/// Like [`requant_block`], but zero where the forward pre-activation `mask[p][j]` was not
+/// positive (the ReLU's derivative), for the backward pass.
+#[inline]
+pub fn requant_masked_block<const H: usize>(
+    acc: &[[i32; H]; BLOCK],
+    req: &[Requant; H],
+    qmax: i16,
+    mask: &[[i16; H]; BLOCK],
+    n: usize,
+    y: &mut [[i16; H]; BLOCK],
+) {
+    for ((yp, ap), mp) in y.iter_mut().zip(acc.iter()).zip(mask.iter()).take(n) {
+        for (((yj, &aj), &r), &m) in yp.iter_mut().zip(ap.iter()).zip(req.iter()).zip(mp.iter()) {
+            *yj = if m > 0 { requant_clamp(aj, r, qmax) } else { 0 };
+        }
+    }
+}
+
+/// `x[p][j] = max(y[p][j], 0)`: the ReLU on quantised pre-activations.
+#[inline]
+pub fn relu_block<const H: usize>(y: &[[i16; H]; BLOCK], n: usize, x: &mut [[i16; H]; BLOCK]) {
+    for (xp, yp) in x.iter_mut().zip(y.iter()).take(n) {
+        for (xj, &yj) in xp.iter_mut().zip(yp.iter()) {
+            *xj = yj.max(0);
+        }
+    }
+}

@@ -1,0 +1,71 @@
+//! The quantised decoder: int8 weights, int16 activations, integer forward and backward.
+//!
+//! # Number formats
+//! - Weights: int8, symmetric, per output channel: `s_j = max_i |w_ij| / 127`,
+//!   `q_ij = round(w_ij / s_j)`. A scale is floored where needed so the channel's bias fits
+//!   its int32 range (see below); that only happens for near-zero columns.
+//! - Activations: the hidden pre-activations `a_l` are held as int16 (`|q| <= 32767`,
+//!   [`ActBits::Int16`], the default) or int8 values ([`ActBits::Int8`], `|q| <= 127`, run
+//!   through the same kernels) at one scale per layer, `s_a = max(relu(a_l)) / qmax` over the
+//!   calibration points: only the positive side matters after the ReLU, the negative side
+//!   saturates but keeps its sign (the ReLU mask of the backward pass).
+//! - Point: `q = round(p / s_p)`, `s_p = max(max |p|, 1) / qmax`.
+//! - Biases: int32 at the accumulator scale `s_in * s_j`. Layer 1's bias is per code:
+//!   `W1z z + b1` in f32 on the dequantised int8 code weights (`q * s1z_j`, `k` ascending),
+//!   once per code in [`QMlp::code_bias`], then rounded to `s_p * s1p_j`. Keeping `W1z` as
+//!   int8 makes the blob 24 KB smaller than keeping it f32, and the per-code cost is the same.
+//! - Requantisation between layers (gemmlowp / TFLite Micro): per channel a real
+//!   `m_j = s_in * s_j / s_out < 1` held as `(multiplier, shift)`;
+//!   `y = clamp(RoundingDivideByPOT(SaturatingRoundingDoublingHighMul(acc, multiplier),
+//!   shift), -qmax, qmax)` ([`fixed`]). Scales are chosen so every `m < 1`: an output
+//!   scale is at least twice the largest scale feeding it.
+//! - Output: `f = (b5 + sum_i relu(y4_i) w5_i) * s_a4 * s5`, dequantised to f32.
+//!
+//! # Accumulators cannot overflow
+//! Every accumulator is `acc = bias + sum_{i < fan_in} x_i w_i` with `|x_i| <= 32767` (inputs
+//! are clamped to `qmax <= 32767`), `|w_i| <= 127` (weights are clamped to `+-127`) and
+//! `|bias| <= BIAS_MAX = 2^30` (biases are clamped at quantisation and checked when a blob is
+//! loaded). Each partial sum is bounded by the same sum of absolute values, so for all of
+//! them `|acc| <= fan_in * 127 * 32767 + 2^30`. The fan-ins are 3 (layer 1), `H` (layers 2
+//! to 5 and the backward products into `H` units) and `H` (the backward products into the 3
+//! point axes and the `L` code entries, which sum over `H` units). At `H = 128`:
+//! `128 * 127 * 32767 + 2^30 = 532_660_352 + 1_073_741_824 = 1_606_402_176 < 2^31 - 1 =
+//! 2_147_483_647`. The backward products have no bias, so `|acc| <= 532_660_352` there. In
+//! general the bound holds for fan-in up to [`MAX_FAN_IN`] = 258 (`258 * 127 * 32767 + 2^30
+//! = 2_147_359_306`), which a compile-time assertion checks for `H`. The kernels still use
+//! wrapping adds, so a bound violated through some other path could not panic.
+//!
+//! # Backward pass
+//! With `G_l = df/da_l` and the forward weights `W_l[i][j] = q_l[i][j] * s_l[j]`, the
+//! backward product `sum_j W_l[i][j] G_l[j] = sum_j q_l[i][j] (s_l[j] G_l[j])`: the
+//! per-channel weight scale is folded into the gradient the kernel holds,
+//! `g_l[j] ~= G_l[j] s_l[j] / sigma_l`, so the int8 weights are used transposed as they are.
+//! The accumulator `sum_j q_l[i][j] g_l[j]` is at scale `sigma_l`; masked by the forward
+//! ReLU (`y_{l-1}[i] > 0`) and requantised with `m_i = sigma_l s_{l-1}[i] / sigma_{l-1}` it
+//! is the next `g_{l-1}`. The top `g_4[j] = w5_j s_4[j] / sigma_4` is a stored constant
+//! (masked per point). `df/dp_d = sigma_1 * sum_j q1p[d][j] g_1[j]`. The gradient scales
+//! `sigma_l` come from calibration as the activation scales do ([`Ranges::grad`]).
+//! df/dz is computed one of two ways ([`DzPath`]); the default is chosen by measurement
+//! (see the host's `quantize` report test).
+//!
+//! # Determinism
+//! The integer kernels are exact, so any summation order (and any vectorisation) gives the
+//! same bits. The float steps (point and bias rounding, the f32 code bias, the output and
+//! gradient dequantisation, the f32 df/dz path) run in a fixed order with `libm::roundf`
+//! and no fused multiply-add. The quantisation itself ([`QMlp::quantize_into`]) uses f32 and
+//! f64 IEEE operations only, so the golden int8 model is the same on every target.
+
+mod blob;
+mod calibrate;
+pub mod fixed;
+mod kernels;
+mod qmlp;
+
+pub use blob::FORMAT_INT8;
+pub use calibrate::{ActBits, Ranges, WeightScales, INPUT_RANGE_MIN};
+pub use qmlp::{DzPath, QCodeBias, QMlp, QScratch, BIAS_MAX, DEFAULT_DZ_PATH, MAX_FAN_IN};
+
+#[cfg(test)]
+mod reference;
+#[cfg(test)]
+mod tests;
