@@ -4,8 +4,17 @@
 //! [`POINTS_PER_CODE`] seeded points per code. For each point the output is the SDF value,
 //! df/dp (3) and df/dz (L), emitted as f32 bit patterns through a callback so the caller
 //! decides where they go (a buffer, a semihosting stream, a hash).
+//!
+//! The int8 case ([`run_int8`]) runs the quantised decoder on the same codes and points. Its
+//! model is quantised from the golden f32 model by the core's own routine
+//! ([`crate::model::quant::QMlp::quantize_into`], int16 activations) with ranges calibrated
+//! on [`CALIB_CODES`] x [`CALIB_POINTS`] seeded inputs ([`CALIB_SEED`]) times
+//! [`CALIB_HEADROOM`], so every target
+//! builds the same int8 model from the seeds alone ([`golden_qmodel`]) and any difference
+//! in the outputs is a difference in the quantisation or the integer kernels.
 
-use crate::model::{CodeBias, DefaultMlp, Scratch, SdfGrad, DEFAULT_LATENT};
+use crate::model::quant::{ActBits, QCodeBias, QScratch, Ranges, WeightScales};
+use crate::model::{CodeBias, DefaultMlp, DefaultQMlp, Scratch, SdfGrad, DEFAULT_LATENT};
 use crate::rng::SplitMix64;
 
 /// Seed of the golden model's weights.
@@ -49,5 +58,100 @@ pub fn run_f32(mlp: &DefaultMlp, scratch: &mut Scratch<128>, mut emit: impl FnMu
             o.dp.iter().for_each(|v| emit(v.to_bits()));
             d.iter().for_each(|v| emit(v.to_bits()));
         }
+    }
+}
+
+/// Seed of the int8 golden model's calibration inputs.
+pub const CALIB_SEED: u64 = 0x0C41_1B8A;
+/// Calibration codes (the mean code, then seeded ones).
+pub const CALIB_CODES: usize = 8;
+/// Calibration points per code.
+pub const CALIB_POINTS: usize = 64;
+
+/// Headroom of the int8 golden model's activation and gradient ranges over calibration.
+pub const CALIB_HEADROOM: f32 = 4.0;
+
+/// Quantises the golden f32 model `mlp` (which must hold [`golden_model`]) into `q`.
+pub fn golden_qmodel(mlp: &DefaultMlp, q: &mut DefaultQMlp) {
+    let scales = WeightScales::of(mlp);
+    let mut rng = SplitMix64::new(CALIB_SEED);
+    let mut ranges = Ranges::default();
+    for c in 0..CALIB_CODES {
+        let mut z = mlp.mean_code;
+        if c > 0 {
+            z.iter_mut().for_each(|v| *v += 0.3 * rng.normal());
+        }
+        let cb = mlp.code_bias(&z);
+        for _ in 0..CALIB_POINTS {
+            let mut p = [0.0f32; 3];
+            p.iter_mut().for_each(|v| *v = rng.uniform(-0.6, 0.6));
+            ranges = ranges.max(Ranges::of_point(mlp, &scales, &cb, &p));
+        }
+    }
+    q.quantize_into(mlp, &ranges.with_headroom(CALIB_HEADROOM), ActBits::Int16);
+}
+
+/// Runs the int8 golden case on `q` (which must hold [`golden_qmodel`]): the same codes and
+/// points as [`run_f32`], the same output layout (`[f, dp.., dz..]` per point, df/dz by
+/// the default path), [`TOTAL_VALUES`] values in all.
+pub fn run_int8(q: &DefaultQMlp, scratch: &mut QScratch<128>, mut emit: impl FnMut(u32)) {
+    // The input sequence of run_f32, drawn in the same order from the same seed.
+    let mut rng = SplitMix64::new(INPUT_SEED);
+    for _ in 0..CODES {
+        let mut z = [0.0f32; DEFAULT_LATENT];
+        z.iter_mut().for_each(|v| *v = 0.3 * rng.normal());
+        let cb: QCodeBias<128> = q.code_bias(&z);
+        let mut points = [[0.0f32; 3]; POINTS_PER_CODE];
+        for p in points.iter_mut() {
+            p.iter_mut().for_each(|v| *v = rng.uniform(-0.6, 0.6));
+        }
+        let mut out = [SdfGrad {
+            sdf: 0.0,
+            dp: [0.0; 3],
+        }; POINTS_PER_CODE];
+        let mut dz = [[0.0f32; DEFAULT_LATENT]; POINTS_PER_CODE];
+        q.backward(&cb, &points, &mut out, Some(&mut dz), scratch);
+        for (o, d) in out.iter().zip(dz.iter()) {
+            emit(o.sdf.to_bits());
+            o.dp.iter().for_each(|v| emit(v.to_bits()));
+            d.iter().for_each(|v| emit(v.to_bits()));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::boxed::Box;
+    use std::vec::Vec;
+
+    #[test]
+    fn int8_case_follows_the_f32_case_and_is_reproducible() {
+        let mut m = Box::new(DefaultMlp::zeroed());
+        golden_model(&mut m);
+        let mut q = Box::new(DefaultQMlp::zeroed());
+        golden_qmodel(&m, &mut q);
+        let mut q2 = Box::new(DefaultQMlp::zeroed());
+        golden_qmodel(&m, &mut q2);
+        let mut fs = Box::new(Scratch::new());
+        let mut qs = Box::new(QScratch::new());
+        let mut f = Vec::new();
+        run_f32(&m, &mut fs, |b| f.push(f32::from_bits(b)));
+        let mut a = Vec::new();
+        run_int8(&q, &mut qs, |b| a.push(b));
+        let mut b = Vec::new();
+        run_int8(&q2, &mut qs, |v| b.push(v));
+        assert_eq!(a.len(), TOTAL_VALUES);
+        assert_eq!(a, b);
+        // Same inputs: the SDF values agree to quantisation error.
+        let (mut max_err, mut max_f) = (0.0f32, 0.0f32);
+        for (x, y) in f.chunks(VALUES_PER_POINT).zip(a.chunks(VALUES_PER_POINT)) {
+            max_err = max_err.max((x[0] - f32::from_bits(y[0])).abs());
+            max_f = max_f.max(x[0].abs());
+        }
+        assert!(
+            max_f > 0.1 && max_err < 0.03 * max_f,
+            "{max_err} of {max_f}"
+        );
     }
 }

@@ -105,6 +105,18 @@ impl Ranges {
         }
     }
 
+    /// The activation and gradient ranges times `k` (inputs and code biases unchanged):
+    /// headroom for codes and points beyond the calibration set. With int16 activations a
+    /// factor 4 costs 2 of 15 bits and removes the saturation seen at 1 (module docs).
+    pub fn with_headroom(self, k: f32) -> Self {
+        Self {
+            act: self.act.map(|v| v * k),
+            grad: self.grad.map(|v| v * k),
+            grad_z: self.grad_z * k,
+            ..self
+        }
+    }
+
     /// The ranges at one point: an f32 forward and backward pass of `mlp` (code bias `cb`).
     pub fn of_point<const L: usize, const H: usize>(
         mlp: &Mlp<L, H>,
