@@ -5,7 +5,3 @@ pub use sdftrack_core as core;
 
 pub mod log;
 pub mod pipeline;
-#[cfg(feature = "cli")]
-pub mod eval;
-#[cfg(feature = "cli")]
-pub mod shape_eval;
