@@ -4,7 +4,7 @@
 use crate::log::Tracklet;
 use sdftrack_core::geometry::BoundingBox;
 use sdftrack_core::model::SdfDecoder;
-use sdftrack_core::track::{DefaultTracker, FrameResult, TrackerConfig};
+use sdftrack_core::track::{FrameResult, Tracker, TrackerConfig};
 use std::fmt;
 
 /// What to track and how.
@@ -118,14 +118,32 @@ pub fn first_box(t: &Tracklet, opts: &TrackOptions) -> Result<(String, BoundingB
     Ok((pick.track_id.clone(), pick.bbox))
 }
 
-/// Tracks one object through the tracklet with `model`.
+/// Tracks one object through the tracklet with `model` and the default capacities.
 pub fn track<D: SdfDecoder<64>>(
     model: &D,
     t: &Tracklet,
     opts: &TrackOptions,
 ) -> Result<TrackRun, TrackError> {
+    track_with::<D, 512, 4096, 8192>(model, t, opts)
+}
+
+/// Tracks with the microcontroller's capacities (`EmbeddedTracker`: 256 points, 1024 voxels).
+pub fn track_embedded<D: SdfDecoder<64>>(
+    model: &D,
+    t: &Tracklet,
+    opts: &TrackOptions,
+) -> Result<TrackRun, TrackError> {
+    track_with::<D, 256, 1024, 2048>(model, t, opts)
+}
+
+/// Tracks with `P` points per frame and `N` history voxels (`S = 2 N` slots).
+pub fn track_with<D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize>(
+    model: &D,
+    t: &Tracklet,
+    opts: &TrackOptions,
+) -> Result<TrackRun, TrackError> {
     let (track_id, first) = first_box(t, opts)?;
-    let mut tracker: Box<DefaultTracker<'_, D>> = Box::new(DefaultTracker::new(model, opts.config));
+    let mut tracker: Box<Tracker<'_, D, 64, P, N, S>> = Box::new(Tracker::new(model, opts.config));
     let start = std::time::Instant::now();
     let mut frames = Vec::with_capacity(t.scans.len());
     for (i, scan) in t.scans.iter().enumerate() {
