@@ -1,0 +1,167 @@
+//! Compressed chunks: zstd (through ruzstd, the pure-Rust path the wasm build uses) reads the
+//! same as uncompressed; other compressions give a clear error.
+//!
+//! The writer emits uncompressed chunks; `recompress` rewrites each chunk record of such a
+//! file with a given compression (and drops the indexes and summary, which point at the old
+//! offsets), producing a valid MCAP like a recorder with compression would.
+
+use sdftrack::log::{
+    read_tracklet, read_tracklet_file, write_tracklet_to_vec, LogError, ReadOptions, Scan, Tracklet,
+};
+
+const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+
+fn u64_at(b: &[u8], at: usize) -> u64 {
+    u64::from_le_bytes(b[at..at + 8].try_into().unwrap())
+}
+
+fn record(out: &mut Vec<u8>, op: u8, body: &[u8]) {
+    out.push(op);
+    out.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    out.extend_from_slice(body);
+}
+
+/// Rewrites every chunk with `compression` and `compress(records) -> bytes`.
+fn recompress(file: &[u8], compression: &str, compress: impl Fn(&[u8]) -> Vec<u8>) -> Vec<u8> {
+    assert_eq!(&file[..8], MAGIC);
+    let mut out = MAGIC.to_vec();
+    let mut pos = 8;
+    let mut chunks = 0;
+    loop {
+        let op = file[pos];
+        let len = u64_at(file, pos + 1) as usize;
+        let body = &file[pos + 9..pos + 9 + len];
+        pos += 9 + len;
+        match op {
+            0x06 => {
+                // start, end, uncompressed_size, uncompressed_crc, compression, records.
+                let head = &body[..28];
+                let clen = u32::from_le_bytes(body[28..32].try_into().unwrap()) as usize;
+                assert_eq!(clen, 0, "input chunks are uncompressed");
+                let rlen = u64_at(body, 32) as usize;
+                let records = &body[40..40 + rlen];
+                let packed = compress(records);
+                let mut b = head.to_vec();
+                b.extend_from_slice(&(compression.len() as u32).to_le_bytes());
+                b.extend_from_slice(compression.as_bytes());
+                b.extend_from_slice(&(packed.len() as u64).to_le_bytes());
+                b.extend_from_slice(&packed);
+                record(&mut out, 0x06, &b);
+                chunks += 1;
+            }
+            0x07 => {} // message index: offsets into the old chunk
+            0x0F => {
+                record(&mut out, 0x0F, &0u32.to_le_bytes()); // data end, no CRC
+                break;
+            }
+            _ => record(&mut out, op, body),
+        }
+    }
+    assert!(chunks > 0);
+    // Footer without summary.
+    record(&mut out, 0x02, &[0u8; 20]);
+    out.extend_from_slice(MAGIC);
+    out
+}
+
+fn zstd(records: &[u8]) -> Vec<u8> {
+    ruzstd::encoding::compress_to_vec(records, ruzstd::encoding::CompressionLevel::Fastest)
+}
+
+/// Two frames with a skippable frame between them.
+fn zstd_multi_frame(records: &[u8]) -> Vec<u8> {
+    let (a, b) = records.split_at(records.len() / 3);
+    let mut out = zstd(a);
+    out.extend_from_slice(&0x184D_2A53u32.to_le_bytes());
+    out.extend_from_slice(&5u32.to_le_bytes());
+    out.extend_from_slice(b"skip!");
+    out.extend_from_slice(&zstd(b));
+    out
+}
+
+fn big_tracklet() -> Tracklet {
+    // ~300 KB of points per scan so chunks span several 128 KiB zstd blocks.
+    let mut rng = sdftrack::core::rng::SplitMix64::new(7);
+    Tracklet {
+        scans: (0..3u64)
+            .map(|k| Scan {
+                time_ns: 1_000 + k,
+                frame_id: "lidar".into(),
+                points: (0..25_000)
+                    .map(|_| {
+                        [
+                            rng.uniform(-50.0, 50.0),
+                            rng.uniform(-50.0, 50.0),
+                            rng.uniform(-2.0, 5.0),
+                        ]
+                    })
+                    .collect(),
+            })
+            .collect(),
+        boxes: vec![vec![]; 3],
+        true_surface: Some(vec![[0.5, 0.25, 0.125]; 100]),
+        ..Default::default()
+    }
+}
+
+#[test]
+fn zstd_chunks_read_like_uncompressed() {
+    let t = big_tracklet();
+    let plain = write_tracklet_to_vec(&t).unwrap();
+    let packed = recompress(&plain, "zstd", zstd);
+    assert!(
+        packed.len() < plain.len(),
+        "{} vs {}",
+        packed.len(),
+        plain.len()
+    );
+    assert!(packed.windows(4).any(|w| w == b"zstd"));
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("zstd.mcap");
+    std::fs::write(&path, &packed).unwrap();
+    let back = read_tracklet_file(&path, &ReadOptions::default()).unwrap();
+    assert_eq!(back, t);
+}
+
+#[test]
+fn zstd_multi_frame_chunks_with_skippable_frames() {
+    let t = big_tracklet();
+    let packed = recompress(
+        &write_tracklet_to_vec(&t).unwrap(),
+        "zstd",
+        zstd_multi_frame,
+    );
+    assert_eq!(read_tracklet(&packed, &ReadOptions::default()).unwrap(), t);
+}
+
+#[test]
+fn corrupt_zstd_chunk_is_an_error() {
+    let t = big_tracklet();
+    let mut packed = recompress(&write_tracklet_to_vec(&t).unwrap(), "zstd", zstd);
+    let at = packed.windows(4).position(|w| w == b"zstd").unwrap() + 4 + 8 + 2000;
+    for b in &mut packed[at..at + 64] {
+        *b ^= 0xA5;
+    }
+    let err = read_tracklet(&packed, &ReadOptions::default()).unwrap_err();
+    assert!(
+        matches!(err, LogError::CrcMismatch(_) | LogError::Mcap(_)),
+        "{err}"
+    );
+}
+
+#[test]
+fn lz4_is_unsupported_with_a_clear_error() {
+    let plain = write_tracklet_to_vec(&big_tracklet()).unwrap();
+    let packed = recompress(&plain, "lz4", |r| r.to_vec());
+    let err = read_tracklet(&packed, &ReadOptions::default()).unwrap_err();
+    assert_eq!(err, LogError::UnsupportedCompression("lz4".into()));
+    assert!(err.to_string().contains("lz4"));
+}
+
+#[test]
+fn uncompressed_rewrite_without_summary_still_reads() {
+    // Guards the helper itself: the same rewrite with no compression is the same tracklet.
+    let t = big_tracklet();
+    let packed = recompress(&write_tracklet_to_vec(&t).unwrap(), "", |r| r.to_vec());
+    assert_eq!(read_tracklet(&packed, &ReadOptions::default()).unwrap(), t);
+}
