@@ -92,9 +92,8 @@ struct CdrOut {
 
 impl CdrOut {
     fn align(&mut self, n: usize) {
-        while (self.buf.len() - 4) % n != 0 {
-            self.buf.push(0);
-        }
+        let pad = (n - (self.buf.len() - 4) % n) % n;
+        self.buf.resize(self.buf.len() + pad, 0);
     }
     fn u32(&mut self, v: u32) {
         self.align(4);

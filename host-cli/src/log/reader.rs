@@ -319,11 +319,10 @@ pub fn read_tracklet(bytes: &[u8], opts: &ReadOptions) -> Result<Tracklet, LogEr
                 log_time: m.log_time,
                 why,
             })?;
-            boxes[i].extend(
-                decoded
-                    .into_iter()
-                    .filter(|b| opts.track_id.as_ref().map_or(true, |t| &b.track_id == t)),
-            );
+            boxes[i].extend(decoded.into_iter().filter(|b| match &opts.track_id {
+                Some(t) => &b.track_id == t,
+                None => true,
+            }));
         }
         if let (Some(first), Some(first_boxes)) = (scans.first(), boxes.first()) {
             if first_boxes.is_empty() {
@@ -349,8 +348,10 @@ pub fn read_tracklet(bytes: &[u8], opts: &ReadOptions) -> Result<Tracklet, LogEr
 /// The first scan's box (of `track_id`, or the first box when `None`): the tracker's start.
 pub fn first_box<'a>(t: &'a Tracklet, track_id: Option<&str>) -> Result<&'a TrackBox, LogError> {
     let first = t.boxes.first().and_then(|b| {
-        b.iter()
-            .find(|b| track_id.map_or(true, |id| b.track_id == id))
+        b.iter().find(|b| match track_id {
+            Some(id) => b.track_id == id,
+            None => true,
+        })
     });
     first.ok_or_else(|| LogError::NoFirstBoxes {
         topic: String::new(),
