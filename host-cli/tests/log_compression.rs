@@ -165,3 +165,21 @@ fn uncompressed_rewrite_without_summary_still_reads() {
     let packed = recompress(&write_tracklet_to_vec(&t).unwrap(), "", |r| r.to_vec());
     assert_eq!(read_tracklet(&packed, &ReadOptions::default()).unwrap(), t);
 }
+
+#[test]
+fn absurd_uncompressed_size_is_an_error_not_an_allocation() {
+    let t = big_tracklet();
+    let packed = recompress(&write_tracklet_to_vec(&t).unwrap(), "zstd", zstd);
+    // The first record after the header is the first chunk.
+    let chunk = 8 + 9 + u64_at(&packed, 9) as usize;
+    assert_eq!(packed[chunk], 0x06);
+    for size in [u64::MAX / 2, 1 << 40, 10] {
+        let mut bad = packed.clone();
+        // Chunk body: start (8), end (8), uncompressed_size (8) ...
+        bad[chunk + 9 + 16..chunk + 9 + 24].copy_from_slice(&size.to_le_bytes());
+        assert!(
+            read_tracklet(&bad, &ReadOptions::default()).is_err(),
+            "size {size}"
+        );
+    }
+}

@@ -176,5 +176,9 @@ fn nan_points_are_dropped() {
 fn field_outside_point_step_is_refused_by_the_encoder() {
     let mut l = Pc2Layout::xyz_f32();
     l.point_step = 10;
-    assert!(encode_pointcloud2(0, "f", &[[0.0; 3]], &l).is_err());
+    let err = encode_pointcloud2(0, "f", &[[0.0; 3]], &l).unwrap_err();
+    assert!(
+        matches!(&err, LogError::BadLayout(why) if why.contains("field z")),
+        "{err}"
+    );
 }

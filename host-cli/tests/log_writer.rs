@@ -97,3 +97,35 @@ fn missing_directory_names_the_file() {
         "{err}"
     );
 }
+
+#[test]
+fn finish_replaces_an_existing_file_and_an_unfinished_writer_leaves_it_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("out.mcap");
+    std::fs::write(&path, b"old contents").unwrap();
+    {
+        let mut w = LogWriter::create(&path).unwrap();
+        w.point_cloud("/p", 1, "f", &[[0.0; 3]]).unwrap();
+        // Dropped: the old file must be untouched.
+    }
+    assert_eq!(std::fs::read(&path).unwrap(), b"old contents");
+    write_tracklet_file(&path, &sample()).unwrap();
+    assert_eq!(
+        std::fs::read(&path).unwrap(),
+        write_tracklet_to_vec(&sample()).unwrap()
+    );
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+}
+
+#[test]
+fn two_writers_to_one_path_use_separate_temp_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("x.mcap");
+    let a = LogWriter::create(&path).unwrap();
+    let b = LogWriter::create(&path).unwrap();
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
+    a.finish().unwrap();
+    b.finish().unwrap();
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    assert!(path.exists());
+}

@@ -48,6 +48,8 @@ pub enum LogError {
         /// Why.
         why: String,
     },
+    /// A point layout given to an encoder is inconsistent (a field outside the point).
+    BadLayout(String),
     /// A chunk uses a compression this build cannot decode.
     UnsupportedCompression(String),
     /// Any other MCAP container error (from the `mcap` crate).
@@ -120,6 +122,7 @@ impl fmt::Display for LogError {
                 log_time,
                 why,
             } => write!(f, "bad message on {topic} at log time {log_time}: {why}"),
+            LogError::BadLayout(why) => write!(f, "bad point layout: {why}"),
             LogError::UnsupportedCompression(c) => {
                 write!(f, "unsupported chunk compression {c:?}")
             }

@@ -1,6 +1,14 @@
 //! The MCAP log contract (`docs/formats.md`): one reader and one writer, used by every command
 //! and by the wasm build. This module compiles without the `cli` feature and for
 //! wasm32-unknown-unknown.
+//!
+//! - Writing: [`LogWriter`] (a file, renamed into place by `finish`, or memory) with
+//!   `point_cloud`, `boxes`, `triangle_mesh`, `pointcloud2`, `metadata`, `raw_message`;
+//!   [`write_tracklet_file`] / [`write_tracklet_to_vec`] for a whole [`Tracklet`]. Files are
+//!   chunked (uncompressed) with indexes, statistics and CRCs.
+//! - Reading: [`read_tracklet`] over bytes (CRCs checked, zstd chunks through `ruzstd`),
+//!   [`read_tracklet_file`] over a path; [`ReadOptions`] picks topics and the track.
+//! - Errors: [`LogError`], one line each; file-level functions prefix the path.
 
 mod cloud_json;
 mod error;

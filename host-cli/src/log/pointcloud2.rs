@@ -2,6 +2,7 @@
 //! real recordings and encoding for tests and tools.
 
 use super::cloud_json::{CloudError, DecodedCloud};
+use super::error::LogError;
 use super::packed::{unpack, Axis, Numeric};
 
 /// Schema name of ROS 2 point clouds.
@@ -125,13 +126,13 @@ pub fn encode_pointcloud2(
     frame_id: &str,
     points: &[[f32; 3]],
     layout: &Pc2Layout,
-) -> Result<Vec<u8>, String> {
+) -> Result<Vec<u8>, LogError> {
     for f in &layout.fields {
         if f.offset as usize + f.ty.size() > layout.point_step as usize {
-            return Err(format!(
+            return Err(LogError::BadLayout(format!(
                 "field {} at offset {} does not fit point_step {}",
                 f.name, f.offset, layout.point_step
-            ));
+            )));
         }
     }
     let step = layout.point_step as usize;
