@@ -4,3 +4,8 @@
 pub use sdftrack_core as core;
 
 pub mod log;
+
+#[cfg(feature = "cli")]
+pub mod plot;
+#[cfg(feature = "cli")]
+pub mod shape;

@@ -1,0 +1,21 @@
+//! Shape evaluation (`docs/metrics.md`, "Shape: ACD and Recall") and the mesh it needs.
+//!
+//! - [`KdTree`]: exact nearest-neighbour search over a point set.
+//! - [`acd`], [`recall`]: the paper's shape scores of a reconstruction against ground truth.
+//! - [`voxel_downsample`]: LiDAR_SOT's 0.05 m voxel filter of ground-truth points.
+//! - [`marching_cubes`]: the zero level set of an SDF as a closed triangle [`Mesh`], which
+//!   samples itself by area and writes PLY / OBJ.
+
+mod error;
+mod isosurface;
+mod kdtree;
+mod mesh;
+mod score;
+mod voxel;
+
+pub use error::ShapeError;
+pub use isosurface::marching_cubes;
+pub use kdtree::KdTree;
+pub use mesh::Mesh;
+pub use score::{acd, recall, RECALL_RADIUS};
+pub use voxel::voxel_downsample;
