@@ -5,3 +5,8 @@ pub use sdftrack_core as core;
 
 pub mod log;
 pub mod pipeline;
+
+#[cfg(feature = "cli")]
+pub mod plot;
+#[cfg(feature = "cli")]
+pub mod shape;
