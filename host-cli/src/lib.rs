@@ -3,4 +3,6 @@
 
 pub use sdftrack_core as core;
 
+#[cfg(feature = "cli")]
+pub mod family;
 pub mod log;
