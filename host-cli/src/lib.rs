@@ -4,3 +4,6 @@
 pub use sdftrack_core as core;
 
 pub mod log;
+pub mod model_io;
+#[cfg(feature = "cli")]
+pub mod train;

@@ -1,0 +1,163 @@
+//! Model files on the host: the shipped default model, loading and saving `.sdfm` blobs.
+//!
+//! A model file is exactly core's blob (see `sdftrack_core::model`), so the same bytes load on
+//! the host, in the browser and on the microcontroller.
+
+use crate::core::model::{DefaultMlp, ModelError};
+use std::fmt;
+use std::io::Write;
+use std::path::Path;
+
+/// The shipped default model (trained by `sdftrack train`, see `core/models/README.md`).
+pub const DEFAULT_MODEL: &[u8] = include_bytes!("../../core/models/default.sdfm");
+
+/// Why a model file could not be loaded or saved.
+#[derive(Debug)]
+pub enum ModelFileError {
+    /// Reading or writing the file failed.
+    Io {
+        /// The file.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file was read but is not a valid model for these dims.
+    Invalid {
+        /// The file.
+        path: String,
+        /// What core's parser rejected.
+        error: ModelError,
+    },
+}
+
+impl fmt::Display for ModelFileError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Io { path, source } => write!(f, "model file {path}: {source}"),
+            Self::Invalid { path, error } => write!(f, "model file {path}: {error}"),
+        }
+    }
+}
+
+impl std::error::Error for ModelFileError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Io { source, .. } => Some(source),
+            Self::Invalid { .. } => None,
+        }
+    }
+}
+
+/// Parses a blob into a boxed default-size model.
+pub fn parse_model(bytes: &[u8]) -> Result<Box<DefaultMlp>, ModelError> {
+    let mut m = Box::new(DefaultMlp::zeroed());
+    m.load_blob(bytes)?;
+    Ok(m)
+}
+
+/// The shipped default model.
+///
+/// The embedded blob is checked by this crate's tests (magic, dims, CRC, finite values), so
+/// a failure here means the build embedded a damaged file; that is a build bug, not input.
+pub fn load_default() -> Box<DefaultMlp> {
+    match parse_model(DEFAULT_MODEL) {
+        Ok(m) => m,
+        Err(e) => panic!("the embedded default model is invalid ({e}); rebuild with a good core/models/default.sdfm"),
+    }
+}
+
+/// Loads a model file; errors name the file.
+pub fn load_model_file(path: &Path) -> Result<Box<DefaultMlp>, ModelFileError> {
+    let bytes = std::fs::read(path).map_err(|source| ModelFileError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    parse_model(&bytes).map_err(|error| ModelFileError::Invalid {
+        path: path.display().to_string(),
+        error,
+    })
+}
+
+/// The model's blob bytes.
+pub fn encode_model(mlp: &DefaultMlp) -> Result<Vec<u8>, ModelError> {
+    let mut out = vec![0u8; DefaultMlp::BLOB_LEN];
+    let n = mlp.encode_blob(&mut out)?;
+    out.truncate(n);
+    Ok(out)
+}
+
+/// Saves a model file atomically (a temporary file beside it, then a rename), so readers
+/// never see a half-written model.
+pub fn save_model_file(path: &Path, mlp: &DefaultMlp) -> Result<(), ModelFileError> {
+    let bytes = encode_model(mlp).map_err(|error| ModelFileError::Invalid {
+        path: path.display().to_string(),
+        error,
+    })?;
+    write_atomic(path, &bytes).map_err(|source| ModelFileError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// Writes `bytes` to `path` through `path.tmp` and a rename.
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = std::path::PathBuf::from(tmp);
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::crc32::crc32;
+
+    #[test]
+    fn shipped_model_loads_and_its_checksum_matches() {
+        assert_eq!(DEFAULT_MODEL.len(), DefaultMlp::BLOB_LEN);
+        let (body, tail) = DEFAULT_MODEL.split_at(DEFAULT_MODEL.len() - 4);
+        assert_eq!(crc32(body).to_le_bytes(), tail);
+        let m = load_default();
+        // Re-encoding gives the same bytes: nothing was lost or reinterpreted.
+        assert_eq!(encode_model(&m).unwrap(), DEFAULT_MODEL);
+    }
+
+    #[test]
+    fn save_then_load_round_trips() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.sdfm");
+        let mut m = Box::new(DefaultMlp::zeroed());
+        m.fill_random(4);
+        m.mean_code[3] = 0.25;
+        save_model_file(&path, &m).unwrap();
+        let back = load_model_file(&path).unwrap();
+        assert_eq!(encode_model(&back).unwrap(), encode_model(&m).unwrap());
+        assert!(!dir.path().join("m.sdfm.tmp").exists());
+    }
+
+    #[test]
+    fn errors_name_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let missing = dir.path().join("missing.sdfm");
+        let e = load_model_file(&missing).unwrap_err();
+        assert!(e.to_string().contains("missing.sdfm"), "{e}");
+        let bad = dir.path().join("bad.sdfm");
+        let mut bytes = DEFAULT_MODEL.to_vec();
+        bytes[200] ^= 0x40;
+        std::fs::write(&bad, &bytes).unwrap();
+        let e = load_model_file(&bad).unwrap_err();
+        assert!(matches!(
+            e,
+            ModelFileError::Invalid {
+                error: ModelError::Checksum { .. },
+                ..
+            }
+        ));
+        assert!(e.to_string().contains("bad.sdfm"), "{e}");
+    }
+}
