@@ -47,6 +47,7 @@ impl Shape {
 ///
 /// Panics if the shapes disagree or a view reaches past its slice: both are bugs in the
 /// trainer, never a consequence of user input.
+#[allow(clippy::too_many_arguments)] // the BLAS signature: three matrices, their shapes, alpha, beta
 pub(crate) fn gemm(
     alpha: f32,
     a: &[f32],

@@ -29,7 +29,7 @@ impl Analytic {
     /// spread over the unit cube.
     pub fn family(i: usize) -> Self {
         let mut rng = SplitMix64::new(0xA11A_0000 ^ i as u64);
-        if i % 2 == 0 {
+        if i & 1 == 0 {
             Self::Sphere {
                 r: rng.uniform(0.2, 0.45),
             }
