@@ -3,6 +3,8 @@
 
 pub use sdftrack_core as core;
 
+#[cfg(feature = "cli")]
+pub mod family;
 pub mod log;
 pub mod model_io;
 #[cfg(feature = "cli")]
