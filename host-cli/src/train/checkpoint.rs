@@ -313,6 +313,23 @@ impl Checkpoint {
         })
     }
 
+    /// The decoder of this state as a core model, `mean_code` the mean of its codes (a model
+    /// from an unfinished run, e.g. to inspect progress).
+    pub fn to_model(&self) -> Box<crate::core::model::DefaultMlp> {
+        let mut m = Box::new(crate::core::model::DefaultMlp::zeroed());
+        super::batch_mlp::BatchMlp {
+            params: self.params.clone(),
+        }
+        .write_into(&mut m);
+        let codes: Vec<[f32; L]> = self
+            .codes
+            .chunks_exact(L)
+            .map(|c| core::array::from_fn(|k| c[k]))
+            .collect();
+        m.mean_code = super::trainer::mean_code(&codes);
+        m
+    }
+
     /// Checks that this checkpoint can continue a run with `want` (everything but the epoch
     /// count must match, and the epoch count may only grow).
     pub fn check_resumable(&self, want: &RunSettings) -> Result<(), CheckpointError> {

@@ -126,7 +126,7 @@ pub fn mean_abs_sdf(mlp: &DefaultMlp, z: &[f32; L], points: &[[f32; 3]]) -> f32 
 mod tests {
     use super::*;
     use crate::core::rng::SplitMix64;
-    use crate::train::{train, Analytic, Progress, TrainOptions};
+    use crate::train::{train, Analytic, Progress, ShapeSource, TrainOptions};
 
     #[test]
     fn code_gradient_matches_finite_differences() {

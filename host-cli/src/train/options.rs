@@ -10,6 +10,8 @@ use std::path::PathBuf;
 /// Where the training shapes come from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ShapeSource {
+    /// The procedural vehicle family's training shapes `Vehicle::training(0..shapes)`.
+    Family,
     /// Analytic spheres and boxes ([`Analytic::family`](super::Analytic::family)).
     Analytic,
 }
@@ -18,6 +20,7 @@ impl ShapeSource {
     /// The tag stored in checkpoints.
     pub fn tag(self) -> u8 {
         match self {
+            Self::Family => 0,
             Self::Analytic => 1,
         }
     }
@@ -66,17 +69,17 @@ pub struct TrainOptions {
 impl Default for TrainOptions {
     fn default() -> Self {
         Self {
-            shapes: 256,
-            samples_per_shape: 16384,
-            epochs: 60,
-            batch: 8192,
+            shapes: 192,
+            samples_per_shape: 8192,
+            epochs: 36,
+            batch: 4096,
             lr: 5e-4,
             lr_codes: 1e-3,
             code_reg: 1e-4,
             seed: 1,
             threads: 0,
             quick: false,
-            source: ShapeSource::Analytic,
+            source: ShapeSource::Family,
             checkpoint: None,
             checkpoint_every: 5,
             resume: None,

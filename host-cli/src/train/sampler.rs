@@ -124,6 +124,12 @@ impl ShapeSampler for Analytic {
     }
 }
 
+impl ShapeSampler for crate::family::Vehicle {
+    fn samples(&self, n: usize, rng: &mut SplitMix64) -> Vec<([f32; 3], f32)> {
+        self.training_samples(n, rng)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -14,6 +14,7 @@ use super::options::{Progress, ShapeSource, TrainError, TrainOptions, TrainRepor
 use super::sampler::{Analytic, ShapeSampler};
 use crate::core::model::DefaultMlp;
 use crate::core::rng::SplitMix64;
+use crate::family::Vehicle;
 use std::time::Instant;
 
 /// SDF truncation of the loss (model units).
@@ -33,6 +34,11 @@ pub fn lr_factor(epoch: usize, epochs: usize) -> f32 {
 pub fn train(opts: &TrainOptions, progress: Progress) -> Result<TrainReport, TrainError> {
     let o = opts.effective();
     match o.source {
+        ShapeSource::Family => {
+            let shapes: Vec<Vehicle> = (0..o.shapes as u32).map(Vehicle::training).collect();
+            let refs: Vec<&Vehicle> = shapes.iter().collect();
+            train_on(&refs, &o, o.source.tag(), progress)
+        }
         ShapeSource::Analytic => {
             let shapes: Vec<Analytic> = (0..o.shapes).map(Analytic::family).collect();
             let refs: Vec<&Analytic> = shapes.iter().collect();
@@ -319,6 +325,7 @@ mod tests {
     fn quick_training_learns() {
         let opts = TrainOptions {
             quick: true,
+            source: ShapeSource::Analytic,
             ..TrainOptions::default()
         };
         let r = train(&opts, Progress::Hidden).unwrap();
