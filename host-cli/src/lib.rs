@@ -6,9 +6,12 @@ pub use sdftrack_core as core;
 #[cfg(feature = "cli")]
 pub mod family;
 pub mod log;
+pub mod model_io;
 pub mod pipeline;
 
 #[cfg(feature = "cli")]
 pub mod plot;
 #[cfg(feature = "cli")]
 pub mod shape;
+#[cfg(feature = "cli")]
+pub mod train;
