@@ -4,3 +4,6 @@
 pub use sdftrack_core as core;
 
 pub mod log;
+
+#[cfg(feature = "cli")]
+pub mod quantize;

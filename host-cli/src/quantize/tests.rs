@@ -1,0 +1,359 @@
+//! Quantisation tests, and the `report` test that prints the numbers behind the design
+//! choices: `cargo test -p sdftrack --release quantize::tests::report -- --ignored --nocapture`.
+
+use super::*;
+use sdftrack_core::model::quant::{DzPath, QScratch};
+use sdftrack_core::model::{DefaultMlp, DefaultQMlp, Scratch, SdfGrad};
+use std::time::Instant;
+
+type M = Mlp<16, 32>;
+
+fn model(seed: u64) -> Box<M> {
+    let mut m = Box::new(M::zeroed());
+    m.fill_random(seed);
+    m
+}
+
+#[test]
+fn bad_inputs_are_refused_with_clear_errors() {
+    let m = model(1);
+    let pts = cube_points(10, 0.5, 2);
+    let codes = calibration_codes(&*m, 2, 0.3, 3);
+    let o = QuantizeOptions::default();
+    let err = |r: Result<Box<QMlp<16, 32>>, QuantizeError>| r.err().unwrap();
+    assert_eq!(
+        err(quantize(&*m, &[], &codes, &o)),
+        QuantizeError::Empty { what: "points" }
+    );
+    assert_eq!(
+        err(quantize(&*m, &pts, &[], &o)),
+        QuantizeError::Empty { what: "codes" }
+    );
+    let mut bad = pts.clone();
+    bad[4][1] = f32::NAN;
+    let e = err(quantize(&*m, &bad, &codes, &o));
+    assert_eq!(
+        e,
+        QuantizeError::NonFinite {
+            what: "point",
+            index: 4
+        }
+    );
+    assert_eq!(
+        e.to_string(),
+        "calibration point 4 has a non-finite coordinate"
+    );
+    let mut badz = codes.clone();
+    badz[1][0] = f32::INFINITY;
+    assert_eq!(
+        err(quantize(&*m, &pts, &badz, &o)),
+        QuantizeError::NonFinite {
+            what: "code",
+            index: 1
+        }
+    );
+    let p = QuantizeOptions {
+        percentile: 0.0,
+        ..o
+    };
+    assert!(matches!(
+        err(quantize(&*m, &pts, &codes, &p)),
+        QuantizeError::BadOption {
+            name: "percentile",
+            ..
+        }
+    ));
+    let h = QuantizeOptions { headroom: 0.5, ..o };
+    assert!(matches!(
+        err(quantize(&*m, &pts, &codes, &h)),
+        QuantizeError::BadOption {
+            name: "headroom",
+            ..
+        }
+    ));
+}
+
+#[test]
+fn percentiles_clip_below_the_maximum() {
+    let m = model(4);
+    let pts = cube_points(500, 0.5, 5);
+    let codes = calibration_codes(&*m, 3, 0.3, 6);
+    let max = calibrate(&*m, &pts, &codes, 1.0).unwrap();
+    let p90 = calibrate(&*m, &pts, &codes, 0.9).unwrap();
+    assert_eq!(max.input, p90.input);
+    for l in 0..4 {
+        assert!(
+            p90.act[l] < max.act[l] && p90.act[l] > 0.0,
+            "{l}: {p90:?} {max:?}"
+        );
+        assert!(p90.grad[l] <= max.grad[l] && p90.grad[l] > 0.0);
+    }
+    let mut v = vec![3.0, 1.0, 2.0, 4.0];
+    assert_eq!(percentile_of(&mut v, 0.5), 2.0);
+    assert_eq!(percentile_of(&mut v, 1.0), 4.0);
+    assert_eq!(percentile_of(&mut v, 0.01), 1.0);
+}
+
+#[test]
+fn quantized_model_is_deterministic_and_tracks_the_f32_model() {
+    let m = model(7);
+    let pts = cube_points(400, 0.5, 8);
+    let codes = calibration_codes(&*m, 4, 0.3, 9);
+    let o = QuantizeOptions::default();
+    let a = quantize(&*m, &pts, &codes, &o).unwrap();
+    let b = quantize(&*m, &pts, &codes, &o).unwrap();
+    let blob = |q: &QMlp<16, 32>| {
+        let mut v = vec![0u8; QMlp::<16, 32>::BLOB_LEN];
+        q.encode_blob(&mut v).unwrap();
+        v
+    };
+    assert_eq!(blob(&a), blob(&b));
+    let held = cube_points(300, 0.5, 10);
+    let z = calibration_codes(&*m, 1, 0.3, 11)[1];
+    let (cb, qcb) = (m.code_bias(&z), a.code_bias(&z));
+    let mut worst = 0.0f32;
+    let mut range = 0.0f32;
+    for p in held {
+        let f = m.sdf(&cb, p);
+        worst = worst.max((a.sdf(&qcb, p) - f).abs());
+        range = range.max(f.abs());
+    }
+    assert!(range > 0.05 && worst < 0.03 * range, "{worst} of {range}");
+}
+
+/// Error statistics of a quantised model against the f32 one.
+#[derive(Default, Debug)]
+struct Stats {
+    n: usize,
+    f_max: f32,
+    f_sum: f64,
+    dp_max: f32,
+    dp_sum: f64,
+    dp_ref: f64,
+    dz_sum: [f64; 2],
+    dz_ref: f64,
+}
+
+fn measure<const L: usize, const H: usize>(
+    m: &Mlp<L, H>,
+    q: &QMlp<L, H>,
+    codes: &[[f32; L]],
+    pts: &[[f32; 3]],
+) -> Stats {
+    let mut s = Stats::default();
+    let mut fs = Box::new(Scratch::<H>::new());
+    let mut qs = Box::new(QScratch::<H>::new());
+    let blank = SdfGrad {
+        sdf: 0.0,
+        dp: [0.0; 3],
+    };
+    for z in codes {
+        let (cb, qcb) = (m.code_bias(z), q.code_bias(z));
+        let mut r = vec![blank; pts.len()];
+        let mut rz = vec![[0.0f32; L]; pts.len()];
+        m.backward(&cb, pts, &mut r, Some(&mut rz), &mut fs);
+        for (k, path) in [DzPath::Integer, DzPath::Dequantised]
+            .into_iter()
+            .enumerate()
+        {
+            let mut o = vec![blank; pts.len()];
+            let mut oz = vec![[0.0f32; L]; pts.len()];
+            q.backward_with(&qcb, pts, &mut o, Some(&mut oz), &mut qs, path);
+            for i in 0..pts.len() {
+                let dzd: f64 = (0..L).map(|j| f64::from((oz[i][j] - rz[i][j]).abs())).sum();
+                s.dz_sum[k] += dzd / L as f64;
+                if k > 0 {
+                    continue;
+                }
+                let e = (o[i].sdf - r[i].sdf).abs();
+                s.f_max = s.f_max.max(e);
+                s.f_sum += f64::from(e);
+                let d = (0..3)
+                    .map(|j| (o[i].dp[j] - r[i].dp[j]).powi(2))
+                    .sum::<f32>()
+                    .sqrt();
+                s.dp_max = s.dp_max.max(d);
+                s.dp_sum += f64::from(d);
+                s.dp_ref += f64::from((0..3).map(|j| r[i].dp[j].powi(2)).sum::<f32>().sqrt());
+                s.dz_ref += (0..L).map(|j| f64::from(rz[i][j].abs())).sum::<f64>() / L as f64;
+                s.n += 1;
+            }
+        }
+    }
+    s
+}
+
+fn print_stats(label: &str, s: &Stats) {
+    let n = s.n as f64;
+    println!(
+        "  {label:<28} |df| max {:.5} mean {:.5} | |d dp| max {:.4} mean {:.4} (mean |dp| {:.3}) | |d dz| mean int {:.2e} f32 {:.2e} (mean |dz| {:.2e})",
+        s.f_max,
+        s.f_sum / n,
+        s.dp_max,
+        s.dp_sum / n,
+        s.dp_ref / n,
+        s.dz_sum[0] / n,
+        s.dz_sum[1] / n,
+        s.dz_ref / n
+    );
+}
+
+/// Points with `|f| < band` under the f32 model and the mean code: near the surface.
+fn near_surface(m: &DefaultMlp, n: usize, band: f32, seed: u64) -> Vec<[f32; 3]> {
+    let cb = m.code_bias(&m.mean_code);
+    let mut out = Vec::new();
+    let mut s = seed;
+    while out.len() < n && s < seed + 200 {
+        for p in cube_points(4096, 0.5, s) {
+            if m.sdf(&cb, p).abs() < band && out.len() < n {
+                out.push(p);
+            }
+        }
+        s += 1;
+    }
+    out
+}
+
+fn best_of(mut f: impl FnMut()) -> f64 {
+    (0..7)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Prints model sizes, errors against the f32 model for several quantisation choices, and
+/// kernel speed. Not a timed assertion: run it in release mode and read the numbers.
+#[test]
+#[ignore]
+fn report() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../core/models/default.sdfm");
+    let mut m = Box::new(DefaultMlp::zeroed());
+    let (trained, sigma) = match std::fs::read(path) {
+        Ok(bytes) => {
+            m.load_blob(&bytes)
+                .expect("core/models/default.sdfm is not a valid model");
+            (true, 0.1)
+        }
+        Err(_) => {
+            m.fill_random(0x5D_F7_2A_C0);
+            (false, 0.3)
+        }
+    };
+    println!(
+        "model: {} (codes: mean + N(0, {sigma}^2) per entry)",
+        if trained {
+            "trained core/models/default.sdfm"
+        } else {
+            "random He init (golden seed); no trained model yet"
+        }
+    );
+    println!(
+        "blob bytes: f32 {} int8 {} (ratio {:.2})",
+        DefaultMlp::BLOB_LEN,
+        DefaultQMlp::BLOB_LEN,
+        DefaultMlp::BLOB_LEN as f64 / DefaultQMlp::BLOB_LEN as f64
+    );
+
+    let calib_pts = {
+        let mut p = cube_points(2048, 0.5, 100);
+        p.extend(near_surface(&m, 1024, 0.05, 200));
+        p
+    };
+    let calib_codes = calibration_codes(&*m, 7, sigma, 300);
+    let held_codes = calibration_codes(&*m, 4, sigma, 400);
+    let held_cube = cube_points(2000, 0.5, 500);
+    let held_surf = near_surface(&m, 1000, 0.02, 600);
+    println!(
+        "held-out: {} cube points, {} near-surface points (|f| < 0.02), {} codes",
+        held_cube.len(),
+        held_surf.len(),
+        held_codes.len()
+    );
+    let configs = [
+        ("int16 act, max, headroom 1", ActBits::Int16, 1.0, 1.0),
+        ("int16 act, max, headroom 4", ActBits::Int16, 1.0, 4.0),
+        ("int8 act, max, headroom 1", ActBits::Int8, 1.0, 1.0),
+        ("int8 act, p99.9, headroom 1", ActBits::Int8, 0.999, 1.0),
+        ("int8 act, max, headroom 2", ActBits::Int8, 1.0, 2.0),
+    ];
+    let mut default_q = None;
+    for (label, bits, percentile, headroom) in configs {
+        let o = QuantizeOptions {
+            bits,
+            headroom,
+            percentile,
+        };
+        let q = quantize(&*m, &calib_pts, &calib_codes, &o).unwrap();
+        println!("{label}:");
+        print_stats(
+            "cube [-0.5, 0.5]^3",
+            &measure(&*m, &q, &held_codes, &held_cube),
+        );
+        if !held_surf.is_empty() {
+            print_stats("near surface", &measure(&*m, &q, &held_codes, &held_surf));
+        }
+        if o == QuantizeOptions::default() {
+            default_q = Some(q);
+        }
+    }
+
+    // Speed: one code, a batch of points, best of 7.
+    let q = default_q.expect("the default options are among the configs");
+    let pts = cube_points(4096, 0.5, 700);
+    let z = m.mean_code;
+    let (cb, qcb) = (m.code_bias(&z), q.code_bias(&z));
+    let mut out = vec![0.0f32; pts.len()];
+    let blank = SdfGrad {
+        sdf: 0.0,
+        dp: [0.0; 3],
+    };
+    let mut g = vec![blank; pts.len()];
+    let mut dz = vec![[0.0f32; 64]; pts.len()];
+    let mut fs = Box::new(Scratch::new());
+    let mut qs = Box::new(QScratch::new());
+    let tf = best_of(|| m.forward(&cb, &pts, &mut out));
+    let tq = best_of(|| q.forward(&qcb, &pts, &mut out));
+    let tfb = best_of(|| m.backward(&cb, &pts, &mut g, None, &mut fs));
+    let tqb = best_of(|| q.backward(&qcb, &pts, &mut g, None, &mut qs));
+    let tfz = best_of(|| m.backward(&cb, &pts, &mut g, Some(&mut dz), &mut fs));
+    let tqz =
+        best_of(|| q.backward_with(&qcb, &pts, &mut g, Some(&mut dz), &mut qs, DzPath::Integer));
+    let tqzf = best_of(|| {
+        q.backward_with(
+            &qcb,
+            &pts,
+            &mut g,
+            Some(&mut dz),
+            &mut qs,
+            DzPath::Dequantised,
+        )
+    });
+    let us = |t: f64| t * 1e6 / pts.len() as f64;
+    println!(
+        "speed ({} points, us/point, f32 / int, ratio f32/int; >1 means int is faster):",
+        pts.len()
+    );
+    println!(
+        "  forward            {:.3} / {:.3}  {:.2}",
+        us(tf),
+        us(tq),
+        tf / tq
+    );
+    println!(
+        "  forward+dp         {:.3} / {:.3}  {:.2}",
+        us(tfb),
+        us(tqb),
+        tfb / tqb
+    );
+    println!(
+        "  forward+dp+dz      {:.3} / {:.3}  {:.2} (int dz)  {:.3} {:.2} (f32 dz)",
+        us(tfz),
+        us(tqz),
+        tfz / tqz,
+        us(tqzf),
+        tfz / tqzf
+    );
+}
