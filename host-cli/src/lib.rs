@@ -15,3 +15,5 @@ pub mod plot;
 pub mod shape;
 #[cfg(feature = "cli")]
 pub mod train;
+#[cfg(feature = "cli")]
+pub mod quantize;
