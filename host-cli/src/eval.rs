@@ -6,7 +6,7 @@
 //! frames, thirds), not taken from the simulator, so any directory of logs can be scored.
 
 use crate::log::Tracklet;
-use crate::pipeline::{ground_truth, track, TrackOptions, TrackRun};
+use crate::pipeline::{ground_truth, track, track_embedded, TrackOptions, TrackRun};
 use rayon::prelude::*;
 use sdftrack_core::metrics::TrackingMetrics;
 use sdftrack_core::model::DefaultMlp;
@@ -34,6 +34,8 @@ pub struct EvalConfig {
     pub shape: ShapeSource,
     /// Run on every `subset`-th tracklet only (1 = all), for slow presets.
     pub subset: usize,
+    /// Track with the microcontroller's capacities (256 points, 1024 voxels).
+    pub embedded: bool,
 }
 
 /// The baseline's tracker settings: point-to-point ICP against the aggregated history with the
@@ -51,7 +53,7 @@ pub fn baseline_config() -> TrackerConfig {
 
 /// The rows of the paper's tables (Tables 3-4, Fig. 3) plus the baseline.
 pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
-    let row = |name: &str, config: TrackerConfig| EvalConfig { name: name.into(), config, shape: ShapeSource::Decoder, subset: 1 };
+    let row = |name: &str, config: TrackerConfig| EvalConfig { name: name.into(), config, shape: ShapeSource::Decoder, subset: 1, embedded: false };
     let fast = TrackerConfig::fast();
     let mut rows = vec![row("full (fast)", fast)];
     let mut paper = row("full (paper)", TrackerConfig::paper());
@@ -60,7 +62,10 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
     rows.push(row("w/o shape loss", TrackerConfig { use_shape_loss: false, ..fast }));
     rows.push(row("w/o Chamfer loss", TrackerConfig { use_chamfer: false, ..fast }));
     rows.push(row("w/o regulariser", TrackerConfig { use_regulariser: false, ..fast }));
-    rows.push(EvalConfig { name: "baseline (ICP)".into(), config: baseline_config(), shape: ShapeSource::Aggregated, subset: 1 });
+    rows.push(EvalConfig { name: "baseline (ICP)".into(), config: baseline_config(), shape: ShapeSource::Aggregated, subset: 1, embedded: false });
+    let mut embedded = row("full (fast, embedded capacities)", fast);
+    embedded.embedded = true;
+    rows.push(embedded);
     for n in [0u32, 1, 5, 10] {
         rows.push(row(&format!("adapt first {n}"), TrackerConfig { adapt_frames: n, ..fast }));
     }
@@ -242,7 +247,7 @@ pub fn run_config(cfg: &EvalConfig, model: &DefaultMlp, suite: &[(String, Trackl
         .filter_map(|&i| {
             let (_, t) = &suite[i];
             let opts = TrackOptions { config: cfg.config, ..TrackOptions::default() };
-            let run = track(model, t, &opts).ok()?;
+            let run = if cfg.embedded { track_embedded(model, t, &opts) } else { track(model, t, &opts) }.ok()?;
             let s = score_run(i, t, &run, model, cfg.shape);
             progress();
             Some(s)

@@ -17,3 +17,7 @@ pub mod shape;
 pub mod train;
 #[cfg(feature = "cli")]
 pub mod quantize;
+#[cfg(feature = "cli")]
+pub mod eval;
+#[cfg(feature = "cli")]
+pub mod shape_eval;

@@ -14,7 +14,7 @@ mod score;
 mod voxel;
 
 pub use error::ShapeError;
-pub use isosurface::marching_cubes;
+pub use isosurface::{marching_cubes, marching_cubes_grid};
 pub use kdtree::KdTree;
 pub use mesh::Mesh;
 pub use score::{acd, recall, RECALL_RADIUS};
