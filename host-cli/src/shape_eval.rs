@@ -7,6 +7,7 @@ use crate::pipeline::{ground_truth, TrackRun};
 use crate::shape::{acd, marching_cubes_grid, recall, voxel_downsample, Mesh};
 use rayon::prelude::*;
 use sdftrack_core::model::{DefaultMlp, DEFAULT_LATENT};
+use sdftrack_core::rng::SplitMix64;
 use serde::Serialize;
 
 /// Grid cells along each axis of the reconstruction grid.
@@ -93,4 +94,214 @@ pub fn score_tracklet_shape(t: &Tracklet, run: &TrackRun, model: &DefaultMlp, so
     let (acd_points, recall_points) = score(&gt_points);
     let (acd_surface, recall_surface) = score(surface);
     Some(ShapeScores { acd_surface, recall_surface, acd_points, recall_points })
+}
+
+/// A decoder's field sampled once on a grid (in batches) and interpolated trilinearly: fast
+/// enough to sphere-trace for pictures, where one decoder call per ray step would not be.
+#[derive(Debug)]
+pub struct GridField {
+    lo: [f32; 3],
+    hi: [f32; 3],
+    n: usize,
+    values: Vec<f32>,
+}
+
+impl GridField {
+    /// Samples `f(., code)` on an `n`-cell grid over [-0.5, 0.5]^3 (model frame).
+    pub fn of_decoder(model: &DefaultMlp, code: &[f32; DEFAULT_LATENT], n: usize) -> Self {
+        let (lo, hi) = ([-0.5f32; 3], [0.5f32; 3]);
+        let s = n + 1;
+        let coord = |i: usize| -0.5 + i as f32 / n as f32;
+        let cb = model.code_bias(code);
+        let mut values = vec![0.0f32; s * s * s];
+        values.par_chunks_mut(s * s).enumerate().for_each(|(kz, slice)| {
+            let pts: Vec<[f32; 3]> = (0..s * s).map(|g| [coord(g % s), coord(g / s), coord(kz)]).collect();
+            model.forward(&cb, &pts, slice);
+        });
+        Self { lo, hi, n, values }
+    }
+
+    /// The interpolated value at `p` (outside the grid: the distance to it plus the border
+    /// value, so rays from outside are drawn in).
+    pub fn value(&self, p: [f32; 3]) -> f32 {
+        let s = self.n + 1;
+        let mut outside = 0.0f32;
+        let mut idx = [0usize; 3];
+        let mut t = [0.0f32; 3];
+        for k in 0..3 {
+            let c = p[k].clamp(self.lo[k], self.hi[k]);
+            outside += (p[k] - c) * (p[k] - c);
+            let u = (c - self.lo[k]) / (self.hi[k] - self.lo[k]) * self.n as f32;
+            let i = (u.floor() as usize).min(self.n - 1);
+            idx[k] = i;
+            t[k] = u - i as f32;
+        }
+        let at = |i: usize, j: usize, k: usize| self.values[(k * s + j) * s + i];
+        let mut v = 0.0;
+        for (dk, wk) in [(0, 1.0 - t[2]), (1, t[2])] {
+            for (dj, wj) in [(0, 1.0 - t[1]), (1, t[1])] {
+                for (di, wi) in [(0, 1.0 - t[0]), (1, t[0])] {
+                    v += wi * wj * wk * at(idx[0] + di, idx[1] + dj, idx[2] + dk);
+                }
+            }
+        }
+        v + outside.sqrt()
+    }
+}
+
+/// A spinning-LiDAR view of one object alone: 64 beams from +2 to -24.9 degrees (HDL-64E-like),
+/// 0.16 degree azimuth steps over the sector the object covers, range noise sigma 2 cm, rays
+/// sphere-traced against `sdf` (object frame, metres). Returns the hit points.
+pub fn lidar_view(sdf: &(dyn Fn([f32; 3]) -> f32 + Sync), sensor: [f32; 3], half_extent: f32, seed: u64) -> Vec<[f32; 3]> {
+    let (dx, dy) = (-sensor[0], -sensor[1]);
+    let dist = dx.hypot(dy);
+    let centre = dy.atan2(dx);
+    let half_angle = (half_extent * 1.2 / dist.max(1e-3)).atan();
+    let az_step = 0.16f32.to_radians();
+    let steps = (2.0 * half_angle / az_step).ceil() as usize;
+    let mut rng = SplitMix64::new(seed);
+    let mut out = Vec::new();
+    for b in 0..64 {
+        let el = (2.0 - 26.9 * b as f32 / 63.0).to_radians();
+        for a in 0..=steps {
+            let az = centre - half_angle + a as f32 * az_step;
+            let d = [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()];
+            let mut t = (dist - 2.0 * half_extent).max(0.0);
+            let max = dist + 2.0 * half_extent;
+            while t < max {
+                let p = [sensor[0] + t * d[0], sensor[1] + t * d[1], sensor[2] + t * d[2]];
+                let f = sdf(p);
+                if f < 1e-3 {
+                    let r = t + 0.02 * rng.normal();
+                    out.push([sensor[0] + r * d[0], sensor[1] + r * d[1], sensor[2] + r * d[2]]);
+                    break;
+                }
+                t += f.max(1e-3);
+            }
+        }
+    }
+    out
+}
+
+/// One row of the shape-eval table.
+#[derive(Debug, Clone, Serialize)]
+pub struct ShapeEvalRow {
+    /// Which input the code was fitted to.
+    pub input: String,
+    /// Mean input points per shape.
+    pub points: f64,
+    /// ACD (m^2 x100) against the true surface, mean over shapes.
+    pub acd_x100: f64,
+    /// Recall@0.2 m (%), mean over shapes.
+    pub recall: f64,
+}
+
+/// The shape-eval report.
+#[derive(Debug, Clone, Serialize)]
+pub struct ShapeEvalReport {
+    /// Held-out shapes evaluated.
+    pub shapes: usize,
+    /// The rows.
+    pub rows: Vec<ShapeEvalRow>,
+}
+
+impl ShapeEvalReport {
+    /// A Markdown table.
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "Held-out shapes: {}\n\n| input | points | ACD (m^2 x100) | Recall@0.2 m (%) |\n|---|---|---|---|\n",
+            self.shapes
+        );
+        for r in &self.rows {
+            s.push_str(&format!("| {} | {:.0} | {:.3} | {:.1} |\n", r.input, r.points, r.acd_x100, r.recall));
+        }
+        s
+    }
+}
+
+fn shape_scores_vs_surface(model: &DefaultMlp, code: &[f32; DEFAULT_LATENT], v: &crate::family::Vehicle, surface: &[[f32; 3]]) -> (f64, f64) {
+    let (l, w, h) = v.size();
+    let Some(mesh) = tracked_mesh(model, code, [l, w, h], v.model_scale()) else {
+        return (f64::NAN, f64::NAN);
+    };
+    let recon = mesh.sample(MESH_SAMPLES, 0x5eed);
+    if recon.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    (acd(surface, &recon).unwrap_or(f64::NAN) * 100.0, recall(surface, &recon, RECALL_RADIUS).unwrap_or(f64::NAN))
+}
+
+/// Fits codes (Eq. 3) to held-out shapes from dense points, one LiDAR view at 10 m and at
+/// 30 m, and 10 views along a drive-by, and scores each against the true surface, with the
+/// mean shape as the reference row.
+pub fn shape_eval(model: &DefaultMlp, shapes: usize) -> ShapeEvalReport {
+    use crate::family::Vehicle;
+    use crate::train::{fit_code, FitOptions};
+    let inputs = ["mean shape (no fit)", "dense surface (4000 points)", "one view at 10 m", "one view at 30 m", "10 views along a drive-by"];
+    let per_shape: Vec<Vec<(f64, f64, f64)>> = (0..shapes as u32)
+        .into_par_iter()
+        .map(|i| {
+            let v = Vehicle::heldout(i);
+            let s = v.model_scale();
+            let (l, w, h) = v.size();
+            let half = 0.5 * l.max(w).max(h);
+            let mut rng = sdftrack_core::rng::SplitMix64::new(1000 + u64::from(i));
+            let surface = v.sample_surface(MESH_SAMPLES, &mut rng);
+            let sdf = |p: [f32; 3]| v.sdf(p);
+            let sensor_z = -0.5 * h + 1.8;
+            let at = |d: f32, deg: f32| [d * deg.to_radians().cos(), d * deg.to_radians().sin(), sensor_z];
+            let views: Vec<Vec<[f32; 3]>> = vec![
+                v.sample_surface(4000, &mut rng),
+                lidar_view(&sdf, at(10.0, 40.0), half, 1),
+                lidar_view(&sdf, at(30.0, 40.0), half, 2),
+                (0..10).flat_map(|k| lidar_view(&sdf, [-20.0 + 40.0 * k as f32 / 9.0, 8.0, sensor_z], half, 10 + k)).collect(),
+            ];
+            let mut row = vec![{
+                let (a, r) = shape_scores_vs_surface(model, &model.mean_code, &v, &surface);
+                (0.0, a, r)
+            }];
+            for pts in views {
+                let model_pts: Vec<[f32; 3]> = pts.iter().map(|p| p.map(|c| c * s)).collect();
+                let code = if model_pts.is_empty() { model.mean_code } else { fit_code(model, &model_pts, &FitOptions::default()) };
+                let (a, r) = shape_scores_vs_surface(model, &code, &v, &surface);
+                row.push((pts.len() as f64, a, r));
+            }
+            row
+        })
+        .collect();
+    let rows = inputs
+        .iter()
+        .enumerate()
+        .map(|(k, name)| {
+            let n = per_shape.len().max(1) as f64;
+            let col = |f: fn(&(f64, f64, f64)) -> f64| per_shape.iter().map(|r| f(&r[k])).sum::<f64>() / n;
+            ShapeEvalRow { input: (*name).to_string(), points: col(|x| x.0), acd_x100: col(|x| x.1), recall: col(|x| x.2) }
+        })
+        .collect();
+    ShapeEvalReport { shapes, rows }
+}
+
+/// A PNG contact sheet: held-out shapes (truth) next to their reconstructions from dense
+/// points, rendered from the same 3/4 view.
+pub fn contact_sheet(model: &DefaultMlp, shapes: usize, path: &std::path::Path) -> Result<(), crate::plot::PlotError> {
+    use crate::family::Vehicle;
+    use crate::plot::{render_sdf, View};
+    use crate::train::{fit_code, FitOptions};
+    let mut images = Vec::new();
+    let mut labels = Vec::new();
+    for i in 0..shapes as u32 {
+        let v = Vehicle::heldout(i);
+        let s = v.model_scale();
+        let mut rng = sdftrack_core::rng::SplitMix64::new(77 + u64::from(i));
+        let pts: Vec<[f32; 3]> = v.sample_surface(4000, &mut rng).iter().map(|p| p.map(|c| c * s)).collect();
+        let code = fit_code(model, &pts, &FitOptions::default());
+        let grid = GridField::of_decoder(model, &code, 64);
+        let view = View::three_quarter(0.5);
+        images.push(render_sdf(|p| v.sdf_model(p), &view, 200, 150)?);
+        images.push(render_sdf(|p| grid.value(p), &view, 200, 150)?);
+        labels.push(format!("{} {} truth", i, v.class.name()));
+        labels.push(format!("{} reconstruction", i));
+    }
+    let pairs: Vec<(&str, crate::plot::Image)> = labels.iter().map(|l| l.as_str()).zip(images).collect();
+    crate::plot::contact_sheet(&pairs, 4, path)
 }
