@@ -87,28 +87,18 @@ pub struct TrackletInfo {
     pub difficulty: &'static str,
 }
 
-/// Mean distance from the sensor: the simulator records the sensor positions in its metadata
-/// (`sensor_xy`); without them, the log frame's origin is taken as the sensor (sensor-frame
+/// Mean distance of the target from the sensor: the simulator records it in its metadata
+/// (`distance_mean`); without it the log frame's origin is taken as the sensor (sensor-frame
 /// logs such as KITTI).
 fn mean_distance(t: &Tracklet, gt: &[Option<sdftrack_core::geometry::BoundingBox>]) -> f64 {
-    let sensor: Vec<[f64; 2]> = t
-        .metadata
-        .get("sdftrack.sim")
-        .and_then(|m| m.get("sensor_xy"))
-        .and_then(|s| serde_json::from_str::<Vec<[f64; 2]>>(s).ok())
-        .unwrap_or_default();
-    let (mut sum, mut n) = (0.0, 0usize);
-    for (i, b) in gt.iter().enumerate() {
-        if let Some(b) = b {
-            let s = sensor.get(i).copied().unwrap_or([0.0, 0.0]);
-            sum += (f64::from(b.pose.x) - s[0]).hypot(f64::from(b.pose.y) - s[1]);
-            n += 1;
-        }
+    if let Some(d) = t.metadata.get("sdftrack.sim").and_then(|m| m.get("distance_mean")).and_then(|s| s.parse::<f64>().ok()) {
+        return d;
     }
-    if n > 0 {
-        sum / n as f64
-    } else {
+    let d: Vec<f64> = gt.iter().flatten().map(|b| f64::from(b.pose.x).hypot(f64::from(b.pose.y))).collect();
+    if d.is_empty() {
         0.0
+    } else {
+        d.iter().sum::<f64>() / d.len() as f64
     }
 }
 
