@@ -6,3 +6,5 @@ pub use sdftrack_core as core;
 #[cfg(feature = "cli")]
 pub mod family;
 pub mod log;
+#[cfg(feature = "cli")]
+pub mod sim;

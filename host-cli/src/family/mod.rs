@@ -11,7 +11,7 @@
 //! targets and the evaluation.
 
 mod class;
-mod primitives;
+pub(crate) mod primitives;
 mod sampling;
 mod vehicle;
 

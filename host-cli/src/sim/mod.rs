@@ -1,0 +1,41 @@
+//! The LiDAR simulator: scenes with a held-out target vehicle, clutter and a spinning LiDAR,
+//! rendered into [`Tracklet`](crate::log::Tracklet) logs with ground truth.
+//!
+//! - [`Ground`]: sloped (up to 2 %), rough (a few cm) height field.
+//! - [`Scene`]: the target (a held-out [`Vehicle`](crate::family::Vehicle)) on a [`Path`]
+//!   ([`Maneuver`]: cruise, accelerate, brake, turn, lane change, stop and go, weave; yaw
+//!   follows the velocity), a static or moving ego sensor, parked and moving cars (training
+//!   shapes, never the target; some pass between sensor and target), poles, walls, bushes.
+//! - [`LidarConfig`]: HDL-64E-like by default (64 beams, +2 to -24.9 deg), 32 and 16 beam
+//!   variants, 0.17 deg azimuth steps, 10 Hz, 2 cm range noise, 3 % dropouts, 100 m range.
+//! - [`cast_scan`]: rays over the azimuth sector around the target, sphere-traced against the
+//!   exact SDFs of the objects whose boxes they cross and the ground.
+//! - [`suite`], [`simulate`], [`assign_difficulty`], [`run_simulate`]: suites of tracklets,
+//!   their difficulty split (LiDAR_SOT rule) and files (one MCAP each plus `suite.json`).
+//!
+//! Everything is deterministic in the seeds.
+
+mod ground;
+mod lidar;
+mod objects;
+mod output;
+mod raycast;
+mod scene;
+mod suite;
+mod trajectory;
+
+pub use ground::Ground;
+pub use lidar::{BeamPattern, LidarConfig};
+pub use objects::{Placed, Shape};
+pub use output::{run_simulate, tracklet_file_name, SimError, SimOptions, SuiteEntry, SuiteIndex};
+pub use raycast::{cast_scan, target_sector, ScanReturns};
+pub use scene::{Scene, SensorPose};
+pub use suite::{
+    assign_difficulty, simulate, simulate_frames, simulate_full, split_by_points, suite,
+    Difficulty, EgoMode, SimTracklet, SuiteKind, TrackletSpec, DIFFICULTY_FRAMES, SIM_METADATA,
+    TARGET_ID, TRUE_SURFACE_POINTS,
+};
+pub use trajectory::{Maneuver, Path, PathState};
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,207 @@
+//! Writing a suite to disk: one MCAP file per tracklet plus `suite.json`.
+
+use super::lidar::LidarConfig;
+use super::suite::{simulate_frames, simulate_full, split_by_points, suite};
+use super::suite::{SuiteKind, DIFFICULTY_FRAMES, SIM_METADATA};
+use crate::log::{write_tracklet_file, LogError};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Options of [`run_simulate`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SimOptions {
+    /// The LiDAR every tracklet of the suite uses.
+    pub lidar: LidarConfig,
+}
+
+/// Why a suite could not be written.
+#[derive(Debug)]
+pub enum SimError {
+    /// A bad option (what is wrong).
+    Options(String),
+    /// A file-system error on `path`.
+    Io {
+        /// The path.
+        path: PathBuf,
+        /// The error.
+        message: String,
+    },
+    /// The log writer failed.
+    Log(LogError),
+}
+
+impl fmt::Display for SimError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SimError::Options(m) => write!(f, "invalid simulator option: {m}"),
+            SimError::Io { path, message } => write!(f, "{}: {message}", path.display()),
+            SimError::Log(e) => write!(f, "writing a tracklet: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for SimError {}
+
+/// One line of `suite.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SuiteEntry {
+    /// File name, relative to the suite directory (`t000.mcap`).
+    pub file: String,
+    /// `easy`, `medium` or `hard`.
+    pub difficulty: String,
+    /// Mean target points over the first 10 frames.
+    pub mean_points_first10: f32,
+    /// Mean target points over all frames.
+    pub mean_points: f32,
+    /// Mean sensor-to-target distance (m).
+    pub mean_distance: f32,
+    /// Number of scans.
+    pub frames: usize,
+    /// The target's class.
+    pub class: String,
+    /// The target's held-out shape index.
+    pub shape_index: u32,
+    /// The target's manoeuvre.
+    pub maneuver: String,
+    /// The sensor's motion.
+    pub ego: String,
+}
+
+/// `suite.json`: what [`run_simulate`] wrote.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SuiteIndex {
+    /// `standard` or `mini`.
+    pub suite: String,
+    /// The suite seed.
+    pub seed: u64,
+    /// The beam pattern.
+    pub sensor: String,
+    /// Horizontal resolution (deg).
+    pub h_res_deg: f32,
+    /// One entry per tracklet, in suite order.
+    pub tracklets: Vec<SuiteEntry>,
+}
+
+/// File name of tracklet `i`.
+pub fn tracklet_file_name(i: usize) -> String {
+    format!("t{i:03}.mcap")
+}
+
+/// Simulates suite `kind` of `seed` with `options` into `out_dir` (created if missing): one
+/// MCAP per tracklet and `suite.json`. `progress(done, total)` is called (from worker
+/// threads) as tracklets finish. On error everything written so far is removed.
+///
+/// Two passes: the first 10 scans of every tracklet give the difficulty split; the full
+/// simulation then writes each file (with its difficulty in the metadata) as soon as it is
+/// done, so the whole suite never has to be held in memory.
+pub fn run_simulate(
+    out_dir: &Path,
+    kind: SuiteKind,
+    seed: u64,
+    options: &SimOptions,
+    progress: impl Fn(usize, usize) + Sync,
+) -> Result<SuiteIndex, SimError> {
+    options.lidar.validate().map_err(SimError::Options)?;
+    let created_dir = !out_dir.exists();
+    std::fs::create_dir_all(out_dir).map_err(|e| SimError::Io {
+        path: out_dir.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    let mut specs = suite(kind, seed);
+    for s in &mut specs {
+        s.lidar = options.lidar;
+    }
+    let total = specs.len();
+    let prefix: Vec<f32> = specs
+        .par_iter()
+        .map(|s| simulate_frames(s, DIFFICULTY_FRAMES).mean_points_first10())
+        .collect();
+    let difficulty = split_by_points(&prefix);
+
+    let done = AtomicUsize::new(0);
+    let written: Vec<Result<SuiteEntry, (PathBuf, SimError)>> = specs
+        .par_iter()
+        .zip(difficulty.par_iter())
+        .map(|(spec, &d)| {
+            let mut sim = simulate_full(spec);
+            // The split of the whole suite, from the first pass.
+            sim.difficulty = Some(d);
+            sim.tracklet
+                .metadata
+                .entry(SIM_METADATA.to_string())
+                .or_default()
+                .insert("difficulty".to_string(), d.name().to_string());
+            let file = tracklet_file_name(spec.index);
+            let path = out_dir.join(&file);
+            let res = write_tracklet_file(&path, &sim.tracklet).map_err(SimError::Log);
+            let n = done.fetch_add(1, Ordering::SeqCst) + 1;
+            progress(n, total);
+            res.map_err(|e| (path, e))?;
+            let class = sim
+                .tracklet
+                .metadata
+                .get(SIM_METADATA)
+                .and_then(|m| m.get("class"))
+                .cloned()
+                .unwrap_or_default();
+            Ok(SuiteEntry {
+                file,
+                difficulty: d.name().to_string(),
+                mean_points_first10: sim.mean_points_first10(),
+                mean_points: sim.mean_points(),
+                mean_distance: sim.mean_distance(),
+                frames: sim.target_points.len(),
+                class,
+                shape_index: spec.target_shape,
+                maneuver: spec.maneuver.name().to_string(),
+                ego: spec.ego.name().to_string(),
+            })
+        })
+        .collect();
+
+    let cleanup = |dir: &Path| {
+        for i in 0..total {
+            let _ = std::fs::remove_file(dir.join(tracklet_file_name(i)));
+        }
+        let _ = std::fs::remove_file(dir.join("suite.json"));
+        if created_dir {
+            let _ = std::fs::remove_dir(dir);
+        }
+    };
+    let mut entries = Vec::with_capacity(total);
+    for r in written {
+        match r {
+            Ok(e) => entries.push(e),
+            Err((_, e)) => {
+                cleanup(out_dir);
+                return Err(e);
+            }
+        }
+    }
+    let index = SuiteIndex {
+        suite: kind.name().to_string(),
+        seed,
+        sensor: options.lidar.pattern.name().to_string(),
+        h_res_deg: options.lidar.h_res_deg,
+        tracklets: entries,
+    };
+    let json_path = out_dir.join("suite.json");
+    let json = serde_json::to_string_pretty(&index).map_err(|e| SimError::Io {
+        path: json_path.clone(),
+        message: e.to_string(),
+    });
+    let res = json.and_then(|j| {
+        std::fs::write(&json_path, j).map_err(|e| SimError::Io {
+            path: json_path.clone(),
+            message: e.to_string(),
+        })
+    });
+    if let Err(e) = res {
+        cleanup(out_dir);
+        return Err(e);
+    }
+    Ok(index)
+}

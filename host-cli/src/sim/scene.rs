@@ -1,0 +1,447 @@
+//! A scene: ground, the target on its path, the ego sensor, and the clutter around them.
+//!
+//! The target's path doubles as the road: lanes are lateral offsets from it (3.5 m apart),
+//! parked cars, poles, bushes and walls line it, and moving cars drive along it in other
+//! lanes (some timed to pass between a static sensor and the target). Any clutter whose
+//! footprint would ever overlap the target or the ego (with a margin) is left out, as are
+//! parked objects that a moving car would hit. The ego vehicle itself is not drawn (its
+//! sensor sits on its roof and sees over it). Vehicles stand level on the ground plane at
+//! their centre (4-DoF poses: the up-to-2 % slope tilts nothing).
+
+use super::ground::Ground;
+use super::objects::{footprint, footprints_overlap, Placed, Shape};
+use super::suite::{EgoMode, TrackletSpec};
+use super::trajectory::Path;
+use crate::family::{Vehicle, HELDOUT_SEED};
+use sdftrack_core::geometry::{BoundingBox, Pose};
+use sdftrack_core::rng::SplitMix64;
+use std::f32::consts::PI;
+use std::sync::Arc;
+
+/// Lane width (m).
+const LANE: f32 = 3.5;
+
+/// How a clutter object moves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Motion {
+    /// Fixed pose (z is the height of its centre above the ground plane).
+    Fixed(Pose),
+    /// Along the road: arc length `s0 + speed * t` at `lateral`, facing backwards if `reverse`.
+    Road {
+        s0: f32,
+        speed: f32,
+        lateral: f32,
+        reverse: bool,
+    },
+}
+
+/// One clutter object.
+#[derive(Debug, Clone)]
+struct Clutter {
+    shape: Arc<Shape>,
+    motion: Motion,
+    /// Track id when it is a vehicle.
+    track_id: Option<String>,
+}
+
+/// Where the ego sensor is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Ego {
+    /// Fixed at (x, y).
+    Static { x: f32, y: f32 },
+    /// On the road, `gap` metres (oscillating by `wobble`) behind (`sign = -1`) or ahead of
+    /// the target along the path, at `lateral`.
+    OnRoad {
+        gap: f32,
+        sign: f32,
+        lateral: f32,
+        wobble: f32,
+        period: f32,
+        phase: f32,
+    },
+}
+
+/// A built scene, fixed for the whole tracklet.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    /// The ground.
+    pub ground: Ground,
+    /// The target's shape (a held-out vehicle).
+    pub target: Arc<Vehicle>,
+    target_shape: Arc<Shape>,
+    path: Path,
+    ego: Ego,
+    clutter: Vec<Clutter>,
+    mount_height: f32,
+}
+
+/// The sensor at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorPose {
+    /// Sensor origin (world, m).
+    pub origin: [f32; 3],
+    /// Heading of the sensor's zero azimuth (rad).
+    pub yaw: f32,
+}
+
+impl Scene {
+    /// Builds the scene of `spec` (deterministic in `spec.seed`).
+    pub fn build(spec: &TrackletSpec) -> Scene {
+        let mut rng = SplitMix64::new(spec.seed ^ 0x5CE4_E000_0000_0001);
+        let roughness = rng.uniform(0.01, 0.04);
+        let ground = Ground::random(&mut rng, 0.02, roughness);
+        let target = Arc::new(Vehicle::generate(HELDOUT_SEED, spec.target_shape));
+        let target_shape = Arc::new(Shape::Vehicle(target.clone()));
+        let duration = spec.frames as f32 / spec.lidar.rate_hz;
+        let yaw0 = rng.uniform(-PI, PI);
+        let slow = spec.ego == EgoMode::Static;
+        let path = Path::generate(
+            spec.maneuver,
+            duration + 0.5,
+            (0.0, 0.0, yaw0),
+            slow,
+            &mut rng,
+        );
+
+        let mut scene = Scene {
+            ground,
+            target,
+            target_shape,
+            path,
+            ego: Ego::Static { x: 0.0, y: 0.0 },
+            clutter: Vec::new(),
+            mount_height: spec.lidar.mount_height,
+        };
+        scene.ego = scene.place_ego(spec, &mut rng);
+        scene.add_clutter(spec, &mut rng);
+        scene
+    }
+
+    fn place_ego(&self, spec: &TrackletSpec, rng: &mut SplitMix64) -> Ego {
+        let d = spec.distance;
+        match spec.ego {
+            EgoMode::Static => {
+                let side = if rng.next_f32() < 0.5 { 1.0 } else { -1.0 };
+                let ahead = if rng.next_f32() < 0.6 { 1.0 } else { -1.0 };
+                let mut lat = (d * rng.uniform(0.3, 1.0)).clamp(4.5_f32.min(d), d);
+                for attempt in 0..8 {
+                    let a = ahead * (d * d - lat * lat).max(0.0).sqrt();
+                    let (x, y, _) = self.path.at_arc(a, side * lat);
+                    let ego = Ego::Static { x, y };
+                    if self.ego_clear_of_target(&ego, spec) {
+                        return ego;
+                    }
+                    // Too close to the target's path somewhere: move further out.
+                    lat += 3.0 * (attempt + 1) as f32;
+                }
+                let (x, y, _) = self.path.at_arc(0.0, side * (lat + 30.0));
+                Ego::Static { x, y }
+            }
+            EgoMode::Follow | EgoMode::Lead => {
+                let sign = if spec.ego == EgoMode::Follow {
+                    -1.0
+                } else {
+                    1.0
+                };
+                // Close range only side by side: an adjacent lane.
+                let lateral = if d < 9.0 || rng.next_f32() < 0.4 {
+                    if rng.next_f32() < 0.5 {
+                        LANE
+                    } else {
+                        -LANE
+                    }
+                } else {
+                    0.0
+                };
+                let gap = (d * d - lateral * lateral).max(1.0).sqrt();
+                Ego::OnRoad {
+                    gap,
+                    sign,
+                    lateral,
+                    wobble: rng.uniform(0.0, 0.2),
+                    period: rng.uniform(6.0, 15.0),
+                    phase: rng.uniform(0.0, 2.0 * PI),
+                }
+            }
+        }
+    }
+
+    fn ego_clear_of_target(&self, ego: &Ego, spec: &TrackletSpec) -> bool {
+        (0..spec.frames).all(|k| {
+            let t = k as f32 / spec.lidar.rate_hz;
+            let s = self.ego_pose(ego, t);
+            let tb = self.target_box(t);
+            let fp = footprint(tb.pose, 0.5 * tb.l + 1.5, 0.5 * tb.w + 1.5);
+            let me = footprint(Pose::new(s.origin[0], s.origin[1], 0.0, 0.0), 0.3, 0.3);
+            !footprints_overlap(&fp, &me)
+        })
+    }
+
+    fn add_clutter(&mut self, spec: &TrackletSpec, rng: &mut SplitMix64) {
+        let density = spec.clutter.clamp(0.0, 1.0);
+        let len = self.path.length();
+        let mut candidates: Vec<Clutter> = Vec::new();
+        let train_index = |rng: &mut SplitMix64| rng.below(1_000_000);
+        let mut car_no = 0usize;
+        let next_id = |n: &mut usize| {
+            *n += 1;
+            Some(format!("car_{:02}", *n))
+        };
+        // Moving cars first: they have priority over parked objects.
+        let movers = (density * 4.0).round() as usize;
+        for _ in 0..movers {
+            let v = Vehicle::training(train_index(rng));
+            let lane = [LANE, -LANE, 2.0 * LANE][rng.below(3) as usize];
+            let reverse = lane < 0.0 && rng.next_f32() < 0.6;
+            candidates.push(Clutter {
+                shape: Arc::new(Shape::Vehicle(Arc::new(v))),
+                motion: Motion::Road {
+                    s0: rng.uniform(-40.0, len + 40.0),
+                    speed: rng.uniform(3.0, 15.0),
+                    lateral: lane,
+                    reverse,
+                },
+                track_id: next_id(&mut car_no),
+            });
+        }
+        // An occluder passing between a static sensor and the target.
+        if let Ego::Static { x, y } = self.ego {
+            if rng.next_f32() < 0.7 {
+                let t0 = self.path.at_time(0.0);
+                let side = (-(t0.yaw.sin()) * (x - t0.x) + t0.yaw.cos() * (y - t0.y)).signum();
+                let frames = spec.frames.max(10);
+                // After the first 10 frames: the start (and the difficulty measure) stays clear.
+                let dur = frames as f32 / spec.lidar.rate_hz;
+                let t_occ = rng.uniform((0.2 * dur).max(1.5), (0.85 * dur).max(1.6));
+                let s_target = self.path.at_time(t_occ).s;
+                let speed = rng.uniform(4.0, 12.0);
+                let reverse = rng.next_f32() < 0.5;
+                let s0 = if reverse {
+                    s_target + speed * t_occ
+                } else {
+                    s_target - speed * t_occ
+                };
+                let v = Vehicle::training(train_index(rng));
+                candidates.push(Clutter {
+                    shape: Arc::new(Shape::Vehicle(Arc::new(v))),
+                    motion: Motion::Road {
+                        s0,
+                        speed,
+                        lateral: side * LANE,
+                        reverse,
+                    },
+                    track_id: next_id(&mut car_no),
+                });
+            }
+        }
+        let n_movers = candidates.len();
+        // Parked cars along both kerbs.
+        let mut s = -30.0;
+        while s < len + 30.0 {
+            if rng.next_f32() < 0.8 * density {
+                let v = Arc::new(Vehicle::training(train_index(rng)));
+                let side = if rng.next_f32() < 0.5 { 1.0 } else { -1.0 };
+                let lat = side * rng.uniform(5.5, 6.5);
+                let (x, y, yaw) = self.path.at_arc(s, lat);
+                let flip = if rng.next_f32() < 0.3 { PI } else { 0.0 };
+                let z = 0.5 * v.height;
+                candidates.push(Clutter {
+                    shape: Arc::new(Shape::Vehicle(v)),
+                    motion: Motion::Fixed(Pose::new(x, y, z, yaw + flip)),
+                    track_id: next_id(&mut car_no),
+                });
+            }
+            s += rng.uniform(6.0, 12.0);
+        }
+        // Poles, bushes and walls further out.
+        let mut s = -30.0;
+        while s < len + 30.0 {
+            let side = if rng.next_f32() < 0.5 { 1.0 } else { -1.0 };
+            match rng.below(3) {
+                0 => {
+                    let (radius, height) = (rng.uniform(0.08, 0.2), rng.uniform(4.0, 8.0));
+                    let (x, y, _) = self.path.at_arc(s, side * rng.uniform(7.0, 8.0));
+                    candidates.push(Clutter {
+                        shape: Arc::new(Shape::Pole { radius, height }),
+                        motion: Motion::Fixed(Pose::new(x, y, 0.5 * height, 0.0)),
+                        track_id: None,
+                    });
+                }
+                1 => {
+                    let radius = rng.uniform(0.4, 1.2);
+                    let (x, y, _) = self.path.at_arc(s, side * rng.uniform(6.5, 9.0));
+                    candidates.push(Clutter {
+                        shape: Arc::new(Shape::bush(rng, radius)),
+                        motion: Motion::Fixed(Pose::new(x, y, 0.6 * radius, 0.0)),
+                        track_id: None,
+                    });
+                }
+                _ => {
+                    let half = [rng.uniform(3.0, 10.0), 0.15, rng.uniform(1.2, 3.0)];
+                    let (x, y, yaw) = self.path.at_arc(s, side * rng.uniform(10.0, 13.0));
+                    candidates.push(Clutter {
+                        shape: Arc::new(Shape::Wall { half }),
+                        motion: Motion::Fixed(Pose::new(x, y, half[2] - 0.1, yaw)),
+                        track_id: None,
+                    });
+                }
+            }
+            s += rng.uniform(8.0, 25.0) / density.max(0.2);
+        }
+
+        // Keep what never collides with the target, the ego, or a kept mover.
+        let times: Vec<f32> = (0..spec.frames)
+            .map(|k| k as f32 / spec.lidar.rate_hz)
+            .collect();
+        let mut kept: Vec<Clutter> = Vec::new();
+        let mut mover_count = 0usize;
+        for (ci, c) in candidates.into_iter().enumerate() {
+            let is_mover = ci < n_movers;
+            let ok = times.iter().all(|&t| {
+                let fp = self.footprint_of(&c, t, 0.7);
+                let tb = self.target_box(t);
+                let target_fp = footprint(tb.pose, 0.5 * tb.l + 0.3, 0.5 * tb.w + 0.3);
+                let sp = self.sensor(t);
+                let ego_fp =
+                    footprint(Pose::new(sp.origin[0], sp.origin[1], 0.0, sp.yaw), 2.7, 1.2);
+                if footprints_overlap(&fp, &target_fp) || footprints_overlap(&fp, &ego_fp) {
+                    return false;
+                }
+                kept[..mover_count]
+                    .iter()
+                    .all(|m| !footprints_overlap(&fp, &self.footprint_of(m, t, 0.3)))
+            });
+            // Static objects must also not overlap each other (checked once).
+            let ok = ok
+                && (is_mover
+                    || kept[mover_count..].iter().all(|k| {
+                        !footprints_overlap(
+                            &self.footprint_of(&c, 0.0, 0.2),
+                            &self.footprint_of(k, 0.0, 0.2),
+                        )
+                    }));
+            if ok {
+                if is_mover {
+                    kept.insert(mover_count, c);
+                    mover_count += 1;
+                } else {
+                    kept.push(c);
+                }
+            }
+        }
+        self.clutter = kept;
+    }
+
+    /// The pose of clutter `c` at time `t` (z = ground plane + centre height).
+    fn clutter_pose(&self, c: &Clutter, t: f32) -> Pose {
+        let p = match c.motion {
+            Motion::Fixed(p) => p,
+            Motion::Road {
+                s0,
+                speed,
+                lateral,
+                reverse,
+            } => {
+                let s = if reverse {
+                    s0 - speed * t
+                } else {
+                    s0 + speed * t
+                };
+                let (x, y, yaw) = self.path.at_arc(s, lateral);
+                let h = c.shape.half_extents()[2];
+                Pose::new(x, y, h, if reverse { yaw + PI } else { yaw })
+            }
+        };
+        Pose::new(
+            p.x,
+            p.y,
+            p.z + self.ground.plane(p.x, p.y),
+            sdftrack_core::geometry::wrap_angle(p.yaw),
+        )
+    }
+
+    fn footprint_of(&self, c: &Clutter, t: f32, margin: f32) -> [[f32; 2]; 4] {
+        let h = c.shape.half_extents();
+        footprint(self.clutter_pose(c, t), h[0] + margin, h[1] + margin)
+    }
+
+    fn ego_pose(&self, ego: &Ego, t: f32) -> SensorPose {
+        let (x, y, yaw) = match *ego {
+            Ego::Static { x, y } => {
+                let tp = self.path.at_time(0.0);
+                (x, y, (tp.y - y).atan2(tp.x - x))
+            }
+            Ego::OnRoad {
+                gap,
+                sign,
+                lateral,
+                wobble,
+                period,
+                phase,
+            } => {
+                let g = gap * (1.0 + wobble * (2.0 * PI * t / period + phase).sin());
+                let s = self.path.at_time(t).s + sign * g;
+                self.path.at_arc(s, lateral)
+            }
+        };
+        SensorPose {
+            origin: [x, y, self.ground.plane(x, y) + self.mount_height],
+            yaw,
+        }
+    }
+
+    /// The sensor at time `t`.
+    pub fn sensor(&self, t: f32) -> SensorPose {
+        self.ego_pose(&self.ego, t)
+    }
+
+    /// The target's ground-truth box at time `t` (world frame).
+    pub fn target_box(&self, t: f32) -> BoundingBox {
+        let st = self.path.at_time(t);
+        let (l, w, h) = self.target.size();
+        let z = self.ground.plane(st.x, st.y) + 0.5 * h;
+        BoundingBox::new(Pose::new(st.x, st.y, z, st.yaw), l, w, h)
+    }
+
+    /// Every object at time `t`, the target first (id 0), then the clutter (ids 1..).
+    pub fn objects_at(&self, t: f32) -> Vec<Placed> {
+        let mut out = Vec::with_capacity(self.clutter.len() + 1);
+        out.push(Placed::new(
+            0,
+            self.target_shape.clone(),
+            self.target_box(t).pose,
+        ));
+        for (i, c) in self.clutter.iter().enumerate() {
+            out.push(Placed::new(i + 1, c.shape.clone(), self.clutter_pose(c, t)));
+        }
+        out
+    }
+
+    /// Boxes of the clutter vehicles at time `t` (track id, box).
+    pub fn clutter_boxes(&self, t: f32) -> Vec<(String, BoundingBox)> {
+        self.clutter
+            .iter()
+            .filter_map(|c| {
+                let id = c.track_id.clone()?;
+                let h = c.shape.half_extents();
+                Some((
+                    id,
+                    BoundingBox::new(self.clutter_pose(c, t), 2.0 * h[0], 2.0 * h[1], 2.0 * h[2]),
+                ))
+            })
+            .collect()
+    }
+
+    /// Number of clutter objects kept.
+    pub fn clutter_count(&self) -> usize {
+        self.clutter.len()
+    }
+
+    /// The exact scene SDF at time `t` (min of the ground and every object).
+    pub fn sdf(&self, t: f32, p: [f32; 3]) -> f32 {
+        self.objects_at(t)
+            .iter()
+            .map(|o| o.sdf_world(p))
+            .fold(self.ground.sdf(p), f32::min)
+    }
+}

@@ -1,0 +1,373 @@
+//! Tracklet specs, suites, the simulation of one tracklet, and the difficulty split.
+
+use super::lidar::LidarConfig;
+use super::raycast::cast_scan;
+use super::scene::Scene;
+use super::trajectory::Maneuver;
+use crate::family::HELDOUT_SEED;
+use crate::log::{Scan, TrackBox, Tracklet};
+use sdftrack_core::rng::SplitMix64;
+use std::collections::BTreeMap;
+
+/// Name of the metadata record the simulator writes into each tracklet.
+pub const SIM_METADATA: &str = "sdftrack.sim";
+/// Track id of the target's ground-truth boxes.
+pub const TARGET_ID: &str = "target";
+/// Number of surface samples stored as the true shape.
+pub const TRUE_SURFACE_POINTS: usize = 5000;
+/// Frames the difficulty split averages over.
+pub const DIFFICULTY_FRAMES: usize = 10;
+
+/// How the ego sensor moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EgoMode {
+    /// Parked at the roadside.
+    Static,
+    /// Driving behind the target.
+    Follow,
+    /// Driving ahead of the target.
+    Lead,
+}
+
+impl EgoMode {
+    /// A short name.
+    pub fn name(self) -> &'static str {
+        match self {
+            EgoMode::Static => "static",
+            EgoMode::Follow => "follow",
+            EgoMode::Lead => "lead",
+        }
+    }
+}
+
+/// Which suite.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SuiteKind {
+    /// 60 tracklets of 100-150 frames, target distances 5-50 m spread evenly.
+    Standard,
+    /// 3 tracklets of 20 frames (8, 20 and 35 m): a smoke test.
+    Mini,
+}
+
+impl SuiteKind {
+    /// A short name (`standard`, `mini`).
+    pub fn name(self) -> &'static str {
+        match self {
+            SuiteKind::Standard => "standard",
+            SuiteKind::Mini => "mini",
+        }
+    }
+}
+
+/// Everything that determines one simulated tracklet.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackletSpec {
+    /// Position in its suite.
+    pub index: usize,
+    /// Seed of the scene, the motion and the sensor noise.
+    pub seed: u64,
+    /// Number of scans.
+    pub frames: usize,
+    /// Index of the target in the held-out stream ([`HELDOUT_SEED`]).
+    pub target_shape: u32,
+    /// Nominal sensor-to-target distance at the start (m).
+    pub distance: f32,
+    /// How the sensor moves.
+    pub ego: EgoMode,
+    /// What the target does.
+    pub maneuver: Maneuver,
+    /// Clutter density in [0, 1].
+    pub clutter: f32,
+    /// The LiDAR.
+    pub lidar: LidarConfig,
+}
+
+/// Difficulty class of a tracklet (LiDAR_SOT rule, see [`assign_difficulty`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Difficulty {
+    /// Top third by mean target points.
+    Easy,
+    /// Middle third.
+    Medium,
+    /// Lowest third.
+    Hard,
+}
+
+impl Difficulty {
+    /// `easy`, `medium` or `hard`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Difficulty::Easy => "easy",
+            Difficulty::Medium => "medium",
+            Difficulty::Hard => "hard",
+        }
+    }
+}
+
+/// A simulated tracklet and what the suite needs to know about it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimTracklet {
+    /// Its spec.
+    pub spec: TrackletSpec,
+    /// The log content.
+    pub tracklet: Tracklet,
+    /// Target points per scan.
+    pub target_points: Vec<usize>,
+    /// Sensor-to-target-centre distance per scan (m).
+    pub distances: Vec<f32>,
+    /// Set by [`assign_difficulty`].
+    pub difficulty: Option<Difficulty>,
+}
+
+impl SimTracklet {
+    /// Mean target points over the first [`DIFFICULTY_FRAMES`] scans (the difficulty input).
+    pub fn mean_points_first10(&self) -> f32 {
+        mean_first(&self.target_points, DIFFICULTY_FRAMES)
+    }
+
+    /// Mean target points over all scans.
+    pub fn mean_points(&self) -> f32 {
+        mean_first(&self.target_points, usize::MAX)
+    }
+
+    /// Mean sensor-to-target distance (m).
+    pub fn mean_distance(&self) -> f32 {
+        if self.distances.is_empty() {
+            return 0.0;
+        }
+        self.distances.iter().sum::<f32>() / self.distances.len() as f32
+    }
+}
+
+fn mean_first(v: &[usize], n: usize) -> f32 {
+    let k = v.len().min(n);
+    if k == 0 {
+        return 0.0;
+    }
+    v.iter().take(k).sum::<usize>() as f32 / k as f32
+}
+
+/// The specs of a suite (deterministic in `seed`), with the default LiDAR.
+pub fn suite(kind: SuiteKind, seed: u64) -> Vec<TrackletSpec> {
+    let mut rng = SplitMix64::new(seed ^ 0x5017_E000_0000_0001);
+    let base_shape = rng.below(1 << 20);
+    match kind {
+        SuiteKind::Standard => {
+            let n = 60usize;
+            // Distances stratified over 5-50 m, assigned in a shuffled order.
+            let mut dist: Vec<f32> = (0..n)
+                .map(|i| 5.0 + 45.0 * (i as f32 + rng.next_f32()) / n as f32)
+                .collect();
+            for i in (1..n).rev() {
+                let j = rng.below(i as u32 + 1) as usize;
+                dist.swap(i, j);
+            }
+            (0..n)
+                .map(|i| {
+                    let u = rng.next_f32();
+                    let ego = if u < 0.4 {
+                        EgoMode::Static
+                    } else if u < 0.8 {
+                        EgoMode::Follow
+                    } else {
+                        EgoMode::Lead
+                    };
+                    TrackletSpec {
+                        index: i,
+                        seed: rng.next_u64(),
+                        frames: 100 + rng.below(51) as usize,
+                        target_shape: base_shape + i as u32,
+                        distance: dist[i],
+                        ego,
+                        maneuver: Maneuver::ALL[rng.below(Maneuver::ALL.len() as u32) as usize],
+                        clutter: rng.uniform(0.3, 1.0),
+                        lidar: LidarConfig::default(),
+                    }
+                })
+                .collect()
+        }
+        SuiteKind::Mini => {
+            let setups = [
+                (8.0, EgoMode::Follow, Maneuver::Cruise),
+                (20.0, EgoMode::Static, Maneuver::Turn),
+                (35.0, EgoMode::Lead, Maneuver::LaneChange),
+            ];
+            setups
+                .iter()
+                .enumerate()
+                .map(|(i, &(distance, ego, maneuver))| TrackletSpec {
+                    index: i,
+                    seed: rng.next_u64(),
+                    frames: 20,
+                    target_shape: base_shape + i as u32,
+                    distance,
+                    ego,
+                    maneuver,
+                    clutter: 0.7,
+                    lidar: LidarConfig::default(),
+                })
+                .collect()
+        }
+    }
+}
+
+/// Simulates `spec` into a log tracklet (see [`simulate_full`] for the statistics too).
+pub fn simulate(spec: &TrackletSpec) -> Tracklet {
+    simulate_full(spec).tracklet
+}
+
+/// Simulates `spec`: every scan, the boxes, the true surface and the metadata.
+pub fn simulate_full(spec: &TrackletSpec) -> SimTracklet {
+    simulate_frames(spec, spec.frames)
+}
+
+/// Simulates the first `frames` scans of `spec` (the same scans [`simulate_full`] produces:
+/// the scene depends on the spec only, and each scan draws its noise from its own stream).
+pub fn simulate_frames(spec: &TrackletSpec, frames: usize) -> SimTracklet {
+    let scene = Scene::build(spec);
+    let frames = frames.min(spec.frames);
+    let dt_ns = (1e9 / f64::from(spec.lidar.rate_hz)).round() as u64;
+    let mut tracklet = Tracklet::default();
+    let mut target_points = Vec::with_capacity(frames);
+    let mut distances = Vec::with_capacity(frames);
+    for k in 0..frames {
+        let t = k as f32 / spec.lidar.rate_hz;
+        let sensor = scene.sensor(t);
+        let target = scene.target_box(t);
+        let objects = scene.objects_at(t);
+        let mut rng =
+            SplitMix64::new(spec.seed ^ (k as u64 + 1).wrapping_mul(0xA076_1D64_78BD_642F));
+        let ret = cast_scan(
+            &objects,
+            &scene.ground,
+            sensor,
+            &target,
+            &spec.lidar,
+            &mut rng,
+        );
+        let time_ns = k as u64 * dt_ns;
+        tracklet.scans.push(Scan {
+            time_ns,
+            frame_id: "world".to_string(),
+            points: ret.points,
+        });
+        let mut boxes = vec![TrackBox {
+            track_id: TARGET_ID.to_string(),
+            bbox: target,
+        }];
+        let o = sensor.origin;
+        for (id, b) in scene.clutter_boxes(t) {
+            let d = ((b.pose.x - o[0]).powi(2) + (b.pose.y - o[1]).powi(2)).sqrt();
+            if d <= spec.lidar.max_range {
+                boxes.push(TrackBox {
+                    track_id: id,
+                    bbox: b,
+                });
+            }
+        }
+        tracklet.boxes.push(boxes);
+        target_points.push(ret.target_points);
+        let c = target.pose;
+        distances.push(((c.x - o[0]).powi(2) + (c.y - o[1]).powi(2) + (c.z - o[2]).powi(2)).sqrt());
+    }
+    let mut surf_rng = SplitMix64::new(spec.seed ^ 0x7E5F_ACE0_0000_0001);
+    tracklet.true_surface = Some(
+        scene
+            .target
+            .sample_surface(TRUE_SURFACE_POINTS, &mut surf_rng),
+    );
+
+    let mut sim = SimTracklet {
+        spec: spec.clone(),
+        tracklet,
+        target_points,
+        distances,
+        difficulty: None,
+    };
+    let meta = metadata(&sim, &scene);
+    sim.tracklet.metadata.insert(SIM_METADATA.to_string(), meta);
+    sim
+}
+
+fn metadata(sim: &SimTracklet, scene: &Scene) -> BTreeMap<String, String> {
+    let spec = &sim.spec;
+    let v = &scene.target;
+    let mut m = BTreeMap::new();
+    let mut put = |k: &str, v: String| {
+        m.insert(k.to_string(), v);
+    };
+    put("seed", spec.seed.to_string());
+    put("index", spec.index.to_string());
+    put("class", v.class.name().to_string());
+    put("length", format!("{:.4}", v.length));
+    put("width", format!("{:.4}", v.width));
+    put("height", format!("{:.4}", v.height));
+    put("shape_index", spec.target_shape.to_string());
+    put("shape_seed", HELDOUT_SEED.to_string());
+    put("frames", sim.target_points.len().to_string());
+    put("ego", spec.ego.name().to_string());
+    put("maneuver", spec.maneuver.name().to_string());
+    put("clutter_objects", scene.clutter_count().to_string());
+    put("sensor", spec.lidar.pattern.name().to_string());
+    put("h_res_deg", spec.lidar.h_res_deg.to_string());
+    put("rate_hz", spec.lidar.rate_hz.to_string());
+    put("range_noise", spec.lidar.range_noise.to_string());
+    put("dropout", spec.lidar.dropout.to_string());
+    put("max_range", spec.lidar.max_range.to_string());
+    put("mount_height", spec.lidar.mount_height.to_string());
+    put("distance_nominal", format!("{:.3}", spec.distance));
+    let (lo, hi) = sim
+        .distances
+        .iter()
+        .fold((f32::MAX, f32::MIN), |a, &d| (a.0.min(d), a.1.max(d)));
+    put("distance_min", format!("{lo:.3}"));
+    put("distance_mean", format!("{:.3}", sim.mean_distance()));
+    put("distance_max", format!("{hi:.3}"));
+    put(
+        "mean_points_first10",
+        format!("{:.2}", sim.mean_points_first10()),
+    );
+    put(
+        "target_points",
+        sim.target_points
+            .iter()
+            .map(|n| n.to_string())
+            .collect::<Vec<_>>()
+            .join(","),
+    );
+    m
+}
+
+/// The LiDAR_SOT split over a suite: sorted by [`SimTracklet::mean_points_first10`]
+/// (ties by index), the lowest third is hard, the middle third medium, the top third easy.
+/// Also writes `difficulty` into each tracklet's metadata.
+pub fn assign_difficulty(tracklets: &mut [SimTracklet]) {
+    let keys: Vec<f32> = tracklets.iter().map(|t| t.mean_points_first10()).collect();
+    let classes = split_by_points(&keys);
+    for (t, d) in tracklets.iter_mut().zip(classes) {
+        t.difficulty = Some(d);
+        t.tracklet
+            .metadata
+            .entry(SIM_METADATA.to_string())
+            .or_default()
+            .insert("difficulty".to_string(), d.name().to_string());
+    }
+}
+
+/// The difficulty of each entry of `mean_points` under the LiDAR_SOT rule.
+pub fn split_by_points(mean_points: &[f32]) -> Vec<Difficulty> {
+    let n = mean_points.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| mean_points[a].total_cmp(&mean_points[b]).then(a.cmp(&b)));
+    let mut out = vec![Difficulty::Medium; n];
+    for (rank, &i) in order.iter().enumerate() {
+        out[i] = if rank * 3 < n {
+            Difficulty::Hard
+        } else if rank * 3 < 2 * n {
+            Difficulty::Medium
+        } else {
+            Difficulty::Easy
+        };
+    }
+    out
+}
