@@ -21,3 +21,7 @@ pub mod quantize;
 pub mod eval;
 #[cfg(feature = "cli")]
 pub mod shape_eval;
+#[cfg(feature = "cli")]
+pub mod sim;
+#[cfg(feature = "cli")]
+pub mod bench;
