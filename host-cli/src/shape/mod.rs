@@ -5,6 +5,10 @@
 //! - [`voxel_downsample`]: LiDAR_SOT's 0.05 m voxel filter of ground-truth points.
 //! - [`marching_cubes`]: the zero level set of an SDF as a closed triangle [`Mesh`], which
 //!   samples itself by area and writes PLY / OBJ.
+//!
+//! The reconstructed shape of `docs/metrics.md` is
+//! `marching_cubes(sdf, [-0.5; 3], [0.5; 3], res)?.scaled(1.0 / bbox.model_scale())`
+//! (model frame to metres), then `.sample(50_000, seed)`, scored with [`acd`] and [`recall`].
 
 mod error;
 mod isosurface;
