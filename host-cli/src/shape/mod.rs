@@ -18,7 +18,7 @@ mod score;
 mod voxel;
 
 pub use error::ShapeError;
-pub use isosurface::marching_cubes;
+pub use isosurface::{marching_cubes, MAX_RESOLUTION};
 pub use kdtree::KdTree;
 pub use mesh::Mesh;
 pub use score::{acd, recall, RECALL_RADIUS};
