@@ -28,19 +28,36 @@ impl BenchRow {
 
 /// Tracks the mini suite's tracklets on the calling thread until `frames` frames per preset.
 pub fn measure(model: &DefaultMlp, frames: usize) -> Vec<BenchRow> {
-    let tracklets: Vec<_> = suite(SuiteKind::Mini, 1).into_iter().map(|s| simulate(&s)).collect();
+    let tracklets: Vec<_> = suite(SuiteKind::Mini, 1)
+        .into_iter()
+        .map(|s| simulate(&s))
+        .collect();
     let mut rows = Vec::new();
-    for (preset, config, budget) in [("fast", TrackerConfig::fast(), frames), ("paper", TrackerConfig::paper(), (frames / 10).max(5))] {
+    for (preset, config, budget) in [
+        ("fast", TrackerConfig::fast(), frames),
+        ("paper", TrackerConfig::paper(), (frames / 10).max(5)),
+    ] {
         let (mut n, mut secs, mut pts) = (0usize, 0.0f64, 0.0f64);
         'outer: loop {
             for t in &tracklets {
-                let run = match track(model, t, &TrackOptions { config, ..TrackOptions::default() }) {
+                let run = match track(
+                    model,
+                    t,
+                    &TrackOptions {
+                        config,
+                        ..TrackOptions::default()
+                    },
+                ) {
                     Ok(r) => r,
                     Err(_) => continue,
                 };
                 n += run.frames.len();
                 secs += run.seconds;
-                pts += run.frames.iter().map(|f| f64::from(f.result.points_used)).sum::<f64>();
+                pts += run
+                    .frames
+                    .iter()
+                    .map(|f| f64::from(f.result.points_used))
+                    .sum::<f64>();
                 if n >= budget {
                     break 'outer;
                 }
@@ -49,7 +66,12 @@ pub fn measure(model: &DefaultMlp, frames: usize) -> Vec<BenchRow> {
                 break;
             }
         }
-        rows.push(BenchRow { preset, frames: n, seconds: secs, mean_points: pts / n.max(1) as f64 });
+        rows.push(BenchRow {
+            preset,
+            frames: n,
+            seconds: secs,
+            mean_points: pts / n.max(1) as f64,
+        });
     }
     rows
 }

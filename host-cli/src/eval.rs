@@ -53,21 +53,57 @@ pub fn baseline_config() -> TrackerConfig {
 
 /// The rows of the paper's tables (Tables 3-4, Fig. 3) plus the baseline.
 pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
-    let row = |name: &str, config: TrackerConfig| EvalConfig { name: name.into(), config, shape: ShapeSource::Decoder, subset: 1, embedded: false };
+    let row = |name: &str, config: TrackerConfig| EvalConfig {
+        name: name.into(),
+        config,
+        shape: ShapeSource::Decoder,
+        subset: 1,
+        embedded: false,
+    };
     let fast = TrackerConfig::fast();
     let mut rows = vec![row("full (fast)", fast)];
     let mut paper = row("full (paper)", TrackerConfig::paper());
     paper.subset = paper_subset.max(1);
     rows.push(paper);
-    rows.push(row("w/o shape loss", TrackerConfig { use_shape_loss: false, ..fast }));
-    rows.push(row("w/o Chamfer loss", TrackerConfig { use_chamfer: false, ..fast }));
-    rows.push(row("w/o regulariser", TrackerConfig { use_regulariser: false, ..fast }));
-    rows.push(EvalConfig { name: "baseline (ICP)".into(), config: baseline_config(), shape: ShapeSource::Aggregated, subset: 1, embedded: false });
+    rows.push(row(
+        "w/o shape loss",
+        TrackerConfig {
+            use_shape_loss: false,
+            ..fast
+        },
+    ));
+    rows.push(row(
+        "w/o Chamfer loss",
+        TrackerConfig {
+            use_chamfer: false,
+            ..fast
+        },
+    ));
+    rows.push(row(
+        "w/o regulariser",
+        TrackerConfig {
+            use_regulariser: false,
+            ..fast
+        },
+    ));
+    rows.push(EvalConfig {
+        name: "baseline (ICP)".into(),
+        config: baseline_config(),
+        shape: ShapeSource::Aggregated,
+        subset: 1,
+        embedded: false,
+    });
     let mut embedded = row("full (fast, embedded capacities)", fast);
     embedded.embedded = true;
     rows.push(embedded);
     for n in [0u32, 1, 5, 10] {
-        rows.push(row(&format!("adapt first {n}"), TrackerConfig { adapt_frames: n, ..fast }));
+        rows.push(row(
+            &format!("adapt first {n}"),
+            TrackerConfig {
+                adapt_frames: n,
+                ..fast
+            },
+        ));
     }
     rows
 }
@@ -91,10 +127,19 @@ pub struct TrackletInfo {
 /// (`distance_mean`); without it the log frame's origin is taken as the sensor (sensor-frame
 /// logs such as KITTI).
 fn mean_distance(t: &Tracklet, gt: &[Option<sdftrack_core::geometry::BoundingBox>]) -> f64 {
-    if let Some(d) = t.metadata.get("sdftrack.sim").and_then(|m| m.get("distance_mean")).and_then(|s| s.parse::<f64>().ok()) {
+    if let Some(d) = t
+        .metadata
+        .get("sdftrack.sim")
+        .and_then(|m| m.get("distance_mean"))
+        .and_then(|s| s.parse::<f64>().ok())
+    {
         return d;
     }
-    let d: Vec<f64> = gt.iter().flatten().map(|b| f64::from(b.pose.x).hypot(f64::from(b.pose.y))).collect();
+    let d: Vec<f64> = gt
+        .iter()
+        .flatten()
+        .map(|b| f64::from(b.pose.x).hypot(f64::from(b.pose.y)))
+        .collect();
     if d.is_empty() {
         0.0
     } else {
@@ -111,15 +156,30 @@ pub fn tracklet_info(name: &str, t: &Tracklet, track_id: &str) -> TrackletInfo {
             counts.push(scan.points.iter().filter(|p| b.contains(**p, 1.0)).count() as f64);
         }
     }
-    let mean_points_first10 = if counts.is_empty() { 0.0 } else { counts.iter().sum::<f64>() / counts.len() as f64 };
-    TrackletInfo { name: name.into(), frames: t.scans.len(), mean_points_first10, mean_distance: mean_distance(t, &gt), difficulty: "medium" }
+    let mean_points_first10 = if counts.is_empty() {
+        0.0
+    } else {
+        counts.iter().sum::<f64>() / counts.len() as f64
+    };
+    TrackletInfo {
+        name: name.into(),
+        frames: t.scans.len(),
+        mean_points_first10,
+        mean_distance: mean_distance(t, &gt),
+        difficulty: "medium",
+    }
 }
 
 /// LiDAR_SOT's split: sort by mean points over the first 10 frames; lowest third hard, middle
 /// medium, top easy (ties broken by suite order, so the split is deterministic).
 pub fn assign_difficulty(infos: &mut [TrackletInfo]) {
     let mut order: Vec<usize> = (0..infos.len()).collect();
-    order.sort_by(|&a, &b| infos[a].mean_points_first10.total_cmp(&infos[b].mean_points_first10).then(a.cmp(&b)));
+    order.sort_by(|&a, &b| {
+        infos[a]
+            .mean_points_first10
+            .total_cmp(&infos[b].mean_points_first10)
+            .then(a.cmp(&b))
+    });
     let n = infos.len();
     for (rank, &i) in order.iter().enumerate() {
         infos[i].difficulty = if rank * 3 < n {
@@ -150,7 +210,13 @@ pub struct TrackletScore {
 }
 
 /// Scores a run against the log's ground truth.
-pub fn score_run(index: usize, t: &Tracklet, run: &TrackRun, model: &DefaultMlp, shape: ShapeSource) -> TrackletScore {
+pub fn score_run(
+    index: usize,
+    t: &Tracklet,
+    run: &TrackRun,
+    model: &DefaultMlp,
+    shape: ShapeSource,
+) -> TrackletScore {
     let gt = ground_truth(t, &run.track_id);
     let mut ious = Vec::new();
     let mut dists = Vec::new();
@@ -161,7 +227,14 @@ pub fn score_run(index: usize, t: &Tracklet, run: &TrackRun, model: &DefaultMlp,
         }
     }
     let shape = crate::shape_eval::score_tracklet_shape(t, run, model, shape);
-    TrackletScore { index, ious, dists, shape, frames: run.frames.len(), seconds: run.seconds }
+    TrackletScore {
+        index,
+        ious,
+        dists,
+        shape,
+        frames: run.frames.len(),
+        seconds: run.seconds,
+    }
 }
 
 /// Pooled numbers of one group of tracklets.
@@ -225,19 +298,38 @@ pub fn pool<'a>(scores: impl IntoIterator<Item = &'a TrackletScore>) -> GroupSco
         recall: div(rec),
         acd_points: div(acdp) * 100.0,
         recall_points: div(recp),
-        fps: if secs > 0.0 { tracked as f64 / secs } else { 0.0 },
+        fps: if secs > 0.0 {
+            tracked as f64 / secs
+        } else {
+            0.0
+        },
     }
 }
 
 /// Runs one configuration over the suite (in parallel, deterministic).
-pub fn run_config(cfg: &EvalConfig, model: &DefaultMlp, suite: &[(String, Tracklet)], progress: &(dyn Fn() + Sync)) -> Vec<TrackletScore> {
-    let picked: Vec<usize> = (0..suite.len()).filter(|i| i % cfg.subset.max(1) == 0).collect();
+pub fn run_config(
+    cfg: &EvalConfig,
+    model: &DefaultMlp,
+    suite: &[(String, Tracklet)],
+    progress: &(dyn Fn() + Sync),
+) -> Vec<TrackletScore> {
+    let picked: Vec<usize> = (0..suite.len())
+        .filter(|i| i % cfg.subset.max(1) == 0)
+        .collect();
     let mut scores: Vec<TrackletScore> = picked
         .par_iter()
         .filter_map(|&i| {
             let (_, t) = &suite[i];
-            let opts = TrackOptions { config: cfg.config, ..TrackOptions::default() };
-            let run = if cfg.embedded { track_embedded(model, t, &opts) } else { track(model, t, &opts) }.ok()?;
+            let opts = TrackOptions {
+                config: cfg.config,
+                ..TrackOptions::default()
+            };
+            let run = if cfg.embedded {
+                track_embedded(model, t, &opts)
+            } else {
+                track(model, t, &opts)
+            }
+            .ok()?;
             let s = score_run(i, t, &run, model, cfg.shape);
             progress();
             Some(s)

@@ -10,18 +10,18 @@ pub mod model_io;
 pub mod pipeline;
 
 #[cfg(feature = "cli")]
+pub mod bench;
+#[cfg(feature = "cli")]
+pub mod eval;
+#[cfg(feature = "cli")]
 pub mod plot;
-#[cfg(feature = "cli")]
-pub mod shape;
-#[cfg(feature = "cli")]
-pub mod train;
 #[cfg(feature = "cli")]
 pub mod quantize;
 #[cfg(feature = "cli")]
-pub mod eval;
+pub mod shape;
 #[cfg(feature = "cli")]
 pub mod shape_eval;
 #[cfg(feature = "cli")]
 pub mod sim;
 #[cfg(feature = "cli")]
-pub mod bench;
+pub mod train;

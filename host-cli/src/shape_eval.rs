@@ -35,7 +35,12 @@ pub struct ShapeScores {
 
 /// The zero level set of `f(., code)` in the model frame, over the box with half extents
 /// `half` (model units) plus a margin; vertices in model units.
-pub fn decoder_mesh(model: &DefaultMlp, code: &[f32; DEFAULT_LATENT], half: [f32; 3], resolution: usize) -> Result<Mesh, crate::shape::ShapeError> {
+pub fn decoder_mesh(
+    model: &DefaultMlp,
+    code: &[f32; DEFAULT_LATENT],
+    half: [f32; 3],
+    resolution: usize,
+) -> Result<Mesh, crate::shape::ShapeError> {
     let margin = 0.06;
     let lo = half.map(|h| -(h + margin).min(0.5));
     let hi = half.map(|h| (h + margin).min(0.5));
@@ -44,11 +49,16 @@ pub fn decoder_mesh(model: &DefaultMlp, code: &[f32; DEFAULT_LATENT], half: [f32
     let coord = |k: usize, i: usize| lo[k] + (hi[k] - lo[k]) * (i as f32 / n as f32);
     let cb = model.code_bias(code);
     let mut values = vec![0.0f32; s * s * s];
-    values.par_chunks_mut(s * s).enumerate().for_each(|(kz, slice)| {
-        let z = coord(2, kz);
-        let pts: Vec<[f32; 3]> = (0..s * s).map(|g| [coord(0, g % s), coord(1, g / s), z]).collect();
-        model.forward(&cb, &pts, slice);
-    });
+    values
+        .par_chunks_mut(s * s)
+        .enumerate()
+        .for_each(|(kz, slice)| {
+            let z = coord(2, kz);
+            let pts: Vec<[f32; 3]> = (0..s * s)
+                .map(|g| [coord(0, g % s), coord(1, g / s), z])
+                .collect();
+            model.forward(&cb, &pts, slice);
+        });
     marching_cubes_grid(&values, lo, hi, n)
 }
 
@@ -56,7 +66,9 @@ pub fn decoder_mesh(model: &DefaultMlp, code: &[f32; DEFAULT_LATENT], half: [f32
 pub fn tracked_mesh(model: &DefaultMlp, code: &[f32], size: [f32; 3], scale: f32) -> Option<Mesh> {
     let code: [f32; DEFAULT_LATENT] = code.try_into().ok()?;
     let half = size.map(|v| 0.5 * v * scale);
-    decoder_mesh(model, &code, half, MESH_RESOLUTION).ok().map(|m| m.scaled(1.0 / scale))
+    decoder_mesh(model, &code, half, MESH_RESOLUTION)
+        .ok()
+        .map(|m| m.scaled(1.0 / scale))
 }
 
 /// All scan points inside the target's ground-truth boxes, in the object frame, voxel
@@ -65,19 +77,30 @@ pub fn aggregated_gt_points(t: &Tracklet, track_id: &str) -> Vec<[f32; 3]> {
     let mut pts = Vec::new();
     for (scan, b) in t.scans.iter().zip(ground_truth(t, track_id)) {
         if let Some(b) = b {
-            pts.extend(scan.points.iter().filter(|p| b.contains(**p, 1.0)).map(|p| b.pose.to_object(*p)));
+            pts.extend(
+                scan.points
+                    .iter()
+                    .filter(|p| b.contains(**p, 1.0))
+                    .map(|p| b.pose.to_object(*p)),
+            );
         }
     }
     voxel_downsample(&pts, GT_VOXEL).unwrap_or(pts)
 }
 
 /// Shape scores of a run (None without any ground truth).
-pub fn score_tracklet_shape(t: &Tracklet, run: &TrackRun, model: &DefaultMlp, source: ShapeSource) -> Option<ShapeScores> {
+pub fn score_tracklet_shape(
+    t: &Tracklet,
+    run: &TrackRun,
+    model: &DefaultMlp,
+    source: ShapeSource,
+) -> Option<ShapeScores> {
     let recon: Vec<[f32; 3]> = match source {
         ShapeSource::Aggregated => run.history.clone(),
         ShapeSource::Decoder => {
             let size = [run.first_box.l, run.first_box.w, run.first_box.h];
-            tracked_mesh(model, run.final_code(), size, run.model_scale)?.sample(MESH_SAMPLES, 0x5eed)
+            tracked_mesh(model, run.final_code(), size, run.model_scale)?
+                .sample(MESH_SAMPLES, 0x5eed)
         }
     };
     if recon.is_empty() {
@@ -89,11 +112,19 @@ pub fn score_tracklet_shape(t: &Tracklet, run: &TrackRun, model: &DefaultMlp, so
         if gt.is_empty() {
             return (f64::NAN, f64::NAN);
         }
-        (acd(gt, &recon).unwrap_or(f64::NAN), recall(gt, &recon, RECALL_RADIUS).unwrap_or(f64::NAN))
+        (
+            acd(gt, &recon).unwrap_or(f64::NAN),
+            recall(gt, &recon, RECALL_RADIUS).unwrap_or(f64::NAN),
+        )
     };
     let (acd_points, recall_points) = score(&gt_points);
     let (acd_surface, recall_surface) = score(surface);
-    Some(ShapeScores { acd_surface, recall_surface, acd_points, recall_points })
+    Some(ShapeScores {
+        acd_surface,
+        recall_surface,
+        acd_points,
+        recall_points,
+    })
 }
 
 /// A decoder's field sampled once on a grid (in batches) and interpolated trilinearly: fast
@@ -114,10 +145,15 @@ impl GridField {
         let coord = |i: usize| -0.5 + i as f32 / n as f32;
         let cb = model.code_bias(code);
         let mut values = vec![0.0f32; s * s * s];
-        values.par_chunks_mut(s * s).enumerate().for_each(|(kz, slice)| {
-            let pts: Vec<[f32; 3]> = (0..s * s).map(|g| [coord(g % s), coord(g / s), coord(kz)]).collect();
-            model.forward(&cb, &pts, slice);
-        });
+        values
+            .par_chunks_mut(s * s)
+            .enumerate()
+            .for_each(|(kz, slice)| {
+                let pts: Vec<[f32; 3]> = (0..s * s)
+                    .map(|g| [coord(g % s), coord(g / s), coord(kz)])
+                    .collect();
+                model.forward(&cb, &pts, slice);
+            });
         Self { lo, hi, n, values }
     }
 
@@ -152,7 +188,12 @@ impl GridField {
 /// A spinning-LiDAR view of one object alone: 64 beams from +2 to -24.9 degrees (HDL-64E-like),
 /// 0.16 degree azimuth steps over the sector the object covers, range noise sigma 2 cm, rays
 /// sphere-traced against `sdf` (object frame, metres). Returns the hit points.
-pub fn lidar_view(sdf: &(dyn Fn([f32; 3]) -> f32 + Sync), sensor: [f32; 3], half_extent: f32, seed: u64) -> Vec<[f32; 3]> {
+pub fn lidar_view(
+    sdf: &(dyn Fn([f32; 3]) -> f32 + Sync),
+    sensor: [f32; 3],
+    half_extent: f32,
+    seed: u64,
+) -> Vec<[f32; 3]> {
     let (dx, dy) = (-sensor[0], -sensor[1]);
     let dist = dx.hypot(dy);
     let centre = dy.atan2(dx);
@@ -169,11 +210,19 @@ pub fn lidar_view(sdf: &(dyn Fn([f32; 3]) -> f32 + Sync), sensor: [f32; 3], half
             let mut t = (dist - 2.0 * half_extent).max(0.0);
             let max = dist + 2.0 * half_extent;
             while t < max {
-                let p = [sensor[0] + t * d[0], sensor[1] + t * d[1], sensor[2] + t * d[2]];
+                let p = [
+                    sensor[0] + t * d[0],
+                    sensor[1] + t * d[1],
+                    sensor[2] + t * d[2],
+                ];
                 let f = sdf(p);
                 if f < 1e-3 {
                     let r = t + 0.02 * rng.normal();
-                    out.push([sensor[0] + r * d[0], sensor[1] + r * d[1], sensor[2] + r * d[2]]);
+                    out.push([
+                        sensor[0] + r * d[0],
+                        sensor[1] + r * d[1],
+                        sensor[2] + r * d[2],
+                    ]);
                     break;
                 }
                 t += f.max(1e-3);
@@ -213,13 +262,21 @@ impl ShapeEvalReport {
             self.shapes
         );
         for r in &self.rows {
-            s.push_str(&format!("| {} | {:.0} | {:.3} | {:.1} |\n", r.input, r.points, r.acd_x100, r.recall));
+            s.push_str(&format!(
+                "| {} | {:.0} | {:.3} | {:.1} |\n",
+                r.input, r.points, r.acd_x100, r.recall
+            ));
         }
         s
     }
 }
 
-fn shape_scores_vs_surface(model: &DefaultMlp, code: &[f32; DEFAULT_LATENT], v: &crate::family::Vehicle, surface: &[[f32; 3]]) -> (f64, f64) {
+fn shape_scores_vs_surface(
+    model: &DefaultMlp,
+    code: &[f32; DEFAULT_LATENT],
+    v: &crate::family::Vehicle,
+    surface: &[[f32; 3]],
+) -> (f64, f64) {
     let (l, w, h) = v.size();
     let Some(mesh) = tracked_mesh(model, code, [l, w, h], v.model_scale()) else {
         return (f64::NAN, f64::NAN);
@@ -228,7 +285,10 @@ fn shape_scores_vs_surface(model: &DefaultMlp, code: &[f32; DEFAULT_LATENT], v: 
     if recon.is_empty() {
         return (f64::NAN, f64::NAN);
     }
-    (acd(surface, &recon).unwrap_or(f64::NAN) * 100.0, recall(surface, &recon, RECALL_RADIUS).unwrap_or(f64::NAN))
+    (
+        acd(surface, &recon).unwrap_or(f64::NAN) * 100.0,
+        recall(surface, &recon, RECALL_RADIUS).unwrap_or(f64::NAN),
+    )
 }
 
 /// Fits codes (Eq. 3) to held-out shapes from dense points, one LiDAR view at 10 m and at
@@ -237,7 +297,13 @@ fn shape_scores_vs_surface(model: &DefaultMlp, code: &[f32; DEFAULT_LATENT], v: 
 pub fn shape_eval(model: &DefaultMlp, shapes: usize) -> ShapeEvalReport {
     use crate::family::Vehicle;
     use crate::train::{fit_code, FitOptions};
-    let inputs = ["mean shape (no fit)", "dense surface (4000 points)", "one view at 10 m", "one view at 30 m", "10 views along a drive-by"];
+    let inputs = [
+        "mean shape (no fit)",
+        "dense surface (4000 points)",
+        "one view at 10 m",
+        "one view at 30 m",
+        "10 views along a drive-by",
+    ];
     let per_shape: Vec<Vec<(f64, f64, f64)>> = (0..shapes as u32)
         .into_par_iter()
         .map(|i| {
@@ -249,12 +315,27 @@ pub fn shape_eval(model: &DefaultMlp, shapes: usize) -> ShapeEvalReport {
             let surface = v.sample_surface(MESH_SAMPLES, &mut rng);
             let sdf = |p: [f32; 3]| v.sdf(p);
             let sensor_z = -0.5 * h + 1.8;
-            let at = |d: f32, deg: f32| [d * deg.to_radians().cos(), d * deg.to_radians().sin(), sensor_z];
+            let at = |d: f32, deg: f32| {
+                [
+                    d * deg.to_radians().cos(),
+                    d * deg.to_radians().sin(),
+                    sensor_z,
+                ]
+            };
             let views: Vec<Vec<[f32; 3]>> = vec![
                 v.sample_surface(4000, &mut rng),
                 lidar_view(&sdf, at(10.0, 40.0), half, 1),
                 lidar_view(&sdf, at(30.0, 40.0), half, 2),
-                (0..10).flat_map(|k| lidar_view(&sdf, [-20.0 + 40.0 * k as f32 / 9.0, 8.0, sensor_z], half, 10 + k)).collect(),
+                (0..10)
+                    .flat_map(|k| {
+                        lidar_view(
+                            &sdf,
+                            [-20.0 + 40.0 * k as f32 / 9.0, 8.0, sensor_z],
+                            half,
+                            10 + k,
+                        )
+                    })
+                    .collect(),
             ];
             let mut row = vec![{
                 let (a, r) = shape_scores_vs_surface(model, &model.mean_code, &v, &surface);
@@ -262,7 +343,11 @@ pub fn shape_eval(model: &DefaultMlp, shapes: usize) -> ShapeEvalReport {
             }];
             for pts in views {
                 let model_pts: Vec<[f32; 3]> = pts.iter().map(|p| p.map(|c| c * s)).collect();
-                let code = if model_pts.is_empty() { model.mean_code } else { fit_code(model, &model_pts, &FitOptions::default()) };
+                let code = if model_pts.is_empty() {
+                    model.mean_code
+                } else {
+                    fit_code(model, &model_pts, &FitOptions::default())
+                };
                 let (a, r) = shape_scores_vs_surface(model, &code, &v, &surface);
                 row.push((pts.len() as f64, a, r));
             }
@@ -274,8 +359,15 @@ pub fn shape_eval(model: &DefaultMlp, shapes: usize) -> ShapeEvalReport {
         .enumerate()
         .map(|(k, name)| {
             let n = per_shape.len().max(1) as f64;
-            let col = |f: fn(&(f64, f64, f64)) -> f64| per_shape.iter().map(|r| f(&r[k])).sum::<f64>() / n;
-            ShapeEvalRow { input: (*name).to_string(), points: col(|x| x.0), acd_x100: col(|x| x.1), recall: col(|x| x.2) }
+            let col = |f: fn(&(f64, f64, f64)) -> f64| {
+                per_shape.iter().map(|r| f(&r[k])).sum::<f64>() / n
+            };
+            ShapeEvalRow {
+                input: (*name).to_string(),
+                points: col(|x| x.0),
+                acd_x100: col(|x| x.1),
+                recall: col(|x| x.2),
+            }
         })
         .collect();
     ShapeEvalReport { shapes, rows }
@@ -283,7 +375,11 @@ pub fn shape_eval(model: &DefaultMlp, shapes: usize) -> ShapeEvalReport {
 
 /// A PNG contact sheet: held-out shapes (truth) next to their reconstructions from dense
 /// points, rendered from the same 3/4 view.
-pub fn contact_sheet(model: &DefaultMlp, shapes: usize, path: &std::path::Path) -> Result<(), crate::plot::PlotError> {
+pub fn contact_sheet(
+    model: &DefaultMlp,
+    shapes: usize,
+    path: &std::path::Path,
+) -> Result<(), crate::plot::PlotError> {
     use crate::family::Vehicle;
     use crate::plot::{render_sdf, View};
     use crate::train::{fit_code, FitOptions};
@@ -293,7 +389,11 @@ pub fn contact_sheet(model: &DefaultMlp, shapes: usize, path: &std::path::Path) 
         let v = Vehicle::heldout(i);
         let s = v.model_scale();
         let mut rng = sdftrack_core::rng::SplitMix64::new(77 + u64::from(i));
-        let pts: Vec<[f32; 3]> = v.sample_surface(4000, &mut rng).iter().map(|p| p.map(|c| c * s)).collect();
+        let pts: Vec<[f32; 3]> = v
+            .sample_surface(4000, &mut rng)
+            .iter()
+            .map(|p| p.map(|c| c * s))
+            .collect();
         let code = fit_code(model, &pts, &FitOptions::default());
         let grid = GridField::of_decoder(model, &code, 64);
         let view = View::three_quarter(0.5);
@@ -302,6 +402,7 @@ pub fn contact_sheet(model: &DefaultMlp, shapes: usize, path: &std::path::Path) 
         labels.push(format!("{} {} truth", i, v.class.name()));
         labels.push(format!("{} reconstruction", i));
     }
-    let pairs: Vec<(&str, crate::plot::Image)> = labels.iter().map(|l| l.as_str()).zip(images).collect();
+    let pairs: Vec<(&str, crate::plot::Image)> =
+        labels.iter().map(|l| l.as_str()).zip(images).collect();
     crate::plot::contact_sheet(&pairs, 4, path)
 }

@@ -93,14 +93,25 @@ where
 /// [`marching_cubes`] over values already sampled on the grid: `values[(k * s + j) * s + i]`
 /// is the field at `lo + (hi - lo) * (i, j, k) / resolution`, `s = resolution + 1`. Lets a
 /// caller evaluate the field in batches (the decoder is far faster on blocks of points).
-pub fn marching_cubes_grid(values: &[f32], lo: [f32; 3], hi: [f32; 3], resolution: usize) -> Result<Mesh, ShapeError> {
+pub fn marching_cubes_grid(
+    values: &[f32],
+    lo: [f32; 3],
+    hi: [f32; 3],
+    resolution: usize,
+) -> Result<Mesh, ShapeError> {
     if resolution == 0 || resolution > MAX_RESOLUTION {
-        return Err(ShapeError::BadParameter("marching-cubes resolution", resolution as f64));
+        return Err(ShapeError::BadParameter(
+            "marching-cubes resolution",
+            resolution as f64,
+        ));
     }
     let n = resolution;
     let s = n + 1;
     if values.len() != s * s * s {
-        return Err(ShapeError::BadParameter("marching-cubes grid size", values.len() as f64));
+        return Err(ShapeError::BadParameter(
+            "marching-cubes grid size",
+            values.len() as f64,
+        ));
     }
     let coord = |k: usize, i: usize| lo[k] + (hi[k] - lo[k]) * (i as f32 / n as f32);
     let index = |i: usize, j: usize, k: usize| (k * s + j) * s + i;

@@ -1,0 +1,288 @@
+//! The command line.
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use sdftrack_core::geometry::{BoundingBox, Pose};
+use sdftrack_core::track::TrackerConfig;
+use std::path::PathBuf;
+
+/// Track an object through LiDAR scans while reconstructing its 3D shape.
+#[derive(Debug, Parser)]
+#[command(name = "sdftrack", version, about)]
+pub struct Cli {
+    /// Worker threads for parallel work (default: all cores). Results do not depend on it.
+    #[arg(long, global = true)]
+    pub threads: Option<usize>,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Simulate a tracklet, track it with the shipped model, write demo.mcap and a picture.
+    Demo(DemoArgs),
+    /// Simulate LiDAR tracklets as MCAP logs (a benchmark suite).
+    Simulate(SimulateArgs),
+    /// Train the shape prior (DeepSDF auto-decoder) on the procedural vehicle family.
+    Train(TrainArgs),
+    /// Track an object through an MCAP log and write the results as MCAP (and JSON).
+    Track(TrackArgs),
+    /// Score every configuration of the paper's tables on a suite.
+    Eval(EvalArgs),
+    /// Export a shape of the model as a mesh (PLY/OBJ), or a contact sheet of shapes.
+    Mesh(MeshArgs),
+    /// Fit codes to held-out shapes from dense, partial and multi-view points; report ACD/Recall.
+    ShapeEval(ShapeEvalArgs),
+    /// Quantise a model to int8 weights.
+    Quantize(QuantizeArgs),
+    /// Measure the tracker's frames per second on one core, for both presets.
+    Bench(BenchArgs),
+}
+
+/// Which solver preset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Preset {
+    /// Levenberg-Marquardt with IRLS weights (default).
+    Fast,
+    /// SGD as the paper and its public code.
+    Paper,
+}
+
+/// Tracker settings shared by the commands that track.
+#[derive(Debug, Clone, Args)]
+pub struct TrackerArgs {
+    /// Solver preset.
+    #[arg(long, value_enum, default_value_t = Preset::Fast)]
+    pub preset: Preset,
+    /// Ablation: no SDF term in the pose loss (Chamfer only).
+    #[arg(long)]
+    pub no_shape_loss: bool,
+    /// Ablation: no Chamfer term in the pose loss.
+    #[arg(long)]
+    pub no_chamfer: bool,
+    /// Ablation: no code regulariser in the shape adaptation.
+    #[arg(long)]
+    pub no_regulariser: bool,
+    /// Adapt the shape in the first N frames only (0 = keep the initial shape).
+    #[arg(long)]
+    pub adapt_frames: Option<u32>,
+    /// A model file instead of the shipped one.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+}
+
+impl TrackerArgs {
+    /// The tracker configuration these flags describe.
+    pub fn config(&self) -> TrackerConfig {
+        let mut c = match self.preset {
+            Preset::Fast => TrackerConfig::fast(),
+            Preset::Paper => TrackerConfig::paper(),
+        };
+        c.use_shape_loss = !self.no_shape_loss;
+        c.use_chamfer = !self.no_chamfer;
+        c.use_regulariser = !self.no_regulariser;
+        if let Some(n) = self.adapt_frames {
+            c.adapt_frames = n;
+        }
+        c
+    }
+}
+
+/// `sdftrack demo`.
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Folder for demo.mcap and demo.png.
+    #[arg(long, default_value = "sdftrack-demo")]
+    pub out: PathBuf,
+    /// Seed of the simulated tracklet.
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Frames to simulate.
+    #[arg(long, default_value_t = 60)]
+    pub frames: usize,
+}
+
+/// The benchmark suites.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SuiteName {
+    /// 60+ tracklets of 100+ frames, 5-50 m.
+    Standard,
+    /// A few short tracklets, for tests.
+    Mini,
+}
+
+/// `sdftrack simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Which suite.
+    #[arg(long, value_enum, default_value_t = SuiteName::Standard)]
+    pub suite: SuiteName,
+    /// Output folder (one MCAP per tracklet and suite.json).
+    #[arg(long, short, default_value = "suite")]
+    pub out: PathBuf,
+    /// Seed of the suite.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// LiDAR beams (64, 32 or 16).
+    #[arg(long, default_value_t = 64)]
+    pub beams: u32,
+}
+
+/// `sdftrack train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Output model file.
+    #[arg(long, short, default_value = "model.sdfm")]
+    pub out: PathBuf,
+    /// A tiny run that finishes in well under a minute (for tests).
+    #[arg(long)]
+    pub quick: bool,
+    /// Training shapes (default: the recorded setting of the shipped model).
+    #[arg(long)]
+    pub shapes: Option<usize>,
+    /// Epochs (default: the recorded setting).
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Checkpoint file written periodically.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Resume from this checkpoint.
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+}
+
+/// `sdftrack track`.
+#[derive(Debug, Args)]
+pub struct TrackArgs {
+    /// Input MCAP log.
+    pub input: PathBuf,
+    /// Output MCAP log.
+    #[arg(long, short)]
+    pub output: PathBuf,
+    /// Per-frame results as JSON lines into this file ("-" for stdout).
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Track this id (default: "target", else the first box of the first scan).
+    #[arg(long)]
+    pub track_id: Option<String>,
+    /// Track every id that has a box in the first scan.
+    #[arg(long, conflicts_with_all = ["track_id", "init"])]
+    pub all_tracks: bool,
+    /// First box by hand: x,y,z,yaw,l,w,h (metres, radians).
+    #[arg(long, value_parser = parse_box)]
+    pub init: Option<BoundingBox>,
+    /// Point-cloud topic (default: the only point-cloud channel).
+    #[arg(long)]
+    pub points_topic: Option<String>,
+    /// Box topic (default: the only SceneUpdate channel with cubes).
+    #[arg(long)]
+    pub boxes_topic: Option<String>,
+    /// Copy the input scans and ground-truth boxes into the output.
+    #[arg(long)]
+    pub copy_inputs: bool,
+    #[command(flatten)]
+    pub tracker: TrackerArgs,
+}
+
+/// `sdftrack eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Folder of MCAP tracklets (e.g. from `sdftrack simulate`).
+    #[arg(long)]
+    pub suite: PathBuf,
+    /// Folder for the Markdown report and PNG plots.
+    #[arg(long, short, default_value = "eval")]
+    pub out: PathBuf,
+    /// Print the JSON report to stdout instead of the tables.
+    #[arg(long)]
+    pub json: bool,
+    /// Run the slow `paper` preset on every K-th tracklet only.
+    #[arg(long, default_value_t = 6)]
+    pub paper_subset: usize,
+    /// Only these rows (comma separated names, e.g. "full (fast),baseline (ICP)").
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
+    /// A model file instead of the shipped one.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+}
+
+/// `sdftrack mesh`.
+#[derive(Debug, Args)]
+pub struct MeshArgs {
+    /// Output mesh (.ply or .obj), or the contact sheet (.png) with --contact-sheet.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Which shape: "mean" or a held-out shape index to fit (dense points).
+    #[arg(long, default_value = "mean")]
+    pub shape: String,
+    /// Write a PNG contact sheet of held-out shapes next to their reconstructions.
+    #[arg(long)]
+    pub contact_sheet: bool,
+    /// Marching-cubes resolution.
+    #[arg(long, default_value_t = 64)]
+    pub resolution: usize,
+    /// A model file instead of the shipped one.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+}
+
+/// `sdftrack shape-eval`.
+#[derive(Debug, Args)]
+pub struct ShapeEvalArgs {
+    /// Held-out shapes to evaluate.
+    #[arg(long, default_value_t = 8)]
+    pub shapes: usize,
+    /// JSON to stdout instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// A model file instead of the shipped one.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+}
+
+/// `sdftrack quantize`.
+#[derive(Debug, Args)]
+pub struct QuantizeArgs {
+    /// Output int8 model file.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// A model file instead of the shipped one.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+}
+
+/// `sdftrack bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Frames per preset.
+    #[arg(long, default_value_t = 100)]
+    pub frames: usize,
+    /// A model file instead of the shipped one.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+}
+
+fn parse_box(s: &str) -> Result<BoundingBox, String> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| {
+            x.trim()
+                .parse::<f32>()
+                .map_err(|_| format!("{x:?} is not a number"))
+        })
+        .collect::<Result<_, _>>()?;
+    let [x, y, z, yaw, l, w, h] = v[..] else {
+        return Err(format!(
+            "expected 7 values x,y,z,yaw,l,w,h, got {}",
+            v.len()
+        ));
+    };
+    if !(l > 0.0 && w > 0.0 && h > 0.0) || v.iter().any(|a| !a.is_finite()) {
+        return Err("sizes must be positive and all values finite".into());
+    }
+    Ok(BoundingBox::new(Pose::new(x, y, z, yaw), l, w, h))
+}

@@ -1,0 +1,417 @@
+//! `sdftrack eval` and `sdftrack bench`.
+
+use super::args::{BenchArgs, EvalArgs};
+use super::progress::bar;
+use super::shape_cmds::load_model;
+use anyhow::{bail, Context};
+use rayon::prelude::*;
+use sdftrack::eval::{
+    assign_difficulty, pool, run_config, standard_configs, GroupScores, TrackletInfo, TrackletScore,
+};
+use sdftrack::log::{read_tracklet_file, ReadOptions, Tracklet};
+use sdftrack_core::metrics::SuccessPrecision;
+use serde_json::{json, Value};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// Reads every `*.mcap` of a folder, sorted by file name.
+pub fn load_suite(dir: &Path) -> anyhow::Result<Vec<(String, Tracklet)>> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot read the suite folder", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        bail!("{}: no .mcap files in the suite folder", dir.display());
+    }
+    files
+        .par_iter()
+        .map(|p| {
+            let t = read_tracklet_file(p, &ReadOptions::default())?;
+            Ok((
+                p.file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+                t,
+            ))
+        })
+        .collect()
+}
+
+struct Row {
+    name: String,
+    subset: usize,
+    scores: Vec<TrackletScore>,
+    groups: BTreeMap<&'static str, GroupScores>,
+}
+
+const GROUPS: [&str; 4] = ["all", "easy", "medium", "hard"];
+
+fn groups(scores: &[TrackletScore], infos: &[TrackletInfo]) -> BTreeMap<&'static str, GroupScores> {
+    GROUPS
+        .iter()
+        .map(|&g| {
+            (
+                g,
+                pool(
+                    scores
+                        .iter()
+                        .filter(|s| g == "all" || infos[s.index].difficulty == g),
+                ),
+            )
+        })
+        .collect()
+}
+
+pub fn run(a: EvalArgs) -> anyhow::Result<()> {
+    let suite = load_suite(&a.suite)?;
+    let (model, _) = load_model(a.model.as_deref())?;
+    let mut infos: Vec<TrackletInfo> = suite
+        .iter()
+        .map(|(n, t)| sdftrack::eval::tracklet_info(n, t, "target"))
+        .collect();
+    assign_difficulty(&mut infos);
+    let mut configs = standard_configs(a.paper_subset);
+    if !a.only.is_empty() {
+        configs.retain(|c| a.only.iter().any(|o| o == &c.name));
+        if configs.is_empty() {
+            bail!(
+                "--only matched no row; rows are: {}",
+                standard_configs(1)
+                    .iter()
+                    .map(|c| c.name.clone())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+    }
+    let total: usize = configs
+        .iter()
+        .map(|c| suite.len().div_ceil(c.subset.max(1)))
+        .sum();
+    let pb = bar(total as u64, "eval");
+    let mut rows = Vec::new();
+    for c in &configs {
+        pb.set_message(c.name.clone());
+        let scores = run_config(c, &model, &suite, &|| pb.inc(1));
+        let groups = groups(&scores, &infos);
+        rows.push(Row {
+            name: c.name.clone(),
+            subset: c.subset,
+            scores,
+            groups,
+        });
+    }
+    pb.finish_and_clear();
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("{}: cannot create", a.out.display()))?;
+    let report = markdown(&rows, &infos);
+    let json = json_report(&rows, &infos);
+    write_atomic(&a.out.join("report.md"), report.as_bytes())?;
+    write_atomic(
+        &a.out.join("report.json"),
+        serde_json::to_string_pretty(&json)?.as_bytes(),
+    )?;
+    plots(&rows, &a.out)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&json)?);
+    } else {
+        println!("{report}");
+        eprintln!(
+            "wrote {}/report.md, report.json and the PNG plots",
+            a.out.display()
+        );
+    }
+    Ok(())
+}
+
+fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let tmp = path.with_extension("partial");
+    std::fs::write(&tmp, bytes).with_context(|| format!("{}: cannot write", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))
+}
+
+fn subset_note(r: &Row, n: usize) -> String {
+    if r.subset > 1 {
+        format!(
+            " (every {}th tracklet, {} of {n})",
+            r.subset,
+            r.scores.len()
+        )
+    } else {
+        String::new()
+    }
+}
+
+fn f1(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.1}")
+    } else {
+        "-".into()
+    }
+}
+
+fn f2(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.2}")
+    } else {
+        "-".into()
+    }
+}
+
+/// The distance bins of a row: 10 m bins by the tracklet's mean distance.
+fn distance_bins(r: &Row, infos: &[TrackletInfo]) -> Vec<(u32, GroupScores)> {
+    let mut bins: BTreeMap<u32, Vec<&TrackletScore>> = BTreeMap::new();
+    for s in &r.scores {
+        bins.entry((infos[s.index].mean_distance / 10.0) as u32)
+            .or_default()
+            .push(s);
+    }
+    bins.into_iter().map(|(b, v)| (b * 10, pool(v))).collect()
+}
+
+fn markdown(rows: &[Row], infos: &[TrackletInfo]) -> String {
+    let n = infos.len();
+    let count = |d: &str| infos.iter().filter(|i| i.difficulty == d).count();
+    let mut s = String::new();
+    let _ = writeln!(s, "# sdftrack evaluation\n\n{n} tracklets: {} easy, {} medium, {} hard (LiDAR_SOT split by mean object points in the first 10 frames).\n", count("easy"), count("medium"), count("hard"));
+    let _ = writeln!(s, "## Success / Precision\n\n| configuration | All | Easy | Medium | Hard | frames/s |\n|---|---|---|---|---|---|");
+    for r in rows {
+        let g = |k: &str| {
+            format!(
+                "{} / {}",
+                f1(r.groups[k].success),
+                f1(r.groups[k].precision)
+            )
+        };
+        let _ = writeln!(
+            s,
+            "| {}{} | {} | {} | {} | {} | {} |",
+            r.name,
+            subset_note(r, n),
+            g("all"),
+            g("easy"),
+            g("medium"),
+            g("hard"),
+            f1(r.groups["all"].fps)
+        );
+    }
+    let _ = writeln!(s, "\n## Accuracy / Robustness\n\n| configuration | All | Easy | Medium | Hard |\n|---|---|---|---|---|");
+    for r in rows {
+        let g = |k: &str| {
+            format!(
+                "{} / {}",
+                f1(r.groups[k].accuracy),
+                f1(r.groups[k].robustness)
+            )
+        };
+        let _ = writeln!(
+            s,
+            "| {}{} | {} | {} | {} | {} |",
+            r.name,
+            subset_note(r, n),
+            g("all"),
+            g("easy"),
+            g("medium"),
+            g("hard")
+        );
+    }
+    let _ = writeln!(s, "\n## Shape: ACD (m^2 x100) / Recall@0.2 m (%)\n\n| configuration | vs true surface | vs aggregated GT points |\n|---|---|---|");
+    for r in rows {
+        let g = &r.groups["all"];
+        let _ = writeln!(
+            s,
+            "| {}{} | {} / {} | {} / {} |",
+            r.name,
+            subset_note(r, n),
+            f2(g.acd),
+            f1(g.recall),
+            f2(g.acd_points),
+            f1(g.recall_points)
+        );
+    }
+    let _ = writeln!(s, "\n## Adaptation curve (shape adapted in the first N frames)\n\n| frames adapted | Success | Precision | ACD x100 | Recall |\n|---|---|---|---|---|");
+    for (label, name) in [
+        ("0 (initial code)", "adapt first 0"),
+        ("1", "adapt first 1"),
+        ("5", "adapt first 5"),
+        ("10", "adapt first 10"),
+        ("all", "full (fast)"),
+    ] {
+        if let Some(r) = rows.iter().find(|r| r.name == name) {
+            let g = &r.groups["all"];
+            let _ = writeln!(
+                s,
+                "| {label} | {} | {} | {} | {} |",
+                f1(g.success),
+                f1(g.precision),
+                f2(g.acd),
+                f1(g.recall)
+            );
+        }
+    }
+    let _ = writeln!(s, "\n## By distance (10 m bins, Success / Precision)\n");
+    let bins: Vec<u32> = {
+        let mut b: Vec<u32> = infos
+            .iter()
+            .map(|i| (i.mean_distance / 10.0) as u32 * 10)
+            .collect();
+        b.sort_unstable();
+        b.dedup();
+        b
+    };
+    let _ = write!(s, "| configuration |");
+    for b in &bins {
+        let _ = write!(s, " {b}-{} m |", b + 10);
+    }
+    let _ = writeln!(s, "\n|---|{}", "---|".repeat(bins.len()));
+    for r in rows
+        .iter()
+        .filter(|r| r.subset == 1 && !r.name.starts_with("adapt"))
+    {
+        let db = distance_bins(r, infos);
+        let _ = write!(s, "| {} |", r.name);
+        for b in &bins {
+            match db.iter().find(|(k, _)| k == b) {
+                Some((_, g)) => {
+                    let _ = write!(s, " {} / {} |", f1(g.success), f1(g.precision));
+                }
+                None => s.push_str(" - |"),
+            }
+        }
+        s.push('\n');
+    }
+    s
+}
+
+fn group_json(g: &GroupScores) -> Value {
+    json!({
+        "tracklets": g.tracklets, "frames": g.frames,
+        "success": g.success, "precision": g.precision, "accuracy": g.accuracy, "robustness": g.robustness,
+        "acd": g.acd, "recall": g.recall, "acd_points": g.acd_points, "recall_points": g.recall_points, "fps": g.fps,
+    })
+}
+
+fn json_report(rows: &[Row], infos: &[TrackletInfo]) -> Value {
+    let mut runs = serde_json::Map::new();
+    for r in rows {
+        let mut o = serde_json::Map::new();
+        for (k, g) in &r.groups {
+            o.insert((*k).to_string(), group_json(g));
+        }
+        o.insert("subset_every".into(), json!(r.subset));
+        o.insert(
+            "distance_bins".into(),
+            json!(distance_bins(r, infos)
+                .iter()
+                .map(|(b, g)| json!({"from_m": b, "scores": group_json(g)}))
+                .collect::<Vec<_>>()),
+        );
+        runs.insert(r.name.clone(), Value::Object(o));
+    }
+    json!({ "runs": runs, "tracklets": infos })
+}
+
+fn curve_of(r: &Row, success: bool) -> Vec<(f64, f64)> {
+    let mut sp = SuccessPrecision::new();
+    for s in &r.scores {
+        for (&i, &d) in s.ious.iter().zip(s.dists.iter()) {
+            sp.push(i, d);
+        }
+    }
+    let c = if success {
+        sp.success_curve()
+    } else {
+        sp.precision_curve()
+    };
+    c.iter().map(|&(x, y)| (f64::from(x), y)).collect()
+}
+
+fn plots(rows: &[Row], out: &Path) -> anyhow::Result<()> {
+    use sdftrack::plot::line_plot;
+    let main: Vec<&Row> = rows
+        .iter()
+        .filter(|r| !r.name.starts_with("adapt"))
+        .collect();
+    for (success, file, title, xl) in [
+        (true, "success.png", "Success plot", "IoU threshold"),
+        (
+            false,
+            "precision.png",
+            "Precision plot",
+            "distance threshold (m)",
+        ),
+    ] {
+        let curves: Vec<(String, Vec<(f64, f64)>)> = main
+            .iter()
+            .map(|r| (r.name.clone(), curve_of(r, success)))
+            .collect();
+        let series: Vec<(&str, &[(f64, f64)])> = curves
+            .iter()
+            .map(|(n, c)| (n.as_str(), c.as_slice()))
+            .collect();
+        line_plot(&series, title, xl, "fraction of frames", &out.join(file))
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    let adapt: Vec<(f64, &Row)> = [
+        (0.0, "adapt first 0"),
+        (1.0, "adapt first 1"),
+        (5.0, "adapt first 5"),
+        (10.0, "adapt first 10"),
+        (100.0, "full (fast)"),
+    ]
+    .iter()
+    .filter_map(|(x, n)| rows.iter().find(|r| r.name == *n).map(|r| (*x, r)))
+    .collect();
+    if adapt.len() > 1 {
+        let succ: Vec<(f64, f64)> = adapt
+            .iter()
+            .map(|(x, r)| (*x, r.groups["all"].success))
+            .collect();
+        let acd: Vec<(f64, f64)> = adapt
+            .iter()
+            .map(|(x, r)| (*x, 10.0 * r.groups["all"].acd))
+            .collect();
+        let series: [(&str, &[(f64, f64)]); 2] = [("Success", &succ), ("ACD x1000", &acd)];
+        line_plot(
+            &series,
+            "Adaptation curve (100 = every frame)",
+            "frames with shape adaptation",
+            "score",
+            &out.join("adaptation.png"),
+        )
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    Ok(())
+}
+
+pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
+    let (model, _) = load_model(a.model.as_deref())?;
+    eprintln!("simulating the mini suite and tracking it on one thread...");
+    let rows = sdftrack::bench::measure(&model, a.frames);
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    println!(
+        "| preset | frames | mean points/frame | ms/frame | frames/s |\n|---|---|---|---|---|"
+    );
+    for r in &rows {
+        println!(
+            "| {} | {} | {:.0} | {:.2} | {:.1} |",
+            r.preset,
+            r.frames,
+            r.mean_points,
+            1e3 * r.seconds / r.frames.max(1) as f64,
+            r.fps()
+        );
+    }
+    println!("\none core of: {cpu}; tracking loop only (decoding excluded)");
+    Ok(())
+}

@@ -1,0 +1,111 @@
+//! `sdftrack mesh`, `sdftrack shape-eval`, `sdftrack quantize`, and model loading.
+
+use super::args::{MeshArgs, QuantizeArgs, ShapeEvalArgs};
+use anyhow::{bail, Context};
+use sdftrack::family::Vehicle;
+use sdftrack::model_io::{load_default, load_model_file, DEFAULT_MODEL};
+use sdftrack::shape_eval::decoder_mesh;
+use sdftrack::train::{fit_code, FitOptions};
+use sdftrack_core::model::DefaultMlp;
+use sdftrack_core::rng::SplitMix64;
+use std::path::Path;
+
+/// The model of `--model`, or the shipped one, with its blob's CRC-32.
+pub fn load_model(path: Option<&Path>) -> anyhow::Result<(Box<DefaultMlp>, u32)> {
+    let (model, bytes) = match path {
+        Some(p) => (
+            load_model_file(p)?,
+            std::fs::read(p).with_context(|| p.display().to_string())?,
+        ),
+        None => (load_default(), DEFAULT_MODEL.to_vec()),
+    };
+    let crc = bytes
+        .len()
+        .checked_sub(4)
+        .and_then(|n| bytes.get(n..))
+        .map_or(0, |c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]));
+    Ok((model, crc))
+}
+
+/// Dense surface points of a held-out vehicle, in the model frame.
+fn dense_model_points(v: &Vehicle, n: usize, seed: u64) -> Vec<[f32; 3]> {
+    let s = v.model_scale();
+    let mut rng = SplitMix64::new(seed);
+    v.sample_surface(n, &mut rng)
+        .into_iter()
+        .map(|p| p.map(|c| c * s))
+        .collect()
+}
+
+pub fn mesh(a: MeshArgs) -> anyhow::Result<()> {
+    let (model, _) = load_model(a.model.as_deref())?;
+    if a.contact_sheet {
+        return sdftrack::shape_eval::contact_sheet(&model, 8, &a.out)
+            .map_err(|e| anyhow::anyhow!("{e}"));
+    }
+    let code = if a.shape == "mean" {
+        model.mean_code
+    } else {
+        let i: u32 = a.shape.parse().with_context(|| {
+            format!(
+                "--shape {:?}: expected \"mean\" or a held-out shape index",
+                a.shape
+            )
+        })?;
+        let pts = dense_model_points(&Vehicle::heldout(i), 4000, 1);
+        fit_code(&model, &pts, &FitOptions::default())
+    };
+    let m =
+        decoder_mesh(&model, &code, [0.5; 3], a.resolution).map_err(|e| anyhow::anyhow!("{e}"))?;
+    match a.out.extension().and_then(|e| e.to_str()) {
+        Some("ply") => m.write_ply(&a.out),
+        Some("obj") => m.write_obj(&a.out),
+        _ => bail!(
+            "{}: the mesh file must end in .ply or .obj",
+            a.out.display()
+        ),
+    }
+    .map_err(|e| anyhow::anyhow!("{e}"))?;
+    println!(
+        "wrote {} ({} vertices, {} triangles, model frame)",
+        a.out.display(),
+        m.vertices.len(),
+        m.triangles.len()
+    );
+    Ok(())
+}
+
+pub fn shape_eval(a: ShapeEvalArgs) -> anyhow::Result<()> {
+    let (model, _) = load_model(a.model.as_deref())?;
+    let report = sdftrack::shape_eval::shape_eval(&model, a.shapes);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!("{}", report.table());
+    }
+    Ok(())
+}
+
+pub fn quantize(a: QuantizeArgs) -> anyhow::Result<()> {
+    let (model, _) = load_model(a.model.as_deref())?;
+    use sdftrack::quantize::{calibration_codes, cube_points, quantize, QuantizeOptions};
+    use sdftrack_core::model::quant::QMlp;
+    // Calibration: points over the model cube and the mean code plus random codes around it.
+    let points = cube_points(8192, 0.55, 1);
+    let codes = calibration_codes(&*model, 16, 0.1, 2);
+    let q = quantize(&*model, &points, &codes, &QuantizeOptions::default())
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut blob = vec![0u8; QMlp::<64, 128>::BLOB_LEN];
+    q.encode_blob(&mut blob)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let tmp = a.out.with_extension("partial");
+    std::fs::write(&tmp, &blob).with_context(|| format!("{}: cannot write", tmp.display()))?;
+    std::fs::rename(&tmp, &a.out).with_context(|| format!("{}: cannot write", a.out.display()))?;
+    println!(
+        "wrote {} ({} bytes, int8 weights; the f32 model is {} bytes)",
+        a.out.display(),
+        blob.len(),
+        DefaultMlp::BLOB_LEN
+    );
+    Ok(())
+}
