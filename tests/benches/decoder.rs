@@ -24,12 +24,13 @@ use std::time::{Duration, Instant};
 const BATCH: usize = 1024;
 const H: usize = DEFAULT_HIDDEN;
 const L: usize = DEFAULT_LATENT;
-/// Samples per measurement (the median is reported).
+/// Samples per measurement (the fastest is reported: on a shared machine, other load only
+/// ever adds time).
 const SAMPLES: usize = 7;
 /// Minimum time of one sample.
 const SAMPLE_TIME: Duration = Duration::from_millis(150);
 
-/// Median seconds per call of `f`.
+/// Seconds per call of `f`, best of [`SAMPLES`].
 fn measure(mut f: impl FnMut()) -> f64 {
     // Warm-up, and the number of calls that fills one sample.
     let start = Instant::now();
@@ -48,7 +49,7 @@ fn measure(mut f: impl FnMut()) -> f64 {
         })
         .collect();
     times.sort_by(f64::total_cmp);
-    times[SAMPLES / 2]
+    times[0]
 }
 
 fn main() {
