@@ -146,7 +146,10 @@ pub fn run() -> Result<()> {
 
     println!(
         "== Cortex-M4F golden image footprint ({})",
-        golden_elf.display()
+        golden_elf
+            .strip_prefix(&root)
+            .unwrap_or(&golden_elf)
+            .display()
     );
     println!("{}", Footprint::of_elf(&golden_elf)?);
 
