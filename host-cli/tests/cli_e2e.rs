@@ -1,0 +1,134 @@
+//! End to end through the real binary: simulate the mini suite, track a tracklet, evaluate,
+//! and the errors a user sees for bad input.
+
+use std::path::Path;
+use std::process::Command;
+
+fn sdftrack(args: &[&str], dir: &Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_sdftrack"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("run sdftrack")
+}
+
+fn ok(out: &std::process::Output) -> String {
+    assert!(
+        out.status.success(),
+        "failed: {}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+#[test]
+fn simulate_track_and_eval_the_mini_suite() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&sdftrack(
+        &["simulate", "--suite", "mini", "--out", "mini"],
+        d,
+    ));
+    let mut logs: Vec<_> = std::fs::read_dir(d.join("mini"))
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .collect();
+    logs.sort();
+    assert!(logs.len() >= 3, "{logs:?}");
+
+    // track: the output log, the JSON lines, one per frame, with finite poses.
+    let first = logs[0].to_string_lossy().into_owned();
+    ok(&sdftrack(
+        &["track", &first, "-o", "out.mcap", "--json", "frames.json"],
+        d,
+    ));
+    assert!(d.join("out.mcap").exists());
+    let text = std::fs::read_to_string(d.join("frames.json")).unwrap();
+    let frames: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(frames.len() >= 10);
+    for (i, f) in frames.iter().enumerate() {
+        assert_eq!(f["frame"], i);
+        assert!(f["pose"]["x"].as_f64().unwrap().is_finite());
+        assert_eq!(f["track_id"], "target");
+    }
+    let out = sdftrack::log::read_tracklet_file(
+        d.join("out.mcap"),
+        &sdftrack::log::ReadOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(
+        out.scans.len(),
+        frames.len(),
+        "one /sdftrack/object_points cloud per scan"
+    );
+    assert!(
+        out.boxes
+            .iter()
+            .all(|b| b.len() == 1 && b[0].track_id == "target"),
+        "one tracked box per scan"
+    );
+    assert!(out.metadata.contains_key("sdftrack"));
+
+    // eval: the JSON report has every group of every requested row.
+    let report = ok(&sdftrack(
+        &[
+            "eval",
+            "--suite",
+            "mini",
+            "--out",
+            "eval",
+            "--json",
+            "--only",
+            "full (fast),baseline (ICP)",
+        ],
+        d,
+    ));
+    let v: serde_json::Value = serde_json::from_str(&report).unwrap();
+    for row in ["full (fast)", "baseline (ICP)"] {
+        for g in ["all", "easy", "medium", "hard"] {
+            let s = &v["runs"][row][g];
+            for k in ["success", "precision", "accuracy", "robustness", "fps"] {
+                let x = s[k].as_f64().unwrap_or(f64::NAN);
+                assert!(x.is_finite() && x >= 0.0, "{row} {g} {k} = {x}");
+            }
+        }
+    }
+    assert!(v["runs"]["full (fast)"]["all"]["acd"].as_f64().is_some());
+    for f in ["report.md", "report.json", "success.png", "precision.png"] {
+        assert!(d.join("eval").join(f).exists(), "{f}");
+    }
+}
+
+#[test]
+fn bad_input_gives_one_line_errors_and_no_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("junk.mcap"), b"this is not an mcap file").unwrap();
+    let out = sdftrack(&["track", "junk.mcap", "-o", "out.mcap"], d);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("junk.mcap"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(!d.join("out.mcap").exists(), "no partial output");
+
+    let out = sdftrack(&["track", "missing.mcap", "-o", "out.mcap"], d);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("missing.mcap"));
+
+    let out = sdftrack(
+        &["track", "junk.mcap", "-o", "o.mcap", "--init", "1,2,3"],
+        d,
+    );
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("7 values"));
+
+    let out = sdftrack(&["eval", "--suite", "nowhere"], d);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nowhere"));
+}
