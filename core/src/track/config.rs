@@ -41,6 +41,12 @@ pub struct TrackerConfig {
     pub init_code: bool,
     /// Smooth-L1 threshold of the SDF residual (model units), the paper's delta.
     pub sdf_delta: f32,
+    /// Fast: in the full-loss iterations, points whose SDF residual exceeds this (m) count as
+    /// outliers (a constant cost, no gradient): clutter inside the enlarged crop, such as a
+    /// parked car beside the target, then cannot pull the pose. The SDF-only iterations before
+    /// them keep the plain smooth-L1 so a poor prediction still converges. `f32::INFINITY`
+    /// turns it off (the paper's form).
+    pub sdf_outlier: f32,
     /// Weight of the Chamfer term, the paper's gamma.
     pub chamfer_weight: f32,
     /// Nearest history points farther than this (m) give no Chamfer residual.
@@ -59,10 +65,11 @@ pub struct TrackerConfig {
     pub history_gate: f32,
     /// Use the motion model (off = previous pose as prediction).
     pub motion_model: bool,
-    /// Fast: Levenberg-Marquardt iterations on the SDF term alone, before the full loss.
-    /// The Chamfer term's nearest-neighbour matches only mean something near the solution
-    /// (far from it they hold the pose back like ICP on a sliding surface), so the SDF term
-    /// brings the pose into its basin first. Ignored when the shape loss is off.
+    /// Fast: Levenberg-Marquardt iterations on the SDF term alone (plain smooth-L1), before
+    /// the full loss. The Chamfer term's nearest-neighbour matches and the outlier cut only
+    /// mean something near the solution (far from it the matches hold the pose back like ICP
+    /// on a sliding surface, and the cut drops true points), so the SDF term brings the pose
+    /// into its basin first. Ignored when the shape loss is off.
     pub coarse_iters: u16,
     /// Fast: Levenberg-Marquardt iterations on the full pose loss.
     pub pose_iters: u16,
@@ -99,6 +106,7 @@ impl TrackerConfig {
             adapt_frames: u32::MAX,
             init_code: true,
             sdf_delta: 0.05,
+            sdf_outlier: 0.5,
             chamfer_weight: 0.1,
             chamfer_max_dist: 0.3,
             code_reg: 1e-3,
@@ -125,6 +133,7 @@ impl TrackerConfig {
         let mut c = Self::fast();
         c.solver = Solver::Paper;
         c.code_reg = 10.0;
+        c.sdf_outlier = f32::INFINITY;
         c
     }
 }

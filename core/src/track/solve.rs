@@ -47,14 +47,17 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         detection: Option<&BoundingBox>,
     ) -> PoseLinearisation {
         let cfg = self.cfg;
-        self.linearise_pose_with(pose, detection, cfg.use_chamfer)
+        self.linearise_pose_with(pose, detection, cfg.use_chamfer, cfg.sdf_outlier)
     }
 
+    /// The pose loss with or without the Chamfer term, SDF residuals beyond `outlier` metres
+    /// counted as a constant.
     fn linearise_pose_with(
         &mut self,
         pose: Pose,
         detection: Option<&BoundingBox>,
         chamfer: bool,
+        outlier: f32,
     ) -> PoseLinearisation {
         let frame = Frame::new(pose, self.scale);
         let cfg = self.cfg;
@@ -66,6 +69,8 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         let (mut sdf_loss, mut chamfer_loss, mut matched) = (0.0f32, 0.0f32, 0u32);
         let inv_n = if n > 0 { 1.0 / n as f32 } else { 0.0 };
         let use_chamfer = chamfer && !self.history.is_empty();
+        let cut = outlier * self.scale;
+        let cut_loss = smooth_l1(cut, cfg.sdf_delta).0;
         let mut obj = [[0.0f32; 3]; BLOCK];
         let mut mdl = [[0.0f32; 3]; BLOCK];
         let mut out = [SdfGrad {
@@ -88,7 +93,9 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             }
             for (o, g) in obj.iter().zip(out.iter()).take(m) {
                 let a = frame.jacobian(o);
-                if cfg.use_shape_loss {
+                if cfg.use_shape_loss && libm::fabsf(g.sdf) > cut {
+                    sdf_loss += cut_loss * inv_n;
+                } else if cfg.use_shape_loss {
                     let (l, dl, w) = smooth_l1(g.sdf, cfg.sdf_delta);
                     let j = [0, 1, 2, 3]
                         .map(|c| a.get(c).map_or(0.0, |col| self.scale * dot3(&g.dp, col)));
@@ -176,13 +183,24 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         detection: Option<&BoundingBox>,
     ) -> (Pose, u16, f32) {
         let (mut pose, mut iters) = (start, 0);
-        if self.cfg.use_shape_loss && self.cfg.use_chamfer && self.cfg.coarse_iters > 0 {
-            let (p, i, _) = self.lm_phase(start, detection, false, self.cfg.coarse_iters);
+        if self.cfg.use_shape_loss && self.cfg.coarse_iters > 0 {
+            let (p, i, _) = self.lm_phase(
+                start,
+                detection,
+                false,
+                f32::INFINITY,
+                self.cfg.coarse_iters,
+            );
             pose = p;
             iters += i;
         }
-        let (p, i, chamfer) =
-            self.lm_phase(pose, detection, self.cfg.use_chamfer, self.cfg.pose_iters);
+        let (p, i, chamfer) = self.lm_phase(
+            pose,
+            detection,
+            self.cfg.use_chamfer,
+            self.cfg.sdf_outlier,
+            self.cfg.pose_iters,
+        );
         (p, iters + i, chamfer)
     }
 
@@ -191,10 +209,11 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         start: Pose,
         detection: Option<&BoundingBox>,
         chamfer: bool,
+        outlier: f32,
         max_iters: u16,
     ) -> (Pose, u16, f32) {
         let mut best = start;
-        let mut lin = self.linearise_pose_with(best, detection, chamfer);
+        let mut lin = self.linearise_pose_with(best, detection, chamfer, outlier);
         let mut mu = self.cfg.lm_damping;
         let mut iters = 0;
         for _ in 0..max_iters {
@@ -204,7 +223,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
                 continue;
             };
             let trial = best.offset(step);
-            let cand = self.linearise_pose_with(trial, detection, chamfer);
+            let cand = self.linearise_pose_with(trial, detection, chamfer, outlier);
             if cand.loss < lin.loss {
                 best = trial;
                 lin = cand;
