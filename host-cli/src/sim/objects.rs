@@ -177,9 +177,10 @@ impl Placed {
         let ol = self.to_local(o);
         let dl = self.dir_local(d);
         let mut t = t0;
+        let mut s = f32::INFINITY;
         for _ in 0..256 {
             let q = [ol[0] + t * dl[0], ol[1] + t * dl[1], ol[2] + t * dl[2]];
-            let s = self.shape.sdf(q);
+            s = self.shape.sdf(q);
             if s < 5e-4 {
                 return Some(t);
             }
@@ -188,7 +189,9 @@ impl Placed {
                 return None;
             }
         }
-        None
+        // Out of steps on a grazing ray that still creeps along the surface: call it a hit
+        // (within a centimetre) rather than let the ray pass through the object.
+        (s < 0.01).then_some(t)
     }
 
     /// The footprint corners (x, y) of the bounding box in the world, counter-clockwise.

@@ -1,9 +1,10 @@
 //! One LiDAR scan: rays over the azimuth sector around the target, each sphere-traced against
 //! the objects whose boxes it crosses and against the ground.
 //!
-//! Only the sector that covers the target's box grown 2x (plus 2 degrees each side) is cast:
-//! that holds everything the tracker looks at (it crops the box grown 1.5x) and the clutter
-//! that can occlude it, at a fraction of a full sweep's cost. When the sensor is so close that
+//! Only the sector that covers the target's box grown 1.5x plus 1 m on each side (plus 2
+//! degrees each side) is cast: that holds everything the tracker looks at (it crops the box
+//! grown 1.5x at its predicted pose) and the clutter that can occlude it, at a fraction of a
+//! full sweep's cost (and file size). When the sensor is so close that
 //! the sector would exceed 180 degrees, the full 360-degree sweep is cast. The scan is taken
 //! as instantaneous (no rolling-shutter motion during the sweep).
 
@@ -25,10 +26,12 @@ pub struct ScanReturns {
     pub rays: usize,
 }
 
-/// Azimuth interval `[lo, hi]` (rad, `hi - lo <= 2 pi`, relative to world +x) that covers the
-/// target box grown 2x, with a 2 degree margin; `None` when that exceeds 180 degrees.
+/// Azimuth interval `[lo, hi]` (rad, relative to world +x) that covers the target box grown
+/// 1.5x plus 1 m each side, with a 2 degree margin; `None` when that exceeds 180 degrees or
+/// the sensor is inside it (then the whole sweep is cast).
 pub fn target_sector(sensor: [f32; 3], target: &BoundingBox) -> Option<(f32, f32)> {
-    let corners = super::objects::footprint(target.pose, target.l, target.w);
+    let (hl, hw) = (0.75 * target.l + 1.0, 0.75 * target.w + 1.0);
+    let corners = super::objects::footprint(target.pose, hl, hw);
     let centre = (target.pose.y - sensor[1]).atan2(target.pose.x - sensor[0]);
     let (mut lo, mut hi) = (0.0f32, 0.0f32);
     for c in corners {
@@ -42,7 +45,7 @@ pub fn target_sector(sensor: [f32; 3], target: &BoundingBox) -> Option<(f32, f32
     }
     // A corner behind the sensor would wrap: the span test above excludes that case only
     // when the sensor is outside the grown box; check it explicitly.
-    let grown = BoundingBox::new(target.pose, 2.0 * target.l, 2.0 * target.w, 1e6);
+    let grown = BoundingBox::new(target.pose, 2.0 * hl, 2.0 * hw, 1e6);
     if grown.contains(sensor, 1.0) {
         return None;
     }

@@ -94,12 +94,18 @@ impl Scene {
         let target_shape = Arc::new(Shape::Vehicle(target.clone()));
         let duration = spec.frames as f32 / spec.lidar.rate_hz;
         let yaw0 = rng.uniform(-PI, PI);
-        let slow = spec.ego == EgoMode::Static;
+        // A static sensor keeps the target near its nominal distance: the target travels at
+        // most about 1.5x that distance over the tracklet.
+        let vmax = if spec.ego == EgoMode::Static {
+            (1.5 * spec.distance / duration.max(0.1)).clamp(0.5, 8.0)
+        } else {
+            20.0
+        };
         let path = Path::generate(
             spec.maneuver,
             duration + 0.5,
             (0.0, 0.0, yaw0),
-            slow,
+            vmax,
             &mut rng,
         );
 
@@ -293,6 +299,14 @@ impl Scene {
         let times: Vec<f32> = (0..spec.frames)
             .map(|k| k as f32 / spec.lidar.rate_hz)
             .collect();
+        // Lines of sight from the sensor to the target over the first frames: nothing may stand
+        // in them, so every tracklet starts with the target visible (the deliberate occluder
+        // passes later).
+        let sight: Vec<(f32, [[f32; 2]; 4])> = times
+            .iter()
+            .take(super::suite::DIFFICULTY_FRAMES)
+            .map(|&t| (t, self.sight_quad(t)))
+            .collect();
         let mut kept: Vec<Clutter> = Vec::new();
         let mut mover_count = 0usize;
         for (ci, c) in candidates.into_iter().enumerate() {
@@ -311,6 +325,10 @@ impl Scene {
                     .iter()
                     .all(|m| !footprints_overlap(&fp, &self.footprint_of(m, t, 0.3)))
             });
+            let ok = ok
+                && sight
+                    .iter()
+                    .all(|(t, q)| !footprints_overlap(&self.footprint_of(&c, *t, 0.2), q));
             // Static objects must also not overlap each other (checked once).
             let ok = ok
                 && (is_mover
@@ -330,6 +348,22 @@ impl Scene {
             }
         }
         self.clutter = kept;
+    }
+
+    /// A thin quadrilateral from the sensor to the target's sides at time `t` (BEV).
+    fn sight_quad(&self, t: f32) -> [[f32; 2]; 4] {
+        let o = self.sensor(t).origin;
+        let b = self.target_box(t);
+        let (dx, dy) = (b.pose.x - o[0], b.pose.y - o[1]);
+        let n = (dx * dx + dy * dy).sqrt().max(1e-3);
+        let (px, py) = (-dy / n, dx / n);
+        let r = 0.5 * b.w.min(b.l);
+        [
+            [o[0] + 0.05 * px, o[1] + 0.05 * py],
+            [o[0] - 0.05 * px, o[1] - 0.05 * py],
+            [b.pose.x - r * px, b.pose.y - r * py],
+            [b.pose.x + r * px, b.pose.y + r * py],
+        ]
     }
 
     /// The pose of clutter `c` at time `t` (z = ground plane + centre height).

@@ -147,6 +147,15 @@ fn mean_first(v: &[usize], n: usize) -> f32 {
     v.iter().take(k).sum::<usize>() as f32 / k as f32
 }
 
+/// Manoeuvres drawn when the sensor is static (lane changes and weaving need speed).
+const STATIC_MANEUVERS: [Maneuver; 5] = [
+    Maneuver::Cruise,
+    Maneuver::Accelerate,
+    Maneuver::Brake,
+    Maneuver::Turn,
+    Maneuver::StopAndGo,
+];
+
 /// The specs of a suite (deterministic in `seed`), with the default LiDAR.
 pub fn suite(kind: SuiteKind, seed: u64) -> Vec<TrackletSpec> {
     let mut rng = SplitMix64::new(seed ^ 0x5017_E000_0000_0001);
@@ -179,7 +188,12 @@ pub fn suite(kind: SuiteKind, seed: u64) -> Vec<TrackletSpec> {
                         target_shape: base_shape + i as u32,
                         distance: dist[i],
                         ego,
-                        maneuver: Maneuver::ALL[rng.below(Maneuver::ALL.len() as u32) as usize],
+                        maneuver: if ego == EgoMode::Static {
+                            // In front of a parked sensor: slow manoeuvres only.
+                            STATIC_MANEUVERS[rng.below(STATIC_MANEUVERS.len() as u32) as usize]
+                        } else {
+                            Maneuver::ALL[rng.below(Maneuver::ALL.len() as u32) as usize]
+                        },
                         clutter: rng.uniform(0.3, 1.0),
                         lidar: LidarConfig::default(),
                     }

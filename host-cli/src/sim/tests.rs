@@ -157,6 +157,12 @@ fn clutter_is_never_the_target() {
                 assert_eq!(v.seed, TRAIN_SEED);
             }
         }
+        // Nothing blocks the target in the first frame.
+        assert!(
+            simulate_frames(s, 1).target_points[0] > 0,
+            "tracklet {} starts hidden",
+            s.index
+        );
     }
 }
 

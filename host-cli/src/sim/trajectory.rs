@@ -78,16 +78,16 @@ pub struct Path {
 const DT: f32 = 0.01;
 
 impl Path {
-    /// A random path of manoeuvre `m` lasting `duration` s, starting at (`x0`, `y0`) with
-    /// heading `yaw0`. `slow` caps the speeds at 8 m/s (for a static sensor).
+    /// A random path of manoeuvre `m` lasting `duration` s, starting at `start` = (x, y, yaw),
+    /// with every speed capped at `vmax` (m/s, at most 20).
     pub fn generate(
         m: Maneuver,
         duration: f32,
         start: (f32, f32, f32),
-        slow: bool,
+        vmax: f32,
         rng: &mut SplitMix64,
     ) -> Path {
-        let vmax = if slow { 8.0 } else { 20.0 };
+        let vmax = vmax.clamp(0.0, 20.0);
         let cap = |v: f32| v.clamp(0.0, vmax);
         // Profile parameters.
         let v0 = cap(rng.uniform(3.0, 20.0));
@@ -117,7 +117,8 @@ impl Path {
         let mut turned = 0.0f32;
         // Stop-and-go phase: 0 accelerate, 1 hold, 2 brake, 3 wait; with the phase's start.
         let (mut phase, mut phase_t) = (0u8, 0.0f32);
-        let lc_speed = v0.max(6.0).min(vmax.max(6.0));
+        // A lane change needs some speed to stay a plausible steering manoeuvre.
+        let lc_speed = v0.max(6.0).min(vmax).max(1.0);
         if m == Maneuver::LaneChange {
             v = lc_speed;
         }
