@@ -33,6 +33,15 @@ enum Motion {
         lateral: f32,
         reverse: bool,
     },
+    /// Between a moving ego and the target at fraction `frac` of their gap: starts one lane
+    /// to `side` of `lateral`, moves in over 2 s from `t_in`, moves out again from `t_out`.
+    CutIn {
+        frac: f32,
+        t_in: f32,
+        t_out: f32,
+        lateral: f32,
+        side: f32,
+    },
 }
 
 /// One clutter object.
@@ -42,6 +51,9 @@ struct Clutter {
     motion: Motion,
     /// Track id when it is a vehicle.
     track_id: Option<String>,
+    /// Placed on purpose to occlude the target after the first frames (exempt from the
+    /// clear-sight rule, which it respects by its timing).
+    occluder: bool,
 }
 
 /// Where the ego sensor is.
@@ -129,7 +141,8 @@ impl Scene {
             EgoMode::Static => {
                 let side = if rng.next_f32() < 0.5 { 1.0 } else { -1.0 };
                 let ahead = if rng.next_f32() < 0.6 { 1.0 } else { -1.0 };
-                let mut lat = (d * rng.uniform(0.3, 1.0)).clamp(4.5_f32.min(d), d);
+                // Off the road: beyond the near lane, so cars can pass between it and the target.
+                let mut lat = (d * rng.uniform(0.3, 1.0)).clamp(7.0_f32.min(d), d);
                 for attempt in 0..8 {
                     let a = ahead * (d * d - lat * lat).max(0.0).sqrt();
                     let (x, y, _) = self.path.at_arc(a, side * lat);
@@ -208,37 +221,65 @@ impl Scene {
                     reverse,
                 },
                 track_id: next_id(&mut car_no),
+                occluder: false,
             });
         }
         // An occluder passing between a static sensor and the target.
-        if let Ego::Static { x, y } = self.ego {
-            if rng.next_f32() < 0.7 {
+        let dur = spec.frames.max(10) as f32 / spec.lidar.rate_hz;
+        let first_frames = super::suite::DIFFICULTY_FRAMES as f32 / spec.lidar.rate_hz;
+        match self.ego {
+            Ego::Static { x, y } if rng.next_f32() < 0.8 => {
+                // A car in the lane on the sensor's side, timed to cross the line of sight.
                 let t0 = self.path.at_time(0.0);
                 let side = (-(t0.yaw.sin()) * (x - t0.x) + t0.yaw.cos() * (y - t0.y)).signum();
-                let frames = spec.frames.max(10);
-                // After the first 10 frames: the start (and the difficulty measure) stays clear.
-                let dur = frames as f32 / spec.lidar.rate_hz;
-                let t_occ = rng.uniform((0.2 * dur).max(1.5), (0.85 * dur).max(1.6));
-                let s_target = self.path.at_time(t_occ).s;
-                let speed = rng.uniform(4.0, 12.0);
-                let reverse = rng.next_f32() < 0.5;
-                let s0 = if reverse {
-                    s_target + speed * t_occ
-                } else {
-                    s_target - speed * t_occ
-                };
                 let v = Vehicle::training(train_index(rng));
+                let speed = rng.uniform(4.0, 12.0);
+                // Late enough that it is clear of the sight line during the first frames.
+                let earliest = first_frames + (v.length + self.target.length + 2.0) / speed;
+                let latest = 0.85 * dur;
+                if earliest < latest {
+                    let t_occ = rng.uniform(earliest, latest);
+                    let s_target = self.path.at_time(t_occ).s;
+                    let reverse = rng.next_f32() < 0.5;
+                    let s0 = if reverse {
+                        s_target + speed * t_occ
+                    } else {
+                        s_target - speed * t_occ
+                    };
+                    candidates.push(Clutter {
+                        shape: Arc::new(Shape::Vehicle(Arc::new(v))),
+                        motion: Motion::Road {
+                            s0,
+                            speed,
+                            lateral: side * LANE,
+                            reverse,
+                        },
+                        track_id: next_id(&mut car_no),
+                        occluder: true,
+                    });
+                }
+            }
+            Ego::OnRoad { gap, lateral, .. } if gap >= 20.0 && rng.next_f32() < 0.7 => {
+                // A car that cuts in between the ego and the target, stays, and leaves.
+                let t_in = rng.uniform(first_frames + 0.5, (0.6 * dur).max(first_frames + 0.6));
+                let side = if rng.next_f32() < 0.5 { 1.0 } else { -1.0 };
+                let frac = rng.uniform(0.45, 0.55);
                 candidates.push(Clutter {
-                    shape: Arc::new(Shape::Vehicle(Arc::new(v))),
-                    motion: Motion::Road {
-                        s0,
-                        speed,
-                        lateral: side * LANE,
-                        reverse,
+                    shape: Arc::new(Shape::Vehicle(Arc::new(Vehicle::training(train_index(
+                        rng,
+                    ))))),
+                    motion: Motion::CutIn {
+                        frac,
+                        t_in,
+                        t_out: t_in + rng.uniform(3.0, 6.0),
+                        lateral: lateral * frac,
+                        side,
                     },
                     track_id: next_id(&mut car_no),
+                    occluder: true,
                 });
             }
+            _ => {}
         }
         let n_movers = candidates.len();
         // Parked cars along both kerbs.
@@ -255,6 +296,7 @@ impl Scene {
                     shape: Arc::new(Shape::Vehicle(v)),
                     motion: Motion::Fixed(Pose::new(x, y, z, yaw + flip)),
                     track_id: next_id(&mut car_no),
+                    occluder: false,
                 });
             }
             s += rng.uniform(6.0, 12.0);
@@ -271,6 +313,7 @@ impl Scene {
                         shape: Arc::new(Shape::Pole { radius, height }),
                         motion: Motion::Fixed(Pose::new(x, y, 0.5 * height, 0.0)),
                         track_id: None,
+                        occluder: false,
                     });
                 }
                 1 => {
@@ -280,6 +323,7 @@ impl Scene {
                         shape: Arc::new(Shape::bush(rng, radius)),
                         motion: Motion::Fixed(Pose::new(x, y, 0.6 * radius, 0.0)),
                         track_id: None,
+                        occluder: false,
                     });
                 }
                 _ => {
@@ -289,6 +333,7 @@ impl Scene {
                         shape: Arc::new(Shape::Wall { half }),
                         motion: Motion::Fixed(Pose::new(x, y, half[2] - 0.1, yaw)),
                         track_id: None,
+                        occluder: false,
                     });
                 }
             }
@@ -326,9 +371,10 @@ impl Scene {
                     .all(|m| !footprints_overlap(&fp, &self.footprint_of(m, t, 0.3)))
             });
             let ok = ok
-                && sight
-                    .iter()
-                    .all(|(t, q)| !footprints_overlap(&self.footprint_of(&c, *t, 0.2), q));
+                && (c.occluder
+                    || sight
+                        .iter()
+                        .all(|(t, q)| !footprints_overlap(&self.footprint_of(&c, *t, 0.2), q)));
             // Static objects must also not overlap each other (checked once).
             let ok = ok
                 && (is_mover
@@ -385,6 +431,26 @@ impl Scene {
                 let h = c.shape.half_extents()[2];
                 Pose::new(x, y, h, if reverse { yaw + PI } else { yaw })
             }
+            Motion::CutIn {
+                frac,
+                t_in,
+                t_out,
+                lateral,
+                side,
+            } => {
+                let ramp = |x: f32| {
+                    let u = (x / 2.0).clamp(0.0, 1.0);
+                    u * u * (3.0 - 2.0 * u)
+                };
+                let lat = lateral + side * LANE * (1.0 - ramp(t - t_in) + ramp(t - t_out));
+                let (gap, sign) = match self.ego {
+                    Ego::OnRoad { sign, .. } => (self.ego_gap(t), sign),
+                    Ego::Static { .. } => (0.0, 0.0),
+                };
+                let s = self.path.at_time(t).s + sign * frac * gap;
+                let (x, y, yaw) = self.path.at_arc(s, lat);
+                Pose::new(x, y, c.shape.half_extents()[2], yaw)
+            }
         };
         Pose::new(
             p.x,
@@ -421,6 +487,20 @@ impl Scene {
         SensorPose {
             origin: [x, y, self.ground.plane(x, y) + self.mount_height],
             yaw,
+        }
+    }
+
+    /// The moving ego's along-path gap to the target at time `t` (0 for a static one).
+    fn ego_gap(&self, t: f32) -> f32 {
+        match self.ego {
+            Ego::OnRoad {
+                gap,
+                wobble,
+                period,
+                phase,
+                ..
+            } => gap * (1.0 + wobble * (2.0 * PI * t / period + phase).sin()),
+            Ego::Static { .. } => 0.0,
         }
     }
 
@@ -464,6 +544,11 @@ impl Scene {
                 ))
             })
             .collect()
+    }
+
+    /// Number of kept cars placed to pass between the sensor and the target.
+    pub fn occluder_count(&self) -> usize {
+        self.clutter.iter().filter(|c| c.occluder).count()
     }
 
     /// Number of clutter objects kept.

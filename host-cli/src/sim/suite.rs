@@ -322,6 +322,7 @@ fn metadata(sim: &SimTracklet, scene: &Scene) -> BTreeMap<String, String> {
     put("ego", spec.ego.name().to_string());
     put("maneuver", spec.maneuver.name().to_string());
     put("clutter_objects", scene.clutter_count().to_string());
+    put("occluders", scene.occluder_count().to_string());
     put("sensor", spec.lidar.pattern.name().to_string());
     put("h_res_deg", spec.lidar.h_res_deg.to_string());
     put("rate_hz", spec.lidar.rate_hz.to_string());

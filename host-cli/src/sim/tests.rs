@@ -270,3 +270,26 @@ fn run_simulate_writes_and_validates() {
     assert!(err.to_string().contains("horizontal resolution"), "{err}");
     assert!(!bad_dir.exists());
 }
+
+#[test]
+fn occluders_pass_between_sensor_and_target() {
+    let mut occluded = 0;
+    for seed in 0..6u64 {
+        let mut s = spec(12.0, EgoMode::Static, Maneuver::Cruise, 40);
+        s.seed = 0x0CC1_0000 + seed;
+        s.clutter = 0.0;
+        let scene = Scene::build(&s);
+        if scene.occluder_count() == 0 {
+            continue;
+        }
+        let sim = simulate_full(&s);
+        let first = sim.mean_points_first10();
+        let pts = &sim.target_points;
+        // The first frames are clear; later the passing car hides most of the target.
+        assert!(pts[..10].iter().all(|&p| p as f32 > 0.5 * first), "{pts:?}");
+        if pts[10..].iter().any(|&p| (p as f32) < 0.3 * first) {
+            occluded += 1;
+        }
+    }
+    assert!(occluded >= 2, "only {occluded} of 6 tracklets occluded");
+}
