@@ -357,7 +357,8 @@ impl Scene {
         for (ci, c) in candidates.into_iter().enumerate() {
             let is_mover = ci < n_movers;
             let ok = times.iter().all(|&t| {
-                let fp = self.footprint_of(&c, t, 0.7);
+                // Movers get a wider margin: they move up to 2 m between frames.
+                let fp = self.footprint_of(&c, t, if is_mover { 0.7 } else { 0.2 });
                 let tb = self.target_box(t);
                 let target_fp = footprint(tb.pose, 0.5 * tb.l + 0.3, 0.5 * tb.w + 0.3);
                 let sp = self.sensor(t);
