@@ -39,14 +39,18 @@ pub struct EvalConfig {
 }
 
 /// The baseline's tracker settings: point-to-point ICP against the aggregated history with the
-/// same motion model and crop (the SDF term and the code are not used).
+/// same motion model and crop (the SDF term and the code are not used), after a centroid
+/// alignment, with 15 Gauss-Newton iterations and 0.25 m history voxels for a wider reach.
 pub fn baseline_config() -> TrackerConfig {
     let mut c = TrackerConfig::fast();
     c.use_shape_loss = false;
     c.init_code = false;
     c.adapt_frames = 0;
     c.coarse_iters = 0;
-    c.pose_iters = 10;
+    c.pose_iters = 15;
+    c.centroid_init = true;
+    // Coarser voxels reach farther in the 27-voxel search (about 0.25-0.5 m).
+    c.history_voxel = 0.25;
     c.chamfer_max_dist = 0.5;
     c
 }

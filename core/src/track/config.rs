@@ -63,6 +63,10 @@ pub struct TrackerConfig {
     /// added to the history: clutter in the crop lies outside the object, whereas points
     /// inside the current shape estimate are the object itself.
     pub history_gate: f32,
+    /// Before the pose solve, move the prediction so the frame's point centroid matches the
+    /// history's (x, y only): the model-free baseline's coarse alignment, since ICP's
+    /// nearest-neighbour matches reach only about one history voxel.
+    pub centroid_init: bool,
     /// Use the motion model (off = previous pose as prediction).
     pub motion_model: bool,
     /// Fast: Levenberg-Marquardt iterations on the SDF term alone (plain smooth-L1), before
@@ -114,6 +118,7 @@ impl TrackerConfig {
             detection_gate: 3.0,
             history_voxel: 0.1,
             history_gate: 0.4,
+            centroid_init: false,
             motion_model: true,
             coarse_iters: 3,
             pose_iters: 3,

@@ -251,9 +251,14 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         };
         let new_pose = if n >= usize::from(self.cfg.min_points) {
             self.starved = 0;
+            let start = if self.cfg.centroid_init {
+                self.centroid_aligned(predicted)
+            } else {
+                predicted
+            };
             let (pose, iters, chamfer) = match self.cfg.solver {
-                Solver::Fast => self.solve_pose_lm(predicted, detection),
-                Solver::Paper => self.solve_pose_sgd(predicted, detection),
+                Solver::Fast => self.solve_pose_lm(start, detection),
+                Solver::Paper => self.solve_pose_sgd(start, detection),
             };
             result.iterations = iters;
             result.chamfer_loss = chamfer;
@@ -277,6 +282,29 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             }
         }
         result
+    }
+
+    /// The prediction moved in x, y so the frame's point centroid matches the history's
+    /// (the model-free baseline's coarse step before ICP).
+    fn centroid_aligned(&self, predicted: Pose) -> Pose {
+        let n = self.n_points;
+        let h = self.history.len();
+        if n == 0 || h == 0 {
+            return predicted;
+        }
+        let mut c = [0.0f32; 2];
+        for p in self.points.iter().take(n) {
+            c[0] += p[0];
+            c[1] += p[1];
+        }
+        let mut hc = [0.0f32; 3];
+        for q in self.history.points() {
+            hc[0] += q[0];
+            hc[1] += q[1];
+            hc[2] += q[2];
+        }
+        let hw = predicted.to_world([hc[0] / h as f32, hc[1] / h as f32, hc[2] / h as f32]);
+        predicted.offset([c[0] / n as f32 - hw[0], c[1] / n as f32 - hw[1], 0.0, 0.0])
     }
 
     fn health_for(&self, n: usize) -> Health {
