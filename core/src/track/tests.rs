@@ -228,7 +228,12 @@ fn empty_tiny_nan_and_oversized_frames() {
     let dec = BoxDecoder { mean: [0.0; 3] };
     let mut rng = SplitMix64::new(5);
     let obj = surface_points([0.0; 3], 2000, &mut rng);
-    let mut tr = T::new(&dec, TrackerConfig::fast());
+    // max_points caps below the capacity; without it the capacity P caps.
+    let mut capped = T::new(&dec, TrackerConfig::fast());
+    assert_eq!(capped.init(&first_box(), &scan(true_pose(0), &obj)).points_used, 256);
+    let mut cfg = TrackerConfig::fast();
+    cfg.max_points = u16::MAX;
+    let mut tr = T::new(&dec, cfg);
     let init = tr.init(&first_box(), &scan(true_pose(0), &obj));
     assert_eq!(init.points_used, 512, "over capacity: subsampled to P");
     assert!(init.points_in_crop > 1500);
