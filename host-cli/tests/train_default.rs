@@ -59,7 +59,7 @@ fn heldout_fit_of_shipped_model() {
         Some(p) => sdftrack::model_io::load_model_file(&PathBuf::from(p)).unwrap(),
         None => sdftrack::model_io::load_default(),
     };
-    let mut sum = (0.0f64, 0.0f64);
+    let mut sum = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     for i in 0..5 {
         let v = Vehicle::heldout(i);
         let s = v.model_scale();

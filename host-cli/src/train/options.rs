@@ -69,9 +69,9 @@ pub struct TrainOptions {
 impl Default for TrainOptions {
     fn default() -> Self {
         Self {
-            shapes: 192,
+            shapes: 160,
             samples_per_shape: 8192,
-            epochs: 36,
+            epochs: 30,
             batch: 4096,
             lr: 5e-4,
             lr_codes: 1e-3,
@@ -179,6 +179,7 @@ impl From<ModelFileError> for TrainError {
 pub enum Progress {
     /// Nothing is drawn.
     Hidden,
-    /// An indicatif bar on stderr with the loss and the ETA.
+    /// An indicatif bar on stderr with the loss and the ETA (when stderr is not a terminal,
+    /// one line per epoch instead).
     Bar,
 }

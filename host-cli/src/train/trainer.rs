@@ -15,6 +15,7 @@ use super::sampler::{Analytic, ShapeSampler};
 use crate::core::model::DefaultMlp;
 use crate::core::rng::SplitMix64;
 use crate::family::Vehicle;
+use std::io::IsTerminal;
 use std::time::Instant;
 
 /// SDF truncation of the loss (model units).
@@ -173,9 +174,17 @@ pub fn train_on<S: ShapeSampler + ?Sized>(
             bar.inc(1);
         }
         state.epochs_done = epoch as u32 + 1;
-        state
-            .epoch_losses
-            .push((loss_sum / data.len() as f64) as f32);
+        let epoch_loss = (loss_sum / data.len() as f64) as f32;
+        state.epoch_losses.push(epoch_loss);
+        if progress == Progress::Bar && !std::io::stderr().is_terminal() {
+            let secs = t_train.elapsed().as_secs_f64();
+            eprintln!(
+                "epoch {}/{}: loss {epoch_loss:.5}, {secs:.0} s, {:.0} samples/s",
+                epoch + 1,
+                end_epoch,
+                samples_trained as f64 / secs.max(1e-9)
+            );
+        }
         let last = epoch + 1 == end_epoch;
         if let Some(path) = &opts.checkpoint {
             if last || (opts.checkpoint_every > 0 && (epoch + 1) % opts.checkpoint_every == 0) {
