@@ -77,14 +77,31 @@ fn heldout_fit_of_shipped_model() {
         let after = mean_abs_sdf(&model, &z, held);
         sum.0 += before as f64;
         sum.1 += after as f64;
+        // Off the surface too: the clamped L1 error at the vehicle's DeepSDF samples, so a fit
+        // that only flattened the field near the points would show here.
+        let samples = v.training_samples(4000, &mut rng);
+        let l1 = |z: &[f32; 64]| {
+            let cb = model.code_bias(z);
+            let e: f32 = samples
+                .iter()
+                .map(|(p, d)| (model.sdf(&cb, *p).clamp(-0.1, 0.1) - d.clamp(-0.1, 0.1)).abs())
+                .sum();
+            e / samples.len() as f32
+        };
+        let (off_before, off_after) = (l1(&model.mean_code), l1(&z));
+        sum.2 += off_before as f64;
+        sum.3 += off_after as f64;
         println!(
-            "heldout {i}: mean |f| mean code {before:.5}, fitted {after:.5} (fit {fit_s:.1} s)"
+            "heldout {i}: surface mean |f| mean code {before:.5}, fitted {after:.5}; \
+             clamped L1 at SDF samples {off_before:.5} -> {off_after:.5} (fit {fit_s:.1} s)"
         );
         assert!(after < before, "fitting made shape {i} worse");
     }
     println!(
-        "average: mean code {:.5}, fitted {:.5}",
+        "average: surface mean |f| mean code {:.5}, fitted {:.5}; SDF-sample L1 {:.5} -> {:.5}",
         sum.0 / 5.0,
-        sum.1 / 5.0
+        sum.1 / 5.0,
+        sum.2 / 5.0,
+        sum.3 / 5.0
     );
 }

@@ -6,7 +6,7 @@
 //!      4     2  format version (u16 LE), currently 1
 //!      6     2  latent size L, 8  2  hidden width H, 10  2  reserved 0
 //!     12    ..  settings: shapes u32, samples_per_shape u32, epochs u32, batch u32,
-//!               seed u64, lr_weights f32, lr_codes f32, source u8
+//!               seed u64, lr_weights f32, lr_codes f32, code_reg f32, source u8
 //!         ..    state: epochs_done u32, adam step u64, n_params u32, n_codes u32,
 //!               params, adam m, adam v (n_params f32 each),
 //!               codes, adam m, adam v (n_codes * L f32 each),
@@ -43,6 +43,8 @@ pub struct RunSettings {
     pub lr_weights: f32,
     /// Adam rate of the codes.
     pub lr_codes: f32,
+    /// Weight of the code regulariser.
+    pub code_reg: f32,
     /// Which shape source (0 = the vehicle family, 1 = analytic shapes, 2 = caller-given).
     pub source: u8,
 }
@@ -209,6 +211,7 @@ impl Checkpoint {
         out.extend_from_slice(&s.seed.to_le_bytes());
         out.extend_from_slice(&s.lr_weights.to_le_bytes());
         out.extend_from_slice(&s.lr_codes.to_le_bytes());
+        out.extend_from_slice(&s.code_reg.to_le_bytes());
         out.push(s.source);
         out.extend_from_slice(&self.epochs_done.to_le_bytes());
         out.extend_from_slice(&self.step.to_le_bytes());
@@ -260,6 +263,7 @@ impl Checkpoint {
             seed: r.u64()?,
             lr_weights: r.f32()?,
             lr_codes: r.f32()?,
+            code_reg: r.f32()?,
             source: r.take(1)?[0],
         };
         let epochs_done = r.u32()?;
@@ -358,6 +362,7 @@ impl Checkpoint {
         same!(seed);
         same!(lr_weights);
         same!(lr_codes);
+        same!(code_reg);
         same!(source);
         if want.epochs < self.epochs_done {
             return mismatch(
@@ -385,6 +390,7 @@ mod tests {
                 seed: 9,
                 lr_weights: 5e-4,
                 lr_codes: 1e-3,
+                code_reg: 1e-4,
                 source: 1,
             },
             epochs_done: 3,

@@ -80,6 +80,7 @@ pub fn train_on<S: ShapeSampler + ?Sized>(
         seed: opts.seed,
         lr_weights: opts.lr,
         lr_codes: opts.lr_codes,
+        code_reg: opts.code_reg,
         source: source_tag,
     };
     let mut state = match &opts.resume {
