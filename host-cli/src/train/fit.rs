@@ -164,6 +164,7 @@ mod tests {
         let r = train(
             &TrainOptions {
                 quick: true,
+                source: ShapeSource::Analytic,
                 ..TrainOptions::default()
             },
             Progress::Hidden,
