@@ -24,7 +24,7 @@ pub enum DzPath {
 }
 
 /// The df/dz path [`SdfDecoder::eval_grad`] uses (chosen by measurement, see the module docs).
-pub const DEFAULT_DZ_PATH: DzPath = DzPath::Integer;
+pub const DEFAULT_DZ_PATH: DzPath = DzPath::Dequantised;
 
 /// The quantised decoder for latent size `L` and hidden width `H`.
 ///
@@ -347,27 +347,36 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         }
     }
 
-    /// f32 df/dz: `h[j] = (acc[j] * sigma_2) * s1z[j]` where the unit is on, then
-    /// `dz[k] = sum_j w1z[k][j] * h[j]`, `j` ascending.
+    /// f32 df/dz: `h[p][j] = (acc[p][j] * sigma_2) * s1z[j]` where the unit is on, then
+    /// `dz[p][k] = sum_j w1z[k][j] * h[p][j]`, `j` ascending, vectorised across the points.
     fn code_grad_f32(&self, scratch: &QScratch<H>, dzs: &mut [[f32; L]]) {
         let s2 = self.grad_scale[1];
         let [y1, ..] = &scratch.y;
-        for ((d, a), m) in dzs.iter_mut().zip(scratch.acc.iter()).zip(y1.iter()) {
-            let mut h = [0.0f32; H];
-            for (((hj, &aj), &mj), &sj) in h
+        // Unit-major so the inner loop runs over the block's points.
+        let mut h = [[0.0f32; BLOCK]; H];
+        for (p, (a, m)) in scratch.acc.iter().zip(y1.iter()).enumerate() {
+            for ((hj, (&aj, &mj)), &sj) in h
                 .iter_mut()
-                .zip(a.iter())
-                .zip(m.iter())
+                .zip(a.iter().zip(m.iter()))
                 .zip(self.s1z.iter())
             {
-                *hj = if mj > 0 { (aj as f32 * s2) * sj } else { 0.0 };
-            }
-            for (dk, row) in d.iter_mut().zip(self.w1z.iter()) {
-                let mut s = 0.0f32;
-                for (&w, &hj) in row.iter().zip(h.iter()) {
-                    s += f32::from(w) * hj;
+                if let Some(slot) = hj.get_mut(p) {
+                    *slot = if mj > 0 { (aj as f32 * s2) * sj } else { 0.0 };
                 }
-                *dk = s;
+            }
+        }
+        for (k, row) in self.w1z.iter().enumerate() {
+            let mut acc = [0.0f32; BLOCK];
+            for (&w, hj) in row.iter().zip(h.iter()) {
+                let wf = f32::from(w);
+                for (a, &hv) in acc.iter_mut().zip(hj.iter()) {
+                    *a += wf * hv;
+                }
+            }
+            for (d, &a) in dzs.iter_mut().zip(acc.iter()) {
+                if let Some(slot) = d.get_mut(k) {
+                    *slot = a;
+                }
             }
         }
     }

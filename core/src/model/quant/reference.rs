@@ -80,12 +80,13 @@ fn note(v: &[i64]) {
     }
 }
 
-/// One point through the model: (f, pre-activations y1..y4, dp, dz by the integer path).
+/// One point through the model: (f, pre-activations y1..y4, dp, dz by the integer path,
+/// dz by the f32 path).
 pub fn point_ref<const L: usize, const H: usize>(
     q: &QMlp<L, H>,
     cb: &QCodeBias<H>,
     p: [f32; 3],
-) -> (f32, Vec<Vec<i16>>, [f32; 3], Vec<f32>) {
+) -> (f32, Vec<Vec<i16>>, [f32; 3], Vec<f32>, Vec<f32>) {
     let qf = f32::from(q.qmax);
     let xq: Vec<i16> = p
         .iter()
@@ -152,5 +153,23 @@ pub fn point_ref<const L: usize, const H: usize>(
         .iter()
         .map(|&a| i32::try_from(a).unwrap() as f32 * q.dz_scale)
         .collect();
-    (f, ys, dp, dz)
+    let h: Vec<f32> = (0..H)
+        .map(|j| {
+            if ys[0][j] > 0 {
+                (i32::try_from(acc1[j]).unwrap() as f32 * q.grad_scale[1]) * q.s1z[j]
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let dzf = (0..L)
+        .map(|k| {
+            let mut s = 0.0f32;
+            for j in 0..H {
+                s += f32::from(q.w1z[k][j]) * h[j];
+            }
+            s
+        })
+        .collect();
+    (f, ys, dp, dz, dzf)
 }

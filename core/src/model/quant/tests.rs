@@ -347,10 +347,23 @@ fn integer_pass_matches_reference_bit_for_bit() {
                 &mut scratch,
                 DzPath::Integer,
             );
+            let mut dzf = vec![[0.0f32; L]; pts.len()];
+            q.backward_with(
+                &cb,
+                &pts,
+                &mut out,
+                Some(&mut dzf),
+                &mut scratch,
+                DzPath::Dequantised,
+            );
             let mut vals = vec![0.0f32; pts.len()];
             q.forward(&cb, &pts, &mut vals);
             for (i, &p) in pts.iter().enumerate() {
-                let (f, _, dp, dzr) = point_ref(&q, &cb, p);
+                let (f, _, dp, dzr, dzfr) = point_ref(&q, &cb, p);
+                assert_eq!(
+                    dzfr.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    dzf[i].map(f32::to_bits).to_vec()
+                );
                 assert_eq!(f.to_bits(), out[i].sdf.to_bits());
                 assert_eq!(f.to_bits(), vals[i].to_bits());
                 assert_eq!(dp.map(f32::to_bits), out[i].dp.map(f32::to_bits));
@@ -711,4 +724,59 @@ fn blob_len_matches_the_walk() {
     });
     assert_eq!(HEADER_LEN + n + 4, Q::BLOB_LEN);
     assert!(kinds > 3 * H * H);
+}
+
+/// Kernel speed, int vs f32 at the default dims (prints; not a timed assertion):
+/// `cargo test -p sdftrack-core --release quant::tests::speed -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn speed() {
+    use crate::model::{DefaultMlp, DefaultQMlp, Scratch};
+    use std::time::Instant;
+    let mut m = Box::new(DefaultMlp::zeroed());
+    crate::golden::golden_model(&mut m);
+    let mut q = Box::new(DefaultQMlp::zeroed());
+    crate::golden::golden_qmodel(&m, &mut q);
+    let mut rng = SplitMix64::new(1);
+    let pts: Vec<[f32; 3]> = (0..4096)
+        .map(|_| [0; 3].map(|_| rng.uniform(-0.5, 0.5)))
+        .collect();
+    let (cb, qcb) = (m.code_bias(&m.mean_code), q.code_bias(&q.mean_code()));
+    let blank = SdfGrad {
+        sdf: 0.0,
+        dp: [0.0; 3],
+    };
+    let (mut out, mut g, mut dz) = (
+        vec![0.0f32; 4096],
+        vec![blank; 4096],
+        vec![[0.0f32; 64]; 4096],
+    );
+    let (mut fs, mut qs) = (Box::new(Scratch::new()), Box::new(QScratch::new()));
+    let best = |f: &mut dyn FnMut()| {
+        (0..5)
+            .map(|_| {
+                let t = Instant::now();
+                f();
+                t.elapsed().as_secs_f64() * 1e6 / 4096.0
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let tf = best(&mut || m.forward(&cb, &pts, &mut out));
+    let tq = best(&mut || q.forward(&qcb, &pts, &mut out));
+    let tfb = best(&mut || m.backward(&cb, &pts, &mut g, None, &mut fs));
+    let tqb = best(&mut || q.backward(&qcb, &pts, &mut g, None, &mut qs));
+    let tfz = best(&mut || m.backward(&cb, &pts, &mut g, Some(&mut dz), &mut fs));
+    let tqz =
+        best(&mut || q.backward_with(&qcb, &pts, &mut g, Some(&mut dz), &mut qs, DzPath::Integer));
+    let tqf = best(&mut || {
+        q.backward_with(
+            &qcb,
+            &pts,
+            &mut g,
+            Some(&mut dz),
+            &mut qs,
+            DzPath::Dequantised,
+        )
+    });
+    std::println!("us/point f32 / int (ratio f32/int): forward {tf:.2} / {tq:.2} ({:.2}); +dp {tfb:.2} / {tqb:.2} ({:.2}); +dp+dz {tfz:.2} / int dz {tqz:.2} ({:.2}), f32 dz {tqf:.2} ({:.2})", tf / tq, tfb / tqb, tfz / tqz, tfz / tqf);
 }
