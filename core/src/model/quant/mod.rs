@@ -45,8 +45,44 @@
 //! is the next `g_{l-1}`. The top `g_4[j] = w5_j s_4[j] / sigma_4` is a stored constant
 //! (masked per point). `df/dp_d = sigma_1 * sum_j q1p[d][j] g_1[j]`. The gradient scales
 //! `sigma_l` come from calibration as the activation scales do ([`Ranges::grad`]).
-//! df/dz is computed one of two ways ([`DzPath`]); the default is chosen by measurement
-//! (see the host's `quantize` report test).
+//! df/dz is computed one of two ways ([`DzPath`]); see below for the choice.
+//!
+//! # Choices and the measurements behind them
+//! Measured by `cargo test -p sdftrack --release --lib quantize::tests::report -- --ignored
+//! --nocapture` on the golden random He-init model (64 / 128; no trained model existed
+//! yet), calibrated on 2048 points in `[-0.5, 0.5]^3` plus 1024 with `|f| < 0.05`, the mean
+//! code and 7 random codes; held out: 2000 cube points and 1000 points with `|f| < 0.02`,
+//! 5 other codes. Mean `|dp|` of the f32 model 0.218, mean `|dz|` entry 0.127.
+//!
+//! | config                       | max / mean abs df (cube) | mean abs d(dp) | mean abs d(dz) |
+//! |------------------------------|--------------------------|----------------|----------------|
+//! | int16 act, max, headroom 1   | 0.0405 / 0.00284         | 0.0208         | 0.0119         |
+//! | int16 act, max, headroom 4   | 0.0060 / 0.00139         | 0.0207         | 0.0118         |
+//! | int8 act, max, headroom 1    | 0.0463 / 0.00642         | 0.0593         | 0.0337         |
+//! | int8 act, p99.9, headroom 1  | 0.0508 / 0.00679         | 0.0589         | 0.0333         |
+//! | int8 act, max, headroom 2    | 0.0521 / 0.01082         | 0.0859         | 0.0487         |
+//!
+//! - int16 activations, not int8: 2-5x lower SDF error and 3x lower gradient error; the
+//!   kernels are the same (`i16` inputs, `i8` weights, `i32` sums), so the cost is only
+//!   activation memory.
+//! - 4x headroom over the calibrated ranges (int16): at 1x, codes and points beyond the
+//!   calibration set saturate (max error 0.040); at 4x that is gone (0.006) for 2 of 15 bits.
+//!   With int8 activations headroom costs resolution faster than it saves saturation.
+//! - The remaining error is the int8 weights' (the int16 rows barely move with headroom);
+//!   the gradient's mean error is dominated by the few points where a ReLU switches
+//!   between the two models (its maximum is large there in any format).
+//! - df/dz: both paths give the same error (0.0118 vs 0.0118 mean); the f32 path on the
+//!   dequantised `W1z` ([`DzPath::Dequantised`], the default) was a little faster (57.1 vs
+//!   59.1 us/point for a full f + dp + dz pass, SSE2 build) and needs no calibrated
+//!   `df/dz` range, so it cannot saturate for codes beyond calibration.
+//! - Size: 68,172 bytes int8 blob vs 233,752 f32 (3.43x smaller).
+//! - Speed (`cargo test -p sdftrack-core --release quant::tests::speed -- --ignored
+//!   --nocapture`, 4096 points, this machine): on the default x86-64 target (SSE2 only) the
+//!   int kernels run at 0.40x the f32 kernels' speed (forward 22.9 vs 9.1 us/point), since
+//!   SSE2 has no widening integer multiply and LLVM keeps them scalar; with
+//!   `-C target-cpu=native` (AVX-512) they vectorise: forward 2.79 vs 2.63 us/point (0.94x),
+//!   forward + dp 6.99 vs 6.01 (0.86x). The int8 model's gains are size and exact,
+//!   target-independent integer arithmetic, not host speed.
 //!
 //! # Determinism
 //! The integer kernels are exact, so any summation order (and any vectorisation) gives the

@@ -80,13 +80,16 @@ fn note(v: &[i64]) {
     }
 }
 
+/// What [`point_ref`] returns.
+pub type PointRef = (f32, Vec<Vec<i16>>, [f32; 3], Vec<f32>, Vec<f32>);
+
 /// One point through the model: (f, pre-activations y1..y4, dp, dz by the integer path,
 /// dz by the f32 path).
 pub fn point_ref<const L: usize, const H: usize>(
     q: &QMlp<L, H>,
     cb: &QCodeBias<H>,
     p: [f32; 3],
-) -> (f32, Vec<Vec<i16>>, [f32; 3], Vec<f32>, Vec<f32>) {
+) -> PointRef {
     let qf = f32::from(q.qmax);
     let xq: Vec<i16> = p
         .iter()
