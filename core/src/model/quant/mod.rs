@@ -71,25 +71,21 @@
 //! - The remaining error is the int8 weights' (the int16 rows barely move with headroom);
 //!   the gradient's mean error is dominated by the few points where a ReLU switches
 //!   between the two models (its maximum is large there in any format).
-//! - df/dz: both paths give the same error (0.0118 vs 0.0118 mean); the f32 path on the
-//!   dequantised `W1z` ([`DzPath::Dequantised`], the default) was a little faster (57.1 vs
-//!   59.1 us/point for a full f + dp + dz pass, SSE2 build) and needs no calibrated
-//!   `df/dz` range, so it cannot saturate for codes beyond calibration.
+//! - df/dz: both paths give the same error (0.0118 vs 0.0118 mean). Their speeds are
+//!   within this shared machine's run-to-run noise of each other (full f + dp + dz pass,
+//!   SSE2 build: f32 path 57.1 / 49.5 / 32.7 us/point vs integer 59.1 / 54.0 / 34.4 in three
+//!   core runs; 36.6 vs 29.0 in one host run). The default is the f32 path on the
+//!   dequantised `W1z` ([`DzPath::Dequantised`]) because it needs no calibrated `df/dz`
+//!   range, so it cannot saturate for codes beyond calibration.
 //! - Size: 68,172 bytes int8 blob vs 233,752 f32 (3.43x smaller).
 //! - Speed (`cargo test -p sdftrack-core --release quant::tests::speed -- --ignored
-//!   --nocapture`, 4096 points, this machine): on the default x86-64 target (SSE2 only) the
-//!   int kernels run at 0.40x the f32 kernels' speed (forward 22.9 vs 9.1 us/point), since
-//!   SSE2 has no widening integer multiply and LLVM keeps them scalar; with
-//!   `-C target-cpu=native` (AVX-512) they vectorise: forward 2.79 vs 2.63 us/point (0.94x),
-//!   forward + dp 6.99 vs 6.01 (0.86x). The int8 model's gains are size and exact,
-//!   target-independent integer arithmetic, not host speed.
-//!
-//! # Determinism
-//! The integer kernels are exact, so any summation order (and any vectorisation) gives the
-//! same bits. The float steps (point and bias rounding, the f32 code bias, the output and
-//! gradient dequantisation, the f32 df/dz path) run in a fixed order with `libm::roundf`
-//! and no fused multiply-add. The quantisation itself ([`QMlp::quantize_into`]) uses f32 and
-//! f64 IEEE operations only, so the golden int8 model is the same on every target.
+//!   --nocapture`, 4096 points, 2 shared cores, so +-30% between runs): on the default
+//!   x86-64 target (SSE2 only) the int kernels run at 0.36-0.43x the f32 kernels' speed
+//!   (forward 19-23 vs 7-9 us/point), since SSE2 has no widening 32-bit integer multiply
+//!   and LLVM keeps the int loops scalar; with `-C target-cpu=native` (AVX-512) they
+//!   vectorise and nearly match: forward 2.79 vs 2.63 us/point (0.94x), forward + dp 6.99
+//!   vs 6.01 (0.86x). The int8 model's gains are size and exact, target-independent integer
+//!   arithmetic, not host speed; the Cortex-M4F speed is not measured here.
 
 mod blob;
 mod calibrate;

@@ -78,7 +78,7 @@ pub struct QMlp<const L: usize, const H: usize> {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct QCodeBias<const H: usize>(pub(crate) [i32; H]);
 
-/// Scratch for the integer backward pass (about `2 * H * BLOCK * 7` bytes, 14 KB at
+/// Scratch for the integer backward pass (about `16 * H * BLOCK` bytes, 16 KB at
 /// `H = 128`); owned by the caller so the memory is static.
 #[derive(Clone, Debug)]
 pub struct QScratch<const H: usize> {
