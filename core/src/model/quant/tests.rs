@@ -583,20 +583,35 @@ const OFF_REQ1_SHIFT: usize = OFF_W1P + 3 * H + 4 * H + 4 * H;
 /// Index (in values) of the first layer-1 shift.
 const IDX_REQ1_SHIFT: usize = 3 + 3 * H + H + H;
 
-#[test]
-fn blob_errors() {
+/// A model, its int8 blob, and the f32 model it came from.
+fn fixture() -> (Box<M>, Box<Q>, Vec<u8>) {
     let m = model(24);
     let q = quantized(&m, ActBits::Int16, 25);
     let good = blob(&q);
-    let load = |b: &[u8]| {
-        let mut t = Box::new(Q::zeroed());
-        let r = t.load_blob(b);
-        if r.is_err() {
-            // Nothing was written on failure.
-            assert_eq!(blob(&t), blob(&Q::zeroed()));
-        }
-        r
-    };
+    (m, q, good)
+}
+
+/// Loads into a fresh model, checking that nothing was written on failure.
+fn load(b: &[u8]) -> Result<(), ModelError> {
+    let mut t = Box::new(Q::zeroed());
+    let r = t.load_blob(b);
+    if r.is_err() {
+        assert_eq!(blob(&t), blob(&Q::zeroed()));
+    }
+    r
+}
+
+/// The good blob with `bytes` written at `at`, resealed so it gets past the CRC.
+fn patched(at: usize, bytes: &[u8]) -> Result<(), ModelError> {
+    let (_, _, mut b) = fixture();
+    b[at..at + bytes.len()].copy_from_slice(bytes);
+    reseal(&mut b);
+    load(&b)
+}
+
+#[test]
+fn blob_error_truncated_header() {
+    let (_, _, good) = fixture();
     assert_eq!(load(&good), Ok(()));
     assert_eq!(
         load(&good[..10]),
@@ -605,13 +620,25 @@ fn blob_errors() {
             found: 10
         })
     );
-    let mut bad = good.clone();
+}
+
+#[test]
+fn blob_error_bad_magic() {
+    let (_, _, mut bad) = fixture();
     bad[0] = b'X';
     assert_eq!(load(&bad), Err(ModelError::BadMagic));
-    let mut bad = good.clone();
+}
+
+#[test]
+fn blob_error_unsupported_version() {
+    let (_, _, mut bad) = fixture();
     bad[4] = 9;
     assert_eq!(load(&bad), Err(ModelError::UnsupportedVersion(9)));
-    // An f32 blob is not an int8 one, and the other way round.
+}
+
+#[test]
+fn blob_error_unsupported_format_both_ways() {
+    let (m, _, good) = fixture();
     let mut f = vec![0u8; M::BLOB_LEN];
     m.encode_blob(&mut f).unwrap();
     assert_eq!(load(&f), Err(ModelError::UnsupportedFormat(FORMAT_F32)));
@@ -619,7 +646,11 @@ fn blob_errors() {
         M::zeroed().load_blob(&good),
         Err(ModelError::UnsupportedFormat(FORMAT_INT8))
     );
-    let mut bad = good.clone();
+}
+
+#[test]
+fn blob_error_dims_mismatch() {
+    let (_, _, mut bad) = fixture();
     bad[8] = 17;
     assert_eq!(
         load(&bad),
@@ -628,6 +659,11 @@ fn blob_errors() {
             found: (5, 17, H as u16, 3)
         })
     );
+}
+
+#[test]
+fn blob_error_truncated_payload() {
+    let (_, _, good) = fixture();
     assert_eq!(
         load(&good[..good.len() - 1]),
         Err(ModelError::Truncated {
@@ -635,7 +671,11 @@ fn blob_errors() {
             found: Q::BLOB_LEN - 1
         })
     );
-    let mut long = good.clone();
+}
+
+#[test]
+fn blob_error_trailing_bytes() {
+    let (_, _, mut long) = fixture();
     long.push(0);
     assert_eq!(
         load(&long),
@@ -644,20 +684,29 @@ fn blob_errors() {
             found: Q::BLOB_LEN + 1
         })
     );
-    let mut bad = good.clone();
+}
+
+#[test]
+fn blob_error_checksum() {
+    let (_, _, mut bad) = fixture();
     bad[OFF_W1P] ^= 1;
     assert!(matches!(load(&bad), Err(ModelError::Checksum { .. })));
-    // Value checks (resealed so they get past the CRC).
-    let patched = |at: usize, bytes: &[u8]| {
-        let mut b = good.clone();
-        b[at..at + bytes.len()].copy_from_slice(bytes);
-        reseal(&mut b);
-        load(&b)
-    };
+}
+
+#[test]
+fn blob_error_non_finite() {
     assert_eq!(
         patched(OFF_IN_SCALE, &f32::NAN.to_le_bytes()),
         Err(ModelError::NonFinite { index: 2 })
     );
+    assert_eq!(
+        patched(OFF_IN_SCALE, &f32::INFINITY.to_le_bytes()),
+        Err(ModelError::NonFinite { index: 2 })
+    );
+}
+
+#[test]
+fn blob_error_out_of_range_scale_qmax_reserved() {
     assert_eq!(
         patched(OFF_IN_SCALE, &(-1.0f32).to_le_bytes()),
         Err(ModelError::OutOfRange { index: 2 })
@@ -674,6 +723,11 @@ fn blob_errors() {
         patched(OFF_RESERVED, &[1, 0]),
         Err(ModelError::OutOfRange { index: 1 })
     );
+}
+
+#[test]
+fn blob_error_out_of_range_weight_shift_multiplier() {
+    // -128 would break the |w| <= 127 the overflow proof uses.
     assert_eq!(
         patched(OFF_W1P + 5, &[0x80]),
         Err(ModelError::OutOfRange { index: 3 + 5 })
@@ -684,13 +738,16 @@ fn blob_errors() {
             index: IDX_REQ1_SHIFT + 2
         })
     );
-    let off_mult = OFF_REQ1_SHIFT - 4 * H;
     assert_eq!(
-        patched(off_mult, &(-5i32).to_le_bytes()),
+        patched(OFF_REQ1_SHIFT - 4 * H, &(-5i32).to_le_bytes()),
         Err(ModelError::OutOfRange {
             index: IDX_REQ1_SHIFT - H
         })
     );
+}
+
+#[test]
+fn blob_error_out_of_range_bias_and_gradient_constant() {
     // Layer 2's first bias: after w1z, s1z, b1 and layer 2's weights and scales.
     let off_b2 = OFF_REQ1_SHIFT + H + L * H + 8 * H + H * H + 4 * H;
     let idx_b2 = IDX_REQ1_SHIFT + H + L * H + 2 * H + H * H + H;
@@ -699,11 +756,16 @@ fn blob_errors() {
         Err(ModelError::OutOfRange { index: idx_b2 })
     );
     assert_eq!(patched(off_b2, &(-BIAS_MAX).to_le_bytes()), Ok(()));
-    // g_top beyond qmax once qmax is 127.
-    let mut b = good.clone();
-    b[OFF_QMAX..OFF_QMAX + 2].copy_from_slice(&127i16.to_le_bytes());
-    reseal(&mut b);
-    assert!(matches!(load(&b), Err(ModelError::OutOfRange { .. })));
+    // The int16 g_top values exceed qmax once qmax says int8.
+    assert!(matches!(
+        patched(OFF_QMAX, &127i16.to_le_bytes()),
+        Err(ModelError::OutOfRange { .. })
+    ));
+}
+
+#[test]
+fn blob_error_buffer_too_small() {
+    let (_, q, _) = fixture();
     let mut small = vec![0u8; Q::BLOB_LEN - 1];
     assert_eq!(
         q.encode_blob(&mut small),
