@@ -9,11 +9,14 @@
 //!   through the same kernels) at one scale per layer, `s_a = max(relu(a_l)) / qmax` over the
 //!   calibration points: only the positive side matters after the ReLU, the negative side
 //!   saturates but keeps its sign (the ReLU mask of the backward pass).
-//! - Point: `q = round(p / s_p)`, `s_p = max(max |p|, 1) / qmax`.
+//! - Point: `q = round(p / s_p)`, `s_p = max(max |p|, 1) / qmax` ([`INPUT_RANGE_MIN`]);
+//!   coordinates beyond `qmax * s_p` saturate, NaN quantises to 0.
 //! - Biases: int32 at the accumulator scale `s_in * s_j`. Layer 1's bias is per code:
 //!   `W1z z + b1` in f32 on the dequantised int8 code weights (`q * s1z_j`, `k` ascending),
 //!   once per code in [`QMlp::code_bias`], then rounded to `s_p * s1p_j`. Keeping `W1z` as
 //!   int8 makes the blob 24 KB smaller than keeping it f32, and the per-code cost is the same.
+//!   The layer-1 point-weight scales leave room for code biases 16x the largest seen in
+//!   calibration before the int32 bias saturates at `+-2^30`.
 //! - Requantisation between layers (gemmlowp / TFLite Micro): per channel a real
 //!   `m_j = s_in * s_j / s_out < 1` held as `(multiplier, shift)`;
 //!   `y = clamp(RoundingDivideByPOT(SaturatingRoundingDoublingHighMul(acc, multiplier),
