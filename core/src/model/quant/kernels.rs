@@ -39,6 +39,32 @@ pub fn matvec_block<const N: usize, const H: usize>(
     }
 }
 
+/// Lanes of the dot-product kernel: separate partial sums let LLVM keep them in vector
+/// registers (`pmaddwd` even on baseline SSE2); without them it keeps the loop scalar.
+const LANES: usize = 16;
+
+/// `sum_j a[j] * b[j]` in `i32`, as [`LANES`] interleaved partial sums added at the end.
+#[inline(always)]
+fn dot<const H: usize>(a: &[i8; H], b: &[i16; H]) -> i32 {
+    let mut acc = [0i32; LANES];
+    let mut ac = a.chunks_exact(LANES);
+    let mut bc = b.chunks_exact(LANES);
+    for (wa, gb) in (&mut ac).zip(&mut bc) {
+        for ((s, &wv), &gv) in acc.iter_mut().zip(wa.iter()).zip(gb.iter()) {
+            *s = s.wrapping_add(i32::from(i16::from(wv)) * i32::from(gv));
+        }
+    }
+    // H not a multiple of LANES: the rest, one by one.
+    let tail = ac
+        .remainder()
+        .iter()
+        .zip(bc.remainder().iter())
+        .fold(0i32, |s, (&wv, &gv)| {
+            s.wrapping_add(i32::from(wv) * i32::from(gv))
+        });
+    acc.iter().fold(tail, |s, &v| s.wrapping_add(v))
+}
+
 /// `out[p][i] = sum_j w[i][j] * g[p][j]`: the transposed product of the backward pass, one
 /// dot product per (input, point) over a contiguous weight row.
 #[inline]
@@ -50,11 +76,8 @@ pub fn dot_block<const N: usize, const H: usize>(
 ) {
     for (i, row) in w.iter().enumerate() {
         for (o, gp) in out.iter_mut().zip(g.iter()).take(n) {
-            let s = row.iter().zip(gp.iter()).fold(0i32, |s, (&wv, &gv)| {
-                s.wrapping_add(i32::from(wv) * i32::from(gv))
-            });
             if let Some(slot) = o.get_mut(i) {
-                *slot = s;
+                *slot = dot(row, gp);
             }
         }
     }
