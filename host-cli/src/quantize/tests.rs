@@ -214,8 +214,10 @@ fn near_surface(m: &DefaultMlp, n: usize, band: f32, seed: u64) -> Vec<[f32; 3]>
     out
 }
 
+/// Seconds of the fastest of 200 runs: short runs on a shared machine, where most long
+/// runs are preempted and the shortest short one is not.
 fn best_of(mut f: impl FnMut()) -> f64 {
-    (0..7)
+    (0..200)
         .map(|_| {
             let t = Instant::now();
             f();
@@ -302,7 +304,7 @@ fn report() {
 
     // Speed: one code, a batch of points, best of 7.
     let q = default_q.expect("the default options are among the configs");
-    let pts = cube_points(4096, 0.5, 700);
+    let pts = cube_points(256, 0.5, 700);
     let z = m.mean_code;
     let (cb, qcb) = (m.code_bias(&z), q.code_bias(&z));
     let mut out = vec![0.0f32; pts.len()];
@@ -333,7 +335,7 @@ fn report() {
     });
     let us = |t: f64| t * 1e6 / pts.len() as f64;
     println!(
-        "speed ({} points, us/point, f32 / int, ratio f32/int; >1 means int is faster):",
+        "speed ({}-point batches, best of 200, us/point, f32 / int, ratio f32/int; >1 means int is faster):",
         pts.len()
     );
     println!(

@@ -814,22 +814,25 @@ fn speed() {
         vec![[0.0f32; 64]; 4096],
     );
     let (mut fs, mut qs) = (Box::new(Scratch::new()), Box::new(QScratch::new()));
+    // Short runs (256 points, ~1-5 ms), best of 200: on a shared machine most long runs are
+    // preempted, the shortest short run is not.
+    let pts = &pts[..256];
     let best = |f: &mut dyn FnMut()| {
-        (0..5)
+        (0..200)
             .map(|_| {
                 let t = Instant::now();
                 f();
-                t.elapsed().as_secs_f64() * 1e6 / 4096.0
+                t.elapsed().as_secs_f64() * 1e6 / 256.0
             })
             .fold(f64::INFINITY, f64::min)
     };
-    let tf = best(&mut || m.forward(&cb, &pts, &mut out));
-    let tq = best(&mut || q.forward(&qcb, &pts, &mut out));
-    let tfb = best(&mut || m.backward(&cb, &pts, &mut g, None, &mut fs));
-    let tqb = best(&mut || q.backward(&qcb, &pts, &mut g, None, &mut qs));
-    let tfz = best(&mut || m.backward(&cb, &pts, &mut g, Some(&mut dz), &mut fs));
+    let tf = best(&mut || m.forward(&cb, pts, &mut out));
+    let tq = best(&mut || q.forward(&qcb, pts, &mut out));
+    let tfb = best(&mut || m.backward(&cb, pts, &mut g, None, &mut fs));
+    let tqb = best(&mut || q.backward(&qcb, pts, &mut g, None, &mut qs));
+    let tfz = best(&mut || m.backward(&cb, pts, &mut g, Some(&mut dz), &mut fs));
     let tqz =
-        best(&mut || q.backward_with(&qcb, &pts, &mut g, Some(&mut dz), &mut qs, DzPath::Integer));
+        best(&mut || q.backward_with(&qcb, pts, &mut g, Some(&mut dz), &mut qs, DzPath::Integer));
     let tqf = best(&mut || {
         q.backward_with(
             &qcb,
@@ -840,5 +843,5 @@ fn speed() {
             DzPath::Dequantised,
         )
     });
-    std::println!("us/point f32 / int (ratio f32/int): forward {tf:.2} / {tq:.2} ({:.2}); +dp {tfb:.2} / {tqb:.2} ({:.2}); +dp+dz {tfz:.2} / int dz {tqz:.2} ({:.2}), f32 dz {tqf:.2} ({:.2})", tf / tq, tfb / tqb, tfz / tqz, tfz / tqf);
+    std::println!("256-point batches, best of 200, us/point f32 / int (ratio f32/int): forward {tf:.2} / {tq:.2} ({:.2}); +dp {tfb:.2} / {tqb:.2} ({:.2}); +dp+dz {tfz:.2} / int dz {tqz:.2} ({:.2}), f32 dz {tqf:.2} ({:.2})", tf / tq, tfb / tqb, tfz / tqz, tfz / tqf);
 }
