@@ -74,21 +74,23 @@
 //! - The remaining error is the int8 weights' (the int16 rows barely move with headroom);
 //!   the gradient's mean error is dominated by the few points where a ReLU switches
 //!   between the two models (its maximum is large there in any format).
-//! - df/dz: both paths give the same error (0.0118 vs 0.0118 mean). Their speeds are
-//!   within this shared machine's run-to-run noise of each other (full f + dp + dz pass,
-//!   SSE2 build: f32 path 57.1 / 49.5 / 32.7 us/point vs integer 59.1 / 54.0 / 34.4 in three
-//!   core runs; 36.6 vs 29.0 in one host run). The default is the f32 path on the
-//!   dequantised `W1z` ([`DzPath::Dequantised`]) because it needs no calibrated `df/dz`
-//!   range, so it cannot saturate for codes beyond calibration.
+//! - df/dz: both paths give the same error (0.0118 vs 0.0118 mean) and the same speed
+//!   (f + dp + dz: 13.77 us/point f32 path vs 13.86 integer, SSE2 build; 5.95 vs 6.09
+//!   native). The default is the f32 path on the dequantised `W1z`
+//!   ([`DzPath::Dequantised`]) because it needs no calibrated `df/dz` range, so it cannot
+//!   saturate for codes beyond calibration. The integer path stays (and is tested).
 //! - Size: 68,172 bytes int8 blob vs 233,752 f32 (3.43x smaller).
 //! - Speed (`cargo test -p sdftrack-core --release quant::tests::speed -- --ignored
-//!   --nocapture`, 4096 points, 2 shared cores, so +-30% between runs): on the default
-//!   x86-64 target (SSE2 only) the int kernels run at 0.36-0.43x the f32 kernels' speed
-//!   (forward 19-23 vs 7-9 us/point), since SSE2 has no widening 32-bit integer multiply
-//!   and LLVM keeps the int loops scalar; with `-C target-cpu=native` (AVX-512) they
-//!   vectorise and nearly match: forward 2.79 vs 2.63 us/point (0.94x), forward + dp 6.99
-//!   vs 6.01 (0.86x). The int8 model's gains are size and exact, target-independent integer
-//!   arithmetic, not host speed; the Cortex-M4F speed is not measured here.
+//!   --nocapture`: 256-point batches, best of 200, this machine; f32 / int us per point):
+//!   default x86-64 target (SSE2 only): forward 3.46 / 8.12 (int at 0.43x the f32 speed),
+//!   f + dp 7.28 / 12.96 (0.56x), f + dp + dz 7.89 / 13.77 (0.57x). With
+//!   `-C target-cpu=native` (AVX-512): forward 2.58 / 2.42 (1.07x), f + dp 5.79 / 5.30
+//!   (1.09x), f + dp + dz 6.25 / 5.95 (1.05x). On SSE2 the forward's axpy form (input-major
+//!   weights, `i32` products) stays scalar: SSE2 has no 32-bit vector multiply and LLVM
+//!   does not vectorise it; the backward's dot form vectorises (`pmaddwd`) thanks to the 16
+//!   lane accumulators. A second, output-major copy of the hidden weights would give the
+//!   forward the dot form too (+48 KB of RAM); not done, memory being the point of int8 on
+//!   the microcontroller. The Cortex-M4F speed is not measured here.
 
 mod blob;
 mod calibrate;
