@@ -836,7 +836,7 @@ fn speed() {
     let tqf = best(&mut || {
         q.backward_with(
             &qcb,
-            &pts,
+            pts,
             &mut g,
             Some(&mut dz),
             &mut qs,
