@@ -3,7 +3,11 @@
 
 pub use sdftrack_core as core;
 
+#[cfg(feature = "cli")]
+pub mod family;
 pub mod log;
-
+pub mod model_io;
 #[cfg(feature = "cli")]
 pub mod quantize;
+#[cfg(feature = "cli")]
+pub mod train;
