@@ -359,3 +359,100 @@ fn report() {
         tfz / tqzf
     );
 }
+
+/// Model-frame surface points of a vehicle.
+fn vehicle_surface(v: &crate::family::Vehicle, n: usize, seed: u64) -> Vec<[f32; 3]> {
+    let s = v.model_scale();
+    let mut rng = SplitMix64::new(seed);
+    v.sample_surface(n, &mut rng)
+        .into_iter()
+        .map(|p| [p[0] * s, p[1] * s, p[2] * s])
+        .collect()
+}
+
+/// The quantisation errors on the shipped trained model with realistic codes and points:
+/// calibrated on 4 training vehicles (codes fitted by Eq. 3 to their surface points; their
+/// DeepSDF samples as calibration points, plus the mean code), measured on 5 held-out
+/// vehicles with codes fitted the same way, at held-back surface points and at DeepSDF
+/// samples (near-surface and uniform).
+/// `cargo test -p sdftrack --release --lib quantize::tests::report_trained -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn report_trained() {
+    use crate::family::Vehicle;
+    use crate::train::{fit_code, FitOptions};
+    let m = crate::model_io::load_default();
+    let fit = FitOptions::default();
+    let mut calib_pts = Vec::new();
+    let mut calib_codes = vec![m.mean_code];
+    for i in 0..4 {
+        let v = Vehicle::training(i);
+        let surf = vehicle_surface(&v, 1000, 10 + u64::from(i));
+        calib_codes.push(fit_code(&m, &surf, &fit));
+        let mut rng = SplitMix64::new(20 + u64::from(i));
+        calib_pts.extend(
+            v.training_samples(1000, &mut rng)
+                .into_iter()
+                .map(|(p, _)| p),
+        );
+    }
+    let mut held_codes = Vec::new();
+    let mut held_surf = Vec::new();
+    let mut held_samples = Vec::new();
+    for i in 0..5 {
+        let v = Vehicle::heldout(i);
+        let pts = vehicle_surface(&v, 2000, 1000 + u64::from(i));
+        let (fit_pts, held) = pts.split_at(1000);
+        held_codes.push(fit_code(&m, fit_pts, &fit));
+        held_surf.push(held.to_vec());
+        let mut rng = SplitMix64::new(2000 + u64::from(i));
+        held_samples.push(
+            v.training_samples(2000, &mut rng)
+                .into_iter()
+                .map(|(p, _)| p)
+                .collect::<Vec<_>>(),
+        );
+    }
+    println!(
+        "trained model: calibration {} points x {} codes; held out: 5 vehicles, {} surface points and {} DeepSDF samples each, own fitted code",
+        calib_pts.len(),
+        calib_codes.len(),
+        held_surf[0].len(),
+        held_samples[0].len()
+    );
+    let configs = [
+        ("int16 act, max, headroom 1", ActBits::Int16, 1.0, 1.0),
+        ("int16 act, max, headroom 4", ActBits::Int16, 1.0, 4.0),
+        ("int8 act, max, headroom 1", ActBits::Int8, 1.0, 1.0),
+        ("int8 act, p99.9, headroom 1", ActBits::Int8, 0.999, 1.0),
+    ];
+    for (label, bits, percentile, headroom) in configs {
+        let o = QuantizeOptions {
+            bits,
+            headroom,
+            percentile,
+        };
+        let q = quantize(&*m, &calib_pts, &calib_codes, &o).unwrap();
+        println!("{label}:");
+        let mut surf = Stats::default();
+        let mut samp = Stats::default();
+        for i in 0..5 {
+            let z = std::slice::from_ref(&held_codes[i]);
+            let a = measure(&*m, &q, z, &held_surf[i]);
+            let b = measure(&*m, &q, z, &held_samples[i]);
+            for (acc, s) in [(&mut surf, a), (&mut samp, b)] {
+                acc.n += s.n;
+                acc.f_max = acc.f_max.max(s.f_max);
+                acc.f_sum += s.f_sum;
+                acc.dp_max = acc.dp_max.max(s.dp_max);
+                acc.dp_sum += s.dp_sum;
+                acc.dp_ref += s.dp_ref;
+                acc.dz_sum[0] += s.dz_sum[0];
+                acc.dz_sum[1] += s.dz_sum[1];
+                acc.dz_ref += s.dz_ref;
+            }
+        }
+        print_stats("held-out surface points", &surf);
+        print_stats("held-out DeepSDF samples", &samp);
+    }
+}
