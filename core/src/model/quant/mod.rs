@@ -65,11 +65,27 @@
 //! | int8 act, p99.9, headroom 1  | 0.0508 / 0.00679         | 0.0589         | 0.0333         |
 //! | int8 act, max, headroom 2    | 0.0521 / 0.01082         | 0.0859         | 0.0487         |
 //!
+//! On the shipped trained model (`core/models/default.sdfm`; `quantize::tests::report_trained`:
+//! calibrated on 4 training vehicles' DeepSDF samples with their fitted codes and the mean
+//! code; measured on 5 held-out vehicles with their own fitted codes; mean `|dp|` 0.76,
+//! mean `|dz|` entry 0.062):
+//!
+//! | config                       | surface: max / mean abs df | samples: max / mean abs df | mean abs d(dp) | mean abs d(dz) |
+//! |------------------------------|----------------------------|----------------------------|----------------|----------------|
+//! | int16 act, max, headroom 1   | 0.0054 / 0.00091           | 0.0089 / 0.00117           | 0.055          | 0.0104         |
+//! | int16 act, max, headroom 4   | 0.0054 / 0.00091           | 0.0090 / 0.00117           | 0.055          | 0.0103         |
+//! | int8 act, max, headroom 1    | 0.0148 / 0.00268           | 0.0158 / 0.00275           | 0.144          | 0.0278         |
+//! | int8 act, p99.9, headroom 1  | 0.0128 / 0.00253           | 0.0153 / 0.00263           | 0.139          | 0.0263         |
+//!
+//! For scale: the f32 model's own mean |f| at held-out surface points with a fitted code is
+//! 0.0021 (core/models/README.md), so int16 quantisation adds about 40% of that.
+//!
 //! - int16 activations, not int8: 2-5x lower SDF error and 3x lower gradient error; the
 //!   kernels are the same (`i16` inputs, `i8` weights, `i32` sums), so the cost is only
 //!   activation memory.
-//! - 4x headroom over the calibrated ranges (int16): at 1x, codes and points beyond the
-//!   calibration set saturate (max error 0.040); at 4x that is gone (0.006) for 2 of 15 bits.
+//! - 4x headroom over the calibrated ranges (int16): on the random model, at 1x, codes and
+//!   points beyond the calibration set saturate (max error 0.040); at 4x that is gone (0.006)
+//!   for 2 of 15 bits. On the trained model with realistic codes it changes nothing.
 //!   With int8 activations headroom costs resolution faster than it saves saturation.
 //! - The remaining error is the int8 weights' (the int16 rows barely move with headroom);
 //!   the gradient's mean error is dominated by the few points where a ReLU switches
