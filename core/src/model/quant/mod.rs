@@ -9,11 +9,14 @@
 //!   through the same kernels) at one scale per layer, `s_a = max(relu(a_l)) / qmax` over the
 //!   calibration points: only the positive side matters after the ReLU, the negative side
 //!   saturates but keeps its sign (the ReLU mask of the backward pass).
-//! - Point: `q = round(p / s_p)`, `s_p = max(max |p|, 1) / qmax`.
+//! - Point: `q = round(p / s_p)`, `s_p = max(max |p|, 1) / qmax` ([`INPUT_RANGE_MIN`]);
+//!   coordinates beyond `qmax * s_p` saturate, NaN quantises to 0.
 //! - Biases: int32 at the accumulator scale `s_in * s_j`. Layer 1's bias is per code:
 //!   `W1z z + b1` in f32 on the dequantised int8 code weights (`q * s1z_j`, `k` ascending),
 //!   once per code in [`QMlp::code_bias`], then rounded to `s_p * s1p_j`. Keeping `W1z` as
 //!   int8 makes the blob 24 KB smaller than keeping it f32, and the per-code cost is the same.
+//!   The layer-1 point-weight scales leave room for code biases 16x the largest seen in
+//!   calibration before the int32 bias saturates at `+-2^30`.
 //! - Requantisation between layers (gemmlowp / TFLite Micro): per channel a real
 //!   `m_j = s_in * s_j / s_out < 1` held as `(multiplier, shift)`;
 //!   `y = clamp(RoundingDivideByPOT(SaturatingRoundingDoublingHighMul(acc, multiplier),
@@ -45,15 +48,65 @@
 //! is the next `g_{l-1}`. The top `g_4[j] = w5_j s_4[j] / sigma_4` is a stored constant
 //! (masked per point). `df/dp_d = sigma_1 * sum_j q1p[d][j] g_1[j]`. The gradient scales
 //! `sigma_l` come from calibration as the activation scales do ([`Ranges::grad`]).
-//! df/dz is computed one of two ways ([`DzPath`]); the default is chosen by measurement
-//! (see the host's `quantize` report test).
+//! df/dz is computed one of two ways ([`DzPath`]); see below for the choice.
 //!
-//! # Determinism
-//! The integer kernels are exact, so any summation order (and any vectorisation) gives the
-//! same bits. The float steps (point and bias rounding, the f32 code bias, the output and
-//! gradient dequantisation, the f32 df/dz path) run in a fixed order with `libm::roundf`
-//! and no fused multiply-add. The quantisation itself ([`QMlp::quantize_into`]) uses f32 and
-//! f64 IEEE operations only, so the golden int8 model is the same on every target.
+//! # Choices and the measurements behind them
+//! Measured by `cargo test -p sdftrack --release --lib quantize::tests::report -- --ignored
+//! --nocapture` on the golden random He-init model (64 / 128; no trained model existed
+//! yet), calibrated on 2048 points in `[-0.5, 0.5]^3` plus 1024 with `|f| < 0.05`, the mean
+//! code and 7 random codes; held out: 2000 cube points and 1000 points with `|f| < 0.02`,
+//! 5 other codes. Mean `|dp|` of the f32 model 0.218, mean `|dz|` entry 0.127.
+//!
+//! | config                       | max / mean abs df (cube) | mean abs d(dp) | mean abs d(dz) |
+//! |------------------------------|--------------------------|----------------|----------------|
+//! | int16 act, max, headroom 1   | 0.0405 / 0.00284         | 0.0208         | 0.0119         |
+//! | int16 act, max, headroom 4   | 0.0060 / 0.00139         | 0.0207         | 0.0118         |
+//! | int8 act, max, headroom 1    | 0.0463 / 0.00642         | 0.0593         | 0.0337         |
+//! | int8 act, p99.9, headroom 1  | 0.0508 / 0.00679         | 0.0589         | 0.0333         |
+//! | int8 act, max, headroom 2    | 0.0521 / 0.01082         | 0.0859         | 0.0487         |
+//!
+//! On the shipped trained model (`core/models/default.sdfm`; `quantize::tests::report_trained`:
+//! calibrated on 4 training vehicles' DeepSDF samples with their fitted codes and the mean
+//! code; measured on 5 held-out vehicles with their own fitted codes; mean `|dp|` 0.76,
+//! mean `|dz|` entry 0.062):
+//!
+//! | config                       | surface: max / mean abs df | samples: max / mean abs df | mean abs d(dp) | mean abs d(dz) |
+//! |------------------------------|----------------------------|----------------------------|----------------|----------------|
+//! | int16 act, max, headroom 1   | 0.0054 / 0.00091           | 0.0089 / 0.00117           | 0.055          | 0.0104         |
+//! | int16 act, max, headroom 4   | 0.0054 / 0.00091           | 0.0090 / 0.00117           | 0.055          | 0.0103         |
+//! | int8 act, max, headroom 1    | 0.0148 / 0.00268           | 0.0158 / 0.00275           | 0.144          | 0.0278         |
+//! | int8 act, p99.9, headroom 1  | 0.0128 / 0.00253           | 0.0153 / 0.00263           | 0.139          | 0.0263         |
+//!
+//! For scale: the f32 model's own mean |f| at held-out surface points with a fitted code is
+//! 0.0021 (core/models/README.md), so int16 quantisation adds about 40% of that.
+//!
+//! - int16 activations, not int8: 2-5x lower SDF error and 3x lower gradient error; the
+//!   kernels are the same (`i16` inputs, `i8` weights, `i32` sums), so the cost is only
+//!   activation memory.
+//! - 4x headroom over the calibrated ranges (int16): on the random model, at 1x, codes and
+//!   points beyond the calibration set saturate (max error 0.040); at 4x that is gone (0.006)
+//!   for 2 of 15 bits. On the trained model with realistic codes it changes nothing.
+//!   With int8 activations headroom costs resolution faster than it saves saturation.
+//! - The remaining error is the int8 weights' (the int16 rows barely move with headroom);
+//!   the gradient's mean error is dominated by the few points where a ReLU switches
+//!   between the two models (its maximum is large there in any format).
+//! - df/dz: both paths give the same error (0.0118 vs 0.0118 mean) and the same speed
+//!   (f + dp + dz: 13.77 us/point f32 path vs 13.86 integer, SSE2 build; 5.95 vs 6.09
+//!   native). The default is the f32 path on the dequantised `W1z`
+//!   ([`DzPath::Dequantised`]) because it needs no calibrated `df/dz` range, so it cannot
+//!   saturate for codes beyond calibration. The integer path stays (and is tested).
+//! - Size: 68,172 bytes int8 blob vs 233,752 f32 (3.43x smaller).
+//! - Speed (`cargo test -p sdftrack-core --release quant::tests::speed -- --ignored
+//!   --nocapture`: 256-point batches, best of 200, this machine; f32 / int us per point):
+//!   default x86-64 target (SSE2 only): forward 3.46 / 8.12 (int at 0.43x the f32 speed),
+//!   f + dp 7.28 / 12.96 (0.56x), f + dp + dz 7.89 / 13.77 (0.57x). With
+//!   `-C target-cpu=native` (AVX-512): forward 2.58 / 2.42 (1.07x), f + dp 5.79 / 5.30
+//!   (1.09x), f + dp + dz 6.25 / 5.95 (1.05x). On SSE2 the forward's axpy form (input-major
+//!   weights, `i32` products) stays scalar: SSE2 has no 32-bit vector multiply and LLVM
+//!   does not vectorise it; the backward's dot form vectorises (`pmaddwd`) thanks to the 16
+//!   lane accumulators. A second, output-major copy of the hidden weights would give the
+//!   forward the dot form too (+48 KB of RAM); not done, memory being the point of int8 on
+//!   the microcontroller. The Cortex-M4F speed is not measured here.
 
 mod blob;
 mod calibrate;

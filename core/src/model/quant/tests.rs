@@ -347,10 +347,23 @@ fn integer_pass_matches_reference_bit_for_bit() {
                 &mut scratch,
                 DzPath::Integer,
             );
+            let mut dzf = vec![[0.0f32; L]; pts.len()];
+            q.backward_with(
+                &cb,
+                &pts,
+                &mut out,
+                Some(&mut dzf),
+                &mut scratch,
+                DzPath::Dequantised,
+            );
             let mut vals = vec![0.0f32; pts.len()];
             q.forward(&cb, &pts, &mut vals);
             for (i, &p) in pts.iter().enumerate() {
-                let (f, _, dp, dzr) = point_ref(&q, &cb, p);
+                let (f, _, dp, dzr, dzfr) = point_ref(&q, &cb, p);
+                assert_eq!(
+                    dzfr.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    dzf[i].map(f32::to_bits).to_vec()
+                );
                 assert_eq!(f.to_bits(), out[i].sdf.to_bits());
                 assert_eq!(f.to_bits(), vals[i].to_bits());
                 assert_eq!(dp.map(f32::to_bits), out[i].dp.map(f32::to_bits));
@@ -570,20 +583,35 @@ const OFF_REQ1_SHIFT: usize = OFF_W1P + 3 * H + 4 * H + 4 * H;
 /// Index (in values) of the first layer-1 shift.
 const IDX_REQ1_SHIFT: usize = 3 + 3 * H + H + H;
 
-#[test]
-fn blob_errors() {
+/// A model, its int8 blob, and the f32 model it came from.
+fn fixture() -> (Box<M>, Box<Q>, Vec<u8>) {
     let m = model(24);
     let q = quantized(&m, ActBits::Int16, 25);
     let good = blob(&q);
-    let load = |b: &[u8]| {
-        let mut t = Box::new(Q::zeroed());
-        let r = t.load_blob(b);
-        if r.is_err() {
-            // Nothing was written on failure.
-            assert_eq!(blob(&t), blob(&Q::zeroed()));
-        }
-        r
-    };
+    (m, q, good)
+}
+
+/// Loads into a fresh model, checking that nothing was written on failure.
+fn load(b: &[u8]) -> Result<(), ModelError> {
+    let mut t = Box::new(Q::zeroed());
+    let r = t.load_blob(b);
+    if r.is_err() {
+        assert_eq!(blob(&t), blob(&Q::zeroed()));
+    }
+    r
+}
+
+/// The good blob with `bytes` written at `at`, resealed so it gets past the CRC.
+fn patched(at: usize, bytes: &[u8]) -> Result<(), ModelError> {
+    let (_, _, mut b) = fixture();
+    b[at..at + bytes.len()].copy_from_slice(bytes);
+    reseal(&mut b);
+    load(&b)
+}
+
+#[test]
+fn blob_error_truncated_header() {
+    let (_, _, good) = fixture();
     assert_eq!(load(&good), Ok(()));
     assert_eq!(
         load(&good[..10]),
@@ -592,13 +620,25 @@ fn blob_errors() {
             found: 10
         })
     );
-    let mut bad = good.clone();
+}
+
+#[test]
+fn blob_error_bad_magic() {
+    let (_, _, mut bad) = fixture();
     bad[0] = b'X';
     assert_eq!(load(&bad), Err(ModelError::BadMagic));
-    let mut bad = good.clone();
+}
+
+#[test]
+fn blob_error_unsupported_version() {
+    let (_, _, mut bad) = fixture();
     bad[4] = 9;
     assert_eq!(load(&bad), Err(ModelError::UnsupportedVersion(9)));
-    // An f32 blob is not an int8 one, and the other way round.
+}
+
+#[test]
+fn blob_error_unsupported_format_both_ways() {
+    let (m, _, good) = fixture();
     let mut f = vec![0u8; M::BLOB_LEN];
     m.encode_blob(&mut f).unwrap();
     assert_eq!(load(&f), Err(ModelError::UnsupportedFormat(FORMAT_F32)));
@@ -606,7 +646,11 @@ fn blob_errors() {
         M::zeroed().load_blob(&good),
         Err(ModelError::UnsupportedFormat(FORMAT_INT8))
     );
-    let mut bad = good.clone();
+}
+
+#[test]
+fn blob_error_dims_mismatch() {
+    let (_, _, mut bad) = fixture();
     bad[8] = 17;
     assert_eq!(
         load(&bad),
@@ -615,6 +659,11 @@ fn blob_errors() {
             found: (5, 17, H as u16, 3)
         })
     );
+}
+
+#[test]
+fn blob_error_truncated_payload() {
+    let (_, _, good) = fixture();
     assert_eq!(
         load(&good[..good.len() - 1]),
         Err(ModelError::Truncated {
@@ -622,7 +671,11 @@ fn blob_errors() {
             found: Q::BLOB_LEN - 1
         })
     );
-    let mut long = good.clone();
+}
+
+#[test]
+fn blob_error_trailing_bytes() {
+    let (_, _, mut long) = fixture();
     long.push(0);
     assert_eq!(
         load(&long),
@@ -631,20 +684,29 @@ fn blob_errors() {
             found: Q::BLOB_LEN + 1
         })
     );
-    let mut bad = good.clone();
+}
+
+#[test]
+fn blob_error_checksum() {
+    let (_, _, mut bad) = fixture();
     bad[OFF_W1P] ^= 1;
     assert!(matches!(load(&bad), Err(ModelError::Checksum { .. })));
-    // Value checks (resealed so they get past the CRC).
-    let patched = |at: usize, bytes: &[u8]| {
-        let mut b = good.clone();
-        b[at..at + bytes.len()].copy_from_slice(bytes);
-        reseal(&mut b);
-        load(&b)
-    };
+}
+
+#[test]
+fn blob_error_non_finite() {
     assert_eq!(
         patched(OFF_IN_SCALE, &f32::NAN.to_le_bytes()),
         Err(ModelError::NonFinite { index: 2 })
     );
+    assert_eq!(
+        patched(OFF_IN_SCALE, &f32::INFINITY.to_le_bytes()),
+        Err(ModelError::NonFinite { index: 2 })
+    );
+}
+
+#[test]
+fn blob_error_out_of_range_scale_qmax_reserved() {
     assert_eq!(
         patched(OFF_IN_SCALE, &(-1.0f32).to_le_bytes()),
         Err(ModelError::OutOfRange { index: 2 })
@@ -661,6 +723,11 @@ fn blob_errors() {
         patched(OFF_RESERVED, &[1, 0]),
         Err(ModelError::OutOfRange { index: 1 })
     );
+}
+
+#[test]
+fn blob_error_out_of_range_weight_shift_multiplier() {
+    // -128 would break the |w| <= 127 the overflow proof uses.
     assert_eq!(
         patched(OFF_W1P + 5, &[0x80]),
         Err(ModelError::OutOfRange { index: 3 + 5 })
@@ -671,13 +738,16 @@ fn blob_errors() {
             index: IDX_REQ1_SHIFT + 2
         })
     );
-    let off_mult = OFF_REQ1_SHIFT - 4 * H;
     assert_eq!(
-        patched(off_mult, &(-5i32).to_le_bytes()),
+        patched(OFF_REQ1_SHIFT - 4 * H, &(-5i32).to_le_bytes()),
         Err(ModelError::OutOfRange {
             index: IDX_REQ1_SHIFT - H
         })
     );
+}
+
+#[test]
+fn blob_error_out_of_range_bias_and_gradient_constant() {
     // Layer 2's first bias: after w1z, s1z, b1 and layer 2's weights and scales.
     let off_b2 = OFF_REQ1_SHIFT + H + L * H + 8 * H + H * H + 4 * H;
     let idx_b2 = IDX_REQ1_SHIFT + H + L * H + 2 * H + H * H + H;
@@ -686,11 +756,16 @@ fn blob_errors() {
         Err(ModelError::OutOfRange { index: idx_b2 })
     );
     assert_eq!(patched(off_b2, &(-BIAS_MAX).to_le_bytes()), Ok(()));
-    // g_top beyond qmax once qmax is 127.
-    let mut b = good.clone();
-    b[OFF_QMAX..OFF_QMAX + 2].copy_from_slice(&127i16.to_le_bytes());
-    reseal(&mut b);
-    assert!(matches!(load(&b), Err(ModelError::OutOfRange { .. })));
+    // The int16 g_top values exceed qmax once qmax says int8.
+    assert!(matches!(
+        patched(OFF_QMAX, &127i16.to_le_bytes()),
+        Err(ModelError::OutOfRange { .. })
+    ));
+}
+
+#[test]
+fn blob_error_buffer_too_small() {
+    let (_, q, _) = fixture();
     let mut small = vec![0u8; Q::BLOB_LEN - 1];
     assert_eq!(
         q.encode_blob(&mut small),
@@ -711,4 +786,62 @@ fn blob_len_matches_the_walk() {
     });
     assert_eq!(HEADER_LEN + n + 4, Q::BLOB_LEN);
     assert!(kinds > 3 * H * H);
+}
+
+/// Kernel speed, int vs f32 at the default dims (prints; not a timed assertion):
+/// `cargo test -p sdftrack-core --release quant::tests::speed -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn speed() {
+    use crate::model::{DefaultMlp, DefaultQMlp, Scratch};
+    use std::time::Instant;
+    let mut m = Box::new(DefaultMlp::zeroed());
+    crate::golden::golden_model(&mut m);
+    let mut q = Box::new(DefaultQMlp::zeroed());
+    crate::golden::golden_qmodel(&m, &mut q);
+    let mut rng = SplitMix64::new(1);
+    let pts: Vec<[f32; 3]> = (0..4096)
+        .map(|_| [0; 3].map(|_| rng.uniform(-0.5, 0.5)))
+        .collect();
+    let (cb, qcb) = (m.code_bias(&m.mean_code), q.code_bias(&q.mean_code()));
+    let blank = SdfGrad {
+        sdf: 0.0,
+        dp: [0.0; 3],
+    };
+    let (mut out, mut g, mut dz) = (
+        vec![0.0f32; 4096],
+        vec![blank; 4096],
+        vec![[0.0f32; 64]; 4096],
+    );
+    let (mut fs, mut qs) = (Box::new(Scratch::new()), Box::new(QScratch::new()));
+    // Short runs (256 points, ~1-5 ms), best of 200: on a shared machine most long runs are
+    // preempted, the shortest short run is not.
+    let pts = &pts[..256];
+    let best = |f: &mut dyn FnMut()| {
+        (0..200)
+            .map(|_| {
+                let t = Instant::now();
+                f();
+                t.elapsed().as_secs_f64() * 1e6 / 256.0
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let tf = best(&mut || m.forward(&cb, pts, &mut out));
+    let tq = best(&mut || q.forward(&qcb, pts, &mut out));
+    let tfb = best(&mut || m.backward(&cb, pts, &mut g, None, &mut fs));
+    let tqb = best(&mut || q.backward(&qcb, pts, &mut g, None, &mut qs));
+    let tfz = best(&mut || m.backward(&cb, pts, &mut g, Some(&mut dz), &mut fs));
+    let tqz =
+        best(&mut || q.backward_with(&qcb, pts, &mut g, Some(&mut dz), &mut qs, DzPath::Integer));
+    let tqf = best(&mut || {
+        q.backward_with(
+            &qcb,
+            pts,
+            &mut g,
+            Some(&mut dz),
+            &mut qs,
+            DzPath::Dequantised,
+        )
+    });
+    std::println!("256-point batches, best of 200, us/point f32 / int (ratio f32/int): forward {tf:.2} / {tq:.2} ({:.2}); +dp {tfb:.2} / {tqb:.2} ({:.2}); +dp+dz {tfz:.2} / int dz {tqz:.2} ({:.2}), f32 dz {tqf:.2} ({:.2})", tf / tq, tfb / tqb, tfz / tqz, tfz / tqf);
 }
