@@ -10,6 +10,7 @@ use crate::pipeline::{ground_truth, track, track_embedded, TrackOptions, TrackRu
 use rayon::prelude::*;
 use sdftrack_core::metrics::TrackingMetrics;
 use sdftrack_core::model::DefaultMlp;
+use sdftrack_core::model::DefaultQMlp;
 use sdftrack_core::track::TrackerConfig;
 use serde::Serialize;
 
@@ -36,6 +37,9 @@ pub struct EvalConfig {
     pub subset: usize,
     /// Track with the microcontroller's capacities (256 points, 1024 voxels).
     pub embedded: bool,
+    /// Track on the int8 model (the shape is then meshed from the f32 decoder at the final
+    /// code).
+    pub int8: bool,
 }
 
 /// The baseline's tracker settings: point-to-point ICP against the aggregated history with the
@@ -63,6 +67,7 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
         shape: ShapeSource::Decoder,
         subset: 1,
         embedded: false,
+        int8: false,
     };
     let fast = TrackerConfig::fast();
     let mut rows = vec![row("full (fast)", fast)];
@@ -96,10 +101,14 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
         shape: ShapeSource::Aggregated,
         subset: 1,
         embedded: false,
+        int8: false,
     });
     let mut embedded = row("full (fast, embedded capacities)", fast);
     embedded.embedded = true;
     rows.push(embedded);
+    let mut int8 = row("full (fast, int8 model)", fast);
+    int8.int8 = true;
+    rows.push(int8);
     for n in [0u32, 1, 5, 10] {
         rows.push(row(
             &format!("adapt first {n}"),
@@ -314,6 +323,7 @@ pub fn pool<'a>(scores: impl IntoIterator<Item = &'a TrackletScore>) -> GroupSco
 pub fn run_config(
     cfg: &EvalConfig,
     model: &DefaultMlp,
+    qmodel: &DefaultQMlp,
     suite: &[(String, Tracklet)],
     progress: &(dyn Fn() + Sync),
 ) -> Vec<TrackletScore> {
@@ -328,10 +338,11 @@ pub fn run_config(
                 config: cfg.config,
                 ..TrackOptions::default()
             };
-            let run = if cfg.embedded {
-                track_embedded(model, t, &opts)
-            } else {
-                track(model, t, &opts)
+            let run = match (cfg.int8, cfg.embedded) {
+                (true, true) => track_embedded(qmodel, t, &opts),
+                (true, false) => track(qmodel, t, &opts),
+                (false, true) => track_embedded(model, t, &opts),
+                (false, false) => track(model, t, &opts),
             }
             .ok()?;
             let s = score_run(i, t, &run, model, cfg.shape);

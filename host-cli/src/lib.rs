@@ -24,6 +24,4 @@ pub mod shape_eval;
 #[cfg(feature = "cli")]
 pub mod sim;
 #[cfg(feature = "cli")]
-pub mod quantize;
-#[cfg(feature = "cli")]
 pub mod train;

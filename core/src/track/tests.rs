@@ -230,7 +230,12 @@ fn empty_tiny_nan_and_oversized_frames() {
     let obj = surface_points([0.0; 3], 2000, &mut rng);
     // max_points caps below the capacity; without it the capacity P caps.
     let mut capped = T::new(&dec, TrackerConfig::fast());
-    assert_eq!(capped.init(&first_box(), &scan(true_pose(0), &obj)).points_used, 256);
+    assert_eq!(
+        capped
+            .init(&first_box(), &scan(true_pose(0), &obj))
+            .points_used,
+        256
+    );
     let mut cfg = TrackerConfig::fast();
     cfg.max_points = u16::MAX;
     let mut tr = T::new(&dec, cfg);

@@ -68,6 +68,7 @@ fn groups(scores: &[TrackletScore], infos: &[TrackletInfo]) -> BTreeMap<&'static
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let suite = load_suite(&a.suite)?;
     let (model, _) = load_model(a.model.as_deref())?;
+    let qmodel = super::shape_cmds::quantize_model(&model)?;
     let mut infos: Vec<TrackletInfo> = suite
         .iter()
         .map(|(n, t)| sdftrack::eval::tracklet_info(n, t, "target"))
@@ -95,7 +96,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let mut rows = Vec::new();
     for c in &configs {
         pb.set_message(c.name.clone());
-        let scores = run_config(c, &model, &suite, &|| pb.inc(1));
+        let scores = run_config(c, &model, &qmodel, &suite, &|| pb.inc(1));
         let groups = groups(&scores, &infos);
         rows.push(Row {
             name: c.name.clone(),

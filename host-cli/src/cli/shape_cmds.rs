@@ -86,15 +86,22 @@ pub fn shape_eval(a: ShapeEvalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub fn quantize(a: QuantizeArgs) -> anyhow::Result<()> {
-    let (model, _) = load_model(a.model.as_deref())?;
+/// The int8 model of `model`: calibrated on points over the model cube with the mean code and
+/// 16 random codes around it (`sdftrack::quantize` defaults: int16 activations, 4x headroom).
+pub fn quantize_model(
+    model: &DefaultMlp,
+) -> anyhow::Result<Box<sdftrack_core::model::DefaultQMlp>> {
     use sdftrack::quantize::{calibration_codes, cube_points, quantize, QuantizeOptions};
-    use sdftrack_core::model::quant::QMlp;
-    // Calibration: points over the model cube and the mean code plus random codes around it.
     let points = cube_points(8192, 0.55, 1);
-    let codes = calibration_codes(&*model, 16, 0.1, 2);
-    let q = quantize(&*model, &points, &codes, &QuantizeOptions::default())
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let codes = calibration_codes(model, 16, 0.1, 2);
+    quantize(model, &points, &codes, &QuantizeOptions::default())
+        .map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+pub fn quantize(a: QuantizeArgs) -> anyhow::Result<()> {
+    use sdftrack_core::model::quant::QMlp;
+    let (model, _) = load_model(a.model.as_deref())?;
+    let q = quantize_model(&model)?;
     let mut blob = vec![0u8; QMlp::<64, 128>::BLOB_LEN];
     q.encode_blob(&mut blob)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
