@@ -202,6 +202,10 @@ pub struct EvalArgs {
     /// Run the slow `paper` preset on every K-th tracklet only.
     #[arg(long, default_value_t = 6)]
     pub paper_subset: usize,
+    /// Every row on every K-th tracklet only (a quick look; the paper preset's own subset
+    /// applies on top).
+    #[arg(long, default_value_t = 1)]
+    pub every: usize,
     /// Only these rows (comma separated names, e.g. "full (fast),baseline (ICP)").
     #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,

@@ -75,6 +75,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         .collect();
     assign_difficulty(&mut infos);
     let mut configs = standard_configs(a.paper_subset);
+    for c in &mut configs {
+        c.subset *= a.every.max(1);
+    }
     if !a.only.is_empty() {
         configs.retain(|c| a.only.iter().any(|o| o == &c.name));
         if configs.is_empty() {
