@@ -6,16 +6,23 @@
 //!   `panic-never` image of the decoder API, and prints the firmware's footprint. Installs the
 //!   rustup targets and QEMU it needs when they are missing.
 //!
+//! - `web`, `serve`, `track-json`: build the web page (`wasm/www/`), serve it on 127.0.0.1,
+//!   and write the native tracker's poses for `tests/web/` (see those modules).
+//!
 //! Adding a golden case: an entry in [`cases::CASES`] here, in `wasm/src/golden.rs` and in
 //! `tests/firmware/src/cases.rs`, under the same name.
 
 mod cases;
 mod compare;
 mod cross;
+mod demo;
 mod footprint;
 mod golden_stream;
 mod process;
+mod serve;
 mod setup;
+mod track_json;
+mod web;
 
 use std::process::ExitCode;
 
@@ -29,6 +36,9 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+        Some("web") => web::main(&args[1..]),
+        Some("serve") => serve::main(&args[1..]),
+        Some("track-json") => track_json::main(&args[1..]),
         Some("-h" | "--help") => {
             println!("usage: cargo xtask cross");
             ExitCode::SUCCESS

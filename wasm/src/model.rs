@@ -1,0 +1,153 @@
+//! The decoders the page can track with: the embedded default model (f32, and int8 quantised
+//! from it in the module) or a model blob the user gives.
+
+use sdftrack_core::crc32::crc32;
+use sdftrack_core::model::quant::{ActBits, Ranges, WeightScales, FORMAT_INT8};
+use sdftrack_core::model::{BlobHeader, DefaultMlp, DefaultQMlp, FORMAT_F32};
+use sdftrack_core::rng::SplitMix64;
+use std::sync::OnceLock;
+
+/// The default model, embedded at build time (`core/models/default.sdfm`).
+pub static EMBEDDED: &[u8] = include_bytes!("../../core/models/default.sdfm");
+
+/// Seed of the int8 calibration inputs.
+pub const CALIB_SEED: u64 = 0x5EB_0C41;
+/// Calibration codes: the mean code, then seeded perturbations of it.
+pub const CALIB_CODES: usize = 16;
+/// Calibration points per code, uniform in the model cube.
+pub const CALIB_POINTS: usize = 128;
+/// Spread of the calibration codes around the mean code.
+pub const CALIB_CODE_SIGMA: f32 = 0.3;
+/// Half-width of the calibration cube (model units; the object's half-extent is 0.44, the
+/// tracker's crop reaches 1.5 times that).
+pub const CALIB_EXTENT: f32 = 0.7;
+/// Headroom of the activation and gradient ranges over calibration (as core's golden int8 model).
+pub const CALIB_HEADROOM: f32 = 4.0;
+
+/// Which number format to track with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Precision {
+    /// The f32 decoder.
+    F32,
+    /// The int8 decoder ([`DefaultQMlp`]).
+    Int8,
+}
+
+impl Precision {
+    /// From the export's code: 0 f32, 1 int8.
+    pub fn from_code(c: u32) -> Option<Self> {
+        match c {
+            0 => Some(Self::F32),
+            1 => Some(Self::Int8),
+            _ => None,
+        }
+    }
+
+    /// "f32" or "int8".
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::F32 => "f32",
+            Self::Int8 => "int8",
+        }
+    }
+}
+
+/// A loaded model in the forms available: an f32 blob gives both (int8 by [`quantize`]), an
+/// int8 blob gives int8 only.
+#[derive(Debug)]
+pub struct Models {
+    /// The f32 decoder, when the blob was f32.
+    pub f32: Option<Box<DefaultMlp>>,
+    /// The int8 decoder.
+    pub int8: Box<DefaultQMlp>,
+    /// CRC-32 of the whole blob (shown by the page to name the model).
+    pub crc: u32,
+    /// Blob length in bytes.
+    pub len: usize,
+}
+
+/// Quantises `mlp` into `q`: calibration over seeded codes around the mean code and points
+/// in the model cube (the recipe of core's golden int8 model, with the tracker's extent).
+/// Deterministic, so the native reference of the tests builds the same int8 model.
+pub fn quantize(mlp: &DefaultMlp, q: &mut DefaultQMlp) {
+    let scales = WeightScales::of(mlp);
+    let mut rng = SplitMix64::new(CALIB_SEED);
+    let mut ranges = Ranges::default();
+    for c in 0..CALIB_CODES {
+        let mut z = mlp.mean_code;
+        if c > 0 {
+            z.iter_mut()
+                .for_each(|v| *v += CALIB_CODE_SIGMA * rng.normal());
+        }
+        let cb = mlp.code_bias(&z);
+        for _ in 0..CALIB_POINTS {
+            let mut p = [0.0f32; 3];
+            p.iter_mut()
+                .for_each(|v| *v = rng.uniform(-CALIB_EXTENT, CALIB_EXTENT));
+            ranges = ranges.max(Ranges::of_point(mlp, &scales, &cb, &p));
+        }
+    }
+    q.quantize_into(mlp, &ranges.with_headroom(CALIB_HEADROOM), ActBits::Int16);
+}
+
+/// Parses a model blob (f32 or int8 format).
+pub fn load(bytes: &[u8]) -> Result<Models, String> {
+    let header = BlobHeader::parse(bytes).map_err(|e| format!("model: {e}"))?;
+    let mut int8 = Box::new(DefaultQMlp::zeroed());
+    let f32 = match header.format {
+        FORMAT_F32 => {
+            let mut m = Box::new(DefaultMlp::zeroed());
+            m.load_blob(bytes).map_err(|e| format!("model: {e}"))?;
+            quantize(&m, &mut int8);
+            Some(m)
+        }
+        FORMAT_INT8 => {
+            int8.load_blob(bytes).map_err(|e| format!("model: {e}"))?;
+            None
+        }
+        other => return Err(format!("model: unknown number format {other}")),
+    };
+    Ok(Models {
+        f32,
+        int8,
+        crc: crc32(bytes),
+        len: bytes.len(),
+    })
+}
+
+/// The embedded default model, parsed once.
+pub fn embedded() -> Result<&'static Models, String> {
+    static MODELS: OnceLock<Result<Models, String>> = OnceLock::new();
+    MODELS
+        .get_or_init(|| load(EMBEDDED).map_err(|e| format!("embedded {e}")))
+        .as_ref()
+        .map_err(Clone::clone)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_model_loads_in_both_forms() {
+        let m = embedded().unwrap();
+        assert!(m.f32.is_some());
+        assert_eq!(m.len, EMBEDDED.len());
+        // The int8 decoder follows the f32 one near the surface scale.
+        let f = m.f32.as_ref().unwrap();
+        let z = f.mean_code;
+        let (cb, qcb) = (f.code_bias(&z), m.int8.code_bias(&z));
+        let p = [0.1, -0.05, 0.02];
+        let (a, b) = (f.sdf(&cb, p), m.int8.sdf(&qcb, p));
+        assert!((a - b).abs() < 0.05 * (1.0 + a.abs()), "{a} {b}");
+    }
+
+    #[test]
+    fn bad_blobs_are_errors() {
+        assert!(load(b"nope").unwrap_err().contains("model"));
+        let mut b = EMBEDDED.to_vec();
+        let last = b.len() - 1;
+        b[last] ^= 1;
+        assert!(load(&b).is_err());
+    }
+}

@@ -1,0 +1,155 @@
+//! The reconstructed shape as points on the decoder's zero level set, for drawing.
+//!
+//! A coarse grid over the box (model frame, 10 % margin) is evaluated; cells whose centre is
+//! closer to the surface than their half-diagonal are split in eight, the children that still
+//! straddle the surface are moved onto it by one Newton step along the gradient
+//! (`p - f g / |g|^2`). The result is in the world frame under the tracker's pose. Cheap (a few
+//! thousand decoder points) and deterministic; it never feeds back into tracking.
+
+use sdftrack_core::geometry::Pose;
+use sdftrack_core::model::{SdfDecoder, SdfGrad, BLOCK};
+
+/// Margin around the box, as a factor of its half-extents.
+const MARGIN: f32 = 1.1;
+/// Half-diagonal of a unit cube, sqrt(3) / 2.
+const HALF_DIAG: f32 = 0.866_025_4;
+/// Largest grid size accepted along the longest side.
+pub const MAX_RESOLUTION: u32 = 64;
+
+/// Surface points of the shape `code` of `model`, for a box of `size` (l, w, h, metres) at
+/// `pose` with object-to-model `scale`; `resolution` cells along the longest side (clamped
+/// to 4..=[`MAX_RESOLUTION`]).
+pub fn surface_points<D: SdfDecoder<L>, const L: usize>(
+    model: &D,
+    code: &[f32; L],
+    size: [f32; 3],
+    scale: f32,
+    pose: &Pose,
+    resolution: u32,
+) -> Vec<[f32; 3]> {
+    let res = resolution.clamp(4, MAX_RESOLUTION) as f32;
+    let prepared = model.prepare(code);
+    let half = size.map(|s| 0.5 * s * scale * MARGIN);
+    let longest = half[0].max(half[1]).max(half[2]);
+    if longest.is_nan() || longest <= 0.0 {
+        return Vec::new();
+    }
+    let cell = 2.0 * longest / res;
+    // Cells per axis, centred on the box.
+    let counts = half.map(|h| ((2.0 * h / cell) as usize).max(1));
+    let mut centres = Vec::with_capacity(counts[0] * counts[1] * counts[2]);
+    for i in 0..counts[0] {
+        for j in 0..counts[1] {
+            for k in 0..counts[2] {
+                let c = |n: usize, idx: usize| (idx as f32 + 0.5 - 0.5 * n as f32) * cell;
+                centres.push([c(counts[0], i), c(counts[1], j), c(counts[2], k)]);
+            }
+        }
+    }
+    let near = near_surface(model, &prepared, &centres, HALF_DIAG * cell);
+    let q = 0.25 * cell;
+    let mut children = Vec::with_capacity(8 * near.len());
+    for p in &near {
+        for corner in 0..8u8 {
+            let s = |bit: u8| if corner & bit != 0 { q } else { -q };
+            children.push([p[0] + s(1), p[1] + s(2), p[2] + s(4)]);
+        }
+    }
+    let straddling = near_surface(model, &prepared, &children, HALF_DIAG * 0.5 * cell);
+    let mut scratch = D::new_scratch();
+    let mut grads = [SdfGrad {
+        sdf: 0.0,
+        dp: [0.0; 3],
+    }; BLOCK];
+    let mut out = Vec::with_capacity(straddling.len());
+    for chunk in straddling.chunks(BLOCK) {
+        model.eval_grad(&prepared, chunk, &mut grads, None, &mut scratch);
+        for (p, g) in chunk.iter().zip(grads.iter()) {
+            let n2 = g.dp[0] * g.dp[0] + g.dp[1] * g.dp[1] + g.dp[2] * g.dp[2];
+            if n2.is_nan() || n2 <= 1e-12 || !g.sdf.is_finite() {
+                continue;
+            }
+            let t = g.sdf / n2;
+            let m = [p[0] - t * g.dp[0], p[1] - t * g.dp[1], p[2] - t * g.dp[2]];
+            // A step that leaves the grid is a bad gradient, not the surface.
+            if m.iter().zip(half.iter()).all(|(v, h)| v.abs() <= *h) {
+                out.push(pose.to_world([m[0] / scale, m[1] / scale, m[2] / scale]));
+            }
+        }
+    }
+    out
+}
+
+/// The points whose |SDF| is below `band`.
+fn near_surface<D: SdfDecoder<L>, const L: usize>(
+    model: &D,
+    prepared: &D::Prepared,
+    points: &[[f32; 3]],
+    band: f32,
+) -> Vec<[f32; 3]> {
+    let mut values = [0.0f32; BLOCK];
+    let mut out = Vec::new();
+    for chunk in points.chunks(BLOCK) {
+        model.eval(prepared, chunk, &mut values);
+        out.extend(
+            chunk
+                .iter()
+                .zip(values.iter())
+                .filter(|(_, v)| v.abs() < band)
+                .map(|(p, _)| *p),
+        );
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sdftrack_core::model::{CodeBias, SdfGrad};
+
+    /// A sphere of radius 0.3 (model units): f = |p| - 0.3.
+    struct Sphere;
+
+    impl SdfDecoder<1> for Sphere {
+        type Prepared = ();
+        type Scratch = ();
+        fn new_scratch() {}
+        fn prepare(&self, _z: &[f32; 1]) {}
+        fn eval(&self, _c: &(), points: &[[f32; 3]], out: &mut [f32]) {
+            for (p, o) in points.iter().zip(out.iter_mut()) {
+                *o = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() - 0.3;
+            }
+        }
+        fn eval_grad(
+            &self,
+            _c: &(),
+            points: &[[f32; 3]],
+            out: &mut [SdfGrad],
+            _dz: Option<&mut [[f32; 1]]>,
+            _s: &mut (),
+        ) {
+            for (p, o) in points.iter().zip(out.iter_mut()) {
+                let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+                o.sdf = r - 0.3;
+                o.dp = [p[0] / r, p[1] / r, p[2] / r];
+            }
+        }
+        fn mean_code(&self) -> [f32; 1] {
+            [0.0]
+        }
+    }
+
+    #[test]
+    fn points_lie_on_the_sphere_in_the_world_frame() {
+        let _ = CodeBias::<1>([0.0]);
+        // A 1 m cube box: scale 0.88, so the sphere has radius 0.3 / 0.88 m.
+        let pose = Pose::new(5.0, -2.0, 0.5, 0.7);
+        let pts = surface_points(&Sphere, &[0.0], [1.0, 1.0, 1.0], 0.88, &pose, 16);
+        assert!(pts.len() > 200, "{}", pts.len());
+        for p in &pts {
+            let o = pose.to_object(*p);
+            let r = (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt();
+            assert!((r - 0.3 / 0.88).abs() < 1e-3, "{r}");
+        }
+    }
+}
