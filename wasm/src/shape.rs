@@ -15,6 +15,12 @@ const MARGIN: f32 = 1.1;
 const HALF_DIAG: f32 = 0.866_025_4;
 /// Largest grid size accepted along the longest side.
 pub const MAX_RESOLUTION: u32 = 64;
+/// At most this many coarse cells are refined, and at most this many points projected (an
+/// even-stride subsample above it): a poor code whose zero set fills the box would otherwise
+/// cost seconds per frame in the page.
+pub const MAX_REFINED: usize = 1024;
+/// At most this many surface points are returned.
+pub const MAX_POINTS: usize = 4096;
 
 /// Surface points of the shape `code` of `model`, for a box of `size` (l, w, h, metres) at
 /// `pose` with object-to-model `scale`; `resolution` cells along the longest side (clamped
@@ -46,7 +52,10 @@ pub fn surface_points<D: SdfDecoder<L>, const L: usize>(
             }
         }
     }
-    let near = near_surface(model, &prepared, &centres, HALF_DIAG * cell);
+    let near = even_subsample(
+        near_surface(model, &prepared, &centres, HALF_DIAG * cell),
+        MAX_REFINED,
+    );
     let q = 0.25 * cell;
     let mut children = Vec::with_capacity(8 * near.len());
     for p in &near {
@@ -55,7 +64,10 @@ pub fn surface_points<D: SdfDecoder<L>, const L: usize>(
             children.push([p[0] + s(1), p[1] + s(2), p[2] + s(4)]);
         }
     }
-    let straddling = near_surface(model, &prepared, &children, HALF_DIAG * 0.5 * cell);
+    let straddling = even_subsample(
+        near_surface(model, &prepared, &children, HALF_DIAG * 0.5 * cell),
+        MAX_POINTS,
+    );
     let mut scratch = D::new_scratch();
     let mut grads = [SdfGrad {
         sdf: 0.0,
@@ -78,6 +90,20 @@ pub fn surface_points<D: SdfDecoder<L>, const L: usize>(
         }
     }
     out
+}
+
+/// At most `cap` of `v`, evenly spread over it (all of it when it is short enough).
+fn even_subsample(v: Vec<[f32; 3]>, cap: usize) -> Vec<[f32; 3]> {
+    let n = v.len();
+    if n <= cap {
+        return v;
+    }
+    // Keep element j when floor(j * cap / n) steps, as the tracker's crop subsampling does.
+    v.into_iter()
+        .enumerate()
+        .filter(|&(j, _)| (j * cap) / n != ((j + 1) * cap) / n)
+        .map(|(_, p)| p)
+        .collect()
 }
 
 /// The points whose |SDF| is below `band`.
@@ -106,6 +132,18 @@ fn near_surface<D: SdfDecoder<L>, const L: usize>(
 mod tests {
     use super::*;
     use sdftrack_core::model::{CodeBias, SdfGrad};
+
+    #[test]
+    fn subsample_is_even_and_capped() {
+        let v: Vec<[f32; 3]> = (0..10).map(|i| [i as f32, 0.0, 0.0]).collect();
+        let s = even_subsample(v.clone(), 5);
+        assert_eq!(s.len(), 5);
+        assert_eq!(
+            s.iter().map(|p| p[0] as i32).collect::<Vec<_>>(),
+            [1, 3, 5, 7, 9]
+        );
+        assert_eq!(even_subsample(v, 20).len(), 10);
+    }
 
     /// A sphere of radius 0.3 (model units): f = |p| - 0.3.
     struct Sphere;
@@ -146,6 +184,7 @@ mod tests {
         let pose = Pose::new(5.0, -2.0, 0.5, 0.7);
         let pts = surface_points(&Sphere, &[0.0], [1.0, 1.0, 1.0], 0.88, &pose, 16);
         assert!(pts.len() > 200, "{}", pts.len());
+        assert!(pts.len() <= MAX_POINTS);
         for p in &pts {
             let o = pose.to_object(*p);
             let r = (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt();

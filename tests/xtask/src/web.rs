@@ -1,8 +1,8 @@
 //! `cargo xtask web`: builds the wasm module (release, wasm32-unknown-unknown, no debug info)
 //! and puts it and the demo tracklet into `wasm/www/`, ready for `cargo xtask serve`.
 //!
-//! The module builds in its own target folder (`target/web`), so the profile override that
-//! drops debug info does not invalidate the other wasm builds (`cargo xtask cross`).
+//! The module builds in its own target folder (`target/web`), so its flags (no debug info,
+//! simd128) do not invalidate the other wasm builds (`cargo xtask cross`).
 
 use crate::demo;
 use anyhow::{bail, Context, Result};
@@ -38,6 +38,13 @@ fn build_wasm(root: &Path) -> Result<PathBuf> {
         // The workspace release profile keeps line tables (debug = 1); the page does not
         // need them and they would double the download.
         .env("CARGO_PROFILE_RELEASE_DEBUG", "0")
+        // 128-bit SIMD: the decoder's 8-point blocks run ~2.8x faster. Bits are unchanged
+        // (plain IEEE multiply and add in lanes, no fused multiply-add; the Node test checks
+        // the poses against the native ones).
+        .env(
+            "CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUSTFLAGS",
+            "-Ctarget-feature=+simd128",
+        )
         .args(["build", "--release", "-p", "sdftrack-wasm"])
         .args(["--target", "wasm32-unknown-unknown", "--target-dir"])
         .arg(&target_dir);
