@@ -25,11 +25,13 @@ const wasmModule = new WebAssembly.Module(readFileSync(wasmPath));
 const demo = readFileSync(demoPath);
 
 /** The native poses: [{ frame, bits: [x, y, z, yaw] as u32 }]. */
-function nativePoses(preset, model) {
+function nativePoses(preset, model, frames) {
   const dir = mkdtempSync(join(tmpdir(), 'sdftrack-web-'));
   try {
     const out = join(dir, 'native.jsonl');
-    const r = spawnSync('cargo', ['xtask', 'track-json', demoPath, out, '--preset', preset, '--model', model], {
+    const args = ['xtask', 'track-json', demoPath, out, '--preset', preset, '--model', model];
+    if (frames) args.push('--frames', String(frames));
+    const r = spawnSync('cargo', args, {
       cwd: root,
       encoding: 'utf8',
     });
@@ -44,10 +46,10 @@ function nativePoses(preset, model) {
   }
 }
 
-async function wasmRun(preset, model) {
+async function wasmRun(preset, model, limit = Infinity) {
   const t = await Sdftrack.load(wasmModule);
   t.configure(preset, model);
-  const n = t.open(demo);
+  const n = Math.min(limit, t.open(demo));
   const frames = [];
   for (let i = 0; i < n; i++) frames.push(t.step());
   return { t, n, frames };
@@ -55,14 +57,16 @@ async function wasmRun(preset, model) {
 
 const hex = (b) => Array.from(b, (v) => v.toString(16).padStart(8, '0')).join(' ');
 
-for (const [preset, model] of [
-  ['fast', 'f32'],
-  ['fast', 'int8'],
-  ['paper', 'f32'],
+// The paper preset (300 SGD iterations a frame) is compared on the first 12 frames only, to
+// keep the test short; the others on the whole demo.
+for (const [preset, model, limit] of [
+  ['fast', 'f32', undefined],
+  ['fast', 'int8', undefined],
+  ['paper', 'f32', 12],
 ]) {
-  test(`poses are the native ones bit for bit (${preset}, ${model})`, async () => {
-    const native = nativePoses(preset, model);
-    const { n, frames } = await wasmRun(preset, model);
+  test(`poses are the native ones bit for bit (${preset}, ${model}${limit ? `, ${limit} frames` : ''})`, async () => {
+    const native = nativePoses(preset, model, limit);
+    const { n, frames } = await wasmRun(preset, model, limit);
     assert.equal(n, native.length, 'frame count');
     assert.ok(n >= 10, `the demo has ${n} frames`);
     for (let i = 0; i < n; i++) {

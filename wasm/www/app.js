@@ -74,7 +74,9 @@ function drawChart(i) {
   }
   g.fillStyle = '#8692ad';
   g.font = '10px system-ui';
-  g.fillText('IoU per frame', 6, 12);
+  g.textAlign = 'right';
+  g.fillText('IoU per frame', w - 6, 12);
+  g.textAlign = 'left';
   const n = Math.max(total, 2);
   const x = (k) => 4 + (k / (n - 1)) * (w - 8);
   const y = (v) => h - 4 - v * (h - 8);

@@ -1,4 +1,5 @@
-//! `cargo xtask track-json IN OUT [--preset fast|paper] [--model f32|int8]`: the native
+//! `cargo xtask track-json IN OUT [--preset fast|paper] [--model f32|int8] [--frames N]`:
+//! the native
 //! reference of the wasm tracker. Tracks the MCAP tracklet `IN` with
 //! `sdftrack::pipeline::track` and the embedded default model (int8: quantised by the same
 //! `sdftrack_wasm::model::quantize` the module runs), and writes one JSON line per frame:
@@ -22,12 +23,15 @@ struct Args {
     output: PathBuf,
     config: TrackerConfig,
     int8: bool,
+    /// Track only the first N scans.
+    frames: Option<usize>,
 }
 
 fn parse(args: &[String]) -> Result<Args> {
     let mut files = Vec::new();
     let mut config = TrackerConfig::fast();
     let mut int8 = false;
+    let mut frames = None;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -41,6 +45,13 @@ fn parse(args: &[String]) -> Result<Args> {
                 Some("int8") => int8 = true,
                 other => bail!("--model takes f32 or int8, not {other:?}"),
             },
+            "--frames" => {
+                let n = it.next().context("--frames needs a number")?;
+                frames = Some(
+                    n.parse()
+                        .with_context(|| format!("--frames {n:?}: not a number"))?,
+                );
+            }
             s if s.starts_with('-') => bail!("unknown option {s}"),
             s => files.push(PathBuf::from(s)),
         }
@@ -53,12 +64,17 @@ fn parse(args: &[String]) -> Result<Args> {
         output,
         config,
         int8,
+        frames,
     })
 }
 
 fn run(args: &[String]) -> Result<usize> {
     let a = parse(args)?;
-    let t = read_tracklet_file(&a.input, &ReadOptions::default())?;
+    let mut t = read_tracklet_file(&a.input, &ReadOptions::default())?;
+    if let Some(n) = a.frames {
+        t.scans.truncate(n);
+        t.boxes.truncate(n);
+    }
     let models = sdftrack_wasm::model::embedded().map_err(anyhow::Error::msg)?;
     let opts = TrackOptions {
         config: a.config,
