@@ -2,6 +2,7 @@
 //! real recordings and encoding for tests and tools.
 
 use super::cloud_json::{CloudError, DecodedCloud};
+use super::error::LogError;
 use super::packed::{unpack, Axis, Numeric};
 
 /// Schema name of ROS 2 point clouds.
@@ -92,9 +93,8 @@ struct CdrOut {
 
 impl CdrOut {
     fn align(&mut self, n: usize) {
-        while (self.buf.len() - 4) % n != 0 {
-            self.buf.push(0);
-        }
+        let pad = (n - (self.buf.len() - 4) % n) % n;
+        self.buf.resize(self.buf.len() + pad, 0);
     }
     fn u32(&mut self, v: u32) {
         self.align(4);
@@ -126,13 +126,13 @@ pub fn encode_pointcloud2(
     frame_id: &str,
     points: &[[f32; 3]],
     layout: &Pc2Layout,
-) -> Result<Vec<u8>, String> {
+) -> Result<Vec<u8>, LogError> {
     for f in &layout.fields {
         if f.offset as usize + f.ty.size() > layout.point_step as usize {
-            return Err(format!(
+            return Err(LogError::BadLayout(format!(
                 "field {} at offset {} does not fit point_step {}",
                 f.name, f.offset, layout.point_step
-            ));
+            )));
         }
     }
     let step = layout.point_step as usize;
