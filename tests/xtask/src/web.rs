@@ -68,7 +68,8 @@ fn run() -> Result<()> {
     std::fs::copy(&module, &wasm_out)
         .with_context(|| format!("copying {} to {}", module.display(), wasm_out.display()))?;
     let demo_out = www.join(DEMO_NAME);
-    sdftrack::log::write_tracklet_file(&demo_out, &demo::tracklet())
+    let tracklet = demo::tracklet().map_err(anyhow::Error::msg)?;
+    sdftrack::log::write_tracklet_file(&demo_out, &tracklet)
         .with_context(|| format!("writing {}", demo_out.display()))?;
     let size = |p: &Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
     println!(
