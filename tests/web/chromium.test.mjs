@@ -82,10 +82,27 @@ test('the page tracks the demo in Chromium', { timeout: PLAY_TIMEOUT_MS + 180_00
   await page.screenshot({ path: join(outDir, 'screenshot.png') });
 
   assert.match(label, /^frame (\d+) \/ \1$/, 'played to the last frame');
+  const total = Number(label.match(/\/ (\d+)$/)[1]);
   assert.ok(fps > 0, `frames/s ${fps}`);
   assert.ok(success >= 0 && success <= 100 && precision >= 0 && precision <= 100);
   assert.ok(meanIou > MIN_MEAN_IOU, `mean IoU ${meanIou} <= ${MIN_MEAN_IOU}`);
   assert.deepEqual(problems, [], 'no console errors');
+
+  // Scrubbing back shows a tracked frame again; another decoder starts over at frame 0.
+  await page.locator('#scrub').fill('10');
+  const labelIs = (want) => page.waitForFunction((w) => document.getElementById('frame-label').textContent.trim() === w, want);
+  await labelIs(`frame 11 / ${total}`);
+  await page.locator('#precision').selectOption('int8');
+  await labelIs(`frame 1 / ${total}`);
+  assert.match(await text('model'), /int8/);
+  await page.locator('#step').click();
+  await labelIs(`frame 2 / ${total}`);
+  assert.deepEqual(problems, [], 'no console errors after scrubbing and switching');
+
+  // A model blob that is not one: the message is shown in the page.
+  await page.locator('#model-file').setInputFiles({ name: 'bad.sdfm', mimeType: 'application/octet-stream', buffer: Buffer.from('SDFM but not really a model') });
+  await page.locator('#error').waitFor({ state: 'visible' });
+  assert.match(await page.locator('#error').textContent(), /bad\.sdfm: model: /);
 
   // A file that is not a log: the message is shown in the page, the demo stays usable.
   await page.locator('#file').setInputFiles({ name: 'notes.mcap', mimeType: 'application/octet-stream', buffer: Buffer.from('not a log at all') });

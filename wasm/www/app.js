@@ -248,6 +248,20 @@ syncButtons();
 ui.file.addEventListener('change', () => ui.file.files[0] && openFile(ui.file.files[0]));
 ui.demo.addEventListener('click', loadDemo);
 ui.preset.addEventListener('change', applySettings);
+$('model-file').addEventListener('change', async () => {
+  const f = $('model-file').files[0];
+  if (!f) return;
+  clearError();
+  try {
+    sdf.loadModel(new Uint8Array(await f.arrayBuffer()));
+  } catch (e) {
+    showError(`${f.name}: ${e.message}`);
+    return;
+  }
+  // An int8 blob has no f32 form: the module switched to int8.
+  ui.precision.value = sdf.info().precision;
+  await applySettings();
+});
 ui.precision.addEventListener('change', applySettings);
 ui.play.addEventListener('click', () => setPlaying(!playing));
 ui.step.addEventListener('click', () => { playing = false; if (!busy && shown < total - 1) goTo(shown + 1); });

@@ -11,6 +11,8 @@ use std::process::{Command, ExitCode};
 
 /// The built module's name in `wasm/www/`.
 pub const WASM_NAME: &str = "sdftrack.wasm";
+/// The module's size budget, the default model included (bytes).
+pub const MAX_WASM_BYTES: u64 = 1 << 20;
 /// The demo tracklet's name in `wasm/www/`.
 pub const DEMO_NAME: &str = "demo.mcap";
 
@@ -81,6 +83,13 @@ fn run() -> Result<()> {
         size(&demo_out),
         demo::FRAMES
     );
+    if size(&wasm_out) > MAX_WASM_BYTES {
+        bail!(
+            "{} is {} bytes, over the {MAX_WASM_BYTES}-byte budget",
+            wasm_out.display(),
+            size(&wasm_out)
+        );
+    }
     println!("serve it with: cargo xtask serve");
     Ok(())
 }
