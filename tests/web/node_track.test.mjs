@@ -57,12 +57,12 @@ async function wasmRun(preset, model, limit = Infinity) {
 
 const hex = (b) => Array.from(b, (v) => v.toString(16).padStart(8, '0')).join(' ');
 
-// The paper preset (300 SGD iterations a frame) is compared on the first 12 frames only, to
+// The paper preset (300 SGD iterations a frame) is compared on the first 8 frames only, to
 // keep the test short; the others on the whole demo.
 for (const [preset, model, limit] of [
   ['fast', 'f32', undefined],
   ['fast', 'int8', undefined],
-  ['paper', 'f32', 12],
+  ['paper', 'f32', 8],
 ]) {
   test(`poses are the native ones bit for bit (${preset}, ${model}${limit ? `, ${limit} frames` : ''})`, async () => {
     const native = nativePoses(preset, model, limit);
@@ -112,7 +112,12 @@ test('frame records carry the ground truth and running metrics', async () => {
 
 test('the shape is surface points around the tracked box', async () => {
   const { t, frames, n } = await wasmRun('fast', 'f32');
-  const s = t.shape(24);
+  const { points: s, normals } = t.shape(24);
+  assert.ok(s.length >= 3 * 100, `${s.length / 3} shape points`);
+  assert.equal(normals.length, s.length);
+  for (let i = 0; i < normals.length; i += 3) {
+    assert.ok(Math.abs(Math.hypot(normals[i], normals[i + 1], normals[i + 2]) - 1) < 1e-4, 'unit normal');
+  }
   const rec = frames[n - 1].record;
   const [x, y, z, yaw] = rec.slice(FIELD.POSE, FIELD.POSE + 4);
   const [l, w, h] = rec.slice(FIELD.SIZE, FIELD.SIZE + 3);

@@ -20,6 +20,7 @@
 use crate::buffers;
 use crate::model::{self, Models, Precision};
 use crate::session::{field, preset, Session};
+use crate::shape::Surface;
 use std::sync::{Mutex, MutexGuard};
 
 /// Everything the exports share.
@@ -32,7 +33,7 @@ struct State {
     session: Option<Session>,
     error: String,
     info: String,
-    shape: Vec<[f32; 3]>,
+    shape: Surface,
 }
 
 static STATE: Mutex<State> = Mutex::new(State {
@@ -42,7 +43,10 @@ static STATE: Mutex<State> = Mutex::new(State {
     session: None,
     error: String::new(),
     info: String::new(),
-    shape: Vec::new(),
+    shape: Surface {
+        points: Vec::new(),
+        normals: Vec::new(),
+    },
 });
 
 fn state() -> MutexGuard<'static, State> {
@@ -75,7 +79,7 @@ impl State {
     fn restart(&mut self) -> Result<(), String> {
         let models = self.models()?;
         let (preset, precision) = (self.preset, self.precision);
-        self.shape.clear();
+        self.shape = Surface::default();
         if let Some(s) = self.session.as_mut() {
             s.restart(models, preset, precision)?;
         }
@@ -177,7 +181,7 @@ pub extern "C" fn sdftrack_open(ptr: *const u8, len: u32) -> i32 {
         })??;
         let n = session.frames();
         st.session = Some(session);
-        st.shape.clear();
+        st.shape = Surface::default();
         Ok(count_i32(n))
     })
 }
@@ -272,15 +276,15 @@ pub extern "C" fn sdftrack_scan_points_len(frame: u32) -> u32 {
         .map_or(0, |s| len_u32(s.scan_points(frame as usize)))
 }
 
-/// Computes the current shape as surface points (world frame) on a grid of `resolution`
+/// Computes the current shape as surface points with normals (world frame) on a grid of `resolution`
 /// cells along the box's longest side; returns the number of points, or -1.
 #[no_mangle]
 pub extern "C" fn sdftrack_shape(resolution: u32) -> i32 {
     let mut st = state();
     st.run(|st| {
-        let pts = st.session()?.shape(resolution);
-        let n = count_i32(pts.len());
-        st.shape = pts;
+        let surface = st.session()?.shape(resolution);
+        let n = count_i32(surface.points.len());
+        st.shape = surface;
         Ok(n)
     })
 }
@@ -288,7 +292,13 @@ pub extern "C" fn sdftrack_shape(resolution: u32) -> i32 {
 /// Address of the points of the last [`sdftrack_shape`] (x, y, z f32 each).
 #[no_mangle]
 pub extern "C" fn sdftrack_shape_ptr() -> *const f32 {
-    state().shape.as_ptr().cast()
+    state().shape.points.as_ptr().cast()
+}
+
+/// Address of the unit normals of the last [`sdftrack_shape`] (x, y, z f32 each, world frame).
+#[no_mangle]
+pub extern "C" fn sdftrack_shape_normals_ptr() -> *const f32 {
+    state().shape.normals.as_ptr().cast()
 }
 
 /// Address of the last error message (UTF-8, not terminated).

@@ -7,7 +7,7 @@
 //! `tests/web/node_track.test.mjs`).
 
 use crate::model::{Models, Precision};
-use crate::shape::surface_points;
+use crate::shape::{surface_points, Surface};
 use sdftrack::log::{read_tracklet, ReadOptions, Tracklet};
 use sdftrack::pipeline::{first_box, ground_truth, TrackOptions};
 use sdftrack_core::geometry::BoundingBox;
@@ -317,10 +317,11 @@ impl Session {
         }
     }
 
-    /// The current shape as surface points in the world frame (empty before the first step).
-    pub fn shape(&self, resolution: u32) -> Vec<[f32; 3]> {
+    /// The current shape as surface points and normals in the world frame (empty before the
+    /// first step).
+    pub fn shape(&self, resolution: u32) -> Surface {
         if self.next == 0 {
-            return Vec::new();
+            return Surface::default();
         }
         match &self.tracker {
             AnyTracker::F32(m, t) => surface_points(

@@ -2,8 +2,8 @@
 //!
 //! A coarse grid over the box (model frame, 10 % margin) is evaluated; cells whose centre is
 //! closer to the surface than their half-diagonal are split in eight, the children that still
-//! straddle the surface are moved onto it by one Newton step along the gradient
-//! (`p - f g / |g|^2`). The result is in the world frame under the tracker's pose. Cheap (a few
+//! straddle the surface are moved onto it by two Newton steps along the gradient
+//! (`p - f g / |g|^2`) and kept where |f| is then below a tenth of a cell. The result is in the world frame under the tracker's pose. Cheap (a few
 //! thousand decoder points) and deterministic; it never feeds back into tracking.
 
 use sdftrack_core::geometry::Pose;
@@ -21,6 +21,19 @@ pub const MAX_RESOLUTION: u32 = 64;
 pub const MAX_REFINED: usize = 1024;
 /// At most this many surface points are returned.
 pub const MAX_POINTS: usize = 4096;
+/// Newton steps onto the surface.
+const NEWTON_STEPS: usize = 2;
+/// A point is on the surface when |f| is below this fraction of the coarse cell.
+const SURFACE_TOL: f32 = 0.1;
+
+/// Surface points with their outward unit normals, both in the world frame.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Surface {
+    /// Points on the zero level set.
+    pub points: Vec<[f32; 3]>,
+    /// The SDF's normalised gradient at each point.
+    pub normals: Vec<[f32; 3]>,
+}
 
 /// Surface points of the shape `code` of `model`, for a box of `size` (l, w, h, metres) at
 /// `pose` with object-to-model `scale`; `resolution` cells along the longest side (clamped
@@ -32,13 +45,13 @@ pub fn surface_points<D: SdfDecoder<L>, const L: usize>(
     scale: f32,
     pose: &Pose,
     resolution: u32,
-) -> Vec<[f32; 3]> {
+) -> Surface {
     let res = resolution.clamp(4, MAX_RESOLUTION) as f32;
     let prepared = model.prepare(code);
     let half = size.map(|s| 0.5 * s * scale * MARGIN);
     let longest = half[0].max(half[1]).max(half[2]);
     if longest.is_nan() || longest <= 0.0 {
-        return Vec::new();
+        return Surface::default();
     }
     let cell = 2.0 * longest / res;
     // Cells per axis, centred on the box.
@@ -69,23 +82,30 @@ pub fn surface_points<D: SdfDecoder<L>, const L: usize>(
         MAX_POINTS,
     );
     let mut scratch = D::new_scratch();
+    let mut points = straddling;
+    for _ in 0..NEWTON_STEPS {
+        points = newton_step(model, &prepared, &points, &half, &mut scratch);
+    }
+    // Keep only points that really are on the surface: where the field is flat or its
+    // gradient poor, the steps above scatter points through the volume.
+    let tol = SURFACE_TOL * cell;
     let mut grads = [SdfGrad {
         sdf: 0.0,
         dp: [0.0; 3],
     }; BLOCK];
-    let mut out = Vec::with_capacity(straddling.len());
-    for chunk in straddling.chunks(BLOCK) {
+    let (sn, cs) = (libm::sinf(pose.yaw), libm::cosf(pose.yaw));
+    let mut out = Surface::default();
+    for chunk in points.chunks(BLOCK) {
         model.eval_grad(&prepared, chunk, &mut grads, None, &mut scratch);
-        for (p, g) in chunk.iter().zip(grads.iter()) {
-            let n2 = g.dp[0] * g.dp[0] + g.dp[1] * g.dp[1] + g.dp[2] * g.dp[2];
-            if n2.is_nan() || n2 <= 1e-12 || !g.sdf.is_finite() {
-                continue;
-            }
-            let t = g.sdf / n2;
-            let m = [p[0] - t * g.dp[0], p[1] - t * g.dp[1], p[2] - t * g.dp[2]];
-            // A step that leaves the grid is a bad gradient, not the surface.
-            if m.iter().zip(half.iter()).all(|(v, h)| v.abs() <= *h) {
-                out.push(pose.to_world([m[0] / scale, m[1] / scale, m[2] / scale]));
+        for (m, g) in chunk.iter().zip(grads.iter()) {
+            let len = libm::sqrtf(g.dp[0] * g.dp[0] + g.dp[1] * g.dp[1] + g.dp[2] * g.dp[2]);
+            if g.sdf.abs() <= tol && len > 1e-6 {
+                out.points
+                    .push(pose.to_world([m[0] / scale, m[1] / scale, m[2] / scale]));
+                let n = [g.dp[0] / len, g.dp[1] / len, g.dp[2] / len];
+                // The object-to-model scale is uniform: only the yaw turns the normal.
+                out.normals
+                    .push([cs * n[0] - sn * n[1], sn * n[0] + cs * n[1], n[2]]);
             }
         }
     }
@@ -104,6 +124,38 @@ fn even_subsample(v: Vec<[f32; 3]>, cap: usize) -> Vec<[f32; 3]> {
         .filter(|&(j, _)| (j * cap) / n != ((j + 1) * cap) / n)
         .map(|(_, p)| p)
         .collect()
+}
+
+/// One Newton step `p - f g / |g|^2` for each point (model frame); points with no usable
+/// gradient, or that leave the grid, are dropped.
+fn newton_step<D: SdfDecoder<L>, const L: usize>(
+    model: &D,
+    prepared: &D::Prepared,
+    points: &[[f32; 3]],
+    half: &[f32; 3],
+    scratch: &mut D::Scratch,
+) -> Vec<[f32; 3]> {
+    let mut grads = [SdfGrad {
+        sdf: 0.0,
+        dp: [0.0; 3],
+    }; BLOCK];
+    let mut out = Vec::with_capacity(points.len());
+    for chunk in points.chunks(BLOCK) {
+        model.eval_grad(prepared, chunk, &mut grads, None, scratch);
+        for (p, g) in chunk.iter().zip(grads.iter()) {
+            let n2 = g.dp[0] * g.dp[0] + g.dp[1] * g.dp[1] + g.dp[2] * g.dp[2];
+            if n2.is_nan() || n2 <= 1e-12 || !g.sdf.is_finite() {
+                continue;
+            }
+            let t = g.sdf / n2;
+            let m = [p[0] - t * g.dp[0], p[1] - t * g.dp[1], p[2] - t * g.dp[2]];
+            // A step that leaves the grid is a bad gradient, not the surface.
+            if m.iter().zip(half.iter()).all(|(v, h)| v.abs() <= *h) {
+                out.push(m);
+            }
+        }
+    }
+    out
 }
 
 /// The points whose |SDF| is below `band`.
@@ -182,13 +234,18 @@ mod tests {
         let _ = CodeBias::<1>([0.0]);
         // A 1 m cube box: scale 0.88, so the sphere has radius 0.3 / 0.88 m.
         let pose = Pose::new(5.0, -2.0, 0.5, 0.7);
-        let pts = surface_points(&Sphere, &[0.0], [1.0, 1.0, 1.0], 0.88, &pose, 16);
-        assert!(pts.len() > 200, "{}", pts.len());
-        assert!(pts.len() <= MAX_POINTS);
-        for p in &pts {
+        let s = surface_points(&Sphere, &[0.0], [1.0, 1.0, 1.0], 0.88, &pose, 16);
+        assert!(s.points.len() > 200, "{}", s.points.len());
+        assert!(s.points.len() <= MAX_POINTS);
+        assert_eq!(s.points.len(), s.normals.len());
+        for (p, n) in s.points.iter().zip(&s.normals) {
             let o = pose.to_object(*p);
             let r = (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt();
             assert!((r - 0.3 / 0.88).abs() < 1e-3, "{r}");
+            // The normal points away from the centre.
+            let d = [p[0] - pose.x, p[1] - pose.y, p[2] - pose.z];
+            let cos = (d[0] * n[0] + d[1] * n[1] + d[2] * n[2]) / r;
+            assert!(cos > 0.999, "{cos}");
         }
     }
 }

@@ -11,8 +11,8 @@ const ui = {
 };
 
 /** Shape surface points are recomputed at most every this many frames while playing. */
-const SHAPE_EVERY = 3;
-const SHAPE_RESOLUTION = 28;
+const SHAPE_EVERY = 4;
+const SHAPE_RESOLUTION = 22;
 
 let sdf = null;          // the module wrapper
 let frames = [];         // per tracked frame: { record, objectPoints, shape, ms }
@@ -96,9 +96,9 @@ function drawChart(i) {
 function show(i) {
   shown = i;
   const f = frames[i];
-  // The most recent shape at or before frame i.
+  // The most recent shape at or before frame i, moved from that frame's pose to this one's.
   let shape = null;
-  for (let k = i; k >= 0 && !shape; k--) shape = frames[k].shape;
+  for (let k = i; k >= 0 && !shape; k--) if (frames[k].shape) shape = repose(frames[k].shape, frames[k].record, f.record);
   const r = f.record;
   view.setScene({
     scan: sdf.scanPoints(i),
@@ -111,6 +111,26 @@ function show(i) {
     truthTrail: frames.slice(0, i + 1).filter((g) => g.record[FIELD.HAS_GT]).map((g) => [g.record[FIELD.GT], g.record[FIELD.GT + 1], g.record[FIELD.GT + 2]]),
   });
   updatePanel(i);
+}
+
+/** A shape drawn at the pose of record `from`, moved to the pose of record `to`. */
+function repose(shape, from, to) {
+  if (from === to) return shape;
+  const [x0, y0, z0, a0] = from.slice(FIELD.POSE, FIELD.POSE + 4);
+  const [x1, y1, z1, a1] = to.slice(FIELD.POSE, FIELD.POSE + 4);
+  const d = a1 - a0, c = Math.cos(d), s = Math.sin(d);
+  const points = new Float32Array(shape.points.length), normals = new Float32Array(shape.normals.length);
+  for (let i = 0; i < points.length; i += 3) {
+    const dx = shape.points[i] - x0, dy = shape.points[i + 1] - y0;
+    points[i] = x1 + c * dx - s * dy;
+    points[i + 1] = y1 + s * dx + c * dy;
+    points[i + 2] = shape.points[i + 2] - z0 + z1;
+    const nx = shape.normals[i], ny = shape.normals[i + 1];
+    normals[i] = c * nx - s * ny;
+    normals[i + 1] = s * nx + c * ny;
+    normals[i + 2] = shape.normals[i + 2];
+  }
+  return { points, normals };
 }
 
 /** Tracks one more frame in the module; returns its index. */

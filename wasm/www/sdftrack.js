@@ -136,9 +136,15 @@ export class Sdftrack {
     return this.#f32(this.ex.sdftrack_scan_points_ptr(i), 3 * this.ex.sdftrack_scan_points_len(i));
   }
 
-  /** Surface points of the current shape (Float32Array xyz, world frame). */
+  /**
+   * The current shape: { points, normals } (Float32Array xyz each, world frame): points on
+   * the decoder's zero level set and the unit gradient there.
+   */
   shape(resolution = 24) {
     const n = this.#check(this.ex.sdftrack_shape(resolution));
-    return this.#f32(this.ex.sdftrack_shape_ptr(), 3 * n);
+    return {
+      points: this.#f32(this.ex.sdftrack_shape_ptr(), 3 * n),
+      normals: this.#f32(this.ex.sdftrack_shape_normals_ptr(), 3 * n),
+    };
   }
 }

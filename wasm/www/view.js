@@ -77,6 +77,7 @@ export class OrbitView {
       this.target[1] + this.dist * cp * Math.sin(this.yaw),
       this.target[2] + this.dist * Math.sin(this.pitch),
     ];
+    this.eye = eye;
     const f = norm(sub(this.target, eye));
     const r = norm(cross(f, UP));
     const u = cross(r, f);
@@ -129,21 +130,31 @@ export class OrbitView {
     this.#polyline(P, s.truthTrail, 'rgba(91,227,125,.55)', 1.5);
     this.#polyline(P, s.trail, 'rgba(255,93,115,.8)', 1.5);
 
-    // Shape: surface points, far ones first, shaded by depth.
+    // Shape: surface points, far ones first, lit by a head light and a sky light through
+    // their normals (Lambert), so the zero set reads as a surface.
     if (s.shape) {
+      const { points: sp, normals: sn } = s.shape;
+      const eye = this.eye;
       const pts = [];
-      for (let i = 0; i < s.shape.length; i += 3) {
-        const q = P([s.shape[i], s.shape[i + 1], s.shape[i + 2]]);
-        if (q) pts.push(q);
+      for (let i = 0; i < sp.length; i += 3) {
+        const p = [sp[i], sp[i + 1], sp[i + 2]];
+        const q = P(p);
+        if (!q) continue;
+        const n = [sn[i], sn[i + 1], sn[i + 2]];
+        const v = norm(sub(eye, p));
+        const facing = dot(n, v);
+        const light = 0.25 + 0.55 * Math.abs(facing) + 0.2 * Math.max(0, n[2]);
+        pts.push([q[0], q[1], q[2], light, facing < 0]);
       }
       pts.sort((a, b) => b[2] - a[2]);
-      const zn = pts.length ? pts[pts.length - 1][2] : 0, zf = pts.length ? pts[0][2] : 1;
-      for (const q of pts) {
-        const t = zf > zn ? (q[2] - zn) / (zf - zn) : 0;
-        g.fillStyle = `rgba(${79 - 40 * t | 0},${209 - 90 * t | 0},${197 - 70 * t | 0},${0.85 - 0.45 * t})`;
-        const r = Math.max(1.5, Math.min(4, 40 / q[2]));
+      for (const [x, y, z, light, back] of pts) {
+        const k = Math.min(1, light);
+        g.fillStyle = back
+          ? `rgba(${30 * k | 0},${110 * k | 0},${105 * k | 0},0.35)`
+          : `rgba(${70 * k + 20 | 0},${215 * k + 20 | 0},${200 * k + 20 | 0},0.9)`;
+        const r = Math.max(1.6, Math.min(4.5, 46 / z));
         g.beginPath();
-        g.arc(q[0], q[1], r / 2, 0, 2 * Math.PI);
+        g.arc(x, y, r / 2, 0, 2 * Math.PI);
         g.fill();
       }
     }
