@@ -68,7 +68,7 @@ for (const [preset, model, limit] of [
     const native = nativePoses(preset, model, limit);
     const { n, frames } = await wasmRun(preset, model, limit);
     assert.equal(n, native.length, 'frame count');
-    assert.ok(n >= 10, `the demo has ${n} frames`);
+    assert.ok(n >= (limit ?? 10), `the demo has ${n} frames`);
     for (let i = 0; i < n; i++) {
       assert.equal(frames[i].index, i);
       assert.equal(native[i].frame, i);
