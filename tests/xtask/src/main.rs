@@ -6,6 +6,9 @@
 //!   `panic-never` image of the decoder API, and prints the firmware's footprint. Installs the
 //!   rustup targets and QEMU it needs when they are missing.
 //!
+//! - `validate`: simulated and tracked MCAP logs through the independent Python reader and the
+//!   Foxglove JSON schemas.
+//!
 //! - `web`, `serve`, `track-json`: build the web page (`wasm/www/`), serve it on 127.0.0.1,
 //!   and write the native tracker's poses for `tests/web/` (see those modules).
 //!
@@ -22,6 +25,7 @@ mod process;
 mod serve;
 mod setup;
 mod track_json;
+mod validate;
 mod web;
 
 use std::process::ExitCode;
@@ -39,12 +43,17 @@ fn main() -> ExitCode {
         Some("web") => web::main(&args[1..]),
         Some("serve") => serve::main(&args[1..]),
         Some("track-json") => track_json::main(&args[1..]),
+        Some("validate") => validate::main(&args[1..]),
         Some("-h" | "--help") => {
-            println!("usage: cargo xtask cross");
+            println!(
+                "usage: cargo xtask cross | validate | web | serve [--port N] | track-json IN OUT"
+            );
             ExitCode::SUCCESS
         }
         _ => {
-            eprintln!("usage: cargo xtask cross");
+            eprintln!(
+                "usage: cargo xtask cross | validate | web | serve [--port N] | track-json IN OUT"
+            );
             ExitCode::from(2)
         }
     }
