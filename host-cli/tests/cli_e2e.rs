@@ -100,7 +100,13 @@ fn simulate_track_and_eval_the_mini_suite() {
         }
     }
     assert!(v["runs"]["full (fast)"]["all"]["acd"].as_f64().is_some());
-    for f in ["report.md", "report.json", "success.png", "precision.png"] {
+    for f in [
+        "report.md",
+        "report.json",
+        "success.png",
+        "precision.png",
+        "distance.png",
+    ] {
         assert!(d.join("eval").join(f).exists(), "{f}");
     }
 }

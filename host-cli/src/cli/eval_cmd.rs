@@ -118,7 +118,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         &a.out.join("report.json"),
         serde_json::to_string_pretty(&json)?.as_bytes(),
     )?;
-    plots(&rows, &a.out)?;
+    plots(&rows, &infos, &a.out)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&json)?);
     } else {
@@ -333,7 +333,7 @@ fn curve_of(r: &Row, success: bool) -> Vec<(f64, f64)> {
     c.iter().map(|&(x, y)| (f64::from(x), y)).collect()
 }
 
-fn plots(rows: &[Row], out: &Path) -> anyhow::Result<()> {
+fn plots(rows: &[Row], infos: &[TrackletInfo], out: &Path) -> anyhow::Result<()> {
     use sdftrack::plot::line_plot;
     let main: Vec<&Row> = rows
         .iter()
@@ -359,6 +359,32 @@ fn plots(rows: &[Row], out: &Path) -> anyhow::Result<()> {
         line_plot(&series, title, xl, "fraction of frames", &out.join(file))
             .map_err(|e| anyhow::anyhow!("{e}"))?;
     }
+    // Fig. 7: Success by 10 m distance bin (bin centres on the x axis).
+    let bins: Vec<(String, Vec<(f64, f64)>)> = main
+        .iter()
+        .filter(|r| r.subset == 1)
+        .map(|r| {
+            (
+                r.name.clone(),
+                distance_bins(r, infos)
+                    .iter()
+                    .map(|(b, g)| (f64::from(*b) + 5.0, g.success))
+                    .collect(),
+            )
+        })
+        .collect();
+    let series: Vec<(&str, &[(f64, f64)])> = bins
+        .iter()
+        .map(|(n, c)| (n.as_str(), c.as_slice()))
+        .collect();
+    line_plot(
+        &series,
+        "Success by distance",
+        "target distance (m, 10 m bins)",
+        "Success",
+        &out.join("distance.png"),
+    )
+    .map_err(|e| anyhow::anyhow!("{e}"))?;
     let adapt: Vec<(f64, &Row)> = [
         (0.0, "adapt first 0"),
         (1.0, "adapt first 1"),
