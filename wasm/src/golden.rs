@@ -8,14 +8,15 @@
 //! ```
 
 use sdftrack_core::golden;
-use sdftrack_core::model::{DefaultMlp, Scratch};
+use sdftrack_core::model::quant::QScratch;
+use sdftrack_core::model::{DefaultMlp, DefaultQMlp, Scratch};
 use std::sync::Mutex;
 
 /// A named golden case: every output value as u32 bits, in the case's order.
 pub type CaseFn = fn() -> Vec<u32>;
 
 /// Every golden case, by name (the same names the firmware and `cargo xtask cross` use).
-pub const CASES: &[(&str, CaseFn)] = &[("f32", f32_case)];
+pub const CASES: &[(&str, CaseFn)] = &[("f32", f32_case), ("int8", int8_case)];
 
 /// The f32 decoder: values, df/dp and df/dz of the seeded golden model.
 pub fn f32_case() -> Vec<u32> {
@@ -24,6 +25,18 @@ pub fn f32_case() -> Vec<u32> {
     let mut scratch = Box::new(Scratch::new());
     let mut out = Vec::with_capacity(golden::TOTAL_VALUES);
     golden::run_f32(&mlp, &mut scratch, |v| out.push(v));
+    out
+}
+
+/// The int8 decoder: the golden f32 model quantised by the core's routine, same outputs.
+pub fn int8_case() -> Vec<u32> {
+    let mut mlp = Box::new(DefaultMlp::zeroed());
+    golden::golden_model(&mut mlp);
+    let mut q = Box::new(DefaultQMlp::zeroed());
+    golden::golden_qmodel(&mlp, &mut q);
+    let mut scratch = Box::new(QScratch::new());
+    let mut out = Vec::with_capacity(golden::TOTAL_VALUES);
+    golden::run_int8(&q, &mut scratch, |v| out.push(v));
     out
 }
 

@@ -3,7 +3,7 @@
 //! Each case hands its output values, as u32 bit patterns, to an emitter; adding a case means
 //! adding an entry here, one in the wasm exports and one in the xtask's list.
 
-use crate::model_cell::with_model;
+use crate::model_cell::{with_model, with_qmodel};
 use sdftrack_core::golden;
 
 /// Why a case could not run.
@@ -16,8 +16,17 @@ pub enum CaseError {
 /// A named golden case: runs and emits every output value.
 pub type CaseFn = fn(&mut dyn FnMut(u32)) -> Result<(), CaseError>;
 
-/// Every golden case, by name.
-pub const CASES: &[(&str, CaseFn)] = &[("f32", f32_case)];
+/// A case and its name.
+pub type Case = (&'static str, CaseFn);
+
+/// The f32 decoder case.
+pub const F32: Case = ("f32", f32_case);
+/// The int8 decoder case.
+pub const INT8: Case = ("int8", int8_case);
+
+/// Every golden case, by name. Each golden image runs one of them (`golden_f32`,
+/// `golden_int8`), so its footprint is that case's alone.
+pub const CASES: &[Case] = &[F32, INT8];
 
 /// The f32 decoder: values, df/dp and df/dz of the seeded golden model.
 fn f32_case(emit: &mut dyn FnMut(u32)) -> Result<(), CaseError> {
@@ -25,5 +34,19 @@ fn f32_case(emit: &mut dyn FnMut(u32)) -> Result<(), CaseError> {
         golden::golden_model(mlp);
         golden::run_f32(mlp, scratch, emit);
     })
+    .ok_or(CaseError::ModelBusy)
+}
+
+/// The int8 decoder: the golden f32 model quantised on the device by the core's routine
+/// ([`golden::golden_qmodel`]), then the same outputs as the f32 case.
+fn int8_case(emit: &mut dyn FnMut(u32)) -> Result<(), CaseError> {
+    with_model(|mlp, _| {
+        golden::golden_model(mlp);
+        with_qmodel(|q, scratch| {
+            golden::golden_qmodel(mlp, q);
+            golden::run_int8(q, scratch, emit);
+        })
+    })
+    .flatten()
     .ok_or(CaseError::ModelBusy)
 }

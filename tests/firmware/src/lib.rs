@@ -1,16 +1,19 @@
 //! Cortex-M4F images for sdftrack's cross-target check (QEMU `mps2-an386`).
 //!
-//! - `golden` runs every golden case of [`cases::CASES`] and streams the output values over
-//!   semihosting as 8-hex-digit lines between `case NAME` and `end NAME COUNT` markers, then
-//!   exits through semihosting (status 0 on success). `cargo xtask cross` compares the values
-//!   bit for bit with the native and wasm32 runs.
+//! - `golden_f32` and `golden_int8` each run one golden case of [`cases::CASES`] (so each
+//!   image's footprint is that case's) and stream the output values over semihosting as
+//!   8-hex-digit lines between `case NAME` and `end NAME COUNT` markers, then exit through
+//!   semihosting (status 0 on success). `cargo xtask cross` compares the values bit for bit
+//!   with the native and wasm32 runs.
 //! - `panic_check` links the public decoder API with `panic-never`: a panic path left
 //!   anywhere in those functions makes the link fail.
 //!
-//! The 233 KB model lives in a `static` ([`model_cell::MODEL`]), zero-initialised so it
-//! costs RAM (`.bss`) but no flash, and is reached without `static mut`.
+//! The golden images' models live in `static`s ([`model_cell`]), zero-initialised so they
+//! cost RAM (`.bss`) but no flash, and are reached without `static mut`.
 #![no_std]
 
 pub mod cases;
+pub mod exit;
+pub mod golden_run;
 pub mod hex_stream;
 pub mod model_cell;

@@ -3,7 +3,7 @@
 
 use crate::cases::CASES;
 use crate::compare::diff;
-use crate::footprint::Footprint;
+use crate::footprint::{self, Footprint, FootprintRow};
 use crate::golden_stream::{self, CaseValues};
 use crate::process::{capture, describe, run_inherit, tail};
 use crate::setup;
@@ -11,6 +11,16 @@ use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
+
+/// The golden images (one per case, so each footprint is that case's alone) and what they
+/// hold.
+const GOLDEN_IMAGES: &[(&str, &str)] = &[
+    ("golden_f32", "f32 decoder, seeded model in .bss"),
+    (
+        "golden_int8",
+        "int8 decoder + the f32 model it is quantised from on the device",
+    ),
+];
 
 /// Limit for one Node or QEMU run of all cases (a few seconds normally).
 const RUN_LIMIT: Duration = Duration::from_secs(300);
@@ -90,11 +100,19 @@ pub fn run() -> Result<()> {
     // Its own target folder (also when CARGO_TARGET_DIR points the host build elsewhere).
     let elf_dir = firmware_dir.join("target/thumbv7em-none-eabihf/release");
     run_inherit(
-        firmware_cargo(&firmware_dir).args(["build", "--release", "--bin", "golden"]),
+        firmware_cargo(&firmware_dir)
+            .args(["build", "--release"])
+            .args(GOLDEN_IMAGES.iter().flat_map(|(bin, _)| ["--bin", bin])),
         "building the golden firmware",
     )?;
-    let golden_elf = elf_dir.join("golden");
-    let firmware = firmware_values(&golden_elf)?;
+    let mut firmware = CaseValues::new();
+    for (bin, _) in GOLDEN_IMAGES {
+        for (name, values) in firmware_values(&elf_dir.join(bin))? {
+            if firmware.insert(name.clone(), values).is_some() {
+                bail!("case {name} emitted by two golden images");
+            }
+        }
+    }
 
     println!("== compare");
     let mut failures = Vec::new();
@@ -146,9 +164,18 @@ pub fn run() -> Result<()> {
 
     println!(
         "== Cortex-M4F golden image footprint ({})",
-        golden_elf.display()
+        elf_dir.display()
     );
-    println!("{}", Footprint::of_elf(&golden_elf)?);
+    let mut rows = Vec::new();
+    for (bin, what) in GOLDEN_IMAGES {
+        rows.push(FootprintRow {
+            image: bin.to_string(),
+            what: what.to_string(),
+            fp: Footprint::of_elf(&elf_dir.join(bin))?,
+            stack: None,
+        });
+    }
+    println!("{}", footprint::table(&rows));
 
     if !failures.is_empty() {
         for f in &failures {

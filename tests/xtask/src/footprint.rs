@@ -72,3 +72,55 @@ impl std::fmt::Display for Footprint {
         )
     }
 }
+
+/// One image's line of a footprint table.
+#[derive(Debug, Clone)]
+pub struct FootprintRow {
+    /// The image (binary) name.
+    pub image: String,
+    /// What it holds, in a few words.
+    pub what: String,
+    /// Its section sizes.
+    pub fp: Footprint,
+    /// The stack high-water mark in bytes, when measured.
+    pub stack: Option<u64>,
+}
+
+/// A table of images: flash, static RAM, stack and their sum, in bytes and KiB.
+pub fn table(rows: &[FootprintRow]) -> String {
+    let kib = |b: u64| format!("{:.1}", b as f64 / 1024.0);
+    let mut s = format!(
+        "  {:<14} {:>8} {:>8} {:>8} {:>8} {:>10} {:>10} {:>10} {:>11}  holds\n",
+        "image",
+        ".text",
+        ".rodata",
+        ".data",
+        ".bss",
+        "flash KiB",
+        "RAM KiB",
+        "stack KiB",
+        "RAM+stack"
+    );
+    for r in rows {
+        let stack = r.stack.map_or_else(|| "-".to_string(), kib);
+        let total = r
+            .stack
+            .map_or_else(|| "-".to_string(), |st| kib(r.fp.ram() + st));
+        s += &format!(
+            "  {:<14} {:>8} {:>8} {:>8} {:>8} {:>10} {:>10} {:>10} {:>11}  {}\n",
+            r.image,
+            r.fp.text,
+            r.fp.rodata,
+            r.fp.data,
+            r.fp.bss,
+            kib(r.fp.flash()),
+            kib(r.fp.ram()),
+            stack,
+            total,
+            r.what
+        );
+    }
+    s += "  flash = .vector_table + .text + .rodata + .data; RAM = .data + .bss (static); \
+          stack = painted high-water mark";
+    s
+}

@@ -7,7 +7,8 @@
 //!   rustup targets and QEMU it needs when they are missing.
 //!
 //! Adding a golden case: an entry in [`cases::CASES`] here, in `wasm/src/golden.rs` and in
-//! `tests/firmware/src/cases.rs`, under the same name.
+//! `tests/firmware/src/cases.rs`, under the same name, and a `golden_NAME` image in
+//! `tests/firmware/src/bin` listed in `cross::GOLDEN_IMAGES`.
 
 mod cases;
 mod compare;
