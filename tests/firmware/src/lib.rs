@@ -13,7 +13,12 @@
 #![no_std]
 
 pub mod cases;
+pub mod data;
 pub mod exit;
 pub mod golden_run;
 pub mod hex_stream;
+pub mod measure;
 pub mod model_cell;
+pub mod take_once;
+pub mod track_run;
+pub mod tracklet;

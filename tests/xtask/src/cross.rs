@@ -7,6 +7,7 @@ use crate::footprint::{self, Footprint, FootprintRow};
 use crate::golden_stream::{self, CaseValues};
 use crate::process::{capture, describe, run_inherit, tail};
 use crate::setup;
+use crate::tracker_check::{self, TRACK_IMAGES};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -21,6 +22,10 @@ const GOLDEN_IMAGES: &[(&str, &str)] = &[
         "int8 decoder + the f32 model it is quantised from on the device",
     ),
 ];
+
+/// QEMU's instruction counting for the tracker images: the virtual clock advances exactly
+/// 1 ns per instruction (`tests/firmware/src/measure.rs`).
+const ICOUNT_ARGS: &[&str] = &["-icount", "shift=0"];
 
 /// Limit for one Node or QEMU run of all cases (a few seconds normally).
 const RUN_LIMIT: Duration = Duration::from_secs(300);
@@ -55,10 +60,12 @@ fn cargo(dir: &Path) -> Command {
     cmd
 }
 
-/// `cargo` in `tests/firmware`, building into `tests/firmware/target`.
-fn firmware_cargo(dir: &Path) -> Command {
+/// `cargo` in `tests/firmware`, building into `tests/firmware/target`, with the tracker
+/// images' data folder (set for every firmware build, so switching images rebuilds nothing).
+fn firmware_cargo(dir: &Path, data: &Path) -> Command {
     let mut cmd = cargo(dir);
-    cmd.env_remove("CARGO_TARGET_DIR");
+    cmd.env_remove("CARGO_TARGET_DIR")
+        .env("SDFTRACK_FIRMWARE_DATA", data);
     cmd
 }
 
@@ -91,27 +98,57 @@ pub fn run() -> Result<()> {
         println!("  {}: {} values", case.name, v.len());
         native.insert(case.name.to_string(), v);
     }
+    let firmware_dir = root.join("tests/firmware");
+    let data_dir = firmware_dir.join("target/track-data");
+    let prepared = tracker_check::prepare(&root, &data_dir)?;
+    println!("  tracker data: {}", prepared.summary);
+    let track_native = [
+        (
+            "f32",
+            tracker_check::native(&*prepared.f32_model, &prepared.tracklet)?,
+        ),
+        (
+            "int8",
+            tracker_check::native(&*prepared.int8_model, &prepared.tracklet)?,
+        ),
+    ];
+    for (name, v) in &track_native {
+        println!(
+            "  track_{name}: {} frames tracked ({} values)",
+            v.len() / tracker_check::VALUES_PER_FRAME,
+            v.len()
+        );
+    }
 
     println!("== wasm32 (Node)");
     let wasm = wasm_values(&root)?;
 
     println!("== thumbv7em-none-eabihf (QEMU mps2-an386, Cortex-M4F)");
-    let firmware_dir = root.join("tests/firmware");
     // Its own target folder (also when CARGO_TARGET_DIR points the host build elsewhere).
     let elf_dir = firmware_dir.join("target/thumbv7em-none-eabihf/release");
     run_inherit(
-        firmware_cargo(&firmware_dir)
+        firmware_cargo(&firmware_dir, &data_dir)
             .args(["build", "--release"])
-            .args(GOLDEN_IMAGES.iter().flat_map(|(bin, _)| ["--bin", bin])),
-        "building the golden firmware",
+            .args(
+                GOLDEN_IMAGES
+                    .iter()
+                    .chain(TRACK_IMAGES)
+                    .flat_map(|(bin, _)| ["--bin", bin]),
+            ),
+        "building the golden and tracker firmware",
     )?;
     let mut firmware = CaseValues::new();
     for (bin, _) in GOLDEN_IMAGES {
-        for (name, values) in firmware_values(&elf_dir.join(bin))? {
+        for (name, values) in firmware_values(&elf_dir.join(bin), &[])? {
             if firmware.insert(name.clone(), values).is_some() {
                 bail!("case {name} emitted by two golden images");
             }
         }
+    }
+
+    let mut track_fw = CaseValues::new();
+    for (bin, _) in TRACK_IMAGES {
+        track_fw.extend(firmware_values(&elf_dir.join(bin), ICOUNT_ARGS)?);
     }
 
     println!("== compare");
@@ -156,9 +193,40 @@ pub fn run() -> Result<()> {
         CASES.len()
     );
 
-    println!("== panic-never link of the decoder API");
-    match panic_check(&firmware_dir) {
-        Ok(()) => println!("  panic_check linked: no panic path in the decoder API"),
+    let mut poses = 0usize;
+    for (name, reference) in &track_native {
+        let case = format!("track_{name}");
+        let status = match track_fw.get(&case) {
+            None => {
+                failures.push(format!("{case}: the firmware did not emit it"));
+                "MISSING"
+            }
+            Some(v) => match diff(&case, ("native", reference), ("thumbv7em", v)) {
+                Some(report) => {
+                    failures.push(report);
+                    "MISMATCH"
+                }
+                None if v.is_empty() => {
+                    failures.push(format!("{case}: no frames"));
+                    "EMPTY"
+                }
+                None => "bit-identical",
+            },
+        };
+        let n = reference.len() / tracker_check::VALUES_PER_FRAME;
+        poses += n;
+        println!(
+            "  {case}: {n} poses (x, y, z, yaw bits + points used + iterations per frame), \
+             native = thumbv7em: {status}"
+        );
+    }
+
+    println!("== panic-never link of the decoder API and the tracker");
+    match panic_check(&firmware_dir, &data_dir) {
+        Ok(()) => println!(
+            "  panic_check linked: no panic path in the decoder API nor in Tracker::init/step \
+             (f32 Mlp and int8 QMlp)"
+        ),
         Err(e) => failures.push(format!("{e:#}")),
     }
 
@@ -175,7 +243,45 @@ pub fn run() -> Result<()> {
             stack: None,
         });
     }
+    let mut measured = Vec::new();
+    for (bin, what) in TRACK_IMAGES {
+        let name = bin.trim_start_matches("track_");
+        let m = match tracker_check::measured(&track_fw, name) {
+            Ok(m) => m,
+            Err(e) => {
+                failures.push(format!("{e:#}"));
+                continue;
+            }
+        };
+        rows.push(FootprintRow {
+            image: bin.to_string(),
+            what: format!("EmbeddedTracker + {what}"),
+            fp: Footprint::of_elf(&elf_dir.join(bin))?,
+            stack: Some(m.stack),
+        });
+        measured.push((name, m));
+    }
     println!("{}", footprint::table(&rows));
+    if let Some(r) = rows.iter().find(|r| r.image == "track_int8") {
+        let (flash, ram) = (r.fp.flash(), r.fp.ram() + r.stack.unwrap_or(0));
+        println!(
+            "  track_int8 against the target of 512 KiB flash and 192 KiB RAM: flash {:.1} KiB \
+             ({}), RAM + stack {:.1} KiB ({})",
+            flash as f64 / 1024.0,
+            if flash <= 512 * 1024 {
+                "meets"
+            } else {
+                "MISSES"
+            },
+            ram as f64 / 1024.0,
+            if ram <= 192 * 1024 { "meets" } else { "MISSES" },
+        );
+    }
+
+    println!("== Cortex-M4F tracker speed (instructions per frame)");
+    let speed: Vec<(&str, &tracker_check::Measured)> =
+        measured.iter().map(|(n, m)| (*n, m)).collect();
+    println!("{}", tracker_check::speed_table(&speed));
 
     if !failures.is_empty() {
         for f in &failures {
@@ -184,7 +290,7 @@ pub fn run() -> Result<()> {
         bail!("{} check(s) failed", failures.len());
     }
     println!(
-        "cross: OK ({compared} values compared, {:.0} s)",
+        "cross: OK ({compared} golden values and {poses} tracker poses compared, {:.0} s)",
         t0.elapsed().as_secs_f64()
     );
     Ok(())
@@ -219,9 +325,9 @@ fn wasm_values(root: &Path) -> Result<CaseValues> {
     golden_stream::parse(&out.stdout, "wasm32")
 }
 
-fn firmware_values(elf: &Path) -> Result<CaseValues> {
+fn firmware_values(elf: &Path, extra: &[&str]) -> Result<CaseValues> {
     let mut cmd = Command::new("qemu-system-arm");
-    cmd.args(QEMU_ARGS).arg("-kernel").arg(elf);
+    cmd.args(QEMU_ARGS).args(extra).arg("-kernel").arg(elf);
     let out = capture(&mut cmd, RUN_LIMIT)?;
     // The firmware exits through semihosting: 0 when every case ran and every write succeeded.
     if out.code != Some(0) {
@@ -236,8 +342,8 @@ fn firmware_values(elf: &Path) -> Result<CaseValues> {
     golden_stream::parse(&out.stdout, "thumbv7em").context("reading the firmware's output")
 }
 
-fn panic_check(firmware_dir: &Path) -> Result<()> {
-    let mut cmd = firmware_cargo(firmware_dir);
+fn panic_check(firmware_dir: &Path, data_dir: &Path) -> Result<()> {
+    let mut cmd = firmware_cargo(firmware_dir, data_dir);
     cmd.args(["build", "--release", "--bin", "panic_check"]);
     let out = capture(&mut cmd, Duration::from_secs(1200))?;
     if out.code == Some(0) {

@@ -17,6 +17,8 @@ mod footprint;
 mod golden_stream;
 mod process;
 mod setup;
+mod track_data;
+mod tracker_check;
 
 use std::process::ExitCode;
 

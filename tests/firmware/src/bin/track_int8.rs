@@ -1,0 +1,42 @@
+//! The tracker image with the int8 decoder: the host-quantised model is embedded as a blob
+//! and parsed with `QMlp::load_blob` into a static at start-up; see
+//! [`sdftrack_firmware::track_run`] for what it runs and prints.
+#![no_std]
+#![no_main]
+
+use core::mem::MaybeUninit;
+use cortex_m_rt::entry;
+use sdftrack_core::model::DefaultQMlp;
+use sdftrack_core::track::EmbeddedTracker;
+use sdftrack_firmware::take_once::TakeOnce;
+use sdftrack_firmware::track_run::{track_main, FrameBuffer, TrackerSlots};
+use sdftrack_firmware::tracklet::MAX_FRAME_POINTS;
+use sdftrack_firmware::{data, exit::exit, measure};
+
+/// The int8 model (68 KB of RAM), loaded from [`data::MODEL_INT8`]. Initialised at build
+/// time (`.data`: 68 KB of flash for the initial image) rather than built by value on the
+/// stack at start-up, which would take 68-136 KB of stack.
+static MODEL: TakeOnce<DefaultQMlp> = TakeOnce::new(DefaultQMlp::zeroed());
+static TRACKER: TakeOnce<MaybeUninit<EmbeddedTracker<'static, DefaultQMlp>>> =
+    TakeOnce::new(MaybeUninit::uninit());
+static FRAME: TakeOnce<FrameBuffer> = TakeOnce::new([[0.0; 3]; MAX_FRAME_POINTS]);
+
+#[entry]
+fn main() -> ! {
+    measure::paint_stack();
+    let model = load_model();
+    let slots = match (TRACKER.take(), FRAME.take()) {
+        (Some(tracker), Some(frame)) => Some(TrackerSlots { tracker, frame }),
+        _ => None,
+    };
+    exit(track_main("int8", model, data::TRACKLET, slots))
+}
+
+/// The int8 model from its blob; `None` if the blob is rejected.
+fn load_model() -> Option<&'static DefaultQMlp> {
+    let q = MODEL.take()?;
+    q.load_blob(data::MODEL_INT8).ok()?;
+    Some(q)
+}
+
+sdftrack_firmware::report_panics!();

@@ -1,0 +1,162 @@
+//! The tracker images' main loop: tracks the embedded tracklet with an [`EmbeddedTracker`]
+//! (256 points per frame, 1024 history voxels) and the `fast` preset, and streams the results
+//! over semihosting in the golden-stream format (`case`/`end` markers, 8-hex-digit values):
+//!
+//! - `track_NAME`: per frame, the pose (x, y, z, yaw as f32 bits), the points used and the
+//!   iterations run: [`VALUES_PER_FRAME`] values; compared bit for bit with the host;
+//! - `track_NAME.ticks`: per frame, timer ticks of `init` / `step` ([`crate::measure`]);
+//! - `track_NAME.meta`: the stack high-water marks (bytes) of the start-up (model load,
+//!   tracker construction) and of the tracking (painted afresh after start-up), the
+//!   calibration loop's ticks for
+//!   [`CALIBRATION_LOOPS`] iterations (2 instructions each), the DWT cycle counter over the
+//!   same loop, and the number of frames.
+//!
+//! Frame 0 is `init` with the tracklet's first box, then `step(points, None)` per frame: the
+//! host's loop (`sdftrack::pipeline::track_with`).
+
+use crate::hex_stream::HexStream;
+use crate::measure;
+use crate::tracklet::{TrackletData, MAX_FRAME_POINTS};
+use core::mem::MaybeUninit;
+use sdftrack_core::geometry::BoundingBox;
+use sdftrack_core::model::SdfDecoder;
+use sdftrack_core::track::{EmbeddedTracker, FrameResult, Tracker, TrackerConfig};
+
+/// Values per frame in the `track_NAME` case.
+pub const VALUES_PER_FRAME: usize = 6;
+/// Iterations of the calibration loop.
+pub const CALIBRATION_LOOPS: u32 = 1_000_000;
+
+/// A frame's points, decoded from the embedded tracklet.
+pub type FrameBuffer = [[f32; 3]; MAX_FRAME_POINTS];
+
+/// Where a tracker image keeps its state (`'static`, in `.bss`).
+pub struct TrackerSlots<D: SdfDecoder<64> + 'static> {
+    /// Room for the tracker (uninitialised statics are `.bss`; an `Option` would not be, as
+    /// its `None` is a niche value inside the tracker's enums).
+    pub tracker: &'static mut MaybeUninit<EmbeddedTracker<'static, D>>,
+    /// The decoded frame.
+    pub frame: &'static mut FrameBuffer,
+}
+
+fn open_case(out: &mut HexStream, name: &str, suffix: &str) {
+    out.bytes(b"case track_");
+    out.bytes(name.as_bytes());
+    out.bytes(suffix.as_bytes());
+    out.bytes(b"\n");
+}
+
+fn close_case(out: &mut HexStream, name: &str, suffix: &str, ok: bool, count: usize) {
+    if !ok {
+        out.bytes(b"error track_");
+        out.bytes(name.as_bytes());
+        out.bytes(suffix.as_bytes());
+        out.bytes(b"\n");
+    }
+    out.bytes(b"end track_");
+    out.bytes(name.as_bytes());
+    out.bytes(suffix.as_bytes());
+    out.bytes(b" ");
+    out.decimal(count);
+    out.bytes(b"\n");
+}
+
+fn emit_frame(out: &mut HexStream, r: &FrameResult) {
+    let p = r.pose;
+    for v in [p.x, p.y, p.z, p.yaw] {
+        out.value(v.to_bits());
+    }
+    out.value(u32::from(r.points_used));
+    out.value(u32::from(r.iterations));
+}
+
+// Not inlined, so the by-value tracker built here (and moved into its static) lives in this
+// frame only, not in the caller's frame for the whole run.
+#[inline(never)]
+fn build_tracker<D: SdfDecoder<64> + 'static>(
+    slot: &'static mut MaybeUninit<EmbeddedTracker<'static, D>>,
+    model: &'static D,
+) -> &'static mut EmbeddedTracker<'static, D> {
+    slot.write(Tracker::new(model, TrackerConfig::fast()))
+}
+
+// Not inlined, so the stack measured is the tracker's own and not mixed into the caller's.
+#[inline(never)]
+fn init<D: SdfDecoder<64> + 'static>(
+    tracker: &mut EmbeddedTracker<'static, D>,
+    first: &BoundingBox,
+    points: &[[f32; 3]],
+) -> FrameResult {
+    tracker.init(first, points)
+}
+
+#[inline(never)]
+fn step<D: SdfDecoder<64> + 'static>(
+    tracker: &mut EmbeddedTracker<'static, D>,
+    points: &[[f32; 3]],
+) -> FrameResult {
+    tracker.step(points, None)
+}
+
+/// Tracks `data` with `model`; `Ok` when every frame ran and every write succeeded.
+/// Returns `false` on any failure (reported in the stream where possible).
+pub fn track_main<D: SdfDecoder<64> + 'static>(
+    name: &str,
+    model: Option<&'static D>,
+    data: &'static [u8],
+    slots: Option<TrackerSlots<D>>,
+) -> bool {
+    let Ok(mut out) = HexStream::open() else {
+        return false;
+    };
+    measure::start_timer();
+    let mut ticks = [0u32; 64];
+    let mut frames = 0usize;
+    let mut ok = true;
+    let mut setup_stack = 0usize;
+    open_case(&mut out, name, "");
+    let mut count = 0usize;
+    match (model, TrackletData::parse(data), slots) {
+        (Some(model), Ok(t), Some(slots)) => {
+            let tracker = build_tracker(slots.tracker, model);
+            // What start-up took (the model load and the tracker built by value, then moved
+            // into its static), then a fresh paint for the tracking alone.
+            setup_stack = measure::stack_used();
+            measure::paint_stack();
+            for i in 0..t.frames() {
+                let Ok(points) = t.frame_into(i, slots.frame) else {
+                    ok = false;
+                    break;
+                };
+                let (r, dt) = if i == 0 {
+                    let first = t.first_box();
+                    measure::ticks(|| init(tracker, &first, points))
+                } else {
+                    measure::ticks(|| step(tracker, points))
+                };
+                emit_frame(&mut out, &r);
+                count += VALUES_PER_FRAME;
+                if let Some(slot) = ticks.get_mut(i) {
+                    *slot = dt;
+                }
+                frames += 1;
+            }
+        }
+        _ => ok = false,
+    }
+    close_case(&mut out, name, "", ok, count);
+
+    open_case(&mut out, name, ".ticks");
+    ticks.iter().take(frames).for_each(|&t| out.value(t));
+    close_case(&mut out, name, ".ticks", true, frames.min(ticks.len()));
+
+    open_case(&mut out, name, ".meta");
+    let calib = measure::calibrate(CALIBRATION_LOOPS);
+    let dwt = measure::dwt_cycles(CALIBRATION_LOOPS);
+    let stack = measure::stack_used();
+    for v in [setup_stack as u32, stack as u32, calib, dwt, frames as u32] {
+        out.value(v);
+    }
+    close_case(&mut out, name, ".meta", true, 5);
+    out.finish().is_ok() && ok
+}
