@@ -3,10 +3,9 @@
 //! step schedule.
 //!
 //! Normal equations are accumulated in f32 in a fixed order by the callers and solved by a
-//! Cholesky factorisation of `A + mu * diag(A) + eps * I` through nalgebra's static-size
-//! matrices, so no allocation happens and the result is the same on every target.
-
-use nalgebra::{Const, SMatrix, SVector};
+//! Cholesky factorisation of `A + mu * diag(A) + eps * I` on a fixed-size array (in
+//! nalgebra's operation order), so no allocation happens and the result is the same on every
+//! target.
 
 /// Symmetric normal equations `A x = b` of size `N`, accumulated term by term.
 #[derive(Debug, Clone)]
@@ -75,33 +74,107 @@ impl<const N: usize> NormalEquations<N> {
 
     /// Solves `(A + mu diag(A) + eps I) x = b` (Levenberg-Marquardt damping); `None` when the
     /// damped matrix is not positive definite or the solution is not finite.
+    ///
+    /// A Cholesky factorisation `L L^T` on one `N x N` array, then forward and back
+    /// substitution. The operations and their order are those of nalgebra's
+    /// `Cholesky::new(..).solve(..)` (left-looking columns, k ascending; the back substitution's
+    /// dot products with eight partial sums), so the results are the same bits (a test checks
+    /// it); written out because nalgebra's by-value matrices cost several copies of the
+    /// `N x N` matrix on the stack (about 33 KB at N = 64, against 16 KB here).
     pub fn solve_damped(&self, mu: f32, eps: f32) -> Option<[f32; N]> {
-        let m = SMatrix::<f32, N, N>::from_fn(|i, k| {
-            let (r, c) = if i <= k { (i, k) } else { (k, i) };
-            let v = self
-                .a
-                .get(r)
-                .and_then(|row| row.get(c))
-                .copied()
-                .unwrap_or(0.0);
-            if i == k {
-                v + mu * v + eps
-            } else {
-                v
+        // The damped matrix, then overwritten by L in its lower triangle (row i, column j <= i).
+        let mut l = [[0.0f32; N]; N];
+        for (i, row) in l.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate().take(i + 1) {
+                // The accumulated upper triangle, mirrored: A[i][j] = a[j][i] for j <= i.
+                let a = self.a.get(j).and_then(|r| r.get(i)).copied().unwrap_or(0.0);
+                *v = if i == j { a + mu * a + eps } else { a };
             }
-        });
-        let rhs = SVector::<f32, N>::from_fn(|i, _| self.b.get(i).copied().unwrap_or(0.0));
-        let chol = nalgebra::Cholesky::<f32, Const<N>>::new(m)?;
-        let x = chol.solve(&rhs);
-        let mut out = [0.0f32; N];
-        for (o, v) in out.iter_mut().zip(x.iter()) {
-            if !v.is_finite() {
+        }
+        for j in 0..N {
+            // Column j from the columns before it: L[i][j] -= L[j][k] L[i][k], k ascending.
+            let row_j = l.get(j).copied().unwrap_or([0.0; N]);
+            for i in j..N {
+                if let Some(row_i) = l.get_mut(i) {
+                    let mut s = row_i.get(j).copied().unwrap_or(0.0);
+                    for (lik, ljk) in row_i.iter().zip(row_j.iter()).take(j) {
+                        s += -ljk * lik;
+                    }
+                    if let Some(v) = row_i.get_mut(j) {
+                        *v = s;
+                    }
+                }
+            }
+            let d = l.get(j).and_then(|r| r.get(j)).copied().unwrap_or(0.0);
+            // Zero, negative or NaN: not positive definite.
+            if d <= 0.0 || d.is_nan() {
                 return None;
             }
-            *o = *v;
+            let denom = libm::sqrtf(d);
+            for (i, row) in l.iter_mut().enumerate().skip(j) {
+                if let Some(v) = row.get_mut(j) {
+                    *v = if i == j { denom } else { *v / denom };
+                }
+            }
         }
-        Some(out)
+        // L y = b, column by column: y_i = b_i / L_ii, then b_r -= y_i L_ri for r > i.
+        let mut x = self.b;
+        for i in 0..N {
+            let coeff = x.get(i).copied().unwrap_or(0.0)
+                / l.get(i).and_then(|r| r.get(i)).copied().unwrap_or(1.0);
+            if let Some(v) = x.get_mut(i) {
+                *v = coeff;
+            }
+            for (r, xr) in x.iter_mut().enumerate().skip(i + 1) {
+                let lri = l.get(r).and_then(|row| row.get(i)).copied().unwrap_or(0.0);
+                *xr += -coeff * lri;
+            }
+        }
+        // L^T x = y, from the last row: x_i = (y_i - sum_{r > i} L_ri x_r) / L_ii.
+        for i in (0..N).rev() {
+            let dot = dot8(
+                |k| {
+                    let r = i + 1 + k;
+                    let lri = l.get(r).and_then(|row| row.get(i)).copied().unwrap_or(0.0);
+                    lri * x.get(r).copied().unwrap_or(0.0)
+                },
+                N - i - 1,
+            );
+            let diag = l.get(i).and_then(|r| r.get(i)).copied().unwrap_or(1.0);
+            if let Some(v) = x.get_mut(i) {
+                *v = (*v - dot) / diag;
+            }
+        }
+        if x.iter().all(|v| v.is_finite()) {
+            Some(x)
+        } else {
+            None
+        }
     }
+}
+
+/// `sum_k term(k)` for `k < n` in nalgebra's dot-product order: eight partial sums over whole
+/// groups of eight, combined as `(s0 + s4) + (s1 + s5) + (s2 + s6) + (s3 + s7)`, then the
+/// remaining terms one by one.
+fn dot8(term: impl Fn(usize) -> f32, n: usize) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let mut i = 0;
+    while n - i >= 8 {
+        for (k, a) in acc.iter_mut().enumerate() {
+            *a += term(i + k);
+        }
+        i += 8;
+    }
+    let [a0, a1, a2, a3, a4, a5, a6, a7] = acc;
+    let mut res = 0.0f32;
+    res += a0 + a4;
+    res += a1 + a5;
+    res += a2 + a6;
+    res += a3 + a7;
+    for k in i..n {
+        res += term(k);
+    }
+    res
 }
 
 /// The public code's pose learning-rate schedule: `lr` halved at each milestone.
@@ -161,6 +234,62 @@ mod tests {
             assert!((a - b).abs() < 1e-4, "{x:?}");
         }
         assert!(NormalEquations::<4>::new().solve_damped(0.0, 0.0).is_none());
+    }
+
+    /// The hand-written factorisation gives nalgebra's bits (the solver it replaced).
+    #[test]
+    fn matches_nalgebra_cholesky_bit_for_bit() {
+        use nalgebra::{Const, SMatrix, SVector};
+        fn reference<const N: usize>(
+            ne: &NormalEquations<N>,
+            mu: f32,
+            eps: f32,
+        ) -> Option<[f32; N]> {
+            let m = SMatrix::<f32, N, N>::from_fn(|i, k| {
+                let (r, c) = if i <= k { (i, k) } else { (k, i) };
+                let v = ne.a[r][c];
+                if i == k {
+                    v + mu * v + eps
+                } else {
+                    v
+                }
+            });
+            let rhs = SVector::<f32, N>::from_fn(|i, _| ne.b[i]);
+            let x = nalgebra::Cholesky::<f32, Const<N>>::new(m)?.solve(&rhs);
+            let mut out = [0.0f32; N];
+            for (o, v) in out.iter_mut().zip(x.iter()) {
+                if !v.is_finite() {
+                    return None;
+                }
+                *o = *v;
+            }
+            Some(out)
+        }
+        fn check<const N: usize>(seed: u64, rows: usize) {
+            let mut rng = crate::rng::SplitMix64::new(seed);
+            let mut ne = NormalEquations::<N>::new();
+            for _ in 0..rows {
+                let mut j = [0.0f32; N];
+                j.iter_mut().for_each(|v| *v = rng.normal());
+                ne.add(&j, rng.normal(), rng.uniform(0.1, 2.0));
+            }
+            for &(mu, eps) in &[(0.0, 0.0), (1e-3, 1e-9), (0.3, 1e-6), (10.0, 0.0)] {
+                let got = ne.solve_damped(mu, eps);
+                let want = reference(&ne, mu, eps);
+                assert_eq!(
+                    got.map(|x| x.map(f32::to_bits)),
+                    want.map(|x| x.map(f32::to_bits)),
+                    "N = {N}, seed {seed}, rows {rows}, mu {mu}"
+                );
+            }
+        }
+        for seed in 0..20 {
+            check::<4>(seed, 12);
+            check::<4>(seed, 2); // rank-deficient: None without damping
+            check::<64>(seed, 100);
+            check::<64>(seed, 40);
+            check::<13>(seed, 30);
+        }
     }
 
     #[test]

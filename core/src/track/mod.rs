@@ -197,7 +197,9 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         self.motion_sum = [0.0; 4];
         self.frame = 0;
         self.starved = 0;
-        self.history = VoxelHistory::new(self.cfg.history_voxel);
+        // Emptied in place (same voxel size: the config is fixed at `new`): assigning a new
+        // 24 KB history would build it on the stack first, which a microcontroller pays for.
+        self.history.clear();
         self.code = self.model.mean_code();
         self.prepared = self.model.prepare(&self.code);
         let (in_crop, invalid) = self.crop(points, first_box.pose, self.cfg.first_crop_scale);

@@ -231,7 +231,7 @@ pub fn run() -> Result<()> {
     }
 
     println!(
-        "== Cortex-M4F golden image footprint ({})",
+        "== Cortex-M4F image footprint ({})",
         elf_dir.display()
     );
     let mut rows = Vec::new();
@@ -257,8 +257,13 @@ pub fn run() -> Result<()> {
             image: bin.to_string(),
             what: format!("EmbeddedTracker + {what}"),
             fp: Footprint::of_elf(&elf_dir.join(bin))?,
-            stack: Some(m.stack),
+            stack: Some(m.stack()),
         });
+        println!(
+            "  {bin}: stack high-water {} B at start-up (model load, tracker built by value), \
+             {} B while tracking",
+            m.setup_stack, m.track_stack
+        );
         measured.push((name, m));
     }
     println!("{}", footprint::table(&rows));

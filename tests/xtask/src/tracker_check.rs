@@ -143,10 +143,19 @@ pub fn native<D: SdfDecoder<64>>(model: &D, t: &CroppedTracklet) -> Result<Vec<u
 /// An image's measurements.
 #[derive(Debug, Clone)]
 pub struct Measured {
-    /// Stack high-water mark (bytes).
-    pub stack: u64,
+    /// Stack high-water mark of the start-up (model load, tracker built by value), bytes.
+    pub setup_stack: u64,
+    /// Stack high-water mark of the tracking (`init` and every `step`), bytes.
+    pub track_stack: u64,
     /// Instructions per frame (frame 0 = init).
     pub instructions: Vec<u64>,
+}
+
+impl Measured {
+    /// The stack the image needs: the larger of the two phases.
+    pub fn stack(&self) -> u64 {
+        self.setup_stack.max(self.track_stack)
+    }
 }
 
 /// Reads `track_NAME.meta` and `.ticks`; checks the instruction counter against the
@@ -158,8 +167,8 @@ pub fn measured(values: &CaseValues, name: &str) -> Result<Measured> {
     let ticks = values
         .get(&format!("track_{name}.ticks"))
         .with_context(|| format!("track_{name} emitted no timings"))?;
-    let [stack, calib, dwt, frames] = meta.as_slice() else {
-        bail!("track_{name}.meta has {} values, 4 expected", meta.len());
+    let [setup_stack, track_stack, calib, dwt, frames] = meta.as_slice() else {
+        bail!("track_{name}.meta has {} values, 5 expected", meta.len());
     };
     if ticks.len() != *frames as usize {
         bail!("track_{name}: {} timings for {frames} frames", ticks.len());
@@ -179,7 +188,8 @@ pub fn measured(values: &CaseValues, name: &str) -> Result<Measured> {
         println!("  note: DWT CYCCNT counted {dwt} over the calibration loop");
     }
     Ok(Measured {
-        stack: u64::from(*stack),
+        setup_stack: u64::from(*setup_stack),
+        track_stack: u64::from(*track_stack),
         instructions: ticks
             .iter()
             .map(|&t| u64::from(t) * INSTRUCTIONS_PER_TICK)

@@ -1,4 +1,5 @@
-//! Proves the decoder's public API has no reachable panic path: this image links the
+//! Proves the decoder's public API and the tracker's `Tracker::new`/`init`/`step` (with the
+//! f32 `Mlp` and the int8 `QMlp`) have no reachable panic path: this image links the
 //! `panic-never` crate, whose panic handler is an undefined symbol, so any call to a panic
 //! function that survives optimisation makes the link fail.
 //!
@@ -18,8 +19,10 @@ use core::ptr;
 use cortex_m::interrupt::{self, Mutex};
 use cortex_m_rt::entry;
 use cortex_m_semihosting::debug;
-use sdftrack_core::model::{DefaultMlp, SdfGrad, DEFAULT_LATENT};
-use sdftrack_firmware::model_cell::with_model;
+use sdftrack_core::geometry::{BoundingBox, Pose};
+use sdftrack_core::model::{DefaultMlp, SdfDecoder, SdfGrad, DEFAULT_LATENT};
+use sdftrack_core::track::{EmbeddedTracker, FrameResult, Tracker, TrackerConfig};
+use sdftrack_firmware::model_cell::{with_model, with_qmodel};
 
 /// Bytes standing in for a model blob read from storage.
 static BLOB_BYTES: [u8; 64] = [0; 64];
@@ -37,6 +40,15 @@ static POINTS: &[[f32; 3]] = &POINT_BUF;
 static CODE: [f32; DEFAULT_LATENT] = [0.0; DEFAULT_LATENT];
 /// How many outputs the caller asks for (hidden, so it can differ from the points' count).
 static N_OUT: usize = 16;
+/// A frame of tracker input (length hidden; any values, non-finite ones included).
+static FRAME_BUF: [[f32; 3]; 32] = [[0.0; 3]; 32];
+static FRAME: &[[f32; 3]] = &FRAME_BUF;
+/// The first box and a detection (hidden: any sizes and poses).
+static FIRST_BOX: BoundingBox = BoundingBox::new(Pose::new(0.0, 0.0, 0.0, 0.0), 4.0, 2.0, 1.5);
+/// Whether the step gets the detection (hidden).
+static WITH_DETECTION: bool = false;
+/// The tracker's settings (hidden: every field, the solver and the switches included).
+static CONFIG: TrackerConfig = TrackerConfig::fast();
 
 fn hidden<T: Copy>(v: &T) -> T {
     // SAFETY: `v` is a valid, aligned reference to an initialised `T`.
@@ -126,9 +138,46 @@ fn exercise(mlp: &mut DefaultMlp, scratch: &mut sdftrack_core::model::Scratch<12
     sink.f32(g.sdf + dz1[DEFAULT_LATENT - 1]);
 }
 
+fn sink_frame(sink: &mut Sink, r: &FrameResult) {
+    sink.f32(r.pose.x + r.pose.y + r.pose.z + r.pose.yaw + r.sdf_loss + r.chamfer_loss);
+    sink.f32(r.bbox.l);
+    sink.u32(
+        u32::from(r.points_used)
+            ^ r.points_in_crop
+            ^ r.invalid_points
+            ^ u32::from(r.iterations)
+            ^ u32::from(r.shape_updated)
+            ^ r.health as u32,
+    );
+}
+
+/// `Tracker::new`, `init` and two `step`s (with and without a detection) on hidden inputs.
+fn track<D: SdfDecoder<DEFAULT_LATENT>>(model: &D) {
+    let mut sink = Sink { f: 0.0, u: 0 };
+    let mut tracker: EmbeddedTracker<'_, D> = Tracker::new(model, hidden(&CONFIG));
+    let first = hidden(&FIRST_BOX);
+    let frame: &[[f32; 3]] = hidden(&FRAME);
+    sink_frame(&mut sink, &tracker.init(&first, frame));
+    let det = hidden(&FIRST_BOX);
+    let detection = if hidden(&WITH_DETECTION) {
+        Some(&det)
+    } else {
+        None
+    };
+    sink_frame(&mut sink, &tracker.step(frame, detection));
+    sink_frame(&mut sink, &tracker.step(hidden(&FRAME), None));
+    sink.f32(tracker.code().iter().sum());
+    sink.u32(tracker.history().len() as u32);
+}
+
 #[entry]
 fn main() -> ! {
-    let ran = with_model(exercise).is_some();
+    let ran = with_model(|mlp, scratch| {
+        exercise(mlp, scratch);
+        track(&*mlp);
+    })
+    .is_some()
+        && with_qmodel(|q, _| track(&*q)).is_some();
     debug::exit(if ran {
         debug::EXIT_SUCCESS
     } else {
