@@ -5,8 +5,14 @@
 //!   8-hex-digit lines between `case NAME` and `end NAME COUNT` markers, then exit through
 //!   semihosting (status 0 on success). `cargo xtask cross` compares the values bit for bit
 //!   with the native and wasm32 runs.
-//! - `panic_check` links the public decoder API with `panic-never`: a panic path left
-//!   anywhere in those functions makes the link fail.
+//! - `track_f32` and `track_int8` run the tracker ([`track_run`]) on a short simulated
+//!   tracklet embedded at build time ([`data`], [`tracklet`]) with the f32 model in flash or
+//!   the int8 model loaded from its blob, print every frame's pose bits for the host to
+//!   compare, and measure their stack (painted, [`measure`]) and instructions per frame
+//!   (QEMU `-icount`).
+//! - `panic_check` links the public decoder API and `Tracker::new`/`init`/`step` (f32 and
+//!   int8 decoders) with `panic-never`: a panic path left anywhere in those functions makes
+//!   the link fail.
 //!
 //! The golden images' models live in `static`s ([`model_cell`]), zero-initialised so they
 //! cost RAM (`.bss`) but no flash, and are reached without `static mut`.

@@ -5,6 +5,8 @@
 //! - `track_NAME`: per frame, the pose (x, y, z, yaw as f32 bits), the points used and the
 //!   iterations run: [`VALUES_PER_FRAME`] values; compared bit for bit with the host;
 //! - `track_NAME.ticks`: per frame, timer ticks of `init` / `step` ([`crate::measure`]);
+//! - `track_NAME.kernels`: timer ticks of one decoder call on `BLOCK` points: forward,
+//!   backward (df/dp), backward with df/dz;
 //! - `track_NAME.meta`: the stack high-water marks (bytes) of the start-up (model load,
 //!   tracker construction) and of the tracking (painted afresh after start-up), the
 //!   calibration loop's ticks for
@@ -19,7 +21,7 @@ use crate::measure;
 use crate::tracklet::{TrackletData, MAX_FRAME_POINTS};
 use core::mem::MaybeUninit;
 use sdftrack_core::geometry::BoundingBox;
-use sdftrack_core::model::SdfDecoder;
+use sdftrack_core::model::{SdfDecoder, SdfGrad, BLOCK};
 use sdftrack_core::track::{EmbeddedTracker, FrameResult, Tracker, TrackerConfig};
 
 /// Values per frame in the `track_NAME` case.
@@ -98,6 +100,34 @@ fn step<D: SdfDecoder<64> + 'static>(
     tracker.step(points, None)
 }
 
+/// Timer ticks of one decoder call on [`BLOCK`] points at the mean code: forward, backward
+/// (df/dp), backward with df/dz; the cost of a point pass, to explain the per-frame count.
+#[inline(never)]
+fn kernel_ticks<D: SdfDecoder<64>>(model: &D) -> [u32; 3] {
+    let prepared = model.prepare(&model.mean_code());
+    let mut points = [[0.0f32; 3]; BLOCK];
+    for (i, p) in points.iter_mut().enumerate() {
+        let t = i as f32 / BLOCK as f32;
+        *p = [0.5 * t - 0.25, 0.3 - 0.4 * t, 0.1 * t];
+    }
+    let mut vals = [0.0f32; BLOCK];
+    let mut grads = [SdfGrad {
+        sdf: 0.0,
+        dp: [0.0; 3],
+    }; BLOCK];
+    let mut dz = [[0.0f32; 64]; BLOCK];
+    let mut scratch = D::new_scratch();
+    let (_, fwd) = measure::ticks(|| model.eval(&prepared, &points, &mut vals));
+    let (_, bwd) =
+        measure::ticks(|| model.eval_grad(&prepared, &points, &mut grads, None, &mut scratch));
+    let (_, bwd_dz) = measure::ticks(|| {
+        model.eval_grad(&prepared, &points, &mut grads, Some(&mut dz), &mut scratch)
+    });
+    // Keep the results alive.
+    core::hint::black_box((&vals, &grads, &dz));
+    [fwd, bwd, bwd_dz]
+}
+
 /// Tracks `data` with `model`; `Ok` when every frame ran and every write succeeded.
 /// Returns `false` on any failure (reported in the stream where possible).
 pub fn track_main<D: SdfDecoder<64> + 'static>(
@@ -158,5 +188,17 @@ pub fn track_main<D: SdfDecoder<64> + 'static>(
         out.value(v);
     }
     close_case(&mut out, name, ".meta", true, 5);
+
+    // After the stack measurement: the kernel timings put a scratch on the stack.
+    open_case(&mut out, name, ".kernels");
+    let kernels = model.map(|m| kernel_ticks(m));
+    kernels.iter().flatten().for_each(|&v| out.value(v));
+    close_case(
+        &mut out,
+        name,
+        ".kernels",
+        kernels.is_some(),
+        kernels.map_or(0, |k| k.len()),
+    );
     out.finish().is_ok() && ok
 }

@@ -25,6 +25,11 @@ pub const VALUES_PER_FRAME: usize = 6;
 const CALIBRATION_LOOPS: u64 = 1_000_000;
 /// QEMU virtual-clock instructions per timer tick under `-icount shift=0`.
 const INSTRUCTIONS_PER_TICK: u64 = 40;
+/// Points per decoder call in the firmware's kernel timings (`sdftrack_core::model::BLOCK`).
+const DECODER_BLOCK: usize = sdftrack::core::model::BLOCK;
+/// The speed goal with the int8 model.
+pub const GOAL_FPS: f64 = 5.0;
+
 /// Clock of the reference part (STM32F4-class Cortex-M4F).
 pub const CLOCK_HZ: f64 = 168e6;
 /// Cycles per instruction assumed for the M4F running from flash with wait states (the ART
@@ -149,6 +154,9 @@ pub struct Measured {
     pub track_stack: u64,
     /// Instructions per frame (frame 0 = init).
     pub instructions: Vec<u64>,
+    /// Instructions per point of a decoder call on a block of points: forward, backward
+    /// (df/dp), backward with df/dz.
+    pub per_point: [f64; 3],
 }
 
 impl Measured {
@@ -184,10 +192,22 @@ pub fn measured(values: &CaseValues, name: &str) -> Result<Measured> {
              1 ns per instruction (-icount shift=0)"
         );
     }
+    let kernels = values
+        .get(&format!("track_{name}.kernels"))
+        .with_context(|| format!("track_{name} emitted no kernel timings"))?;
+    let [fwd, bwd, bwd_dz] = kernels.as_slice() else {
+        bail!(
+            "track_{name}.kernels has {} values, 3 expected",
+            kernels.len()
+        );
+    };
+    let per_point = [fwd, bwd, bwd_dz]
+        .map(|&t| (u64::from(t) * INSTRUCTIONS_PER_TICK) as f64 / DECODER_BLOCK as f64);
     if *dwt != 0 {
         println!("  note: DWT CYCCNT counted {dwt} over the calibration loop");
     }
     Ok(Measured {
+        per_point,
         setup_stack: u64::from(*setup_stack),
         track_stack: u64::from(*track_stack),
         instructions: ticks
@@ -220,6 +240,29 @@ pub fn speed_table(rows: &[(&str, &Measured)]) -> String {
             max,
             1e3 * secs,
             if secs > 0.0 { 1.0 / secs } else { 0.0 }
+        );
+    }
+    s += &format!(
+        "  decoder, instructions per point (block of {DECODER_BLOCK}):\n  {:<10} {:>10} {:>10} {:>14}\n",
+        "model", "forward", "backward", "backward+dz"
+    );
+    for (name, m) in rows {
+        s += &format!(
+            "  {:<10} {:>10.0} {:>10.0} {:>14.0}\n",
+            name, m.per_point[0], m.per_point[1], m.per_point[2]
+        );
+    }
+    let budget = CLOCK_HZ / (CPI * GOAL_FPS);
+    for (name, m) in rows {
+        let steps = m.instructions.get(1..).unwrap_or(&[]);
+        let mean = steps.iter().sum::<u64>() as f64 / steps.len().max(1) as f64;
+        s += &format!(
+            "  {name}: {GOAL_FPS} frames/s needs <= {:.1} M instructions a frame; the mean step \
+             is {:.1} M = {:.1}x over ({:.0} backward-pass equivalents a frame)\n",
+            budget / 1e6,
+            mean / 1e6,
+            mean / budget,
+            mean / m.per_point[1].max(1.0)
         );
     }
     s += &format!(
