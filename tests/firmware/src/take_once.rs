@@ -27,6 +27,9 @@ impl<T> TakeOnce<T> {
     }
 
     /// The value, the first time; `None` afterwards.
+    // `&mut` from `&self` is the point of the type: the flag makes it unique (as in
+    // `static_cell::StaticCell::init`).
+    #[allow(clippy::mut_from_ref)]
     pub fn take(&'static self) -> Option<&'static mut T> {
         if self.taken.swap(true, Ordering::AcqRel) {
             return None;
