@@ -230,7 +230,10 @@ pub fn run() -> Result<()> {
         Err(e) => failures.push(format!("{e:#}")),
     }
 
-    println!("== Cortex-M4F image footprint ({})", elf_dir.display());
+    println!(
+        "== Cortex-M4F image footprint ({})",
+        elf_dir.strip_prefix(&root).unwrap_or(&elf_dir).display()
+    );
     let mut rows = Vec::new();
     for (bin, what) in GOLDEN_IMAGES {
         rows.push(FootprintRow {

@@ -59,11 +59,12 @@ pub struct Prepared {
 /// the firmware's build script reads through `SDFTRACK_FIRMWARE_DATA`), only rewriting files
 /// whose contents changed so the firmware is not rebuilt needlessly.
 pub fn prepare(root: &Path, dir: &Path) -> Result<Prepared> {
-    let model_path = root.join("core/models/default.sdfm");
+    let model_rel = Path::new("core/models/default.sdfm");
+    let model_path = root.join(model_rel);
     let mut f32_model = load_model_file(&model_path)?;
     let mut f32_blob =
         std::fs::read(&model_path).with_context(|| format!("reading {}", model_path.display()))?;
-    let mut model_note = format!("model {}", model_path.display());
+    let mut model_note = format!("model {}", model_rel.display());
     if is_all_zero(&f32_model) {
         // The untrained placeholder: SDF 0 everywhere, no gradient to track with, and its
         // int8 form is not a valid model (zero output scale). The seeded golden model is a
@@ -73,7 +74,7 @@ pub fn prepare(root: &Path, dir: &Path) -> Result<Prepared> {
             .map_err(|e| anyhow::anyhow!("encoding the golden model: {e}"))?;
         model_note = format!(
             "{} is the all-zero placeholder: using the seeded golden model (seed {:#x}) instead",
-            model_path.display(),
+            model_rel.display(),
             golden::MODEL_SEED
         );
     }
