@@ -3,8 +3,11 @@
 //! - `cross`: the cross-target check. Runs every golden case natively (in this process), in
 //!   wasm32 (the `sdftrack-wasm` module under Node) and on a Cortex-M4F (the `tests/firmware`
 //!   image in QEMU `mps2-an386`), requires all three to agree bit for bit, links the
-//!   `panic-never` image of the decoder API, and prints the firmware's footprint. Installs the
-//!   rustup targets and QEMU it needs when they are missing.
+//!   `panic-never` image of the decoder API and the tracker, tracks a short simulated
+//!   tracklet natively and on the Cortex-M4F with the f32 and the int8 model (bit for bit),
+//!   and prints the images' footprint (flash, static RAM, painted stack) and the tracker's
+//!   instructions per frame. Installs the rustup targets and QEMU it needs when they are
+//!   missing.
 //!
 //! - `validate`: simulated and tracked MCAP logs through the independent Python reader and the
 //!   Foxglove JSON schemas.
@@ -13,7 +16,8 @@
 //!   and write the native tracker's poses for `tests/web/` (see those modules).
 //!
 //! Adding a golden case: an entry in [`cases::CASES`] here, in `wasm/src/golden.rs` and in
-//! `tests/firmware/src/cases.rs`, under the same name.
+//! `tests/firmware/src/cases.rs`, under the same name, and a `golden_NAME` image in
+//! `tests/firmware/src/bin` listed in `cross::GOLDEN_IMAGES`.
 
 mod cases;
 mod compare;
@@ -24,7 +28,9 @@ mod golden_stream;
 mod process;
 mod serve;
 mod setup;
+mod track_data;
 mod track_json;
+mod tracker_check;
 mod validate;
 mod web;
 
