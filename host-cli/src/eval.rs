@@ -103,10 +103,10 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
         embedded: false,
         int8: false,
     });
-    let mut embedded = row("full (fast, embedded capacities)", fast);
+    let mut embedded = row("embedded capacities (fast)", fast);
     embedded.embedded = true;
     rows.push(embedded);
-    let mut int8 = row("full (fast, int8 model)", fast);
+    let mut int8 = row("int8 model (fast)", fast);
     int8.int8 = true;
     rows.push(int8);
     for n in [0u32, 1, 5, 10] {

@@ -334,7 +334,17 @@ fn curve_of(r: &Row, success: bool) -> Vec<(f64, f64)> {
 }
 
 fn plots(rows: &[Row], infos: &[TrackletInfo], out: &Path) -> anyhow::Result<()> {
-    use sdftrack::plot::line_plot;
+    // A plot whose rows were not run (e.g. `--only` picked other rows) is skipped.
+    let line_plot =
+        |series: &[(&str, &[(f64, f64)])], title: &str, x: &str, y: &str, path: &Path| {
+            if series
+                .iter()
+                .all(|(_, pts)| pts.iter().all(|p| !p.1.is_finite()))
+            {
+                return Ok(());
+            }
+            sdftrack::plot::line_plot(series, title, x, y, path)
+        };
     let main: Vec<&Row> = rows
         .iter()
         .filter(|r| !r.name.starts_with("adapt"))
