@@ -13,8 +13,8 @@
 //! builds the same int8 model from the seeds alone ([`golden_qmodel`]) and any difference
 //! in the outputs is a difference in the quantisation or the integer kernels.
 
-use crate::model::quant::{ActBits, QCodeBias, QScratch, Ranges, WeightScales};
-use crate::model::{CodeBias, DefaultMlp, DefaultQMlp, Scratch, SdfGrad, DEFAULT_LATENT};
+use crate::model::quant::{ActBits, QScratch, Ranges, WeightScales};
+use crate::model::{DefaultMlp, DefaultQMlp, Scratch, SdfDecoder, SdfGrad, DEFAULT_LATENT};
 use crate::rng::SplitMix64;
 
 /// Seed of the golden model's weights.
@@ -35,14 +35,19 @@ pub fn golden_model(mlp: &mut DefaultMlp) {
     mlp.fill_random(MODEL_SEED);
 }
 
-/// Runs the f32 golden case on `mlp` (which must hold [`golden_model`]) and hands every
-/// output value's bits to `emit`, in order: per code, per point, `[f, dp.., dz..]`.
-pub fn run_f32(mlp: &DefaultMlp, scratch: &mut Scratch<128>, mut emit: impl FnMut(u32)) {
+/// Runs the golden inputs through any decoder: [`CODES`] seeded codes, [`POINTS_PER_CODE`]
+/// seeded points each, and hands every output value's bits to `emit`, in order: per code, per
+/// point, `[f, dp.., dz..]`.
+fn run_case<D: SdfDecoder<DEFAULT_LATENT>>(
+    model: &D,
+    scratch: &mut D::Scratch,
+    mut emit: impl FnMut(u32),
+) {
     let mut rng = SplitMix64::new(INPUT_SEED);
     for _ in 0..CODES {
         let mut z = [0.0f32; DEFAULT_LATENT];
         z.iter_mut().for_each(|v| *v = 0.3 * rng.normal());
-        let cb: CodeBias<128> = mlp.code_bias(&z);
+        let code = model.prepare(&z);
         let mut points = [[0.0f32; 3]; POINTS_PER_CODE];
         for p in points.iter_mut() {
             p.iter_mut().for_each(|v| *v = rng.uniform(-0.6, 0.6));
@@ -52,13 +57,19 @@ pub fn run_f32(mlp: &DefaultMlp, scratch: &mut Scratch<128>, mut emit: impl FnMu
             dp: [0.0; 3],
         }; POINTS_PER_CODE];
         let mut dz = [[0.0f32; DEFAULT_LATENT]; POINTS_PER_CODE];
-        mlp.backward(&cb, &points, &mut out, Some(&mut dz), scratch);
+        model.eval_grad(&code, &points, &mut out, Some(&mut dz), scratch);
         for (o, d) in out.iter().zip(dz.iter()) {
             emit(o.sdf.to_bits());
             o.dp.iter().for_each(|v| emit(v.to_bits()));
             d.iter().for_each(|v| emit(v.to_bits()));
         }
     }
+}
+
+/// Runs the f32 golden case on `mlp` (which must hold [`golden_model`]): [`TOTAL_VALUES`]
+/// values, `[f, dp.., dz..]` per point.
+pub fn run_f32(mlp: &DefaultMlp, scratch: &mut Scratch<128>, emit: impl FnMut(u32)) {
+    run_case(mlp, scratch, emit);
 }
 
 /// Seed of the int8 golden model's calibration inputs.
@@ -94,29 +105,8 @@ pub fn golden_qmodel(mlp: &DefaultMlp, q: &mut DefaultQMlp) {
 /// Runs the int8 golden case on `q` (which must hold [`golden_qmodel`]): the same codes and
 /// points as [`run_f32`], the same output layout (`[f, dp.., dz..]` per point, df/dz by
 /// the default path), [`TOTAL_VALUES`] values in all.
-pub fn run_int8(q: &DefaultQMlp, scratch: &mut QScratch<128>, mut emit: impl FnMut(u32)) {
-    // The input sequence of run_f32, drawn in the same order from the same seed.
-    let mut rng = SplitMix64::new(INPUT_SEED);
-    for _ in 0..CODES {
-        let mut z = [0.0f32; DEFAULT_LATENT];
-        z.iter_mut().for_each(|v| *v = 0.3 * rng.normal());
-        let cb: QCodeBias<128> = q.code_bias(&z);
-        let mut points = [[0.0f32; 3]; POINTS_PER_CODE];
-        for p in points.iter_mut() {
-            p.iter_mut().for_each(|v| *v = rng.uniform(-0.6, 0.6));
-        }
-        let mut out = [SdfGrad {
-            sdf: 0.0,
-            dp: [0.0; 3],
-        }; POINTS_PER_CODE];
-        let mut dz = [[0.0f32; DEFAULT_LATENT]; POINTS_PER_CODE];
-        q.backward(&cb, &points, &mut out, Some(&mut dz), scratch);
-        for (o, d) in out.iter().zip(dz.iter()) {
-            emit(o.sdf.to_bits());
-            o.dp.iter().for_each(|v| emit(v.to_bits()));
-            d.iter().for_each(|v| emit(v.to_bits()));
-        }
-    }
+pub fn run_int8(q: &DefaultQMlp, scratch: &mut QScratch<128>, emit: impl FnMut(u32)) {
+    run_case(q, scratch, emit);
 }
 
 #[cfg(test)]
