@@ -149,20 +149,21 @@ fn subset_note(r: &Row, n: usize) -> String {
     }
 }
 
-fn f1(v: f64) -> String {
+/// `v` with `digits` decimals, or "-" for a missing (non-finite) value.
+fn fixed(v: f64, digits: usize) -> String {
     if v.is_finite() {
-        format!("{v:.1}")
+        format!("{v:.digits$}")
     } else {
         "-".into()
     }
 }
 
+fn f1(v: f64) -> String {
+    fixed(v, 1)
+}
+
 fn f2(v: f64) -> String {
-    if v.is_finite() {
-        format!("{v:.2}")
-    } else {
-        "-".into()
-    }
+    fixed(v, 2)
 }
 
 /// The distance bins of a row: 10 m bins by the tracklet's mean distance.
