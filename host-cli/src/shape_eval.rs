@@ -4,17 +4,20 @@
 use crate::eval::ShapeSource;
 use crate::log::Tracklet;
 use crate::pipeline::{ground_truth, TrackRun};
-use crate::shape::{acd, marching_cubes_grid, recall, voxel_downsample, Mesh};
+use crate::shape::{acd, marching_cubes, marching_cubes_grid, recall, voxel_downsample, Mesh};
 use rayon::prelude::*;
 use sdftrack_core::model::{DefaultMlp, DEFAULT_LATENT};
 use sdftrack_core::rng::SplitMix64;
 use serde::Serialize;
 
-/// Grid cells along each axis of the reconstruction grid.
-pub const MESH_RESOLUTION: usize = 48;
-/// Points sampled on a reconstructed mesh for ACD/Recall (the public code uses 50,000; 20,000
-/// keeps the suite fast and moves ACD by well under 1 %).
-pub const MESH_SAMPLES: usize = 20_000;
+/// Grid cells along each axis of the reconstruction grid (over the object's box plus a
+/// margin). The true surface of a held-out vehicle meshed this way scores ACD x100 0.030
+/// against itself at 64 cells and 0.043 at 48 (`sdftrack shape-eval`'s floor row).
+pub const MESH_RESOLUTION: usize = 64;
+/// Points sampled on a reconstructed mesh for ACD/Recall, as the public code does. ACD is
+/// the mean squared distance to the nearest sample, so sparse samples add to it on their own:
+/// with 20,000 the true surface scores 0.066 against itself, with 50,000 0.030.
+pub const MESH_SAMPLES: usize = 50_000;
 /// Recall radius (m).
 pub const RECALL_RADIUS: f64 = 0.2;
 /// Ground-truth points are voxel-downsampled at this size (m), as LiDAR_SOT does.
@@ -33,6 +36,16 @@ pub struct ShapeScores {
     pub recall_points: f64,
 }
 
+/// The meshing grid's box for an object of half extents `half` (model units): the box plus a
+/// margin, clipped to the model cube.
+fn mesh_box(half: [f32; 3]) -> ([f32; 3], [f32; 3]) {
+    let margin = 0.06;
+    (
+        half.map(|h| -(h + margin).min(0.5)),
+        half.map(|h| (h + margin).min(0.5)),
+    )
+}
+
 /// The zero level set of `f(., code)` in the model frame, over the box with half extents
 /// `half` (model units) plus a margin; vertices in model units.
 pub fn decoder_mesh(
@@ -41,9 +54,7 @@ pub fn decoder_mesh(
     half: [f32; 3],
     resolution: usize,
 ) -> Result<Mesh, crate::shape::ShapeError> {
-    let margin = 0.06;
-    let lo = half.map(|h| -(h + margin).min(0.5));
-    let hi = half.map(|h| (h + margin).min(0.5));
+    let (lo, hi) = mesh_box(half);
     let n = resolution;
     let s = n + 1;
     let coord = |k: usize, i: usize| lo[k] + (hi[k] - lo[k]) * (i as f32 / n as f32);
@@ -271,14 +282,9 @@ impl ShapeEvalReport {
     }
 }
 
-fn shape_scores_vs_surface(
-    model: &DefaultMlp,
-    code: &[f32; DEFAULT_LATENT],
-    v: &crate::family::Vehicle,
-    surface: &[[f32; 3]],
-) -> (f64, f64) {
-    let (l, w, h) = v.size();
-    let Some(mesh) = tracked_mesh(model, code, [l, w, h], v.model_scale()) else {
+/// ACD x100 and Recall of a mesh (metres) against the true surface samples.
+fn mesh_scores_vs_surface(mesh: Option<Mesh>, surface: &[[f32; 3]]) -> (f64, f64) {
+    let Some(mesh) = mesh else {
         return (f64::NAN, f64::NAN);
     };
     let recon = mesh.sample(MESH_SAMPLES, 0x5eed);
@@ -298,6 +304,7 @@ pub fn shape_eval(model: &DefaultMlp, shapes: usize) -> ShapeEvalReport {
     use crate::family::Vehicle;
     use crate::train::{fit_code, FitOptions};
     let inputs = [
+        "true surface, meshed the same way (floor)",
         "mean shape (no fit)",
         "dense surface (4000 points)",
         "one view at 10 m",
@@ -337,8 +344,15 @@ pub fn shape_eval(model: &DefaultMlp, shapes: usize) -> ShapeEvalReport {
                     })
                     .collect(),
             ];
-            let mut row = vec![{
-                let (a, r) = shape_scores_vs_surface(model, &model.mean_code, &v, &surface);
+            let (lo, hi) = mesh_box([l, w, h].map(|x| 0.5 * x * s));
+            let truth = marching_cubes(|p| v.sdf_model(p), lo, hi, MESH_RESOLUTION)
+                .ok()
+                .map(|m| m.scaled(1.0 / s));
+            let decoded =
+                |code: &[f32; DEFAULT_LATENT]| tracked_mesh(model, code, [l, w, h], s);
+            let (a, r) = mesh_scores_vs_surface(truth, &surface);
+            let mut row = vec![(0.0, a, r), {
+                let (a, r) = mesh_scores_vs_surface(decoded(&model.mean_code), &surface);
                 (0.0, a, r)
             }];
             for pts in views {
@@ -348,7 +362,7 @@ pub fn shape_eval(model: &DefaultMlp, shapes: usize) -> ShapeEvalReport {
                 } else {
                     fit_code(model, &model_pts, &FitOptions::default())
                 };
-                let (a, r) = shape_scores_vs_surface(model, &code, &v, &surface);
+                let (a, r) = mesh_scores_vs_surface(decoded(&code), &surface);
                 row.push((pts.len() as f64, a, r));
             }
             row
@@ -399,8 +413,8 @@ pub fn contact_sheet(
         let view = View::three_quarter(0.5);
         images.push(render_sdf(|p| v.sdf_model(p), &view, 200, 150)?);
         images.push(render_sdf(|p| grid.value(p), &view, 200, 150)?);
-        labels.push(format!("{} {} truth", i, v.class.name()));
-        labels.push(format!("{} reconstruction", i));
+        labels.push(format!("{} {}", i, v.class.name().replace('_', " ")));
+        labels.push(format!("{i} fitted"));
     }
     let pairs: Vec<(&str, crate::plot::Image)> =
         labels.iter().map(|l| l.as_str()).zip(images).collect();

@@ -69,7 +69,7 @@ pub struct TrainOptions {
 impl Default for TrainOptions {
     fn default() -> Self {
         Self {
-            shapes: 160,
+            shapes: 256,
             samples_per_shape: 8192,
             epochs: 30,
             batch: 4096,
