@@ -3,13 +3,17 @@
 //! A model file is exactly core's blob (see `sdftrack_core::model`), so the same bytes load on
 //! the host, in the browser and on the microcontroller.
 
-use crate::core::model::{DefaultMlp, ModelError};
+use crate::core::model::{DefaultMlp, DefaultQMlp, ModelError};
 use std::fmt;
 use std::io::Write;
 use std::path::Path;
 
 /// The shipped default model (trained by `sdftrack train`, see `core/models/README.md`).
 pub const DEFAULT_MODEL: &[u8] = include_bytes!("../../core/models/default.sdfm");
+
+/// The shipped int8 form of [`DEFAULT_MODEL`] (`sdftrack quantize` with its defaults; a test
+/// checks that quantising the default model again gives these bytes).
+pub const DEFAULT_QMODEL: &[u8] = include_bytes!("../../core/models/default_int8.sdfm");
 
 /// Why a model file could not be loaded or saved.
 #[derive(Debug)]
@@ -64,6 +68,33 @@ pub fn load_default() -> Box<DefaultMlp> {
         Ok(m) => m,
         Err(e) => panic!("the embedded default model is invalid ({e}); rebuild with a good core/models/default.sdfm"),
     }
+}
+
+/// Parses an int8 blob into a boxed default-size quantised model.
+pub fn parse_qmodel(bytes: &[u8]) -> Result<Box<DefaultQMlp>, ModelError> {
+    let mut m = Box::new(DefaultQMlp::zeroed());
+    m.load_blob(bytes)?;
+    Ok(m)
+}
+
+/// The shipped int8 model (checked by this crate's tests, as [`load_default`]).
+pub fn load_default_qmodel() -> Box<DefaultQMlp> {
+    match parse_qmodel(DEFAULT_QMODEL) {
+        Ok(m) => m,
+        Err(e) => panic!("the embedded int8 model is invalid ({e}); rebuild with a good core/models/default_int8.sdfm"),
+    }
+}
+
+/// Loads an int8 model file; errors name the file.
+pub fn load_qmodel_file(path: &Path) -> Result<Box<DefaultQMlp>, ModelFileError> {
+    let bytes = std::fs::read(path).map_err(|source| ModelFileError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    parse_qmodel(&bytes).map_err(|error| ModelFileError::Invalid {
+        path: path.display().to_string(),
+        error,
+    })
 }
 
 /// Loads a model file; errors name the file.

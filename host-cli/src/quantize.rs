@@ -13,9 +13,30 @@ use sdftrack_core::model::Mlp;
 use sdftrack_core::rng::SplitMix64;
 use std::fmt;
 
+/// How the int8 weights are rounded at their scales.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WeightRounding {
+    /// Each weight to its nearest step.
+    Nearest,
+    /// Error-compensating ([`gptq`]), on layer inputs from the calibration codes at the
+    /// first [`GPTQ_CUBE_POINTS`] calibration points and [`GPTQ_SURFACE_POINTS`] points near
+    /// each code's surface.
+    Gptq,
+}
+
+/// Calibration points per code that enter the GPTQ Hessians.
+pub const GPTQ_CUBE_POINTS: usize = 2048;
+/// Points near each calibration code's zero level set that enter the GPTQ Hessians (the
+/// tracker evaluates the decoder mostly there).
+pub const GPTQ_SURFACE_POINTS: usize = 2048;
+/// Jitter of those points around the level set (model units, per axis).
+pub const GPTQ_SURFACE_NOISE: f32 = 0.01;
+
 /// How to calibrate.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct QuantizeOptions {
+    /// How weights are rounded.
+    pub rounding: WeightRounding,
     /// Activation width.
     pub bits: ActBits,
     /// Factor on the calibrated activation and gradient ranges (room for unseen inputs).
@@ -30,6 +51,7 @@ impl Default for QuantizeOptions {
     /// `report` test of this module).
     fn default() -> Self {
         Self {
+            rounding: WeightRounding::Gptq,
             bits: ActBits::Int16,
             headroom: 4.0,
             percentile: 1.0,
@@ -183,11 +205,59 @@ pub fn quantize<const L: usize, const H: usize>(
             value: options.headroom,
         });
     }
-    let ranges = calibrate(mlp, points, codes, options.percentile)?;
+    let ranges = calibrate(mlp, points, codes, options.percentile)?.with_headroom(options.headroom);
     let mut q = Box::new(QMlp::zeroed());
-    q.quantize_into(mlp, &ranges.with_headroom(options.headroom), options.bits);
+    match options.rounding {
+        WeightRounding::Nearest => q.quantize_into(mlp, &ranges, options.bits),
+        WeightRounding::Gptq => {
+            let cube = points.get(..GPTQ_CUBE_POINTS).unwrap_or(points);
+            let samples: Vec<([f32; L], Vec<[f32; 3]>)> = codes
+                .iter()
+                .enumerate()
+                .map(|(k, z)| {
+                    let mut pts = cube.to_vec();
+                    pts.extend(gptq::near_surface_points(
+                        mlp,
+                        z,
+                        GPTQ_SURFACE_POINTS,
+                        0.55,
+                        GPTQ_SURFACE_NOISE,
+                        0x6_7000 + k as u64,
+                    ));
+                    (*z, pts)
+                })
+                .collect();
+            let hessians = gptq::LayerHessians::of(mlp, &samples);
+            q.quantize_into_with(mlp, &ranges, options.bits, &mut gptq::Gptq::new(&hessians));
+        }
+    }
     Ok(q)
 }
+
+/// Calibration points of the standard recipe (seed 1)...
+pub const STANDARD_POINTS: usize = 8192;
+/// ...uniform in `[-STANDARD_POINT_HALF, STANDARD_POINT_HALF]^3` (the model cube and a margin).
+pub const STANDARD_POINT_HALF: f32 = 0.55;
+/// Random calibration codes besides the mean code (seed 2)...
+pub const STANDARD_CODES: usize = 16;
+/// ...at this spread around it.
+pub const STANDARD_CODE_SIGMA: f32 = 0.1;
+
+/// The int8 model of `mlp` by the standard recipe (what `sdftrack quantize` writes and the
+/// shipped int8 model was made with): ranges over [`STANDARD_POINTS`] points with the mean
+/// code and [`STANDARD_CODES`] codes around it, [`QuantizeOptions::default`].
+pub fn quantize_standard<const L: usize, const H: usize>(
+    mlp: &Mlp<L, H>,
+) -> Result<Box<QMlp<L, H>>, QuantizeError> {
+    quantize(
+        mlp,
+        &cube_points(STANDARD_POINTS, STANDARD_POINT_HALF, 1),
+        &calibration_codes(mlp, STANDARD_CODES, STANDARD_CODE_SIGMA, 2),
+        &QuantizeOptions::default(),
+    )
+}
+
+pub mod gptq;
 
 #[cfg(test)]
 mod tests;

@@ -10,7 +10,10 @@ use std::sync::OnceLock;
 /// The default model, embedded at build time (`core/models/default.sdfm`).
 pub static EMBEDDED: &[u8] = include_bytes!("../../core/models/default.sdfm");
 
-/// Seed of the int8 calibration inputs.
+/// The default model's int8 form, made by `sdftrack quantize` (GPTQ rounding; see
+/// `core/models/README.md`), embedded as it is.
+pub static EMBEDDED_INT8: &[u8] = include_bytes!("../../core/models/default_int8.sdfm");
+/// Seed of the int8 calibration inputs (for an f32 blob the user gives).
 pub const CALIB_SEED: u64 = 0x5EB_0C41;
 /// Calibration codes: the mean code, then seeded perturbations of it.
 pub const CALIB_CODES: usize = 16;
@@ -66,9 +69,12 @@ pub struct Models {
     pub len: usize,
 }
 
-/// Quantises `mlp` into `q`: calibration over seeded codes around the mean code and points
-/// in the model cube (the recipe of core's golden int8 model, with the tracker's extent).
-/// Deterministic, so the native reference of the tests builds the same int8 model.
+/// Quantises `mlp` into `q`, for an f32 blob the user gives: calibration over seeded codes
+/// around the mean code and points in the model cube, weights rounded to nearest. The
+/// shipped int8 model is better (GPTQ rounding; `sdftrack quantize`, seconds of native time
+/// that the page should not spend): load a blob written by `sdftrack quantize` to get that
+/// for another model. Deterministic, so the native reference of the tests builds the same
+/// int8 model.
 pub fn quantize(mlp: &DefaultMlp, q: &mut DefaultQMlp) {
     let scales = WeightScales::of(mlp);
     let mut rng = SplitMix64::new(CALIB_SEED);
@@ -115,11 +121,27 @@ pub fn load(bytes: &[u8]) -> Result<Models, String> {
     })
 }
 
+/// The embedded default model and its shipped int8 form.
+fn load_embedded() -> Result<Models, String> {
+    let mut f32 = Box::new(DefaultMlp::zeroed());
+    f32.load_blob(EMBEDDED)
+        .map_err(|e| format!("embedded model: {e}"))?;
+    let mut int8 = Box::new(DefaultQMlp::zeroed());
+    int8.load_blob(EMBEDDED_INT8)
+        .map_err(|e| format!("embedded int8 model: {e}"))?;
+    Ok(Models {
+        f32: Some(f32),
+        int8,
+        crc: crc32(EMBEDDED),
+        len: EMBEDDED.len(),
+    })
+}
+
 /// The embedded default model, parsed once.
 pub fn embedded() -> Result<&'static Models, String> {
     static MODELS: OnceLock<Result<Models, String>> = OnceLock::new();
     MODELS
-        .get_or_init(|| load(EMBEDDED).map_err(|e| format!("embedded {e}")))
+        .get_or_init(load_embedded)
         .as_ref()
         .map_err(Clone::clone)
 }

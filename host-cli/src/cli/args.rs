@@ -212,6 +212,10 @@ pub struct EvalArgs {
     /// A model file instead of the shipped one.
     #[arg(long)]
     pub model: Option<PathBuf>,
+    /// The int8 model of the "int8 model" row (default: the shipped int8 model, or with
+    /// --model that model quantised as `sdftrack quantize` does).
+    #[arg(long)]
+    pub int8_model: Option<PathBuf>,
 }
 
 /// `sdftrack mesh`.
@@ -257,6 +261,18 @@ pub struct QuantizeArgs {
     /// A model file instead of the shipped one.
     #[arg(long)]
     pub model: Option<PathBuf>,
+    /// How int8 weights are rounded: error-compensating (GPTQ) or to nearest.
+    #[arg(long, value_enum, default_value_t = RoundingArg::Gptq)]
+    pub rounding: RoundingArg,
+}
+
+/// `--rounding`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RoundingArg {
+    /// GPTQ: each weight's rounding error is compensated on the weights after it.
+    Gptq,
+    /// Each weight to its nearest int8 step.
+    Nearest,
 }
 
 /// `sdftrack bench`.

@@ -1,6 +1,6 @@
 //! `sdftrack mesh`, `sdftrack shape-eval`, `sdftrack quantize`, and model loading.
 
-use super::args::{MeshArgs, QuantizeArgs, ShapeEvalArgs};
+use super::args::{MeshArgs, QuantizeArgs, RoundingArg, ShapeEvalArgs};
 use anyhow::{bail, Context};
 use sdftrack::family::Vehicle;
 use sdftrack::model_io::{load_default, load_model_file, DEFAULT_MODEL};
@@ -91,17 +91,30 @@ pub fn shape_eval(a: ShapeEvalArgs) -> anyhow::Result<()> {
 pub fn quantize_model(
     model: &DefaultMlp,
 ) -> anyhow::Result<Box<sdftrack_core::model::DefaultQMlp>> {
-    use sdftrack::quantize::{calibration_codes, cube_points, quantize, QuantizeOptions};
-    let points = cube_points(8192, 0.55, 1);
-    let codes = calibration_codes(model, 16, 0.1, 2);
-    quantize(model, &points, &codes, &QuantizeOptions::default())
-        .map_err(|e| anyhow::anyhow!("{e}"))
+    sdftrack::quantize::quantize_standard(model).map_err(|e| anyhow::anyhow!("{e}"))
 }
 
 pub fn quantize(a: QuantizeArgs) -> anyhow::Result<()> {
+    use sdftrack::quantize::{
+        calibration_codes, cube_points, QuantizeOptions, WeightRounding, STANDARD_CODES,
+        STANDARD_CODE_SIGMA, STANDARD_POINTS, STANDARD_POINT_HALF,
+    };
     use sdftrack_core::model::quant::QMlp;
     let (model, _) = load_model(a.model.as_deref())?;
-    let q = quantize_model(&model)?;
+    let options = QuantizeOptions {
+        rounding: match a.rounding {
+            RoundingArg::Gptq => WeightRounding::Gptq,
+            RoundingArg::Nearest => WeightRounding::Nearest,
+        },
+        ..QuantizeOptions::default()
+    };
+    let q = sdftrack::quantize::quantize(
+        &*model,
+        &cube_points(STANDARD_POINTS, STANDARD_POINT_HALF, 1),
+        &calibration_codes(&*model, STANDARD_CODES, STANDARD_CODE_SIGMA, 2),
+        &options,
+    )
+    .map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut blob = vec![0u8; QMlp::<64, 128>::BLOB_LEN];
     q.encode_blob(&mut blob)
         .map_err(|e| anyhow::anyhow!("{e}"))?;

@@ -284,6 +284,7 @@ fn report() {
     let mut default_q = None;
     for (label, bits, percentile, headroom) in configs {
         let o = QuantizeOptions {
+            rounding: WeightRounding::Nearest,
             bits,
             headroom,
             percentile,
@@ -420,19 +421,31 @@ fn report_trained() {
         held_surf[0].len(),
         held_samples[0].len()
     );
+    let std_pts = cube_points(8192, 0.55, 1);
+    let std_codes = calibration_codes(&*m, 16, 0.1, 2);
+    let near = WeightRounding::Nearest;
+    let gptq = WeightRounding::Gptq;
     let configs = [
-        ("int16 act, max, headroom 1", ActBits::Int16, 1.0, 1.0),
-        ("int16 act, max, headroom 4", ActBits::Int16, 1.0, 4.0),
-        ("int8 act, max, headroom 1", ActBits::Int8, 1.0, 1.0),
-        ("int8 act, p99.9, headroom 1", ActBits::Int8, 0.999, 1.0),
+        ("int16 act, max, headroom 1", ActBits::Int16, 1.0, 1.0, near, false),
+        ("int16 act, max, headroom 4", ActBits::Int16, 1.0, 4.0, near, false),
+        ("int8 act, max, headroom 1", ActBits::Int8, 1.0, 1.0, near, false),
+        ("int8 act, p99.9, headroom 1", ActBits::Int8, 0.999, 1.0, near, false),
+        ("int16 act, max, headroom 4, GPTQ", ActBits::Int16, 1.0, 4.0, gptq, false),
+        ("standard recipe, nearest", ActBits::Int16, 1.0, 4.0, near, true),
+        ("standard recipe (GPTQ)", ActBits::Int16, 1.0, 4.0, gptq, true),
     ];
-    for (label, bits, percentile, headroom) in configs {
+    for (label, bits, percentile, headroom, rounding, standard) in configs {
         let o = QuantizeOptions {
+            rounding,
             bits,
             headroom,
             percentile,
         };
-        let q = quantize(&*m, &calib_pts, &calib_codes, &o).unwrap();
+        let q = if standard {
+            quantize(&*m, &std_pts, &std_codes, &o).unwrap()
+        } else {
+            quantize(&*m, &calib_pts, &calib_codes, &o).unwrap()
+        };
         println!("{label}:");
         let mut surf = Stats::default();
         let mut samp = Stats::default();
@@ -454,5 +467,42 @@ fn report_trained() {
         }
         print_stats("held-out surface points", &surf);
         print_stats("held-out DeepSDF samples", &samp);
+    }
+}
+
+/// The shipped int8 model is the standard quantisation of the shipped f32 model, bit for bit
+/// (so `sdftrack quantize --out core/models/default_int8.sdfm` reproduces it), and GPTQ
+/// rounding actually changed weights against round to nearest.
+#[test]
+fn shipped_int8_model_is_the_standard_quantisation() {
+    let m = crate::model_io::load_default();
+    let q = quantize_standard(&*m).unwrap();
+    let mut blob = vec![0u8; DefaultQMlp::BLOB_LEN];
+    let n = q.encode_blob(&mut blob).unwrap();
+    assert_eq!(
+        &blob[..n],
+        crate::model_io::DEFAULT_QMODEL,
+        "core/models/default_int8.sdfm is stale: rewrite it with `sdftrack quantize --out core/models/default_int8.sdfm`"
+    );
+    let shipped = crate::model_io::load_default_qmodel();
+    let near = quantize(
+        &*m,
+        &cube_points(STANDARD_POINTS, STANDARD_POINT_HALF, 1),
+        &calibration_codes(&*m, STANDARD_CODES, STANDARD_CODE_SIGMA, 2),
+        &QuantizeOptions {
+            rounding: WeightRounding::Nearest,
+            ..QuantizeOptions::default()
+        },
+    )
+    .unwrap();
+    let mut near_blob = vec![0u8; DefaultQMlp::BLOB_LEN];
+    near.encode_blob(&mut near_blob).unwrap();
+    assert_ne!(near_blob[..n], blob[..n]);
+    // Same scales and ranges: the two differ in weights only, so they agree closely.
+    let z = m.mean_code;
+    let (cs, cn) = (shipped.code_bias(&z), near.code_bias(&z));
+    for p in [[0.1f32, -0.05, 0.02], [0.3, 0.1, -0.1], [-0.2, 0.0, 0.15]] {
+        let (a, b) = (shipped.sdf(&cs, p), near.sdf(&cn, p));
+        assert!((a - b).abs() < 0.02, "{p:?}: {a} vs {b}");
     }
 }

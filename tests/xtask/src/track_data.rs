@@ -32,7 +32,7 @@ use anyhow::{bail, ensure, Context, Result};
 use sdftrack::core::geometry::{BoundingBox, Pose};
 use sdftrack::core::model::{DefaultMlp, DefaultQMlp};
 use sdftrack::log::{Scan, TrackBox, Tracklet};
-use sdftrack::quantize::{calibration_codes, cube_points, quantize, QuantizeOptions};
+use sdftrack::quantize::quantize_standard;
 use sdftrack::sim::{simulate_frames, suite, SuiteKind, TARGET_ID};
 
 /// Frames of the tracklet.
@@ -253,13 +253,7 @@ pub fn decode_tracklet(bytes: &[u8]) -> Result<CroppedTracklet> {
 
 /// The int8 model of `mlp`, quantised as the host's `quantize` command does by default.
 pub fn quantize_model(mlp: &DefaultMlp) -> Result<Box<DefaultQMlp>> {
-    let q = quantize(
-        mlp,
-        &cube_points(8192, 0.55, 1),
-        &calibration_codes(mlp, 16, 0.1, 2),
-        &QuantizeOptions::default(),
-    )
-    .map_err(|e| anyhow::anyhow!("quantising the f32 model: {e}"))?;
+    let q = quantize_standard(mlp).map_err(|e| anyhow::anyhow!("quantising the f32 model: {e}"))?;
     Ok(q)
 }
 

@@ -216,6 +216,46 @@ fn quantize_rows<const H: usize>(src: &[[f32; H]], s: &[f32; H], dst: &mut [[i8;
     }
 }
 
+/// The weight layers a [`Rounding`] is asked to round, in the order it is asked.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WeightLayer {
+    /// Layer 1's point part: fan-in 3 (the point's axes).
+    Point,
+    /// Hidden layer `2 + k` (`k` in `0..3`): fan-in `H`.
+    Hidden(usize),
+    /// The output layer: fan-in `H`, fan-out 1.
+    Output,
+}
+
+/// How int8 weights are chosen once their per-output-channel scales are fixed.
+///
+/// `w` is the layer's f32 weights input-major (`w[i * fan_out + j]` from input `i` to output
+/// `j`), `s[j]` the scale of output `j`; the rounding writes `q` in the same layout. Anything
+/// in `-127..=127` is valid; the scales, biases and requantisation do not depend on the
+/// choice. Layer 1's code part is always rounded to nearest (its inputs are codes, which
+/// calibration cannot cover).
+pub trait Rounding {
+    /// Rounds one layer.
+    fn round(&mut self, layer: WeightLayer, fan_out: usize, w: &[f32], s: &[f32], q: &mut [i8]);
+}
+
+/// Round to nearest: `clamp(round(w / s), -127, 127)`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Nearest;
+
+impl Rounding for Nearest {
+    fn round(&mut self, _: WeightLayer, fan_out: usize, w: &[f32], s: &[f32], q: &mut [i8]) {
+        if fan_out == 0 {
+            return;
+        }
+        for (qr, wr) in q.chunks_mut(fan_out).zip(w.chunks(fan_out)) {
+            for ((qv, &wv), &sv) in qr.iter_mut().zip(wr.iter()).zip(s.iter()) {
+                *qv = quantize_weight(wv, sv);
+            }
+        }
+    }
+}
+
 fn max_of(s: &[f32]) -> f32 {
     s.iter().fold(0.0f32, |m, &v| m.max(v))
 }
@@ -241,6 +281,18 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
     /// at least twice the largest scale feeding it, so every requantisation multiplier is
     /// below 1 (the gemmlowp "smaller than one" form).
     pub fn quantize_into(&mut self, mlp: &Mlp<L, H>, ranges: &Ranges, bits: ActBits) {
+        self.quantize_into_with(mlp, ranges, bits, &mut Nearest);
+    }
+
+    /// [`Self::quantize_into`] with the int8 weights of layer 1's point part, the hidden
+    /// layers and the output layer chosen by `rounding` (in that order) at the same scales.
+    pub fn quantize_into_with<R: Rounding>(
+        &mut self,
+        mlp: &Mlp<L, H>,
+        ranges: &Ranges,
+        bits: ActBits,
+        rounding: &mut R,
+    ) {
         let ws = WeightScales::of(mlp);
         let qmax = bits.qmax();
         let qf = f32::from(qmax);
@@ -255,7 +307,13 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
             *s = floor_scale(w, cb_max, self.in_scale, CODE_BIAS_HEADROOM);
         }
         self.s1z = ws.s1z.map(|s| s.max(TINY));
-        quantize_rows(&mlp.w1p, &self.s1p, &mut self.w1p);
+        rounding.round(
+            WeightLayer::Point,
+            H,
+            mlp.w1p.as_flattened(),
+            &self.s1p,
+            self.w1p.as_flattened_mut(),
+        );
         quantize_rows(&mlp.w1z, &self.s1z, &mut self.w1z);
         self.b1 = mlp.b1;
 
@@ -280,7 +338,13 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
             for ((s, &w), &b) in sq.iter_mut().zip(src.iter()).zip(bf.iter()) {
                 *s = floor_scale(w, b, s_in, 2.0);
             }
-            quantize_rows(wf, sq, wq);
+            rounding.round(
+                WeightLayer::Hidden(l),
+                H,
+                wf.as_flattened(),
+                sq,
+                wq.as_flattened_mut(),
+            );
             let r = ranges.act.get(l + 1).copied().unwrap_or(0.0);
             let s_out = (r.max(TINY) / qf).max(2.0 * s_in * max_of(sq));
             if let Some(a) = act.get_mut(l + 1) {
@@ -301,9 +365,13 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
 
         // Output layer.
         self.s5 = floor_scale(ws.s5, mlp.b5, s_in, 2.0);
-        for (q, &w) in self.w5.iter_mut().zip(mlp.w5.iter()) {
-            *q = quantize_weight(w, self.s5);
-        }
+        rounding.round(
+            WeightLayer::Output,
+            1,
+            &mlp.w5,
+            core::slice::from_ref(&self.s5),
+            &mut self.w5,
+        );
         self.b5 = quantize_bias(mlp.b5, s_in * self.s5);
         self.out_scale = s_in * self.s5;
 

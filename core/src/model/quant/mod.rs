@@ -65,20 +65,29 @@
 //! | int8 act, p99.9, headroom 1  | 0.0508 / 0.00679         | 0.0589         | 0.0333         |
 //! | int8 act, max, headroom 2    | 0.0521 / 0.01082         | 0.0859         | 0.0487         |
 //!
-//! On the shipped trained model (`core/models/default.sdfm`; `quantize::tests::report_trained`:
-//! calibrated on 4 training vehicles' DeepSDF samples with their fitted codes and the mean
-//! code; measured on 5 held-out vehicles with their own fitted codes; mean `|dp|` 0.76,
-//! mean `|dz|` entry 0.062):
+//! On the shipped trained model (`core/models/default.sdfm`, 256 training shapes;
+//! `quantize::tests::report_trained`: calibrated on 4 training vehicles' DeepSDF samples with
+//! their fitted codes and the mean code, or by the standard recipe of `sdftrack quantize`;
+//! measured on 5 held-out vehicles with their own fitted codes; mean `|dp|` 0.81, mean `|dz|`
+//! entry 0.044):
 //!
-//! | config                       | surface: max / mean abs df | samples: max / mean abs df | mean abs d(dp) | mean abs d(dz) |
-//! |------------------------------|----------------------------|----------------------------|----------------|----------------|
-//! | int16 act, max, headroom 1   | 0.0054 / 0.00091           | 0.0089 / 0.00117           | 0.055          | 0.0104         |
-//! | int16 act, max, headroom 4   | 0.0054 / 0.00091           | 0.0090 / 0.00117           | 0.055          | 0.0103         |
-//! | int8 act, max, headroom 1    | 0.0148 / 0.00268           | 0.0158 / 0.00275           | 0.144          | 0.0278         |
-//! | int8 act, p99.9, headroom 1  | 0.0128 / 0.00253           | 0.0153 / 0.00263           | 0.139          | 0.0263         |
+//! | config                          | surface: max / mean abs df | samples: max / mean abs df | mean abs d(dp) | mean abs d(dz) |
+//! |---------------------------------|----------------------------|----------------------------|----------------|----------------|
+//! | int16 act, max, headroom 1      | 0.0065 / 0.00178           | 0.0104 / 0.00197           | 0.062          | 0.0084         |
+//! | int16 act, max, headroom 4      | 0.0064 / 0.00178           | 0.0104 / 0.00197           | 0.062          | 0.0083         |
+//! | int8 act, max, headroom 1       | 0.0161 / 0.00331           | 0.0174 / 0.00339           | 0.162          | 0.0225         |
+//! | int8 act, p99.9, headroom 1     | 0.0130 / 0.00307           | 0.0226 / 0.00318           | 0.152          | 0.0208         |
+//! | int16, headroom 4, GPTQ         | 0.0016 / 0.00036           | 0.0026 / 0.00039           | 0.033          | 0.0051         |
+//! | standard recipe, nearest        | 0.0065 / 0.00178           | 0.0105 / 0.00197           | 0.062          | 0.0084         |
+//! | standard recipe (GPTQ, shipped) | 0.0018 / 0.00042           | 0.0035 / 0.00045           | 0.036          | 0.0053         |
+//!
+//! Weight rounding: round to nearest, or GPTQ (the host's `sdftrack::quantize::gptq`, through
+//! [`Rounding`]): each weight's rounding error is moved onto the weights not yet rounded, to
+//! keep the layer's outputs on calibration inputs. At the same scales and ranges it cuts the
+//! SDF error 4x and the gradient error 1.7x; the shipped int8 model uses it.
 //!
 //! For scale: the f32 model's own mean |f| at held-out surface points with a fitted code is
-//! 0.0021 (core/models/README.md), so int16 quantisation adds about 40% of that.
+//! 0.0019 (core/models/README.md): round to nearest adds about 95% of that, GPTQ about 22%.
 //!
 //! - int16 activations, not int8: 2-5x lower SDF error and 3x lower gradient error; the
 //!   kernels are the same (`i16` inputs, `i8` weights, `i32` sums), so the cost is only
@@ -87,7 +96,8 @@
 //!   points beyond the calibration set saturate (max error 0.040); at 4x that is gone (0.006)
 //!   for 2 of 15 bits. On the trained model with realistic codes it changes nothing.
 //!   With int8 activations headroom costs resolution faster than it saves saturation.
-//! - The remaining error is the int8 weights' (the int16 rows barely move with headroom);
+//! - The remaining error is the int8 weights' (the int16 rows barely move with headroom),
+//!   which is what GPTQ rounding attacks;
 //!   the gradient's mean error is dominated by the few points where a ReLU switches
 //!   between the two models (its maximum is large there in any format).
 //! - df/dz: both paths give the same error (0.0118 vs 0.0118 mean) and the same speed
@@ -115,7 +125,9 @@ mod kernels;
 mod qmlp;
 
 pub use blob::FORMAT_INT8;
-pub use calibrate::{ActBits, Ranges, WeightScales, INPUT_RANGE_MIN};
+pub use calibrate::{
+    ActBits, Nearest, Ranges, Rounding, WeightLayer, WeightScales, INPUT_RANGE_MIN,
+};
 pub use qmlp::{DzPath, QCodeBias, QMlp, QScratch, BIAS_MAX, DEFAULT_DZ_PATH, MAX_FAN_IN};
 
 #[cfg(test)]
