@@ -68,7 +68,11 @@ fn groups(scores: &[TrackletScore], infos: &[TrackletInfo]) -> BTreeMap<&'static
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let suite = load_suite(&a.suite)?;
     let (model, _) = load_model(a.model.as_deref())?;
-    let qmodel = super::shape_cmds::quantize_model(&model)?;
+    let qmodel = match (&a.int8_model, &a.model) {
+        (Some(p), _) => sdftrack::model_io::load_qmodel_file(p)?,
+        (None, None) => sdftrack::model_io::load_default_qmodel(),
+        (None, Some(_)) => super::shape_cmds::quantize_model(&model)?,
+    };
     let mut infos: Vec<TrackletInfo> = suite
         .iter()
         .map(|(n, t)| sdftrack::eval::tracklet_info(n, t, "target"))
@@ -97,10 +101,25 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         .sum();
     let pb = bar(total as u64, "eval");
     let mut rows = Vec::new();
-    for c in &configs {
+    // Without a terminal (a log file, CI) the bar is hidden: one line per row instead.
+    let log_rows = !std::io::IsTerminal::is_terminal(&std::io::stderr());
+    for (k, c) in configs.iter().enumerate() {
         pb.set_message(c.name.clone());
+        let started = std::time::Instant::now();
         let scores = run_config(c, &model, &qmodel, &suite, &|| pb.inc(1));
         let groups = groups(&scores, &infos);
+        if log_rows {
+            let all = groups.get("all");
+            eprintln!(
+                "eval: row {}/{} \"{}\": {} tracklets in {:.0} s, Success {:.1}",
+                k + 1,
+                configs.len(),
+                c.name,
+                scores.len(),
+                started.elapsed().as_secs_f64(),
+                all.map_or(f64::NAN, |s| s.success)
+            );
+        }
         rows.push(Row {
             name: c.name.clone(),
             subset: c.subset,
@@ -307,6 +326,19 @@ fn json_report(rows: &[Row], infos: &[TrackletInfo]) -> Value {
             o.insert((*k).to_string(), group_json(g));
         }
         o.insert("subset_every".into(), json!(r.subset));
+        // Each tracklet's own scores, to find the ones a change won or lost.
+        o.insert(
+            "per_tracklet".into(),
+            json!(r
+                .scores
+                .iter()
+                .map(|s| {
+                    let mut g = group_json(&pool(std::iter::once(s)));
+                    g["name"] = json!(infos.get(s.index).map(|i| i.name.clone()));
+                    g
+                })
+                .collect::<Vec<_>>()),
+        );
         o.insert(
             "distance_bins".into(),
             json!(distance_bins(r, infos)
