@@ -9,8 +9,7 @@ use crate::log::Tracklet;
 use crate::pipeline::{ground_truth, track, track_embedded, TrackOptions, TrackRun};
 use rayon::prelude::*;
 use sdftrack_core::metrics::TrackingMetrics;
-use sdftrack_core::model::DefaultMlp;
-use sdftrack_core::model::DefaultQMlp;
+use sdftrack_core::model::{DefaultMlp, DefaultQMlp, SdfDecoder};
 use sdftrack_core::track::TrackerConfig;
 use serde::Serialize;
 
@@ -223,13 +222,17 @@ pub struct TrackletScore {
 }
 
 /// Scores a run against the log's ground truth.
-pub fn score_run(
+pub fn score_run<D>(
     index: usize,
     t: &Tracklet,
     run: &TrackRun,
-    model: &DefaultMlp,
+    model: &D,
     shape: ShapeSource,
-) -> TrackletScore {
+) -> TrackletScore
+where
+    D: SdfDecoder<64> + Sync,
+    D::Prepared: Sync,
+{
     let gt = ground_truth(t, &run.track_id);
     let mut ious = Vec::new();
     let mut dists = Vec::new();
@@ -338,14 +341,13 @@ pub fn run_config(
                 config: cfg.config,
                 ..TrackOptions::default()
             };
-            let run = match (cfg.int8, cfg.embedded) {
-                (true, true) => track_embedded(qmodel, t, &opts),
-                (true, false) => track(qmodel, t, &opts),
-                (false, true) => track_embedded(model, t, &opts),
-                (false, false) => track(model, t, &opts),
-            }
-            .ok()?;
-            let s = score_run(i, t, &run, model, cfg.shape);
+            // The shape is meshed with the decoder that tracked it.
+            let s = match (cfg.int8, cfg.embedded) {
+                (true, true) => score_run(i, t, &track_embedded(qmodel, t, &opts).ok()?, qmodel, cfg.shape),
+                (true, false) => score_run(i, t, &track(qmodel, t, &opts).ok()?, qmodel, cfg.shape),
+                (false, true) => score_run(i, t, &track_embedded(model, t, &opts).ok()?, model, cfg.shape),
+                (false, false) => score_run(i, t, &track(model, t, &opts).ok()?, model, cfg.shape),
+            };
             progress();
             Some(s)
         })

@@ -85,28 +85,29 @@ pub fn load_default_qmodel() -> Box<DefaultQMlp> {
     }
 }
 
-/// Loads an int8 model file; errors name the file.
-pub fn load_qmodel_file(path: &Path) -> Result<Box<DefaultQMlp>, ModelFileError> {
+/// Reads `path` and parses it with `parse`; errors name the file.
+fn load_file_with<T>(
+    path: &Path,
+    parse: fn(&[u8]) -> Result<T, ModelError>,
+) -> Result<T, ModelFileError> {
     let bytes = std::fs::read(path).map_err(|source| ModelFileError::Io {
         path: path.display().to_string(),
         source,
     })?;
-    parse_qmodel(&bytes).map_err(|error| ModelFileError::Invalid {
+    parse(&bytes).map_err(|error| ModelFileError::Invalid {
         path: path.display().to_string(),
         error,
     })
 }
 
+/// Loads an int8 model file; errors name the file.
+pub fn load_qmodel_file(path: &Path) -> Result<Box<DefaultQMlp>, ModelFileError> {
+    load_file_with(path, parse_qmodel)
+}
+
 /// Loads a model file; errors name the file.
 pub fn load_model_file(path: &Path) -> Result<Box<DefaultMlp>, ModelFileError> {
-    let bytes = std::fs::read(path).map_err(|source| ModelFileError::Io {
-        path: path.display().to_string(),
-        source,
-    })?;
-    parse_model(&bytes).map_err(|error| ModelFileError::Invalid {
-        path: path.display().to_string(),
-        error,
-    })
+    load_file_with(path, parse_model)
 }
 
 /// The model's blob bytes.

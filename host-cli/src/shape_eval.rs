@@ -6,7 +6,7 @@ use crate::log::Tracklet;
 use crate::pipeline::{ground_truth, TrackRun};
 use crate::shape::{acd, marching_cubes, marching_cubes_grid, recall, voxel_downsample, Mesh};
 use rayon::prelude::*;
-use sdftrack_core::model::{DefaultMlp, DEFAULT_LATENT};
+use sdftrack_core::model::{DefaultMlp, SdfDecoder, DEFAULT_LATENT};
 use sdftrack_core::rng::SplitMix64;
 use serde::Serialize;
 
@@ -48,17 +48,21 @@ fn mesh_box(half: [f32; 3]) -> ([f32; 3], [f32; 3]) {
 
 /// The zero level set of `f(., code)` in the model frame, over the box with half extents
 /// `half` (model units) plus a margin; vertices in model units.
-pub fn decoder_mesh(
-    model: &DefaultMlp,
+pub fn decoder_mesh<D>(
+    model: &D,
     code: &[f32; DEFAULT_LATENT],
     half: [f32; 3],
     resolution: usize,
-) -> Result<Mesh, crate::shape::ShapeError> {
+) -> Result<Mesh, crate::shape::ShapeError>
+where
+    D: SdfDecoder<DEFAULT_LATENT> + Sync,
+    D::Prepared: Sync,
+{
     let (lo, hi) = mesh_box(half);
     let n = resolution;
     let s = n + 1;
     let coord = |k: usize, i: usize| lo[k] + (hi[k] - lo[k]) * (i as f32 / n as f32);
-    let cb = model.code_bias(code);
+    let cb = model.prepare(code);
     let mut values = vec![0.0f32; s * s * s];
     values
         .par_chunks_mut(s * s)
@@ -68,13 +72,17 @@ pub fn decoder_mesh(
             let pts: Vec<[f32; 3]> = (0..s * s)
                 .map(|g| [coord(0, g % s), coord(1, g / s), z])
                 .collect();
-            model.forward(&cb, &pts, slice);
+            model.eval(&cb, &pts, slice);
         });
     marching_cubes_grid(&values, lo, hi, n)
 }
 
 /// The decoder mesh of a tracked object, in metres in the object frame.
-pub fn tracked_mesh(model: &DefaultMlp, code: &[f32], size: [f32; 3], scale: f32) -> Option<Mesh> {
+pub fn tracked_mesh<D>(model: &D, code: &[f32], size: [f32; 3], scale: f32) -> Option<Mesh>
+where
+    D: SdfDecoder<DEFAULT_LATENT> + Sync,
+    D::Prepared: Sync,
+{
     let code: [f32; DEFAULT_LATENT] = code.try_into().ok()?;
     let half = size.map(|v| 0.5 * v * scale);
     decoder_mesh(model, &code, half, MESH_RESOLUTION)
@@ -100,12 +108,16 @@ pub fn aggregated_gt_points(t: &Tracklet, track_id: &str) -> Vec<[f32; 3]> {
 }
 
 /// Shape scores of a run (None without any ground truth).
-pub fn score_tracklet_shape(
+pub fn score_tracklet_shape<D>(
     t: &Tracklet,
     run: &TrackRun,
-    model: &DefaultMlp,
+    model: &D,
     source: ShapeSource,
-) -> Option<ShapeScores> {
+) -> Option<ShapeScores>
+where
+    D: SdfDecoder<DEFAULT_LATENT> + Sync,
+    D::Prepared: Sync,
+{
     let recon: Vec<[f32; 3]> = match source {
         ShapeSource::Aggregated => run.history.clone(),
         ShapeSource::Decoder => {

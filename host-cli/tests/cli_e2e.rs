@@ -109,6 +109,60 @@ fn simulate_track_and_eval_the_mini_suite() {
     ] {
         assert!(d.join("eval").join(f).exists(), "{f}");
     }
+
+    // quantize, then evaluate that int8 file: each tracklet has its own scores.
+    let said = ok(&sdftrack(
+        &["quantize", "--rounding", "nearest", "-o", "q.sdfm"],
+        d,
+    ));
+    assert!(said.contains("68172 bytes"), "{said}");
+    let report = ok(&sdftrack(
+        &[
+            "eval",
+            "--suite",
+            "mini",
+            "--out",
+            "eval_q",
+            "--json",
+            "--only",
+            "int8 model (fast)",
+            "--int8-model",
+            "q.sdfm",
+        ],
+        d,
+    ));
+    let v: serde_json::Value = serde_json::from_str(&report).unwrap();
+    let per = v["runs"]["int8 model (fast)"]["per_tracklet"]
+        .as_array()
+        .expect("per-tracklet scores");
+    assert_eq!(per.len(), logs.len());
+    for (t, log) in per.iter().zip(logs.iter()) {
+        let name = log.file_name().unwrap().to_str().unwrap();
+        assert_eq!(t["name"].as_str(), Some(name));
+        assert!(t["success"].as_f64().is_some_and(|x| (0.0..=100.0).contains(&x)));
+    }
+    // track takes the int8 file as its model and tracks with the int8 decoder.
+    let log0 = logs[0].to_str().unwrap();
+    ok(&sdftrack(
+        &["track", log0, "-o", "q.mcap", "--model", "q.sdfm"],
+        d,
+    ));
+    let q = sdftrack::log::read_tracklet_file(
+        d.join("q.mcap"),
+        &sdftrack::log::ReadOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(q.scans.len(), frames.len());
+    // An f32 file where an int8 one is expected: the error names the file and the problem.
+    std::fs::write(d.join("f32.sdfm"), sdftrack::model_io::DEFAULT_MODEL).unwrap();
+    let out = sdftrack(
+        &["eval", "--suite", "mini", "--out", "eval_bad", "--int8-model", "f32.sdfm"],
+        d,
+    );
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("f32.sdfm"), "{err}");
+    assert!(!d.join("eval_bad").exists(), "nothing written");
 }
 
 #[test]

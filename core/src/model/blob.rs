@@ -93,7 +93,13 @@ impl fmt::Display for ModelError {
         match *self {
             Self::BadMagic => write!(f, "not an sdftrack model (bad magic)"),
             Self::UnsupportedVersion(v) => write!(f, "unsupported model format version {v} (this build reads {VERSION})"),
-            Self::UnsupportedFormat(n) => write!(f, "unsupported number format {n}"),
+            Self::UnsupportedFormat(0) => {
+                write!(f, "an f32 model (number format 0) where an int8 model is needed")
+            }
+            Self::UnsupportedFormat(1) => {
+                write!(f, "an int8 model (number format 1) where an f32 model is needed")
+            }
+            Self::UnsupportedFormat(n) => write!(f, "unknown number format {n}"),
             Self::DimsMismatch { expected, found } => write!(
                 f,
                 "model dims mismatch: blob has layers {}, latent {}, hidden {}, point {}; decoder expects {}, {}, {}, {}",

@@ -66,7 +66,8 @@ pub struct TrackerArgs {
     /// Adapt the shape in the first N frames only (0 = keep the initial shape).
     #[arg(long)]
     pub adapt_frames: Option<u32>,
-    /// A model file instead of the shipped one.
+    /// A model file instead of the shipped one: f32, or int8 (from `sdftrack quantize`) to
+    /// track with the int8 decoder.
     #[arg(long)]
     pub model: Option<PathBuf>,
 }

@@ -48,7 +48,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     let shape = sdftrack::shape_eval::score_tracklet_shape(
         &log,
         &run,
-        &model,
+        &*model,
         sdftrack::eval::ShapeSource::Decoder,
     );
 
@@ -62,7 +62,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
         "simulated demo tracklet",
         &log,
         std::slice::from_ref(&run),
-        &model,
+        &*model,
         crc,
         &config,
     )?;

@@ -19,12 +19,16 @@ pub fn load_model(path: Option<&Path>) -> anyhow::Result<(Box<DefaultMlp>, u32)>
         ),
         None => (load_default(), DEFAULT_MODEL.to_vec()),
     };
-    let crc = bytes
+    Ok((model, blob_crc(&bytes)))
+}
+
+/// The CRC-32 a blob ends with (it names the model in the outputs).
+pub fn blob_crc(bytes: &[u8]) -> u32 {
+    bytes
         .len()
         .checked_sub(4)
         .and_then(|n| bytes.get(n..))
-        .map_or(0, |c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]));
-    Ok((model, crc))
+        .map_or(0, |c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
 }
 
 /// Dense surface points of a held-out vehicle, in the model frame.
@@ -56,7 +60,7 @@ pub fn mesh(a: MeshArgs) -> anyhow::Result<()> {
         fit_code(&model, &pts, &FitOptions::default())
     };
     let m =
-        decoder_mesh(&model, &code, [0.5; 3], a.resolution).map_err(|e| anyhow::anyhow!("{e}"))?;
+        decoder_mesh(&*model, &code, [0.5; 3], a.resolution).map_err(|e| anyhow::anyhow!("{e}"))?;
     match a.out.extension().and_then(|e| e.to_str()) {
         Some("ply") => m.write_ply(&a.out),
         Some("obj") => m.write_obj(&a.out),

@@ -2,12 +2,15 @@
 
 use super::args::TrackArgs;
 use super::progress::bar;
-use super::shape_cmds::load_model;
+use super::shape_cmds::{blob_crc, load_model};
 use anyhow::{bail, Context};
 use sdftrack::log::{read_tracklet_file, LogWriter, ReadOptions, TrackBox, Tracklet};
 use sdftrack::pipeline::{track, TrackOptions, TrackRun};
 use sdftrack::shape_eval::decoder_mesh;
-use sdftrack_core::model::DefaultMlp;
+use sdftrack::model_io::load_qmodel_file;
+use sdftrack_core::model::quant::FORMAT_INT8;
+use sdftrack_core::model::{BlobHeader, SdfDecoder};
+use std::path::Path;
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -26,7 +29,31 @@ pub fn run(a: TrackArgs) -> anyhow::Result<()> {
         track_id: a.track_id.clone(),
     };
     let log = read_tracklet_file(&a.input, &opts)?;
-    let (model, checksum) = load_model(a.tracker.model.as_deref())?;
+    // An int8 model file (from `sdftrack quantize`) tracks with the int8 decoder.
+    match a.tracker.model.as_deref() {
+        Some(path) if is_int8_file(path)? => {
+            let q = load_qmodel_file(path)?;
+            let bytes = std::fs::read(path).with_context(|| path.display().to_string())?;
+            run_with(&a, &log, &*q, blob_crc(&bytes))
+        }
+        path => {
+            let (model, checksum) = load_model(path)?;
+            run_with(&a, &log, &*model, checksum)
+        }
+    }
+}
+
+/// Whether the model file at `path` holds an int8 blob (its header says so).
+fn is_int8_file(path: &Path) -> anyhow::Result<bool> {
+    let bytes = std::fs::read(path).with_context(|| format!("model file {}", path.display()))?;
+    Ok(BlobHeader::parse(&bytes).is_ok_and(|h| h.format == FORMAT_INT8))
+}
+
+fn run_with<D>(a: &TrackArgs, log: &Tracklet, model: &D, checksum: u32) -> anyhow::Result<()>
+where
+    D: SdfDecoder<64> + Sync,
+    D::Prepared: Sync,
+{
     let ids: Vec<Option<String>> = if a.all_tracks {
         let first = log.boxes.first().map(|b| b.as_slice()).unwrap_or(&[]);
         if first.is_empty() {
@@ -49,7 +76,7 @@ pub fn run(a: TrackArgs) -> anyhow::Result<()> {
             init: a.init,
             keep_points: true,
         };
-        let run = track(&*model, &log, &o).with_context(|| a.input.display().to_string())?;
+        let run = track(model, log, &o).with_context(|| a.input.display().to_string())?;
         runs.push(run);
         pb.inc(1);
     }
@@ -63,9 +90,9 @@ pub fn run(a: TrackArgs) -> anyhow::Result<()> {
         &a.output,
         a.copy_inputs,
         &input_name,
-        &log,
+        log,
         &runs,
-        &model,
+        model,
         checksum,
         &config,
     )?;
@@ -126,16 +153,20 @@ fn write_json(path: &std::path::Path, runs: &[TrackRun]) -> anyhow::Result<()> {
 
 /// Writes the output channels of formats.md (and the inputs with `copy_inputs`).
 #[allow(clippy::too_many_arguments)]
-pub fn write_output(
+pub fn write_output<D>(
     output: &std::path::Path,
     copy_inputs: bool,
     input_name: &str,
     log: &Tracklet,
     runs: &[TrackRun],
-    model: &DefaultMlp,
+    model: &D,
     checksum: u32,
     config: &sdftrack_core::track::TrackerConfig,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<()>
+where
+    D: SdfDecoder<64> + Sync,
+    D::Prepared: Sync,
+{
     let mut w = LogWriter::create(output)?;
     let frame_id = log
         .scans
