@@ -4,8 +4,9 @@
 //! and backward) on the calibration points with each calibration code (the mean code and
 //! some random ones, [`calibration_codes`]); per layer the largest value over all points,
 //! or a high percentile of the per-point maxima, times a headroom factor, sets the scale.
-//! The quantisation itself is the core's ([`QMlp::quantize_into`]), so the host and the
-//! targets build the same model from the same ranges.
+//! The quantisation itself is the core's ([`QMlp::quantize_into_with`]), so the host and
+//! the targets build the same model from the same ranges; the host chooses the rounding of
+//! the int8 weights (round to nearest, or error-compensating [`gptq`]).
 
 use rayon::prelude::*;
 use sdftrack_core::model::quant::{ActBits, QMlp, Ranges, WeightScales};
@@ -47,8 +48,8 @@ pub struct QuantizeOptions {
 }
 
 impl Default for QuantizeOptions {
-    /// int16 activations, the largest value, 4x headroom (chosen by measurement: see the
-    /// `report` test of this module).
+    /// GPTQ rounding, int16 activations, the largest value, 4x headroom (chosen by
+    /// measurement: see the `report` and `report_trained` tests of this module).
     fn default() -> Self {
         Self {
             rounding: WeightRounding::Gptq,
