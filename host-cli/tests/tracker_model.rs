@@ -19,7 +19,7 @@ fn pose(t: usize) -> Pose {
 #[test]
 fn fast_recovers_known_motion_on_the_mean_shape() {
     let model = load_default();
-    let mesh = decoder_mesh(&model, &model.mean_code, [0.5; 3], 64).unwrap();
+    let mesh = decoder_mesh(&*model, &model.mean_code, [0.5; 3], 64).unwrap();
     // The mean shape's tight box fixes the model scale: the longest half-extent is 0.44.
     let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
     for v in &mesh.vertices {
