@@ -343,9 +343,21 @@ pub fn run_config(
             };
             // The shape is meshed with the decoder that tracked it.
             let s = match (cfg.int8, cfg.embedded) {
-                (true, true) => score_run(i, t, &track_embedded(qmodel, t, &opts).ok()?, qmodel, cfg.shape),
+                (true, true) => score_run(
+                    i,
+                    t,
+                    &track_embedded(qmodel, t, &opts).ok()?,
+                    qmodel,
+                    cfg.shape,
+                ),
                 (true, false) => score_run(i, t, &track(qmodel, t, &opts).ok()?, qmodel, cfg.shape),
-                (false, true) => score_run(i, t, &track_embedded(model, t, &opts).ok()?, model, cfg.shape),
+                (false, true) => score_run(
+                    i,
+                    t,
+                    &track_embedded(model, t, &opts).ok()?,
+                    model,
+                    cfg.shape,
+                ),
                 (false, false) => score_run(i, t, &track(model, t, &opts).ok()?, model, cfg.shape),
             };
             progress();

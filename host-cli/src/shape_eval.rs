@@ -360,8 +360,7 @@ pub fn shape_eval(model: &DefaultMlp, shapes: usize) -> ShapeEvalReport {
             let truth = marching_cubes(|p| v.sdf_model(p), lo, hi, MESH_RESOLUTION)
                 .ok()
                 .map(|m| m.scaled(1.0 / s));
-            let decoded =
-                |code: &[f32; DEFAULT_LATENT]| tracked_mesh(model, code, [l, w, h], s);
+            let decoded = |code: &[f32; DEFAULT_LATENT]| tracked_mesh(model, code, [l, w, h], s);
             let (a, r) = mesh_scores_vs_surface(truth, &surface);
             let mut row = vec![(0.0, a, r), {
                 let (a, r) = mesh_scores_vs_surface(decoded(&model.mean_code), &surface);

@@ -139,7 +139,9 @@ fn simulate_track_and_eval_the_mini_suite() {
     for (t, log) in per.iter().zip(logs.iter()) {
         let name = log.file_name().unwrap().to_str().unwrap();
         assert_eq!(t["name"].as_str(), Some(name));
-        assert!(t["success"].as_f64().is_some_and(|x| (0.0..=100.0).contains(&x)));
+        assert!(t["success"]
+            .as_f64()
+            .is_some_and(|x| (0.0..=100.0).contains(&x)));
     }
     // track takes the int8 file as its model and tracks with the int8 decoder.
     let log0 = logs[0].to_str().unwrap();
@@ -147,16 +149,22 @@ fn simulate_track_and_eval_the_mini_suite() {
         &["track", log0, "-o", "q.mcap", "--model", "q.sdfm"],
         d,
     ));
-    let q = sdftrack::log::read_tracklet_file(
-        d.join("q.mcap"),
-        &sdftrack::log::ReadOptions::default(),
-    )
-    .unwrap();
+    let q =
+        sdftrack::log::read_tracklet_file(d.join("q.mcap"), &sdftrack::log::ReadOptions::default())
+            .unwrap();
     assert_eq!(q.scans.len(), frames.len());
     // An f32 file where an int8 one is expected: the error names the file and the problem.
     std::fs::write(d.join("f32.sdfm"), sdftrack::model_io::DEFAULT_MODEL).unwrap();
     let out = sdftrack(
-        &["eval", "--suite", "mini", "--out", "eval_bad", "--int8-model", "f32.sdfm"],
+        &[
+            "eval",
+            "--suite",
+            "mini",
+            "--out",
+            "eval_bad",
+            "--int8-model",
+            "f32.sdfm",
+        ],
         d,
     );
     assert!(!out.status.success());

@@ -5,15 +5,15 @@ use super::progress::bar;
 use super::shape_cmds::{blob_crc, load_model};
 use anyhow::{bail, Context};
 use sdftrack::log::{read_tracklet_file, LogWriter, ReadOptions, TrackBox, Tracklet};
+use sdftrack::model_io::load_qmodel_file;
 use sdftrack::pipeline::{track, TrackOptions, TrackRun};
 use sdftrack::shape_eval::decoder_mesh;
-use sdftrack::model_io::load_qmodel_file;
 use sdftrack_core::model::quant::FORMAT_INT8;
 use sdftrack_core::model::{BlobHeader, SdfDecoder};
-use std::path::Path;
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::io::Write;
+use std::path::Path;
 
 /// Grid resolution of the per-frame shape mesh in the output log (a light mesh for viewing;
 /// `sdftrack mesh` exports finer ones).

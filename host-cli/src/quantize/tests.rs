@@ -426,13 +426,62 @@ fn report_trained() {
     let near = WeightRounding::Nearest;
     let gptq = WeightRounding::Gptq;
     let configs = [
-        ("int16 act, max, headroom 1", ActBits::Int16, 1.0, 1.0, near, false),
-        ("int16 act, max, headroom 4", ActBits::Int16, 1.0, 4.0, near, false),
-        ("int8 act, max, headroom 1", ActBits::Int8, 1.0, 1.0, near, false),
-        ("int8 act, p99.9, headroom 1", ActBits::Int8, 0.999, 1.0, near, false),
-        ("int16 act, max, headroom 4, GPTQ", ActBits::Int16, 1.0, 4.0, gptq, false),
-        ("standard recipe, nearest", ActBits::Int16, 1.0, 4.0, near, true),
-        ("standard recipe (GPTQ)", ActBits::Int16, 1.0, 4.0, gptq, true),
+        (
+            "int16 act, max, headroom 1",
+            ActBits::Int16,
+            1.0,
+            1.0,
+            near,
+            false,
+        ),
+        (
+            "int16 act, max, headroom 4",
+            ActBits::Int16,
+            1.0,
+            4.0,
+            near,
+            false,
+        ),
+        (
+            "int8 act, max, headroom 1",
+            ActBits::Int8,
+            1.0,
+            1.0,
+            near,
+            false,
+        ),
+        (
+            "int8 act, p99.9, headroom 1",
+            ActBits::Int8,
+            0.999,
+            1.0,
+            near,
+            false,
+        ),
+        (
+            "int16 act, max, headroom 4, GPTQ",
+            ActBits::Int16,
+            1.0,
+            4.0,
+            gptq,
+            false,
+        ),
+        (
+            "standard recipe, nearest",
+            ActBits::Int16,
+            1.0,
+            4.0,
+            near,
+            true,
+        ),
+        (
+            "standard recipe (GPTQ)",
+            ActBits::Int16,
+            1.0,
+            4.0,
+            gptq,
+            true,
+        ),
     ];
     for (label, bits, percentile, headroom, rounding, standard) in configs {
         let o = QuantizeOptions {
