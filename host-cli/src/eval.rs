@@ -221,6 +221,28 @@ pub struct TrackletScore {
     pub seconds: f64,
 }
 
+/// Tracks `t` with `model` (the embedded capacities when `cfg` says so) and scores the run;
+/// the shape is meshed with the decoder that tracked it.
+fn track_and_score<D>(
+    index: usize,
+    t: &Tracklet,
+    model: &D,
+    cfg: &EvalConfig,
+    opts: &TrackOptions,
+) -> Option<TrackletScore>
+where
+    D: SdfDecoder<64> + Sync,
+    D::Prepared: Sync,
+{
+    let run = if cfg.embedded {
+        track_embedded(model, t, opts)
+    } else {
+        track(model, t, opts)
+    }
+    .ok()?;
+    Some(score_run(index, t, &run, model, cfg.shape))
+}
+
 /// Scores a run against the log's ground truth.
 pub fn score_run<D>(
     index: usize,
@@ -341,25 +363,11 @@ pub fn run_config(
                 config: cfg.config,
                 ..TrackOptions::default()
             };
-            // The shape is meshed with the decoder that tracked it.
-            let s = match (cfg.int8, cfg.embedded) {
-                (true, true) => score_run(
-                    i,
-                    t,
-                    &track_embedded(qmodel, t, &opts).ok()?,
-                    qmodel,
-                    cfg.shape,
-                ),
-                (true, false) => score_run(i, t, &track(qmodel, t, &opts).ok()?, qmodel, cfg.shape),
-                (false, true) => score_run(
-                    i,
-                    t,
-                    &track_embedded(model, t, &opts).ok()?,
-                    model,
-                    cfg.shape,
-                ),
-                (false, false) => score_run(i, t, &track(model, t, &opts).ok()?, model, cfg.shape),
-            };
+            let s = if cfg.int8 {
+                track_and_score(i, t, qmodel, cfg, &opts)
+            } else {
+                track_and_score(i, t, model, cfg, &opts)
+            }?;
             progress();
             Some(s)
         })

@@ -85,29 +85,31 @@ pub fn load_default_qmodel() -> Box<DefaultQMlp> {
     }
 }
 
-/// Reads `path` and parses it with `parse`; errors name the file.
-fn load_file_with<T>(
+/// Reads the model file at `path` once and parses it with `parse`; returns the parsed model
+/// and the file's bytes. Errors name the file.
+pub fn read_model_file<T>(
     path: &Path,
-    parse: fn(&[u8]) -> Result<T, ModelError>,
-) -> Result<T, ModelFileError> {
+    parse: impl FnOnce(&[u8]) -> Result<T, ModelError>,
+) -> Result<(T, Vec<u8>), ModelFileError> {
     let bytes = std::fs::read(path).map_err(|source| ModelFileError::Io {
         path: path.display().to_string(),
         source,
     })?;
-    parse(&bytes).map_err(|error| ModelFileError::Invalid {
+    let parsed = parse(&bytes).map_err(|error| ModelFileError::Invalid {
         path: path.display().to_string(),
         error,
-    })
+    })?;
+    Ok((parsed, bytes))
 }
 
 /// Loads an int8 model file; errors name the file.
 pub fn load_qmodel_file(path: &Path) -> Result<Box<DefaultQMlp>, ModelFileError> {
-    load_file_with(path, parse_qmodel)
+    read_model_file(path, parse_qmodel).map(|(m, _)| m)
 }
 
 /// Loads a model file; errors name the file.
 pub fn load_model_file(path: &Path) -> Result<Box<DefaultMlp>, ModelFileError> {
-    load_file_with(path, parse_model)
+    read_model_file(path, parse_model).map(|(m, _)| m)
 }
 
 /// The model's blob bytes.

@@ -250,11 +250,19 @@ pub const STANDARD_CODE_SIGMA: f32 = 0.1;
 pub fn quantize_standard<const L: usize, const H: usize>(
     mlp: &Mlp<L, H>,
 ) -> Result<Box<QMlp<L, H>>, QuantizeError> {
+    quantize_standard_with(mlp, &QuantizeOptions::default())
+}
+
+/// The standard recipe's calibration inputs with other options (e.g. another rounding).
+pub fn quantize_standard_with<const L: usize, const H: usize>(
+    mlp: &Mlp<L, H>,
+    options: &QuantizeOptions,
+) -> Result<Box<QMlp<L, H>>, QuantizeError> {
     quantize(
         mlp,
         &cube_points(STANDARD_POINTS, STANDARD_POINT_HALF, 1),
         &calibration_codes(mlp, STANDARD_CODES, STANDARD_CODE_SIGMA, 2),
-        &QuantizeOptions::default(),
+        options,
     )
 }
 

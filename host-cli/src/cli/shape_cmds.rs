@@ -3,7 +3,7 @@
 use super::args::{MeshArgs, QuantizeArgs, RoundingArg, ShapeEvalArgs};
 use anyhow::{bail, Context};
 use sdftrack::family::Vehicle;
-use sdftrack::model_io::{load_default, load_model_file, DEFAULT_MODEL};
+use sdftrack::model_io::{load_default, parse_model, read_model_file, DEFAULT_MODEL};
 use sdftrack::shape_eval::decoder_mesh;
 use sdftrack::train::{fit_code, FitOptions};
 use sdftrack_core::model::DefaultMlp;
@@ -12,14 +12,13 @@ use std::path::Path;
 
 /// The model of `--model`, or the shipped one, with its blob's CRC-32.
 pub fn load_model(path: Option<&Path>) -> anyhow::Result<(Box<DefaultMlp>, u32)> {
-    let (model, bytes) = match path {
-        Some(p) => (
-            load_model_file(p)?,
-            std::fs::read(p).with_context(|| p.display().to_string())?,
-        ),
-        None => (load_default(), DEFAULT_MODEL.to_vec()),
-    };
-    Ok((model, blob_crc(&bytes)))
+    Ok(match path {
+        Some(p) => {
+            let (model, bytes) = read_model_file(p, parse_model)?;
+            (model, blob_crc(&bytes))
+        }
+        None => (load_default(), blob_crc(DEFAULT_MODEL)),
+    })
 }
 
 /// The CRC-32 a blob ends with (it names the model in the outputs).
@@ -99,10 +98,7 @@ pub fn quantize_model(
 }
 
 pub fn quantize(a: QuantizeArgs) -> anyhow::Result<()> {
-    use sdftrack::quantize::{
-        calibration_codes, cube_points, QuantizeOptions, WeightRounding, STANDARD_CODES,
-        STANDARD_CODE_SIGMA, STANDARD_POINTS, STANDARD_POINT_HALF,
-    };
+    use sdftrack::quantize::{quantize_standard_with, QuantizeOptions, WeightRounding};
     use sdftrack_core::model::quant::QMlp;
     let (model, _) = load_model(a.model.as_deref())?;
     let options = QuantizeOptions {
@@ -112,13 +108,7 @@ pub fn quantize(a: QuantizeArgs) -> anyhow::Result<()> {
         },
         ..QuantizeOptions::default()
     };
-    let q = sdftrack::quantize::quantize(
-        &*model,
-        &cube_points(STANDARD_POINTS, STANDARD_POINT_HALF, 1),
-        &calibration_codes(&*model, STANDARD_CODES, STANDARD_CODE_SIGMA, 2),
-        &options,
-    )
-    .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let q = quantize_standard_with(&*model, &options).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut blob = vec![0u8; QMlp::<64, 128>::BLOB_LEN];
     q.encode_blob(&mut blob)
         .map_err(|e| anyhow::anyhow!("{e}"))?;

@@ -5,15 +5,14 @@ use super::progress::bar;
 use super::shape_cmds::{blob_crc, load_model};
 use anyhow::{bail, Context};
 use sdftrack::log::{read_tracklet_file, LogWriter, ReadOptions, TrackBox, Tracklet};
-use sdftrack::model_io::load_qmodel_file;
+use sdftrack::model_io::{parse_model, parse_qmodel, read_model_file};
 use sdftrack::pipeline::{track, TrackOptions, TrackRun};
 use sdftrack::shape_eval::decoder_mesh;
 use sdftrack_core::model::quant::FORMAT_INT8;
-use sdftrack_core::model::{BlobHeader, SdfDecoder};
+use sdftrack_core::model::{BlobHeader, DefaultMlp, DefaultQMlp, ModelError, SdfDecoder};
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::io::Write;
-use std::path::Path;
 
 /// Grid resolution of the per-frame shape mesh in the output log (a light mesh for viewing;
 /// `sdftrack mesh` exports finer ones).
@@ -31,22 +30,30 @@ pub fn run(a: TrackArgs) -> anyhow::Result<()> {
     let log = read_tracklet_file(&a.input, &opts)?;
     // An int8 model file (from `sdftrack quantize`) tracks with the int8 decoder.
     match a.tracker.model.as_deref() {
-        Some(path) if is_int8_file(path)? => {
-            let q = load_qmodel_file(path)?;
-            let bytes = std::fs::read(path).with_context(|| path.display().to_string())?;
-            run_with(&a, &log, &*q, blob_crc(&bytes))
-        }
-        path => {
-            let (model, checksum) = load_model(path)?;
+        Some(path) => match read_model_file(path, parse_any)? {
+            (AnyModel::Int8(q), bytes) => run_with(&a, &log, &*q, blob_crc(&bytes)),
+            (AnyModel::F32(m), bytes) => run_with(&a, &log, &*m, blob_crc(&bytes)),
+        },
+        None => {
+            let (model, checksum) = load_model(None)?;
             run_with(&a, &log, &*model, checksum)
         }
     }
 }
 
-/// Whether the model file at `path` holds an int8 blob (its header says so).
-fn is_int8_file(path: &Path) -> anyhow::Result<bool> {
-    let bytes = std::fs::read(path).with_context(|| format!("model file {}", path.display()))?;
-    Ok(BlobHeader::parse(&bytes).is_ok_and(|h| h.format == FORMAT_INT8))
+/// A model file of either number format.
+enum AnyModel {
+    F32(Box<DefaultMlp>),
+    Int8(Box<DefaultQMlp>),
+}
+
+/// Parses a blob as the number format its header names.
+fn parse_any(bytes: &[u8]) -> Result<AnyModel, ModelError> {
+    if BlobHeader::parse(bytes)?.format == FORMAT_INT8 {
+        parse_qmodel(bytes).map(AnyModel::Int8)
+    } else {
+        parse_model(bytes).map(AnyModel::F32)
+    }
 }
 
 fn run_with<D>(a: &TrackArgs, log: &Tracklet, model: &D, checksum: u32) -> anyhow::Result<()>

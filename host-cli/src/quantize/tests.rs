@@ -421,8 +421,6 @@ fn report_trained() {
         held_surf[0].len(),
         held_samples[0].len()
     );
-    let std_pts = cube_points(8192, 0.55, 1);
-    let std_codes = calibration_codes(&*m, 16, 0.1, 2);
     let near = WeightRounding::Nearest;
     let gptq = WeightRounding::Gptq;
     let configs = [
@@ -491,7 +489,7 @@ fn report_trained() {
             percentile,
         };
         let q = if standard {
-            quantize(&*m, &std_pts, &std_codes, &o).unwrap()
+            quantize_standard_with(&*m, &o).unwrap()
         } else {
             quantize(&*m, &calib_pts, &calib_codes, &o).unwrap()
         };
@@ -534,10 +532,8 @@ fn shipped_int8_model_is_the_standard_quantisation() {
         "core/models/default_int8.sdfm is stale: rewrite it with `sdftrack quantize --out core/models/default_int8.sdfm`"
     );
     let shipped = crate::model_io::load_default_qmodel();
-    let near = quantize(
+    let near = quantize_standard_with(
         &*m,
-        &cube_points(STANDARD_POINTS, STANDARD_POINT_HALF, 1),
-        &calibration_codes(&*m, STANDARD_CODES, STANDARD_CODE_SIGMA, 2),
         &QuantizeOptions {
             rounding: WeightRounding::Nearest,
             ..QuantizeOptions::default()
