@@ -43,14 +43,8 @@ impl fmt::Display for ModelFileError {
     }
 }
 
-impl std::error::Error for ModelFileError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            Self::Io { source, .. } => Some(source),
-            Self::Invalid { .. } => None,
-        }
-    }
-}
+/// The message already carries the OS error, so no source is chained (it would print twice).
+impl std::error::Error for ModelFileError {}
 
 /// Parses a blob into a boxed default-size model.
 pub fn parse_model(bytes: &[u8]) -> Result<Box<DefaultMlp>, ModelError> {
