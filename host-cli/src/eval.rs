@@ -70,6 +70,22 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
     };
     let fast = TrackerConfig::fast();
     let mut rows = vec![row("full (fast)", fast)];
+    rows.push(row("fast v1 (first release)", TrackerConfig::fast_v1()));
+    // Each real-scan mechanism off in turn.
+    let ablations: [(&str, fn(&mut TrackerConfig)); 7] = [
+        ("w/o scan ground", |c| c.ground_from_scan = false),
+        ("w/o recovery", |c| c.recovery = false),
+        ("w/o frame-1 registration", |c| c.register_first_motion = false),
+        ("w/o multi-start", |c| c.multi_start = false),
+        ("w/o frame Chamfer", |c| c.frame_chamfer = false),
+        ("w/o guarded adaptation", |c| c.guarded_adaptation = false),
+        ("code before pose", |c| c.code_before_pose = true),
+    ];
+    for (name, off) in ablations {
+        let mut c = fast;
+        off(&mut c);
+        rows.push(row(name, c));
+    }
     let mut paper = row("full (paper)", TrackerConfig::paper());
     paper.subset = paper_subset.max(1);
     rows.push(paper);

@@ -19,10 +19,69 @@ pub struct TrackerConfig {
     pub crop_scale: f32,
     /// Crop of the first frame around the given box (1.0 = the box itself).
     pub first_crop_scale: f32,
-    /// Drop points lower than the box bottom plus [`Self::ground_clearance`].
+    /// Drop ground points from the crop (see [`Self::ground_from_scan`] for where the ground
+    /// is taken from).
     pub remove_ground: bool,
-    /// Height above the (predicted) box bottom below which points count as ground (m).
+    /// Height above the predicted box bottom below which points count as ground (m), when the
+    /// scan's ground is not used or not found.
     pub ground_clearance: f32,
+    /// Height above the scan's ground below which points count as ground (m): a curb's 15 cm
+    /// plus 2.5 sigma of a LiDAR's 2 cm range noise.
+    pub scan_ground_clearance: f32,
+    /// Estimate the ground each frame from the scan itself (a robust plane under and around
+    /// the predicted box, [`ground`](super::ground)): the crop drops points within
+    /// [`Self::scan_ground_clearance`] of it, and the box bottom is held to it by
+    /// [`Self::ground_weight`]. Off: the cut is tied to the predicted box bottom, which feeds
+    /// back (a sinking box lowers its own cut and lets the ground in).
+    pub ground_from_scan: bool,
+    /// Weight of the ground prior (the box bottom rests on the ground, at the offset seen in
+    /// the first frame), a smooth-L1 residual in model units like one SDF term that all
+    /// points agree on.
+    pub ground_weight: f32,
+    /// The ground footprint reaches this far (m) beyond the crop on each side, so road around
+    /// the car outnumbers the car's own cells.
+    pub ground_margin: f32,
+    /// Recovery: frames without a pose solve coast on translation only (no z velocity, no
+    /// yaw rate), the motion model counts measured motions only, the crop widens with every
+    /// starved frame (up to [`Self::recovery_max_scale`]) and z follows the scan's ground.
+    /// Off: the motion model extrapolates all four components forever.
+    pub recovery: bool,
+    /// Widest crop (times the box) while coasting.
+    pub recovery_max_scale: f32,
+    /// Frame 1 has no velocity yet: register the first frame's object points to frame 1's
+    /// points inside a box enlarged [`Self::register_scale`] times (point-to-point, 4-DoF, as
+    /// the public code) and start the pose solve from there.
+    pub register_first_motion: bool,
+    /// Crop of the frame-1 registration (times the box).
+    pub register_scale: f32,
+    /// When a pose solve ends with a mean SDF loss above [`Self::multi_start_loss`], solve
+    /// again from a fixed set of starts (yaw flipped by pi, the point centroid, the coasted
+    /// pose) and keep the lowest loss.
+    pub multi_start: bool,
+    /// Mean smooth-L1 SDF loss (model units) above which a solve counts as failed: a mean
+    /// residual of about 0.02 model units (10 cm on a car).
+    pub multi_start_loss: f32,
+    /// The public code's two Chamfer terms against single frames, both directions: the
+    /// previous frame's points and the first frame's points (object frame, fixed buffers),
+    /// beside the one-sided term against the aggregated history.
+    pub frame_chamfer: bool,
+    /// Guarded shape adaptation: the public code's regulariser anchored to the first frame's
+    /// code (`code_reg_abs mean|z| + code_reg_anchor mean|z - z_0|`, smooth at 0.01), and the
+    /// code adapted only in trustworthy frames (at least [`Self::guard_min_points`] points and
+    /// a final SDF loss within [`Self::guard_ratio`] of the running mean of the adapted frames).
+    /// Off: `code_reg mean(z^2)` and adaptation in every frame with enough points.
+    pub guarded_adaptation: bool,
+    /// Weight of `mean|z|` in the guarded regulariser (the public code's 10, scaled by 0.1: our
+    /// data term is smooth-L1, about a tenth of the public code's L1 mean at typical residuals).
+    pub code_reg_abs: f32,
+    /// Weight of `mean|z - z_0|` (the public code's 20, scaled the same way).
+    pub code_reg_anchor: f32,
+    /// Fewest points of a frame whose pose may teach the shape.
+    pub guard_min_points: u16,
+    /// A frame adapts the code only if its SDF loss is at most this times the running mean.
+    pub guard_ratio: f32,
+    /// Adapt the code before the pose solve (the public code's order) instead of after it.
+    pub code_before_pose: bool,
     /// At most this many points per frame are used (deterministic subsampling above it; also
     /// capped by the tracker's capacity).
     pub max_points: u16,
@@ -102,6 +161,23 @@ impl TrackerConfig {
             first_crop_scale: 1.0,
             remove_ground: true,
             ground_clearance: 0.15,
+            scan_ground_clearance: 0.2,
+            ground_from_scan: true,
+            ground_weight: 1.0,
+            ground_margin: 1.0,
+            recovery: true,
+            recovery_max_scale: 3.0,
+            register_first_motion: true,
+            register_scale: 3.0,
+            multi_start: true,
+            multi_start_loss: 0.004,
+            frame_chamfer: true,
+            guarded_adaptation: true,
+            code_reg_abs: 1.0,
+            code_reg_anchor: 2.0,
+            guard_min_points: 30,
+            guard_ratio: 2.0,
+            code_before_pose: false,
             max_points: 256,
             min_points: 10,
             use_shape_loss: true,
@@ -132,10 +208,25 @@ impl TrackerConfig {
         }
     }
 
+    /// The first release's `fast`: none of the real-scan mechanisms (ground tied to the
+    /// predicted box, no recovery, no frame-1 registration, no multi-start, no single-frame
+    /// Chamfer terms, adaptation every frame with `code_reg mean(z^2)`). Kept to measure
+    /// against.
+    pub const fn fast_v1() -> Self {
+        let mut c = Self::fast();
+        c.ground_from_scan = false;
+        c.recovery = false;
+        c.register_first_motion = false;
+        c.multi_start = false;
+        c.frame_chamfer = false;
+        c.guarded_adaptation = false;
+        c
+    }
+
     /// The paper and its public code: SGD, lr 0.1, 300 pose iterations with the step
     /// schedule, code SGD lr 1e-3 for 20 iterations, lambda 10, gamma 0.1, delta 0.05.
     pub const fn paper() -> Self {
-        let mut c = Self::fast();
+        let mut c = Self::fast_v1();
         c.solver = Solver::Paper;
         c.code_reg = 10.0;
         c.sdf_outlier = f32::INFINITY;

@@ -18,9 +18,12 @@
 //! here panics or allocates, and the same inputs give the same bits on every target.
 
 mod config;
+pub mod ground;
+mod register;
 mod solve;
 
 pub use config::{Solver, TrackerConfig};
+use ground::{GroundGrid, GroundPlane};
 
 use crate::geometry::{BoundingBox, Pose};
 use crate::model::{SdfDecoder, BLOCK};
@@ -29,6 +32,52 @@ use crate::optim::smooth_l1;
 
 /// Frames without enough points after which the target counts as lost.
 const LOST_AFTER: u16 = 5;
+/// Points kept of the first and of the previous frame for the single-frame Chamfer terms
+/// (and the frame-1 registration): an even-stride subsample.
+pub const FRAME_SET: usize = 128;
+/// A multi-start solve replaces the first one only below this fraction of its loss.
+const MULTI_START_MARGIN: f32 = 0.8;
+/// Weight of the newest frame in the running mean SDF loss the adaptation guard compares to.
+const GUARD_EMA: f32 = 0.3;
+/// Vertical window (m) around the predicted box bottom in which ground returns are sought.
+const GROUND_DEPTH: f32 = 1.5;
+/// The first frame's box bottom may sit this far (m) off the scan's ground (label slack).
+const MAX_GROUND_OFFSET: f32 = 0.3;
+
+/// A fixed-capacity set of one frame's points in the object frame.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct FrameSet {
+    pub pts: [[f32; 3]; FRAME_SET],
+    pub n: usize,
+}
+
+impl FrameSet {
+    const fn new() -> Self {
+        Self {
+            pts: [[0.0; 3]; FRAME_SET],
+            n: 0,
+        }
+    }
+
+    /// The points of `src` (world) at `frame`, evenly subsampled to the capacity.
+    fn fill(&mut self, src: &[[f32; 3]], frame: &Frame) {
+        let total = src.len();
+        self.n = 0;
+        for (j, p) in src.iter().enumerate() {
+            let take = total <= FRAME_SET || (j * FRAME_SET) / total != ((j + 1) * FRAME_SET) / total;
+            if take {
+                if let Some(slot) = self.pts.get_mut(self.n) {
+                    *slot = frame.object(p);
+                    self.n += 1;
+                }
+            }
+        }
+    }
+
+    pub fn points(&self) -> &[[f32; 3]] {
+        self.pts.get(..self.n).unwrap_or(&[])
+    }
+}
 
 /// How trustworthy a frame's result is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -85,9 +134,24 @@ pub struct Tracker<
     pose: Pose,
     last_motion: [f32; 4],
     motion_sum: [f32; 4],
+    /// Motions measured by a pose solve (the recovery's motion model averages these only).
+    measured: u32,
+    /// Frame and pose of the last pose solve.
+    last_solved: u32,
+    pose_solved: Pose,
     frame: u32,
     starved: u16,
     code: [f32; L],
+    /// The first frame's code, the anchor of the guarded regulariser.
+    first_code: [f32; L],
+    /// Running mean of the solved frames' SDF losses (the adaptation guard's reference).
+    loss_mean: f32,
+    ground_grid: GroundGrid,
+    ground: Option<GroundPlane>,
+    /// Box bottom minus the scan's ground in the first frame.
+    ground_offset: f32,
+    first_set: FrameSet,
+    prev_set: FrameSet,
     prepared: D::Prepared,
     history: VoxelHistory<N, S>,
     points: [[f32; 3]; P],
@@ -175,9 +239,19 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             pose: Pose::default(),
             last_motion: [0.0; 4],
             motion_sum: [0.0; 4],
+            measured: 0,
+            last_solved: 0,
+            pose_solved: Pose::default(),
             frame: 0,
             starved: 0,
             code,
+            first_code: code,
+            loss_mean: 0.0,
+            ground_grid: GroundGrid::new(),
+            ground: None,
+            ground_offset: 0.0,
+            first_set: FrameSet::new(),
+            prev_set: FrameSet::new(),
             prepared: model.prepare(&code),
             history: VoxelHistory::new(cfg.history_voxel),
             points: [[0.0; 3]; P],
@@ -195,13 +269,24 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         self.pose = first_box.pose;
         self.last_motion = [0.0; 4];
         self.motion_sum = [0.0; 4];
+        self.measured = 0;
+        self.last_solved = 0;
+        self.pose_solved = first_box.pose;
         self.frame = 0;
         self.starved = 0;
+        self.loss_mean = 0.0;
+        self.ground_offset = 0.0;
         // Emptied in place (same voxel size: the config is fixed at `new`): assigning a new
         // 24 KB history would build it on the stack first, which a microcontroller pays for.
         self.history.clear();
         self.code = self.model.mean_code();
         self.prepared = self.model.prepare(&self.code);
+        self.estimate_ground(points, first_box.pose, self.cfg.crop_scale);
+        if let Some(g) = self.ground {
+            let bottom = first_box.pose.z - 0.5 * first_box.h;
+            self.ground_offset = (bottom - g.height(first_box.pose.x, first_box.pose.y))
+                .clamp(-MAX_GROUND_OFFSET, MAX_GROUND_OFFSET);
+        }
         let (in_crop, invalid) = self.crop(points, first_box.pose, self.cfg.first_crop_scale);
         let frame = Frame::new(self.pose, self.scale);
         let mut shape_updated = false;
@@ -209,8 +294,13 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             self.fit_code_to_frame(&frame);
             shape_updated = true;
         }
+        self.first_code = self.code;
         let sdf_loss = self.update_residuals(&frame);
+        self.loss_mean = sdf_loss;
         self.add_to_history(&frame);
+        let used = self.points.get(..self.n_points).unwrap_or(&[]);
+        self.first_set.fill(used, &frame);
+        self.prev_set = self.first_set;
         FrameResult {
             pose: self.pose,
             bbox: self.bbox(),
@@ -228,8 +318,24 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
     /// Tracks one more frame. `detection` is an optional detector box (Eq. 7).
     pub fn step(&mut self, points: &[[f32; 3]], detection: Option<&BoundingBox>) -> FrameResult {
         self.frame = self.frame.saturating_add(1);
-        let predicted = self.predict();
-        let (in_crop, invalid) = self.crop(points, predicted, self.cfg.crop_scale);
+        let cfg = self.cfg;
+        let coasting = cfg.recovery && self.starved > 0;
+        let mut predicted = self.predict();
+        // A coasting track searches wider with every starved frame.
+        let scale = if coasting {
+            (cfg.crop_scale * (1.0 + 0.5 * f32::from(self.starved))).min(cfg.recovery_max_scale)
+        } else {
+            cfg.crop_scale
+        };
+        self.estimate_ground(points, predicted, scale);
+        if coasting {
+            predicted = self.on_ground(predicted);
+        }
+        if self.frame == 1 && cfg.register_first_motion {
+            predicted = self.register_first_motion(points, predicted);
+            self.estimate_ground(points, predicted, scale);
+        }
+        let (in_crop, invalid) = self.crop(points, predicted, scale);
         let n = self.n_points;
         let detection = detection.filter(|d| {
             let (dx, dy, dz) = (
@@ -237,7 +343,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
                 d.pose.y - predicted.y,
                 d.pose.z - predicted.z,
             );
-            libm::sqrtf(dx * dx + dy * dy + dz * dz) <= self.cfg.detection_gate
+            libm::sqrtf(dx * dx + dy * dy + dz * dz) <= cfg.detection_gate
         });
         let mut result = FrameResult {
             pose: predicted,
@@ -251,17 +357,20 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             shape_updated: false,
             health: self.health_for(n),
         };
-        let new_pose = if n >= usize::from(self.cfg.min_points) {
+        let solved = n >= usize::from(cfg.min_points);
+        let adapt_allowed = self.frame <= cfg.adapt_frames && cfg.adapt_frames > 0;
+        if solved && adapt_allowed && cfg.code_before_pose && self.adaptation_trusted(n, None) {
+            self.adapt_code();
+            result.shape_updated = true;
+        }
+        let new_pose = if solved {
             self.starved = 0;
-            let start = if self.cfg.centroid_init {
+            let start = if cfg.centroid_init {
                 self.centroid_aligned(predicted)
             } else {
                 predicted
             };
-            let (pose, iters, chamfer) = match self.cfg.solver {
-                Solver::Fast => self.solve_pose_lm(start, detection),
-                Solver::Paper => self.solve_pose_sgd(start, detection),
-            };
+            let (pose, iters, chamfer) = self.solve_pose(start, predicted, detection);
             result.iterations = iters;
             result.chamfer_loss = chamfer;
             pose
@@ -269,21 +378,129 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             self.starved = self.starved.saturating_add(1);
             predicted
         };
-        self.advance_motion(new_pose);
+        self.advance_motion(new_pose, solved);
         self.pose = new_pose;
         result.pose = new_pose;
         result.bbox = self.bbox();
         result.health = self.health_for(n);
-        if n >= usize::from(self.cfg.min_points) {
+        if solved {
             let frame = Frame::new(self.pose, self.scale);
             result.sdf_loss = self.update_residuals(&frame);
-            self.add_to_history(&frame);
-            if self.frame <= self.cfg.adapt_frames && self.cfg.adapt_frames > 0 {
+            let trusted = self.adaptation_trusted(n, Some(result.sdf_loss));
+            if trusted || !cfg.guarded_adaptation {
+                self.add_to_history(&frame);
+            }
+            if adapt_allowed && !cfg.code_before_pose && trusted {
                 self.adapt_code();
                 result.shape_updated = true;
             }
+            self.loss_mean = if self.measured <= 1 {
+                result.sdf_loss
+            } else {
+                (1.0 - GUARD_EMA) * self.loss_mean + GUARD_EMA * result.sdf_loss
+            };
+            let used = self.points.get(..self.n_points).unwrap_or(&[]);
+            self.prev_set.fill(used, &frame);
         }
         result
+    }
+
+    /// Whether this frame may teach the shape: always without the guard; with it, enough
+    /// points and (once solved) an SDF loss in line with the running mean.
+    fn adaptation_trusted(&self, n: usize, sdf_loss: Option<f32>) -> bool {
+        if !self.cfg.guarded_adaptation {
+            return true;
+        }
+        if n < usize::from(self.cfg.guard_min_points) {
+            return false;
+        }
+        match sdf_loss {
+            Some(l) => l <= self.cfg.guard_ratio * self.loss_mean.max(1e-4),
+            None => true,
+        }
+    }
+
+    /// The pose solve of one frame: the chosen solver from `start`, then, when it ends with a
+    /// high SDF loss, the multi-start set; returns (pose, iterations, Chamfer loss).
+    fn solve_pose(
+        &mut self,
+        start: Pose,
+        predicted: Pose,
+        detection: Option<&BoundingBox>,
+    ) -> (Pose, u16, f32) {
+        let (pose, mut iters, chamfer, loss) = match self.cfg.solver {
+            Solver::Fast => self.solve_pose_lm(start, detection),
+            Solver::Paper => {
+                let (p, i, c) = self.solve_pose_sgd(start, detection);
+                (p, i, c, f32::INFINITY)
+            }
+        };
+        if !(self.cfg.multi_start && self.cfg.solver == Solver::Fast) {
+            return (pose, iters, chamfer);
+        }
+        let sdf = self.update_residuals(&Frame::new(pose, self.scale));
+        if sdf <= self.cfg.multi_start_loss {
+            return (pose, iters, chamfer);
+        }
+        let mut best = (pose, chamfer, loss);
+        let flipped = Pose::new(predicted.x, predicted.y, predicted.z, predicted.yaw + core::f32::consts::PI);
+        let starts = [
+            self.centroid_aligned(predicted),
+            self.coasted(),
+            crate::geometry::Pose { yaw: crate::geometry::wrap_angle(flipped.yaw), ..flipped },
+        ];
+        for s in starts {
+            let (p, i, c, l) = self.solve_pose_lm(s, detection);
+            iters = iters.saturating_add(i);
+            // Another basin must be clearly better: a car is nearly symmetric front to back,
+            // and a tie must keep the motion model's answer.
+            if l < MULTI_START_MARGIN * best.2 {
+                best = (p, c, l);
+            }
+        }
+        (best.0, iters, best.1)
+    }
+
+    /// The previous pose moved by the motion model's translation only (z from the ground when
+    /// the scan shows it): where a target without usable points is assumed to be.
+    fn coasted(&self) -> Pose {
+        let d = self.motion();
+        self.on_ground(self.pose.offset([d[0], d[1], 0.0, 0.0]))
+    }
+
+    /// `pose` with z set so the box bottom rests on the scan's ground (unchanged without one).
+    fn on_ground(&self, pose: Pose) -> Pose {
+        match self.ground {
+            Some(g) if self.cfg.ground_from_scan => Pose {
+                z: g.height(pose.x, pose.y) + self.ground_offset + 0.5 * self.size[2],
+                ..pose
+            },
+            _ => pose,
+        }
+    }
+
+    /// Fits the scan's ground under a box at `pose` (crop `scale`), or forgets it.
+    fn estimate_ground(&mut self, input: &[[f32; 3]], pose: Pose, scale: f32) {
+        self.ground = None;
+        if !(self.cfg.ground_from_scan && self.cfg.remove_ground) {
+            return;
+        }
+        let m = self.cfg.ground_margin;
+        let half = [
+            0.5 * self.size[0] * scale + m,
+            0.5 * self.size[1] * scale + m,
+        ];
+        // The box's own cells, grown by a cell's width or two: they may hold the car.
+        let inner = [0.5 * self.size[0] + 0.5, 0.5 * self.size[1] + 0.5];
+        let z_ref = pose.z - 0.5 * self.size[2] - self.ground_offset;
+        self.ground = self
+            .ground_grid
+            .fit(input, pose, half, inner, z_ref, GROUND_DEPTH);
+    }
+
+    /// The scan's ground plane found in the current frame, if any.
+    pub fn ground(&self) -> Option<GroundPlane> {
+        self.ground
     }
 
     /// The prediction moved in x, y so the frame's point centroid matches the history's
@@ -322,12 +539,30 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
     }
 
     /// The public code's motion model: previous pose plus the mean of 0.5 * average motion
-    /// and 0.5 * last motion.
+    /// and 0.5 * last motion. While coasting (recovery on) only the translation is applied.
     fn predict(&self) -> Pose {
         if !self.cfg.motion_model || self.frame <= 1 {
             return self.pose;
         }
-        let k = (self.frame - 1) as f32;
+        let d = self.motion();
+        if self.cfg.recovery && self.starved > 0 {
+            return self.pose.offset([d[0], d[1], 0.0, 0.0]);
+        }
+        self.pose.offset(d)
+    }
+
+    /// The motion model's step: 0.5 * mean motion + 0.5 * last motion, over the measured
+    /// motions (recovery on) or over every frame (off).
+    fn motion(&self) -> [f32; 4] {
+        let k = if self.cfg.recovery {
+            self.measured
+        } else {
+            self.frame.saturating_sub(1)
+        };
+        if k == 0 || !self.cfg.motion_model {
+            return [0.0; 4];
+        }
+        let k = k as f32;
         let mut d = [0.0f32; 4];
         for (di, (&s, &l)) in d
             .iter_mut()
@@ -335,20 +570,42 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         {
             *di = 0.5 * (s / k) + 0.5 * l;
         }
-        self.pose.offset(d)
+        d
     }
 
-    fn advance_motion(&mut self, new_pose: Pose) {
+    fn advance_motion(&mut self, new_pose: Pose, solved: bool) {
+        if self.cfg.recovery && !solved {
+            return;
+        }
+        // A solve after starved frames spans several frames: its motion per frame.
+        let frames = if self.cfg.recovery {
+            self.frame.saturating_sub(self.last_solved).max(1) as f32
+        } else {
+            1.0
+        };
         let m = [
-            new_pose.x - self.pose.x,
-            new_pose.y - self.pose.y,
-            new_pose.z - self.pose.z,
-            crate::geometry::wrap_angle(new_pose.yaw - self.pose.yaw),
+            (new_pose.x - self.pose_solved.x) / frames,
+            (new_pose.y - self.pose_solved.y) / frames,
+            (new_pose.z - self.pose_solved.z) / frames,
+            crate::geometry::wrap_angle(new_pose.yaw - self.pose_solved.yaw) / frames,
         ];
+        let m = if self.cfg.recovery {
+            m
+        } else {
+            [
+                new_pose.x - self.pose.x,
+                new_pose.y - self.pose.y,
+                new_pose.z - self.pose.z,
+                crate::geometry::wrap_angle(new_pose.yaw - self.pose.yaw),
+            ]
+        };
         self.last_motion = m;
         for (s, &v) in self.motion_sum.iter_mut().zip(m.iter()) {
             *s += v;
         }
+        self.measured = self.measured.saturating_add(1);
+        self.last_solved = self.frame;
+        self.pose_solved = new_pose;
     }
 
     /// Crops the input into `self.points`: inside the box enlarged by `scale` at `pose`, above
@@ -363,12 +620,22 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         ];
         let floor = -0.5 * self.size[2] + self.cfg.ground_clearance;
         let remove_ground = self.cfg.remove_ground;
+        let clearance = self.cfg.scan_ground_clearance;
+        let plane = if self.cfg.ground_from_scan {
+            self.ground
+        } else {
+            None
+        };
         let keep = |p: &[f32; 3]| {
             let o = frame.object(p);
+            let ground = match plane {
+                Some(g) => p[2] < g.height(p[0], p[1]) + clearance,
+                None => o[2] < floor,
+            };
             libm::fabsf(o[0]) <= half[0]
                 && libm::fabsf(o[1]) <= half[1]
                 && libm::fabsf(o[2]) <= half[2]
-                && !(remove_ground && o[2] < floor)
+                && !(remove_ground && ground)
         };
         let finite = |p: &[f32; 3]| p.iter().all(|v| v.is_finite());
         let mut invalid = 0u32;

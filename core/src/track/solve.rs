@@ -38,6 +38,24 @@ fn dot3(a: &[f32; 3], b: &[f32; 3]) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
+/// The nearest of `pts` to `p` within squared distance `max2` (the first of equals).
+fn nearest_within(pts: &[[f32; 3]], p: &[f32; 3], max2: f32) -> Option<[f32; 3]> {
+    let mut best = max2;
+    let mut hit = None;
+    for q in pts {
+        let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        if d2 < best {
+            best = d2;
+            hit = Some(*q);
+        }
+    }
+    hit
+}
+
+/// Smoothing width of the guarded regulariser's absolute values (code units).
+const CODE_L1_DELTA: f32 = 0.01;
+
 impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: usize>
     Tracker<'_, D, L, P, N, S>
 {
@@ -167,6 +185,23 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
                 loss += cfg.detection_weight * a;
             }
         }
+        if chamfer && cfg.frame_chamfer {
+            let (l, c) = self.frame_chamfer_terms(&frame, &mut ne, &mut grad);
+            loss += l;
+            chamfer_mean += c;
+        }
+        if let Some(g) = self.ground.filter(|_| cfg.ground_from_scan && cfg.ground_weight > 0.0) {
+            // The box bottom rests on the ground at the first frame's offset.
+            let bottom = pose.z - 0.5 * self.size[2] - self.ground_offset;
+            let r = (bottom - g.height(pose.x, pose.y)) * self.scale;
+            let (l, dl, w) = smooth_l1(r, cfg.sdf_delta);
+            let j = [-g.gx, -g.gy, 1.0, 0.0].map(|v| v * self.scale);
+            ne.add(&j, r, w * cfg.ground_weight);
+            for (gr, &jc) in grad.iter_mut().zip(j.iter()) {
+                *gr += cfg.ground_weight * dl * jc;
+            }
+            loss += cfg.ground_weight * l;
+        }
         PoseLinearisation {
             loss,
             chamfer: chamfer_mean,
@@ -175,16 +210,82 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         }
     }
 
+    /// The public code's single-frame Chamfer terms: the current points (object frame at
+    /// `frame`) against the previous and the first frame's points, both directions, each a
+    /// mean of squared offsets over the pairs within `chamfer_max_dist`, weighted by
+    /// `chamfer_weight`. Adds to `ne` and `grad`; returns (loss, mean of the four means).
+    fn frame_chamfer_terms(
+        &self,
+        frame: &Frame,
+        ne: &mut NormalEquations<4>,
+        grad: &mut [f32; 4],
+    ) -> (f32, f32) {
+        let cfg = self.cfg;
+        let n = self.n_points;
+        let mut cur = [[0.0f32; 3]; P];
+        for (o, p) in cur.iter_mut().zip(self.points.iter()).take(n) {
+            *o = frame.object(p);
+        }
+        let cur = cur.get(..n).unwrap_or(&[]);
+        let max2 = cfg.chamfer_max_dist * cfg.chamfer_max_dist;
+        let (mut loss, mut means) = (0.0f32, 0.0f32);
+        for set in [&self.prev_set, &self.first_set] {
+            let other = set.points();
+            for forward in [true, false] {
+                let mut sys = NormalEquations::<4>::new();
+                let mut g = [0.0f32; 4];
+                let (mut sum, mut matched) = (0.0f32, 0u32);
+                let (from, to) = if forward { (cur, other) } else { (other, cur) };
+                for a in from {
+                    let Some(b) = nearest_within(to, a, max2) else {
+                        continue;
+                    };
+                    // The residual is always (current point - other point); its Jacobian is
+                    // the current point's.
+                    let (o, q) = if forward { (*a, b) } else { (b, *a) };
+                    let jac = frame.jacobian(&o);
+                    matched += 1;
+                    for axis in 0..3 {
+                        let e = o.get(axis).copied().unwrap_or(0.0)
+                            - q.get(axis).copied().unwrap_or(0.0);
+                        let j = [0, 1, 2, 3].map(|c| {
+                            jac.get(c)
+                                .and_then(|col| col.get(axis))
+                                .copied()
+                                .unwrap_or(0.0)
+                        });
+                        sys.add(&j, e, 2.0);
+                        for (gr, &jc) in g.iter_mut().zip(j.iter()) {
+                            *gr += 2.0 * e * jc;
+                        }
+                        sum += e * e;
+                    }
+                }
+                if matched > 0 {
+                    let w = cfg.chamfer_weight / matched as f32;
+                    sys.scale(w);
+                    ne.add_system(&sys);
+                    for (gr, &gc) in grad.iter_mut().zip(g.iter()) {
+                        *gr += w * gc;
+                    }
+                    loss += cfg.chamfer_weight * sum / matched as f32;
+                    means += 0.25 * sum / matched as f32;
+                }
+            }
+        }
+        (loss, means)
+    }
+
     /// Levenberg-Marquardt on the pose, SDF-only iterations first; returns (pose, iterations,
-    /// Chamfer loss).
+    /// Chamfer loss, final loss).
     pub(super) fn solve_pose_lm(
         &mut self,
         start: Pose,
         detection: Option<&BoundingBox>,
-    ) -> (Pose, u16, f32) {
+    ) -> (Pose, u16, f32, f32) {
         let (mut pose, mut iters) = (start, 0);
         if self.cfg.use_shape_loss && self.cfg.coarse_iters > 0 {
-            let (p, i, _) = self.lm_phase(
+            let (p, i, _, _) = self.lm_phase(
                 start,
                 detection,
                 false,
@@ -194,14 +295,14 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             pose = p;
             iters += i;
         }
-        let (p, i, chamfer) = self.lm_phase(
+        let (p, i, chamfer, loss) = self.lm_phase(
             pose,
             detection,
             self.cfg.use_chamfer,
             self.cfg.sdf_outlier,
             self.cfg.pose_iters,
         );
-        (p, iters + i, chamfer)
+        (p, iters + i, chamfer, loss)
     }
 
     fn lm_phase(
@@ -211,7 +312,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         chamfer: bool,
         outlier: f32,
         max_iters: u16,
-    ) -> (Pose, u16, f32) {
+    ) -> (Pose, u16, f32, f32) {
         let mut best = start;
         let mut lin = self.linearise_pose_with(best, detection, chamfer, outlier);
         let mut mu = self.cfg.lm_damping;
@@ -232,7 +333,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
                 mu = (mu * 10.0).min(1.0 / MIN_DAMPING);
             }
         }
-        (best, iters, lin.chamfer)
+        (best, iters, lin.chamfer, lin.loss)
     }
 
     /// SGD on the pose with the public code's step schedule.
@@ -316,7 +417,15 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
     }
 
     fn code_prior(&self, z: &[f32; L]) -> f32 {
-        if self.cfg.use_regulariser && L > 0 {
+        if self.cfg.use_regulariser && self.cfg.guarded_adaptation && L > 0 {
+            let anchor = self.anchor_weight();
+            let mut sum = 0.0f32;
+            for (&v, &v0) in z.iter().zip(self.first_code.iter()) {
+                sum += self.cfg.code_reg_abs * smooth_l1(v, CODE_L1_DELTA).0;
+                sum += anchor * smooth_l1(v - v0, CODE_L1_DELTA).0;
+            }
+            sum / L as f32
+        } else if self.cfg.use_regulariser && L > 0 {
             let sq: f32 = z.iter().map(|v| v * v).sum();
             self.cfg.code_reg * sq / L as f32
         } else {
@@ -365,7 +474,27 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             }
             start += m;
         }
-        if self.cfg.use_regulariser && L > 0 {
+        if self.cfg.use_regulariser && self.cfg.guarded_adaptation && L > 0 {
+            // IRLS of the smooth absolute values: each component its own weighted residual.
+            let anchor = self.anchor_weight();
+            let inv_l = 1.0 / L as f32;
+            for k in 0..L {
+                let v = self.code.get(k).copied().unwrap_or(0.0);
+                let v0 = self.first_code.get(k).copied().unwrap_or(0.0);
+                let mut j = [0.0f32; L];
+                if let Some(e) = j.get_mut(k) {
+                    *e = 1.0;
+                }
+                let (_, d_abs, w_abs) = smooth_l1(v, CODE_L1_DELTA);
+                let (_, d_anc, w_anc) = smooth_l1(v - v0, CODE_L1_DELTA);
+                if want_system {
+                    ne.add(&j, v, self.cfg.code_reg_abs * w_abs * inv_l);
+                    ne.add(&j, v - v0, anchor * w_anc * inv_l);
+                } else if let Some(b) = ne.b.get_mut(k) {
+                    *b -= (self.cfg.code_reg_abs * d_abs + anchor * d_anc) * inv_l;
+                }
+            }
+        } else if self.cfg.use_regulariser && L > 0 {
             let w = 2.0 * self.cfg.code_reg / L as f32;
             if want_system {
                 ne.add_prior(&self.code, w);
@@ -421,6 +550,15 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
                     self.prepared = self.model.prepare(&self.code);
                 }
             }
+        }
+    }
+
+    /// The anchor term's weight: none before the first frame's code exists.
+    fn anchor_weight(&self) -> f32 {
+        if self.frame == 0 {
+            0.0
+        } else {
+            self.cfg.code_reg_anchor
         }
     }
 

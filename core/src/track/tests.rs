@@ -164,12 +164,20 @@ fn paper_preset_tracks_too() {
 
 #[test]
 fn pose_gradient_matches_finite_differences() {
+    for frame_chamfer in [false, true] {
+        pose_gradient_case(frame_chamfer);
+    }
+}
+
+fn pose_gradient_case(frame_chamfer: bool) {
     let dec = BoxDecoder {
         mean: [0.01, -0.01, 0.0],
     };
     let mut rng = SplitMix64::new(3);
     let obj = surface_points([0.0; 3], 400, &mut rng);
-    let mut tr = T::new(&dec, TrackerConfig::fast());
+    let mut cfg = TrackerConfig::fast();
+    cfg.frame_chamfer = frame_chamfer;
+    let mut tr = T::new(&dec, cfg);
     tr.init(&first_box(), &scan(true_pose(0), &obj));
     // Load frame 1's points and evaluate the loss around a perturbed pose.
     let truth = true_pose(1);
@@ -190,7 +198,7 @@ fn pose_gradient_matches_finite_differences() {
         let g = lin.grad[c];
         assert!(
             (g - fd).abs() <= 0.03 * fd.abs().max(g.abs()) + 1e-4,
-            "param {c}: analytic {g} vs fd {fd}"
+            "param {c} (frame Chamfer {frame_chamfer}): analytic {g} vs fd {fd}"
         );
     }
 }
@@ -202,7 +210,9 @@ fn shape_adaptation_lowers_history_residual() {
     let dec = BoxDecoder { mean: [0.0; 3] };
     let mut rng = SplitMix64::new(4);
     let obj = surface_points(truth_code, 600, &mut rng);
-    let mut cfg = TrackerConfig::fast();
+    // The unguarded adaptation (mean z^2 regulariser): the guarded one holds the code near
+    // the first frame's by design (`guarded_adaptation_holds_the_anchor`).
+    let mut cfg = TrackerConfig::fast_v1();
     cfg.init_code = false;
     let mut tr = T::new(&dec, cfg);
     tr.init(
@@ -306,4 +316,222 @@ fn static_memory_budget() {
     std::println!("DefaultTracker: {default} bytes, EmbeddedTracker: {embedded} bytes");
     assert!(default <= 256 * 1024, "{default}");
     assert!(embedded <= 64 * 1024, "{embedded}");
+}
+
+// --- Real-scan mechanisms on constructed scenes -------------------------------------------
+
+/// Ground height of the constructed road: a 4 % slope along x, 2 % camber along y, and a
+/// 15 cm curb beyond `y = curb_y`.
+fn road(x: f32, y: f32, curb_y: f32) -> f32 {
+    let base = -1.7 + 0.04 * (x - 10.0) - 0.02 * (y - 5.0);
+    if y > curb_y {
+        base + 0.15
+    } else {
+        base
+    }
+}
+
+/// Ground returns around `centre` (radius ~7 m), 2 cm noise, denser near the sensor side.
+fn road_points(centre: Pose, curb_y: f32, n: usize, rng: &mut SplitMix64) -> Vec<[f32; 3]> {
+    (0..n)
+        .map(|_| {
+            let (x, y) = (
+                centre.x + rng.uniform(-7.0, 7.0),
+                centre.y + rng.uniform(-5.0, 5.0),
+            );
+            [x, y, road(x, y, curb_y) + 0.02 * rng.normal()]
+        })
+        .filter(|p| {
+            // The car hides the road under it.
+            let o = centre.to_object(*p);
+            !(o[0].abs() < 2.2 && o[1].abs() < 1.0)
+        })
+        .collect()
+}
+
+/// The car's pose at frame `t` on the road (bottom on the ground, 1 m per frame along x).
+fn road_pose(t: usize, speed: f32) -> Pose {
+    let (x, y) = (10.0 + speed * t as f32, 5.0);
+    Pose::new(x, y, road(x, y, f32::INFINITY) + 0.8, 0.0)
+}
+
+fn pose_error(a: Pose, b: Pose) -> (f32, f32, f32) {
+    let dxy = libm::sqrtf((a.x - b.x).powi(2) + (a.y - b.y).powi(2));
+    (
+        dxy,
+        (a.z - b.z).abs(),
+        crate::geometry::wrap_angle(a.yaw - b.yaw).abs(),
+    )
+}
+
+#[test]
+fn sloped_curbed_ground_keeps_the_box_on_the_road() {
+    // A car on a sloped, cambered road with a curb 1.6 m beside it; its own points only above
+    // 10 cm (a LiDAR sees few tyre points). The box must not sink or rise.
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut rng = SplitMix64::new(11);
+    let obj = surface_points([0.0; 3], 500, &mut rng);
+    let curb_y = 5.0 + 1.6;
+    let frame_points = |t: usize, rng: &mut SplitMix64| {
+        let truth = road_pose(t, 1.0);
+        let mut pts = scan(truth, &obj);
+        pts.extend(road_points(truth, curb_y, 1500, rng));
+        pts
+    };
+    let mut tr = T::new(&dec, TrackerConfig::fast());
+    let first = BoundingBox::new(road_pose(0, 1.0), 4.4, 2.0, 1.6);
+    tr.init(&first, &frame_points(0, &mut rng));
+    let g = tr.ground().expect("the road is seen around the car");
+    let bottom = road_pose(0, 1.0).z - 0.8;
+    assert!((g.height(10.0, 5.0) - bottom).abs() < 0.05, "{g:?}");
+    for t in 1..25 {
+        let truth = road_pose(t, 1.0);
+        let r = tr.step(&frame_points(t, &mut rng), None);
+        let (dxy, dz, dyaw) = pose_error(r.pose, truth);
+        assert_eq!(r.health, Health::Ok, "frame {t}");
+        assert!(
+            dxy < 0.1 && dz < 0.05 && dyaw < 0.02,
+            "frame {t}: {dxy} m, dz {dz} m, {dyaw} rad"
+        );
+    }
+}
+
+#[test]
+fn a_parked_car_beside_the_target_does_not_capture_it() {
+    // A second, identical car parked 2.4 m to the side (its near face inside the 1.5x crop),
+    // on the same road; the target passes it at 1 m per frame.
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut rng = SplitMix64::new(12);
+    let obj = surface_points([0.0; 3], 500, &mut rng);
+    let parked_pose = {
+        let p = road_pose(8, 1.0);
+        Pose::new(p.x, p.y - 2.4, road(p.x, p.y - 2.4, f32::INFINITY) + 0.8, 0.0)
+    };
+    let parked = scan(parked_pose, &obj);
+    let mut tr = T::new(&dec, TrackerConfig::fast());
+    let mut frame_points = |t: usize| {
+        let truth = road_pose(t, 1.0);
+        let mut pts = scan(truth, &obj);
+        pts.extend(parked.iter().copied());
+        pts.extend(road_points(truth, f32::INFINITY, 1500, &mut rng));
+        pts
+    };
+    let first = BoundingBox::new(road_pose(0, 1.0), 4.4, 2.0, 1.6);
+    let p0 = frame_points(0);
+    tr.init(&first, &p0);
+    for t in 1..18 {
+        let truth = road_pose(t, 1.0);
+        let r = tr.step(&frame_points(t), None);
+        let (dxy, dz, dyaw) = pose_error(r.pose, truth);
+        assert!(
+            dxy < 0.15 && dz < 0.05 && dyaw < 0.06,
+            "frame {t}: {dxy} m, dz {dz} m, {dyaw} rad"
+        );
+    }
+}
+
+#[test]
+fn an_occluded_target_coasts_and_is_reacquired() {
+    // Frames 6-15 carry only the road (the target is hidden); it comes back at frame 16.
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut rng = SplitMix64::new(13);
+    let obj = surface_points([0.0; 3], 500, &mut rng);
+    let mut tr = T::new(&dec, TrackerConfig::fast());
+    let first = BoundingBox::new(road_pose(0, 1.0), 4.4, 2.0, 1.6);
+    let mut frame_points = |t: usize, visible: bool| {
+        let truth = road_pose(t, 1.0);
+        let mut pts = if visible { scan(truth, &obj) } else { Vec::new() };
+        pts.extend(road_points(truth, f32::INFINITY, 1500, &mut rng));
+        pts
+    };
+    let p0 = frame_points(0, true);
+    tr.init(&first, &p0);
+    for t in 1..=25 {
+        let visible = !(6..=15).contains(&t);
+        let truth = road_pose(t, 1.0);
+        let r = tr.step(&frame_points(t, visible), None);
+        let (dxy, dz, dyaw) = pose_error(r.pose, truth);
+        if visible {
+            assert_eq!(r.health, Health::Ok, "frame {t}");
+        } else {
+            // Coasting on translation: heading and height stay put, no drift away.
+            assert!(dz < 0.05 && dyaw < 0.02, "frame {t}: dz {dz}, {dyaw} rad");
+            assert!(dxy < 1.0, "frame {t}: {dxy} m");
+        }
+        if t >= 17 {
+            assert!(
+                dxy < 0.1 && dz < 0.05 && dyaw < 0.02,
+                "frame {t}: {dxy} m, dz {dz} m, {dyaw} rad"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_target_moving_two_metres_a_frame_from_frame_zero() {
+    // No velocity is known at frame 1: the registration must find the 2 m jump.
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut rng = SplitMix64::new(14);
+    let obj = surface_points([0.0; 3], 500, &mut rng);
+    let mut frame_points = |t: usize| {
+        let truth = road_pose(t, 2.0);
+        let mut pts = scan(truth, &obj);
+        pts.extend(road_points(truth, f32::INFINITY, 1500, &mut rng));
+        pts
+    };
+    let first = BoundingBox::new(road_pose(0, 2.0), 4.4, 2.0, 1.6);
+    let p0 = frame_points(0);
+    let mut tr = T::new(&dec, TrackerConfig::fast());
+    tr.init(&first, &p0);
+    for t in 1..12 {
+        let truth = road_pose(t, 2.0);
+        let r = tr.step(&frame_points(t), None);
+        let (dxy, dz, dyaw) = pose_error(r.pose, truth);
+        assert!(
+            dxy < 0.1 && dz < 0.05 && dyaw < 0.02,
+            "frame {t}: {dxy} m, dz {dz} m, {dyaw} rad"
+        );
+    }
+}
+
+#[test]
+fn multi_start_recovers_from_a_bad_prediction() {
+    // The motion model's prediction is thrown 1.5 m sideways by a mistaken frame (a sudden
+    // stop): the solve from it ends with a high loss, the centroid start does not.
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut rng = SplitMix64::new(15);
+    let obj = surface_points([0.0; 3], 500, &mut rng);
+    let cfg = TrackerConfig::fast();
+    let mut tr = T::new(&dec, cfg);
+    let first = BoundingBox::new(road_pose(0, 1.0), 4.4, 2.0, 1.6);
+    tr.init(&first, &scan(road_pose(0, 1.0), &obj));
+    for t in 1..6 {
+        tr.step(&scan(road_pose(t, 1.0), &obj), None);
+    }
+    // The car stops dead at frame 5's pose: the prediction overshoots by about 1 m.
+    let stopped = road_pose(5, 1.0);
+    let r = tr.step(&scan(stopped, &obj), None);
+    let (dxy, _, dyaw) = pose_error(r.pose, stopped);
+    assert!(dxy < 0.1 && dyaw < 0.02, "{dxy} m, {dyaw} rad");
+}
+
+#[test]
+fn guarded_adaptation_holds_the_anchor() {
+    // A frame whose points fit the shape badly (a box of the wrong size at the right pose)
+    // must not teach the code; good frames still may.
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut rng = SplitMix64::new(16);
+    let obj = surface_points([0.0; 3], 500, &mut rng);
+    let wrong = surface_points([0.06, -0.05, 0.04], 500, &mut rng);
+    let mut tr = T::new(&dec, TrackerConfig::fast());
+    let first = BoundingBox::new(road_pose(0, 0.0), 4.4, 2.0, 1.6);
+    tr.init(&first, &scan(road_pose(0, 0.0), &obj));
+    for _ in 1..5 {
+        let r = tr.step(&scan(road_pose(0, 0.0), &obj), None);
+        assert!(r.shape_updated, "good frames adapt");
+    }
+    let code = *tr.code();
+    let r = tr.step(&scan(road_pose(0, 0.0), &wrong), None);
+    assert!(!r.shape_updated, "loss {}", r.sdf_loss);
+    assert_eq!(*tr.code(), code);
 }
