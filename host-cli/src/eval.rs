@@ -39,6 +39,8 @@ pub struct EvalConfig {
     /// Track on the int8 model (the shape is then meshed from the f32 decoder at the final
     /// code).
     pub int8: bool,
+    /// Mesh and score the shape (off: tracking scores only, much faster).
+    pub score_shape: bool,
 }
 
 /// The baseline's tracker settings: point-to-point ICP against the aggregated history with the
@@ -67,6 +69,7 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
         subset: 1,
         embedded: false,
         int8: false,
+        score_shape: true,
     };
     let fast = TrackerConfig::fast();
     let mut rows = vec![row("full (fast)", fast)];
@@ -117,6 +120,7 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
         subset: 1,
         embedded: false,
         int8: false,
+        score_shape: true,
     });
     let mut embedded = row("embedded capacities (fast)", fast);
     embedded.embedded = true;
@@ -149,6 +153,12 @@ pub struct TrackletInfo {
     pub mean_distance: f64,
     /// "easy", "medium" or "hard".
     pub difficulty: &'static str,
+    /// "synthetic" (a simulated scene), "real" (a simulated target in a recorded scan) or
+    /// "recorded" (a log the simulator did not make).
+    pub background: &'static str,
+    /// "family" (a held-out shape of the training family), "outside" (a vehicle built
+    /// another way) or "recorded".
+    pub shape_source: &'static str,
 }
 
 /// Mean distance of the target from the sensor: the simulator records it in its metadata
@@ -189,12 +199,26 @@ pub fn tracklet_info(name: &str, t: &Tracklet, track_id: &str) -> TrackletInfo {
     } else {
         counts.iter().sum::<f64>() / counts.len() as f64
     };
+    let sim = t.metadata.get(crate::sim::SIM_METADATA);
+    let background = match sim {
+        None => "recorded",
+        Some(m) if m.contains_key("background") => "real",
+        Some(_) => "synthetic",
+    };
+    let shape_source = match sim.map(|m| m.get("shape_source").map(String::as_str)) {
+        None => "recorded",
+        Some(Some("outside")) => "outside",
+        Some(_) => "family",
+    };
     TrackletInfo {
         name: name.into(),
         frames: t.scans.len(),
         mean_points_first10,
         mean_distance: mean_distance(t, &gt),
+        // Set over the whole suite by `assign_difficulty`.
         difficulty: "medium",
+        background,
+        shape_source,
     }
 }
 
@@ -256,7 +280,13 @@ where
         track(model, t, opts)
     }
     .ok()?;
-    Some(score_run(index, t, &run, model, cfg.shape))
+    Some(score_run(
+        index,
+        t,
+        &run,
+        model,
+        cfg.score_shape.then_some(cfg.shape),
+    ))
 }
 
 /// Scores a run against the log's ground truth.
@@ -265,7 +295,7 @@ pub fn score_run<D>(
     t: &Tracklet,
     run: &TrackRun,
     model: &D,
-    shape: ShapeSource,
+    shape: Option<ShapeSource>,
 ) -> TrackletScore
 where
     D: SdfDecoder<64> + Sync,
@@ -280,7 +310,10 @@ where
             dists.push(sdftrack_core::metrics::center_distance(g, &f.result.bbox));
         }
     }
-    let shape = crate::shape_eval::score_tracklet_shape(t, run, model, shape);
+    let shape = match shape {
+        Some(source) => crate::shape_eval::score_tracklet_shape(t, run, model, source),
+        None => None,
+    };
     TrackletScore {
         index,
         ious,

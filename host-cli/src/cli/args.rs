@@ -210,6 +210,9 @@ pub struct EvalArgs {
     /// Only these rows (comma separated names, e.g. "full (fast),baseline (ICP)").
     #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
+    /// Skip the shape scores (meshing): tracking tables only, several times faster.
+    #[arg(long)]
+    pub no_shape: bool,
     /// A model file instead of the shipped one.
     #[arg(long)]
     pub model: Option<PathBuf>,

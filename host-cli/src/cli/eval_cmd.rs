@@ -47,7 +47,24 @@ struct Row {
     groups: BTreeMap<&'static str, GroupScores>,
 }
 
-const GROUPS: [&str; 4] = ["all", "easy", "medium", "hard"];
+/// The groups every row is pooled over: the difficulty split, then the background and the
+/// target's shape source.
+const GROUPS: [&str; 10] = [
+    "all", "easy", "medium", "hard", "synthetic", "real", "family", "outside", "real hard",
+    "recorded",
+];
+
+fn in_group(g: &str, i: &TrackletInfo) -> bool {
+    match g {
+        "all" => true,
+        "easy" | "medium" | "hard" => i.difficulty == g,
+        "synthetic" | "real" => i.background == g,
+        "family" | "outside" => i.shape_source == g,
+        "real hard" => i.background == "real" && i.difficulty == "hard",
+        "recorded" => i.background == "recorded",
+        _ => false,
+    }
+}
 
 fn groups(scores: &[TrackletScore], infos: &[TrackletInfo]) -> BTreeMap<&'static str, GroupScores> {
     GROUPS
@@ -55,11 +72,7 @@ fn groups(scores: &[TrackletScore], infos: &[TrackletInfo]) -> BTreeMap<&'static
         .map(|&g| {
             (
                 g,
-                pool(
-                    scores
-                        .iter()
-                        .filter(|s| g == "all" || infos[s.index].difficulty == g),
-                ),
+                pool(scores.iter().filter(|s| in_group(g, &infos[s.index]))),
             )
         })
         .collect()
@@ -81,6 +94,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let mut configs = standard_configs(a.paper_subset);
     for c in &mut configs {
         c.subset *= a.every.max(1);
+        c.score_shape = !a.no_shape;
     }
     if !a.only.is_empty() {
         configs.retain(|c| a.only.iter().any(|o| o == &c.name));
@@ -220,6 +234,33 @@ fn markdown(rows: &[Row], infos: &[TrackletInfo]) -> String {
             g("medium"),
             g("hard"),
             f1(r.groups["all"].fps)
+        );
+    }
+    let count_in = |g: &str| infos.iter().filter(|i| in_group(g, i)).count();
+    let _ = writeln!(
+        s,
+        "\n## By background and target shape (Success / Precision)\n\nsynthetic: simulated scenes; real: simulated targets in recorded scans; family: held-out shapes of the training family; outside: vehicles built another way.\n\n| configuration | synthetic ({}) | real ({}) | real, hard ({}) | family ({}) | outside ({}) |\n|---|---|---|---|---|---|",
+        count_in("synthetic"),
+        count_in("real"),
+        count_in("real hard"),
+        count_in("family"),
+        count_in("outside")
+    );
+    for r in rows {
+        let g = |k: &str| match r.groups.get(k) {
+            Some(v) if v.tracklets > 0 => format!("{} / {}", f1(v.success), f1(v.precision)),
+            _ => "-".to_string(),
+        };
+        let _ = writeln!(
+            s,
+            "| {}{} | {} | {} | {} | {} | {} |",
+            r.name,
+            subset_note(r, n),
+            g("synthetic"),
+            g("real"),
+            g("real hard"),
+            g("family"),
+            g("outside")
         );
     }
     let _ = writeln!(s, "\n## Accuracy / Robustness\n\n| configuration | All | Easy | Medium | Hard |\n|---|---|---|---|---|");
