@@ -358,7 +358,7 @@ pub fn voxel_down_sample(points: &[[f32; 3]], voxel: f64) -> Vec<[f32; 3]> {
         .filter(|p| p.iter().all(|c| c.is_finite()))
         .copied()
         .collect();
-    if finite.is_empty() || !(voxel > 0.0 && voxel.is_finite()) {
+    if finite.is_empty() || voxel.is_nan() || voxel <= 0.0 || voxel.is_infinite() {
         return finite;
     }
     let mut lo = [f64::INFINITY; 3];
@@ -367,13 +367,17 @@ pub fn voxel_down_sample(points: &[[f32; 3]], voxel: f64) -> Vec<[f32; 3]> {
             lo[k] = lo[k].min(f64::from(p[k]));
         }
     }
-    let origin = [lo[0] - 0.5 * voxel, lo[1] - 0.5 * voxel, lo[2] - 0.5 * voxel];
+    let origin = [
+        lo[0] - 0.5 * voxel,
+        lo[1] - 0.5 * voxel,
+        lo[2] - 0.5 * voxel,
+    ];
     let mut cells: BTreeMap<[i64; 3], ([f64; 3], u32)> = BTreeMap::new();
     for p in &finite {
         let key = [0, 1, 2].map(|k| ((f64::from(p[k]) - origin[k]) / voxel).floor() as i64);
         let cell = cells.entry(key).or_insert(([0.0; 3], 0));
-        for k in 0..3 {
-            cell.0[k] += f64::from(p[k]);
+        for (sum, &c) in cell.0.iter_mut().zip(p.iter()) {
+            *sum += f64::from(c);
         }
         cell.1 += 1;
     }
@@ -533,12 +537,7 @@ fn predict(poses: &[Pose]) -> Pose {
     match poses {
         [] => Pose::default(),
         [p] => *p,
-        [.., a, b] => b.offset([
-            b.x - a.x,
-            b.y - a.y,
-            b.z - a.z,
-            wrap_angle(b.yaw - a.yaw),
-        ]),
+        [.., a, b] => b.offset([b.x - a.x, b.y - a.y, b.z - a.z, wrap_angle(b.yaw - a.yaw)]),
     }
 }
 
@@ -605,24 +604,20 @@ pub fn track_icp_with(
             }
         };
         let n = current.object.len();
-        // The model grows by the points in the (unenlarged) box at the estimated pose; at
-        // frame 0 that is the current crop itself.
-        let added = if i == 0 && cfg.model_crop_scale == cfg.first_crop_scale {
-            current.object.iter().map(to_f32).collect::<Vec<_>>()
+        // The model grows by the points in the box at the estimated pose; at frame 0 that is
+        // the first crop itself.
+        if i == 0 {
+            model.extend(current.object.iter().map(to_f32));
         } else {
-            crop(
+            let added = crop(
                 &scan.points,
                 pose,
                 size,
                 cfg.model_crop_scale,
                 cfg.ground_clearance,
-            )
-            .object
-            .iter()
-            .map(to_f32)
-            .collect()
-        };
-        model.extend_from_slice(&added);
+            );
+            model.extend(added.object.iter().map(to_f32));
+        }
         model = voxel_down_sample(&model, cfg.voxel);
         poses.push(pose);
         frames.push(TrackedFrame {

@@ -63,8 +63,14 @@ fn rand_m3(r: &mut SplitMix64) -> M3 {
 fn check_svd(a: &M3) {
     let svd = svd3(*a);
     let i3 = Rigid::IDENTITY.r;
-    assert!(max_diff(&mat_mul(&transpose(&svd.u), &svd.u), &i3) < 1e-12, "U orthonormal");
-    assert!(max_diff(&mat_mul(&transpose(&svd.v), &svd.v), &i3) < 1e-12, "V orthonormal");
+    assert!(
+        max_diff(&mat_mul(&transpose(&svd.u), &svd.u), &i3) < 1e-12,
+        "U orthonormal"
+    );
+    assert!(
+        max_diff(&mat_mul(&transpose(&svd.v), &svd.v), &i3) < 1e-12,
+        "V orthonormal"
+    );
     assert!(svd.s[0] >= svd.s[1] && svd.s[1] >= svd.s[2] && svd.s[2] >= 0.0);
     let mut us = svd.u;
     for row in us.iter_mut() {
@@ -73,7 +79,10 @@ fn check_svd(a: &M3) {
         }
     }
     let back = mat_mul(&us, &transpose(&svd.v));
-    assert!(max_diff(&back, a) < 1e-12, "reconstruction {back:?} vs {a:?}");
+    assert!(
+        max_diff(&back, a) < 1e-12,
+        "reconstruction {back:?} vs {a:?}"
+    );
 }
 
 #[test]
@@ -140,7 +149,10 @@ fn kabsch_recovers_a_known_rigid_transform() {
 
 #[test]
 fn projection_keeps_yaw_and_translation_and_planar_composes() {
-    let tilt = mat_mul(&axis_angle([0.0, 0.0, 1.0], 0.4), &axis_angle([1.0, 0.0, 0.0], 0.05));
+    let tilt = mat_mul(
+        &axis_angle([0.0, 0.0, 1.0], 0.4),
+        &axis_angle([1.0, 0.0, 0.0], 0.05),
+    );
     let p = Planar::project(&Rigid {
         r: tilt,
         t: [0.1, 0.2, 0.3],
@@ -176,7 +188,10 @@ fn compose_moves_the_object_frame_by_the_registration() {
         let expect = x.apply(q.map(f64::from));
         let got = new.to_object(world);
         for k in 0..3 {
-            assert!((f64::from(got[k]) - expect[k]).abs() < 1e-5, "{got:?} {expect:?}");
+            assert!(
+                (f64::from(got[k]) - expect[k]).abs() < 1e-5,
+                "{got:?} {expect:?}"
+            );
         }
     }
 }
@@ -316,6 +331,10 @@ fn recovers_a_turning_car_on_the_ground() {
         assert_eq!(f.result.bbox.l, CAR[0]);
         assert!(f.code.is_empty());
     }
+    eprintln!(
+        "synthetic car: worst error {worst_d:.4} m, {:.3} deg",
+        worst_yaw.to_degrees()
+    );
     assert!(
         worst_d < 0.05 && worst_yaw < 0.5f32.to_radians(),
         "worst error {worst_d} m, {} deg",
@@ -324,8 +343,14 @@ fn recovers_a_turning_car_on_the_ground() {
     // Every frame after the first ran ICP; the model holds no ground (all above the
     // clearance) and is one point per 5 cm voxel.
     assert!(run.frames[1..].iter().all(|f| f.result.iterations > 0));
-    assert!(run.history.iter().all(|p| p[2] >= -0.5 * CAR[2] + 0.25 - 1e-6));
-    assert_eq!(voxel_down_sample(&run.history, 0.05).len(), run.history.len());
+    assert!(run
+        .history
+        .iter()
+        .all(|p| p[2] >= -0.5 * CAR[2] + 0.25 - 1e-6));
+    assert_eq!(
+        voxel_down_sample(&run.history, 0.05).len(),
+        run.history.len()
+    );
 }
 
 #[test]
@@ -369,10 +394,22 @@ fn errors_and_keep_points() {
         ..TrackOptions::default()
     };
     let run = track_icp(&t, &opts).unwrap();
-    for f in &run.frames {
+    let poses: Vec<Pose> = run.frames.iter().map(|f| f.result.pose).collect();
+    for (i, f) in run.frames.iter().enumerate() {
         assert_eq!(f.object_points.len(), usize::from(f.result.points_used));
-        let b = f.result.bbox;
-        assert!(f.object_points.iter().all(|p| b.contains(*p, 1.5 + 1e-3)));
+        assert!(f.result.points_used > 100);
+        // Frame 0 crops the given box, later frames the 1.5x box at the prediction.
+        let (pose, scale) = if i == 0 {
+            (poses[0], 1.0)
+        } else {
+            (predict(&poses[..i]), 1.5)
+        };
+        let b = BoundingBox::new(pose, CAR[0], CAR[1], CAR[2]);
+        assert!(f.object_points.iter().all(|p| b.contains(*p, scale + 1e-4)));
+        assert!(f
+            .object_points
+            .iter()
+            .all(|p| pose.to_object(*p)[2] >= -0.5 * CAR[2] + 0.25 - 1e-4));
     }
 }
 
@@ -399,7 +436,9 @@ fn simulated_mini_tracklet_mean_iou_and_determinism() {
         run.frames.len() as f64 / run.seconds
     );
     assert!(ious.len() >= 15);
-    assert!(mean > 0.0, "mean IoU {mean}");
+    // Measured 0.962 (the car at 8 m, followed); the SDF-free tracker baseline is the bar
+    // this must clear in `sdftrack eval`, this only guards against a regression.
+    assert!(mean > 0.9, "mean IoU {mean}");
     let again = track_icp(&t, &TrackOptions::default()).unwrap();
     for (a, b) in run.frames.iter().zip(again.frames.iter()) {
         assert_eq!(a.result, b.result);
