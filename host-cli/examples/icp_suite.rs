@@ -1,9 +1,54 @@
-//! Tracks a simulated suite with the standard ICP baseline and prints each tracklet's mean IoU
-//! and the tracking speed: `cargo run --release --example icp_suite -- [mini|standard] [SEED]`.
+//! Tracks a simulated suite with the standard ICP baseline, and for comparison with the
+//! tracker at `eval::baseline_config` (SDF term off), and prints each tracklet's mean IoU and
+//! the tracking speed: `cargo run --release --example icp_suite -- [mini|standard] [SEED]`.
 
+use sdftrack::core::model::DefaultMlp;
 use sdftrack::icp::track_icp;
-use sdftrack::pipeline::{ground_truth, TrackOptions};
+use sdftrack::log::Tracklet;
+use sdftrack::pipeline::{ground_truth, track, TrackOptions, TrackRun};
 use sdftrack::sim::{simulate, suite, SuiteKind};
+
+/// Totals of one method over the suite.
+#[derive(Debug, Default)]
+struct Totals {
+    frames: usize,
+    seconds: f64,
+    iou_sum: f64,
+    scored: usize,
+}
+
+impl Totals {
+    /// Adds a run; returns its mean IoU (frames after the first with a ground-truth box).
+    fn add(&mut self, t: &Tracklet, run: &TrackRun) -> f64 {
+        let gt = ground_truth(t, &run.track_id);
+        let ious: Vec<f64> = run
+            .frames
+            .iter()
+            .zip(gt.iter())
+            .skip(1)
+            .filter_map(|(f, g)| {
+                g.as_ref()
+                    .map(|g| f64::from(sdftrack::core::metrics::iou_3d(g, &f.result.bbox)))
+            })
+            .collect();
+        self.frames += run.frames.len();
+        self.seconds += run.seconds;
+        self.iou_sum += ious.iter().sum::<f64>();
+        self.scored += ious.len();
+        ious.iter().sum::<f64>() / ious.len().max(1) as f64
+    }
+
+    fn line(&self, name: &str) -> String {
+        format!(
+            "{name}: mean IoU {:.3} over {} frames, {:.1} frames/s ({} frames, {:.2} s)",
+            self.iou_sum / self.scored.max(1) as f64,
+            self.scored,
+            self.frames as f64 / self.seconds.max(1e-12),
+            self.frames,
+            self.seconds
+        )
+    }
+}
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -23,55 +68,50 @@ fn main() {
             std::process::exit(2);
         }
     };
-    let (mut frames, mut seconds, mut iou_sum, mut scored) = (0usize, 0.0f64, 0.0f64, 0usize);
+    // The old baseline does not evaluate the decoder (SDF term and code off): any will do.
+    let decoder = Box::new(DefaultMlp::zeroed());
+    let old_opts = TrackOptions {
+        config: sdftrack::eval::baseline_config(),
+        ..TrackOptions::default()
+    };
+    let (mut icp, mut old) = (Totals::default(), Totals::default());
     for spec in suite(kind, seed) {
         let t = simulate(&spec);
-        let run = match track_icp(&t, &TrackOptions::default()) {
-            Ok(run) => run,
-            Err(e) => {
+        let (run, old_run) = match (
+            track_icp(&t, &TrackOptions::default()),
+            track(&*decoder, &t, &old_opts),
+        ) {
+            (Ok(a), Ok(b)) => (a, b),
+            (Err(e), _) | (_, Err(e)) => {
                 eprintln!("tracklet {}: {e}", spec.index);
                 continue;
             }
         };
-        let gt = ground_truth(&t, &run.track_id);
-        let ious: Vec<f64> = run
-            .frames
-            .iter()
-            .zip(gt.iter())
-            .skip(1)
-            .filter_map(|(f, g)| {
-                g.as_ref()
-                    .map(|g| f64::from(sdftrack::core::metrics::iou_3d(g, &f.result.bbox)))
-            })
-            .collect();
-        let mean = ious.iter().sum::<f64>() / ious.len().max(1) as f64;
-        let pts = run
-            .frames
-            .iter()
-            .map(|f| f64::from(f.result.points_used))
-            .sum::<f64>()
-            / run.frames.len().max(1) as f64;
-        let iters = run
-            .frames
-            .iter()
-            .map(|f| f64::from(f.result.iterations))
-            .sum::<f64>()
-            / run.frames.len().max(1) as f64;
+        let mean = icp.add(&t, &run);
+        let old_mean = old.add(&t, &old_run);
+        let per_frame = |v: f64| v / run.frames.len().max(1) as f64;
+        let pts = per_frame(
+            run.frames
+                .iter()
+                .map(|f| f64::from(f.result.points_used))
+                .sum(),
+        );
+        let iters = per_frame(
+            run.frames
+                .iter()
+                .map(|f| f64::from(f.result.iterations))
+                .sum(),
+        );
         println!(
-            "tracklet {:2} ({:4.1} m): mean IoU {mean:.3}, {pts:6.0} points/frame, {iters:5.1} ICP iterations/frame, model {} points, {:.1} frames/s",
+            "tracklet {:2} ({:4.1} m): ICP mean IoU {mean:.3} (old baseline {old_mean:.3}), \
+             {pts:.0} points/frame, {iters:.1} ICP iterations/frame, model {} points, \
+             {:.1} frames/s",
             spec.index,
             spec.distance,
             run.history.len(),
             run.frames.len() as f64 / run.seconds
         );
-        frames += run.frames.len();
-        seconds += run.seconds;
-        iou_sum += ious.iter().sum::<f64>();
-        scored += ious.len();
     }
-    println!(
-        "all: mean IoU {:.3} over {scored} frames, {:.1} frames/s ({frames} frames, {seconds:.2} s)",
-        iou_sum / scored.max(1) as f64,
-        frames as f64 / seconds.max(1e-12)
-    );
+    println!("{}", icp.line("ICP (standard)"));
+    println!("{}", old.line("old baseline (tracker, SDF off)"));
 }
