@@ -407,12 +407,31 @@ pub struct Registration {
     pub iterations: usize,
 }
 
+/// A registration target: its points and their kd-tree.
+#[derive(Debug, Clone)]
+pub struct Target {
+    points: Vec<[f32; 3]>,
+    tree: KdTree,
+}
+
+impl Target {
+    /// Indexes `points` (non-finite ones are never matched).
+    pub fn new(points: Vec<[f32; 3]>) -> Self {
+        let tree = KdTree::new(&points);
+        Self { points, tree }
+    }
+
+    /// The points.
+    pub fn points(&self) -> &[[f32; 3]] {
+        &self.points
+    }
+}
+
 /// Correspondences of `source` moved by `x`: nearest target point within `max_dist`.
 /// Returns (fitness, inlier RMSE) and fills the moved source points and their matches.
 fn correspond(
     source: &[[f64; 3]],
-    target: &[[f32; 3]],
-    tree: &KdTree,
+    target: &Target,
     x: &Planar,
     max_dist: f64,
     src_out: &mut Vec<[f64; 3]>,
@@ -424,13 +443,13 @@ fn correspond(
     let mut err2 = 0.0f64;
     for p in source {
         let q = x.apply(*p);
-        let Some((j, d2)) = tree.nearest([q[0] as f32, q[1] as f32, q[2] as f32]) else {
+        let near = target.tree.nearest([q[0] as f32, q[1] as f32, q[2] as f32]);
+        let Some((t, d2)) = near.and_then(|(j, d2)| Some((target.points.get(j)?, d2))) else {
             continue;
         };
         if d2 <= max2 {
             err2 += d2;
             src_out.push(q);
-            let t = target[j];
             dst_out.push([f64::from(t[0]), f64::from(t[1]), f64::from(t[2])]);
         }
     }
@@ -441,7 +460,7 @@ fn correspond(
     (n / source.len() as f64, (err2 / n).sqrt())
 }
 
-/// Registers `source` to `target` (whose kd-tree is `tree`) from `init`, stage by stage, each
+/// Registers `source` to `target` from `init`, stage by stage, each
 /// stage as Open3D's `registration_icp` with `TransformationEstimationPointToPoint`, the update
 /// projected to 4-DoF.
 ///
@@ -449,8 +468,7 @@ fn correspond(
 /// "relative" thresholds; so does this.
 pub fn register(
     source: &[[f64; 3]],
-    target: &[[f32; 3]],
-    tree: &KdTree,
+    target: &Target,
     init: Planar,
     cfg: &IcpConfig,
 ) -> Registration {
@@ -459,12 +477,12 @@ pub fn register(
     let (mut fitness, mut rmse) = (0.0, 0.0);
     let mut iterations = 0usize;
     for &max_dist in &cfg.stages {
-        (fitness, rmse) = correspond(source, target, tree, &x, max_dist, &mut src, &mut dst);
+        (fitness, rmse) = correspond(source, target, &x, max_dist, &mut src, &mut dst);
         for _ in 0..cfg.max_iterations {
             let update = Planar::project(&kabsch(&src, &dst));
             x = update.after(&x);
             iterations += 1;
-            let (f, r) = correspond(source, target, tree, &x, max_dist, &mut src, &mut dst);
+            let (f, r) = correspond(source, target, &x, max_dist, &mut src, &mut dst);
             let converged =
                 (f - fitness).abs() < cfg.relative_fitness && (r - rmse).abs() < cfg.relative_rmse;
             (fitness, rmse) = (f, r);
@@ -595,8 +613,9 @@ pub fn track_icp_with(
                 cfg.ground_clearance,
             );
             if c.object.len() >= cfg.min_points {
-                let tree = KdTree::new(&model);
-                let reg = register(&c.object, &model, &tree, Planar::default(), cfg);
+                let target = Target::new(std::mem::take(&mut model));
+                let reg = register(&c.object, &target, Planar::default(), cfg);
+                model = target.points;
                 let pose = compose(predicted, &reg.transform);
                 (pose, c, reg.iterations, reg.inlier_rmse * reg.inlier_rmse)
             } else {

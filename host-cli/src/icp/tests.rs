@@ -316,6 +316,52 @@ fn synthetic_tracklet(frames: usize, car_points: usize, seed: u64) -> (Tracklet,
 }
 
 #[test]
+fn register_recovers_a_known_planar_offset() {
+    let mut r = SplitMix64::new(21);
+    let model: Vec<[f32; 3]> = (0..1500).map(|_| car_surface_point(&mut r)).collect();
+    let truth = Planar {
+        yaw: 0.12,
+        t: [0.25, -0.15, 0.05],
+    };
+    // Source points are the model seen from a pose off by `truth`'s inverse: `truth` maps them
+    // back onto the model.
+    let (s, c) = (-truth.yaw).sin_cos();
+    let source: Vec<[f64; 3]> = model
+        .iter()
+        .map(|p| {
+            let d = [
+                f64::from(p[0]) - truth.t[0],
+                f64::from(p[1]) - truth.t[1],
+                f64::from(p[2]) - truth.t[2],
+            ];
+            [c * d[0] - s * d[1], s * d[0] + c * d[1], d[2]]
+        })
+        .collect();
+    let reg = register(
+        &source,
+        &Target::new(model),
+        Planar::default(),
+        &IcpConfig::default(),
+    );
+    assert!((reg.transform.yaw - truth.yaw).abs() < 1e-6, "{reg:?}");
+    for k in 0..3 {
+        assert!((reg.transform.t[k] - truth.t[k]).abs() < 1e-5, "{reg:?}");
+    }
+    assert_eq!(reg.fitness, 1.0);
+    assert!(reg.inlier_rmse < 1e-5);
+    assert!(reg.iterations >= 3 && reg.iterations <= 90);
+    // An empty target matches nothing: the start is kept.
+    let none = register(
+        &source,
+        &Target::new(Vec::new()),
+        truth,
+        &IcpConfig::default(),
+    );
+    assert_eq!(none.transform, truth);
+    assert_eq!((none.fitness, none.inlier_rmse), (0.0, 0.0));
+}
+
+#[test]
 fn recovers_a_turning_car_on_the_ground() {
     let (t, truth) = synthetic_tracklet(25, 2500, 3);
     let run = track_icp(&t, &TrackOptions::default()).unwrap();
