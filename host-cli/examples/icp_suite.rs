@@ -1,9 +1,9 @@
 //! Tracks a simulated suite with the standard ICP baseline, and for comparison with the
 //! tracker at `eval::baseline_config` (SDF term off), and prints each tracklet's mean IoU and
-//! the tracking speed: `cargo run --release --example icp_suite -- [mini|standard] [SEED]`.
+//! the tracking speed: `cargo run --release --example icp_suite -- [mini|standard] [SEED] [refit]`.
 
 use sdftrack::core::model::DefaultMlp;
-use sdftrack::icp::track_icp;
+use sdftrack::icp::{track_icp_with, IcpConfig};
 use sdftrack::log::Tracklet;
 use sdftrack::pipeline::{ground_truth, track, TrackOptions, TrackRun};
 use sdftrack::sim::{simulate, suite, SuiteKind};
@@ -60,6 +60,11 @@ fn main() {
             std::process::exit(2);
         }
     };
+    // `refit` as a third argument: the 4-DoF update recomputes its translation.
+    let icp_cfg = IcpConfig {
+        refit_translation: args.get(2).map(String::as_str) == Some("refit"),
+        ..IcpConfig::default()
+    };
     let seed = match args.get(1).map(|s| s.parse::<u64>()) {
         None => 1,
         Some(Ok(s)) => s,
@@ -78,7 +83,7 @@ fn main() {
     for spec in suite(kind, seed) {
         let t = simulate(&spec);
         let (run, old_run) = match (
-            track_icp(&t, &TrackOptions::default()),
+            track_icp_with(&t, &TrackOptions::default(), &icp_cfg),
             track(&*decoder, &t, &old_opts),
         ) {
             (Ok(a), Ok(b)) => (a, b),

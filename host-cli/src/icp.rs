@@ -45,6 +45,12 @@ pub struct IcpConfig {
     pub relative_fitness: f64,
     /// ... and the inlier RMSE by less than this (Open3D's `relative_rmse`, 1e-6).
     pub relative_rmse: f64,
+    /// After projecting an update to its yaw, recompute the translation that aligns the
+    /// correspondences' centroids under that yaw, instead of keeping the full 3-D solution's
+    /// translation (false: the published baseline keeps it). The kept translation belongs to
+    /// the unprojected rotation: when Kabsch tilts (wrong pairs, one car face seen) and the
+    /// points sit metres from the object origin, it moves the box by metres (up, often).
+    pub refit_translation: bool,
 }
 
 impl Default for IcpConfig {
@@ -60,6 +66,7 @@ impl Default for IcpConfig {
             max_iterations: 30,
             relative_fitness: 1e-6,
             relative_rmse: 1e-6,
+            refit_translation: false,
         }
     }
 }
@@ -460,6 +467,29 @@ fn correspond(
     (n / source.len() as f64, (err2 / n).sqrt())
 }
 
+/// The 4-DoF update of one iteration: the yaw of the Kabsch rotation, with its translation or
+/// (`refit`) the one aligning the centroids under that yaw.
+fn project_update(src: &[[f64; 3]], dst: &[[f64; 3]], refit: bool) -> Planar {
+    let mut update = Planar::project(&kabsch(src, dst));
+    let n = src.len().min(dst.len());
+    if refit && n > 0 {
+        let (mut ms, mut md) = ([0.0f64; 3], [0.0f64; 3]);
+        for (s, d) in src.iter().zip(dst.iter()) {
+            for k in 0..3 {
+                ms[k] += s[k] / n as f64;
+                md[k] += d[k] / n as f64;
+            }
+        }
+        let rotated = Planar {
+            yaw: update.yaw,
+            t: [0.0; 3],
+        }
+        .apply(ms);
+        update.t = [md[0] - rotated[0], md[1] - rotated[1], md[2] - rotated[2]];
+    }
+    update
+}
+
 /// Registers `source` to `target` from `init`, stage by stage, each
 /// stage as Open3D's `registration_icp` with `TransformationEstimationPointToPoint`, the update
 /// projected to 4-DoF.
@@ -479,7 +509,7 @@ pub fn register(
     for &max_dist in &cfg.stages {
         (fitness, rmse) = correspond(source, target, &x, max_dist, &mut src, &mut dst);
         for _ in 0..cfg.max_iterations {
-            let update = Planar::project(&kabsch(&src, &dst));
+            let update = project_update(&src, &dst, cfg.refit_translation);
             x = update.after(&x);
             iterations += 1;
             let (f, r) = correspond(source, target, &x, max_dist, &mut src, &mut dst);

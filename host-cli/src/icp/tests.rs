@@ -337,19 +337,21 @@ fn register_recovers_a_known_planar_offset() {
             [c * d[0] - s * d[1], s * d[0] + c * d[1], d[2]]
         })
         .collect();
-    let reg = register(
-        &source,
-        &Target::new(model),
-        Planar::default(),
-        &IcpConfig::default(),
-    );
-    assert!((reg.transform.yaw - truth.yaw).abs() < 1e-6, "{reg:?}");
-    for k in 0..3 {
-        assert!((reg.transform.t[k] - truth.t[k]).abs() < 1e-5, "{reg:?}");
+    let target = Target::new(model);
+    for refit_translation in [false, true] {
+        let cfg = IcpConfig {
+            refit_translation,
+            ..IcpConfig::default()
+        };
+        let reg = register(&source, &target, Planar::default(), &cfg);
+        assert!((reg.transform.yaw - truth.yaw).abs() < 1e-6, "{reg:?}");
+        for k in 0..3 {
+            assert!((reg.transform.t[k] - truth.t[k]).abs() < 1e-5, "{reg:?}");
+        }
+        assert_eq!(reg.fitness, 1.0);
+        assert!(reg.inlier_rmse < 1e-5);
+        assert!(reg.iterations >= 3 && reg.iterations <= 90);
     }
-    assert_eq!(reg.fitness, 1.0);
-    assert!(reg.inlier_rmse < 1e-5);
-    assert!(reg.iterations >= 3 && reg.iterations <= 90);
     // An empty target matches nothing: the start is kept.
     let none = register(
         &source,
