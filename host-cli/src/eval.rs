@@ -41,6 +41,18 @@ pub struct EvalConfig {
     pub int8: bool,
     /// Mesh and score the shape (off: tracking scores only, much faster).
     pub score_shape: bool,
+    /// Which tracker runs the row.
+    pub method: Method,
+}
+
+/// The tracker behind a row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// sdftrack's tracker with the row's `TrackerConfig`.
+    Sdf,
+    /// The standard point-to-point ICP baseline ([`crate::icp`]); the config is ignored.
+    StandardIcp,
 }
 
 /// The baseline's tracker settings: point-to-point ICP against the aggregated history with the
@@ -70,6 +82,7 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
         embedded: false,
         int8: false,
         score_shape: true,
+        method: Method::Sdf,
     };
     let fast = TrackerConfig::fast();
     let mut rows = vec![row("full (fast)", fast)];
@@ -114,13 +127,24 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
         },
     ));
     rows.push(EvalConfig {
-        name: "baseline (ICP)".into(),
+        name: "baseline (standard ICP)".into(),
+        config: TrackerConfig::fast(),
+        shape: ShapeSource::Aggregated,
+        subset: 1,
+        embedded: false,
+        int8: false,
+        score_shape: true,
+        method: Method::StandardIcp,
+    });
+    rows.push(EvalConfig {
+        name: "baseline (LM-ICP)".into(),
         config: baseline_config(),
         shape: ShapeSource::Aggregated,
         subset: 1,
         embedded: false,
         int8: false,
         score_shape: true,
+        method: Method::Sdf,
     });
     let mut embedded = row("embedded capacities (fast)", fast);
     embedded.embedded = true;
@@ -274,10 +298,10 @@ where
     D: SdfDecoder<64> + Sync,
     D::Prepared: Sync,
 {
-    let run = if cfg.embedded {
-        track_embedded(model, t, opts)
-    } else {
-        track(model, t, opts)
+    let run = match (cfg.method, cfg.embedded) {
+        (Method::StandardIcp, _) => crate::icp::track_icp(t, opts),
+        (Method::Sdf, true) => track_embedded(model, t, opts),
+        (Method::Sdf, false) => track(model, t, opts),
     }
     .ok()?;
     Some(score_run(

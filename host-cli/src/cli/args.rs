@@ -207,7 +207,7 @@ pub struct EvalArgs {
     /// applies on top).
     #[arg(long, default_value_t = 1)]
     pub every: usize,
-    /// Only these rows (comma separated names, e.g. "full (fast),baseline (ICP)").
+    /// Only these rows (comma separated names, e.g. "full (fast),baseline (standard ICP)").
     #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
     /// Skip the shape scores (meshing): tracking tables only, several times faster.
