@@ -4,7 +4,7 @@
 use crate::log::Tracklet;
 use sdftrack_core::geometry::BoundingBox;
 use sdftrack_core::model::SdfDecoder;
-use sdftrack_core::track::{FrameResult, Tracker, TrackerConfig};
+use sdftrack_core::track::{FrameResult, Health, Tracker, TrackerConfig};
 use std::fmt;
 
 /// What to track and how.
@@ -41,6 +41,8 @@ pub enum TrackError {
     NoFirstBox,
     /// The requested track id has no box in the first scan.
     UnknownTrack(String),
+    /// The first box cannot start a tracker: (track id, what is wrong).
+    BadFirstBox(String, String),
 }
 
 impl fmt::Display for TrackError {
@@ -52,6 +54,9 @@ impl fmt::Display for TrackError {
                 "no box for the first scan: give one with --init x,y,z,yaw,l,w,h"
             ),
             Self::UnknownTrack(id) => write!(f, "track id {id:?} has no box in the first scan"),
+            Self::BadFirstBox(id, why) => {
+                write!(f, "the first box of track {id:?} cannot be tracked: {why}")
+            }
         }
     }
 }
@@ -69,6 +74,56 @@ pub struct TrackedFrame {
     pub object_points: Vec<[f32; 3]>,
     /// The shape code after this frame.
     pub code: Vec<f32>,
+}
+
+impl TrackedFrame {
+    /// The names of the result's values that are not finite (pose, size, losses, the shape
+    /// code); empty for a sound frame. A frame with any is flagged, never written as numbers.
+    pub fn non_finite(&self) -> Vec<&'static str> {
+        let r = &self.result;
+        let p = r.pose;
+        let b = r.bbox;
+        let mut bad = Vec::new();
+        if ![p.x, p.y, p.z, p.yaw].iter().all(|v| v.is_finite()) {
+            bad.push("pose");
+        }
+        if ![b.pose.x, b.pose.y, b.pose.z, b.pose.yaw, b.l, b.w, b.h]
+            .iter()
+            .all(|v| v.is_finite())
+        {
+            bad.push("size");
+        }
+        if !r.sdf_loss.is_finite() {
+            bad.push("sdf_loss");
+        }
+        if !r.chamfer_loss.is_finite() {
+            bad.push("chamfer_loss");
+        }
+        if !self.code.iter().all(|v| v.is_finite()) {
+            bad.push("code");
+        }
+        if !self.object_points.iter().flatten().all(|v| v.is_finite()) {
+            bad.push("object_points");
+        }
+        bad
+    }
+}
+
+/// Checks a box a tracker may start from: finite pose, positive finite size (as `--init`
+/// is checked). The message says which value is wrong.
+pub fn check_box(b: &BoundingBox) -> Result<(), String> {
+    let p = b.pose;
+    for (name, v) in [("x", p.x), ("y", p.y), ("z", p.z), ("yaw", p.yaw)] {
+        if !v.is_finite() {
+            return Err(format!("position/yaw {name} is {v} (must be finite)"));
+        }
+    }
+    for (name, v) in [("length", b.l), ("width", b.w), ("height", b.h)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(format!("{name} is {v} (must be positive and finite)"));
+        }
+    }
+    Ok(())
 }
 
 /// A whole tracked tracklet.
@@ -93,6 +148,39 @@ impl TrackRun {
     pub fn final_code(&self) -> &[f32] {
         self.frames.last().map_or(&[], |f| f.code.as_slice())
     }
+
+    /// What the user should know about this run although it completed: a first box holding
+    /// no point, every later frame lost, frames with non-finite results. One line each.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        if let Some(f) = self.frames.first() {
+            if f.result.points_in_crop == 0 {
+                w.push(
+                    "the first box holds no point of the first scan (is it in the scan's frame and place?)"
+                        .to_string(),
+                );
+            }
+        }
+        let later = self.frames.get(1..).unwrap_or(&[]);
+        if !later.is_empty() && later.iter().all(|f| f.result.health == Health::Lost) {
+            w.push(format!(
+                "all {} frames after the first were Lost",
+                later.len()
+            ));
+        }
+        let bad = self
+            .frames
+            .iter()
+            .filter(|f| !f.non_finite().is_empty())
+            .count();
+        if bad > 0 {
+            w.push(format!(
+                "{bad} of {} frames gave non-finite results (flagged NonFinite, left out of the output log)",
+                self.frames.len()
+            ));
+        }
+        w
+    }
 }
 
 /// Picks the track id and first box.
@@ -101,7 +189,9 @@ pub fn first_box(t: &Tracklet, opts: &TrackOptions) -> Result<(String, BoundingB
         return Err(TrackError::NoScans);
     }
     if let Some(b) = opts.init {
-        return Ok((opts.track_id.clone().unwrap_or_else(|| "init".into()), b));
+        let id = opts.track_id.clone().unwrap_or_else(|| "init".into());
+        check_box(&b).map_err(|why| TrackError::BadFirstBox(id.clone(), why))?;
+        return Ok((id, b));
     }
     let boxes = t.boxes.first().ok_or(TrackError::NoFirstBox)?;
     let pick = match &opts.track_id {
@@ -115,6 +205,7 @@ pub fn first_box(t: &Tracklet, opts: &TrackOptions) -> Result<(String, BoundingB
             .or_else(|| boxes.first())
             .ok_or(TrackError::NoFirstBox)?,
     };
+    check_box(&pick.bbox).map_err(|why| TrackError::BadFirstBox(pick.track_id.clone(), why))?;
     Ok((pick.track_id.clone(), pick.bbox))
 }
 

@@ -58,6 +58,8 @@ where
     D: SdfDecoder<DEFAULT_LATENT> + Sync,
     D::Prepared: Sync,
 {
+    // Before the grid is allocated: a huge resolution would abort or overflow.
+    crate::shape::check_resolution(resolution)?;
     let (lo, hi) = mesh_box(half);
     let n = resolution;
     let s = n + 1;

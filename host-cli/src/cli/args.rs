@@ -231,8 +231,8 @@ pub struct MeshArgs {
     /// Write a PNG contact sheet of held-out shapes next to their reconstructions.
     #[arg(long)]
     pub contact_sheet: bool,
-    /// Marching-cubes resolution.
-    #[arg(long, default_value_t = 64)]
+    /// Marching-cubes resolution (cells per axis, 1 to 512).
+    #[arg(long, default_value_t = 64, value_parser = parse_resolution)]
     pub resolution: usize,
     /// A model file instead of the shipped one.
     #[arg(long)]
@@ -287,6 +287,14 @@ pub struct BenchArgs {
     pub model: Option<PathBuf>,
 }
 
+fn parse_resolution(s: &str) -> Result<usize, String> {
+    let max = sdftrack::shape::MAX_RESOLUTION;
+    match s.trim().parse::<usize>() {
+        Ok(n) if (1..=max).contains(&n) => Ok(n),
+        _ => Err(format!("expected a whole number from 1 to {max}")),
+    }
+}
+
 fn parse_box(s: &str) -> Result<BoundingBox, String> {
     let v: Vec<f32> = s
         .split(',')
@@ -305,5 +313,8 @@ fn parse_box(s: &str) -> Result<BoundingBox, String> {
     if !(l > 0.0 && w > 0.0 && h > 0.0) || v.iter().any(|a| !a.is_finite()) {
         return Err("sizes must be positive and all values finite".into());
     }
-    Ok(BoundingBox::new(Pose::new(x, y, z, yaw), l, w, h))
+    let b = BoundingBox::new(Pose::new(x, y, z, yaw), l, w, h);
+    // The same check as boxes from the log get (a huge size can overflow once scaled).
+    sdftrack::pipeline::check_box(&b)?;
+    Ok(b)
 }

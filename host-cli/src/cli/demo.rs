@@ -1,9 +1,11 @@
 //! `sdftrack demo`: the README's first command. Needs no files.
 
 use super::args::DemoArgs;
+use super::output::Staged;
 use super::shape_cmds::load_model;
 use super::track_cmd::write_output;
 use anyhow::Context;
+use sdftrack::log::LogWriter;
 use sdftrack::pipeline::{ground_truth, track, TrackOptions};
 use sdftrack::plot::{bev_scan, colors};
 use sdftrack::sim::{simulate, suite, SuiteKind};
@@ -56,8 +58,10 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
         .with_context(|| format!("{}: cannot create", a.out.display()))?;
     let mcap = a.out.join("demo.mcap");
     let png = a.out.join("demo.png");
+    // Both files or neither, never over a link or special file.
+    let staged = Staged::prepare(&[], &[("--out", &mcap), ("--out", &png)])?;
     write_output(
-        &mcap,
+        LogWriter::to_file(staged.file(0)?, &mcap)?,
         true,
         "simulated demo tracklet",
         &log,
@@ -74,7 +78,9 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     if let Some(f) = run.frames.last() {
         boxes.push((f.result.bbox, colors::RED));
     }
-    bev_scan(&log.scans[last].points, &boxes, &png).map_err(|e| anyhow::anyhow!("{e}"))?;
+    bev_scan(&log.scans[last].points, &boxes, staged.temp_path(1))
+        .map_err(|e| anyhow::anyhow!("{}: {e}", png.display()))?;
+    staged.commit()?;
 
     println!(
         "sdftrack demo: tracked a simulated {} over {} frames",

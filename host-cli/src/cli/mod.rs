@@ -3,6 +3,7 @@
 mod args;
 mod demo;
 mod eval_cmd;
+mod output;
 mod progress;
 mod shape_cmds;
 mod simulate;
@@ -14,11 +15,14 @@ use args::Command;
 
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    output::install_signal_cleanup()?;
     if let Some(t) = cli.threads {
-        // A second initialisation only fails if a pool exists already, which cannot be here.
-        let _ = rayon::ThreadPoolBuilder::new()
+        // No pool exists yet, so this fails only when the threads cannot be started (too many
+        // for the system's limits); rayon would otherwise panic at its first parallel loop.
+        rayon::ThreadPoolBuilder::new()
             .num_threads(t.max(1))
-            .build_global();
+            .build_global()
+            .map_err(|e| anyhow::anyhow!("--threads {t}: cannot start the worker threads: {e}"))?;
     }
     match cli.command {
         Command::Demo(a) => demo::run(a),

@@ -1,6 +1,7 @@
 //! `sdftrack mesh`, `sdftrack shape-eval`, `sdftrack quantize`, and model loading.
 
 use super::args::{MeshArgs, QuantizeArgs, RoundingArg, ShapeEvalArgs};
+use super::output::{check_input, Staged};
 use anyhow::{bail, Context};
 use sdftrack::family::Vehicle;
 use sdftrack::model_io::{load_default, parse_model, read_model_file, DEFAULT_MODEL};
@@ -40,11 +41,30 @@ fn dense_model_points(v: &Vehicle, n: usize, seed: u64) -> Vec<[f32; 3]> {
         .collect()
 }
 
+/// The inputs (`--model`) checked and the outputs staged, before any work.
+fn stage(model: Option<&Path>, out: &Path, flag: &str) -> anyhow::Result<Staged> {
+    let mut inputs = Vec::new();
+    if let Some(m) = model {
+        check_input("--model", m)?;
+        inputs.push(("--model", m));
+    }
+    Staged::prepare(&inputs, &[(flag, out)])
+}
+
 pub fn mesh(a: MeshArgs) -> anyhow::Result<()> {
+    let kind = a.out.extension().and_then(|e| e.to_str());
+    if !a.contact_sheet && !matches!(kind, Some("ply" | "obj")) {
+        bail!(
+            "{}: the mesh file must end in .ply or .obj",
+            a.out.display()
+        );
+    }
+    let staged = stage(a.model.as_deref(), &a.out, "--out")?;
     let (model, _) = load_model(a.model.as_deref())?;
     if a.contact_sheet {
-        return sdftrack::shape_eval::contact_sheet(&model, 8, &a.out)
-            .map_err(|e| anyhow::anyhow!("{e}"));
+        sdftrack::shape_eval::contact_sheet(&model, 8, staged.temp_path(0))
+            .map_err(|e| anyhow::anyhow!("{}: {e}", a.out.display()))?;
+        return staged.commit();
     }
     let code = if a.shape == "mean" {
         model.mean_code
@@ -60,15 +80,14 @@ pub fn mesh(a: MeshArgs) -> anyhow::Result<()> {
     };
     let m =
         decoder_mesh(&*model, &code, [0.5; 3], a.resolution).map_err(|e| anyhow::anyhow!("{e}"))?;
-    match a.out.extension().and_then(|e| e.to_str()) {
-        Some("ply") => m.write_ply(&a.out),
-        Some("obj") => m.write_obj(&a.out),
-        _ => bail!(
-            "{}: the mesh file must end in .ply or .obj",
-            a.out.display()
-        ),
+    let tmp = staged.temp_path(0);
+    if kind == Some("ply") {
+        m.write_ply(tmp)
+    } else {
+        m.write_obj(tmp)
     }
-    .map_err(|e| anyhow::anyhow!("{e}"))?;
+    .map_err(|e| anyhow::anyhow!("{}: {e}", a.out.display()))?;
+    staged.commit()?;
     println!(
         "wrote {} ({} vertices, {} triangles, model frame)",
         a.out.display(),
@@ -100,6 +119,7 @@ pub fn quantize_model(
 pub fn quantize(a: QuantizeArgs) -> anyhow::Result<()> {
     use sdftrack::quantize::{quantize_standard_with, QuantizeOptions, WeightRounding};
     use sdftrack_core::model::quant::QMlp;
+    let staged = stage(a.model.as_deref(), &a.out, "--out")?;
     let (model, _) = load_model(a.model.as_deref())?;
     let options = QuantizeOptions {
         rounding: match a.rounding {
@@ -112,9 +132,9 @@ pub fn quantize(a: QuantizeArgs) -> anyhow::Result<()> {
     let mut blob = vec![0u8; QMlp::<64, 128>::BLOB_LEN];
     q.encode_blob(&mut blob)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let tmp = a.out.with_extension("partial");
-    std::fs::write(&tmp, &blob).with_context(|| format!("{}: cannot write", tmp.display()))?;
-    std::fs::rename(&tmp, &a.out).with_context(|| format!("{}: cannot write", a.out.display()))?;
+    std::fs::write(staged.temp_path(0), &blob)
+        .with_context(|| format!("{}: cannot write", a.out.display()))?;
+    staged.commit()?;
     println!(
         "wrote {} ({} bytes, int8 weights; the f32 model is {} bytes)",
         a.out.display(),

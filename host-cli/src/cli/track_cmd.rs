@@ -1,12 +1,13 @@
 //! `sdftrack track`: one log in, the tracked boxes, shapes and points out.
 
 use super::args::TrackArgs;
+use super::output::{check_input, Staged};
 use super::progress::bar;
 use super::shape_cmds::{blob_crc, load_model};
 use anyhow::{bail, Context};
 use sdftrack::log::{read_tracklet_file, LogWriter, ReadOptions, TrackBox, Tracklet};
 use sdftrack::model_io::{parse_model, parse_qmodel, read_model_file};
-use sdftrack::pipeline::{track, TrackOptions, TrackRun};
+use sdftrack::pipeline::{track, TrackOptions, TrackRun, TrackedFrame};
 use sdftrack::shape_eval::decoder_mesh;
 use sdftrack_core::model::quant::FORMAT_INT8;
 use sdftrack_core::model::{BlobHeader, DefaultMlp, DefaultQMlp, ModelError, SdfDecoder};
@@ -22,6 +23,20 @@ const TRACK_COLOR: [f32; 4] = [0.1, 0.9, 0.2, 0.8];
 const SHAPE_COLOR: [f32; 4] = [0.3, 0.6, 1.0, 0.6];
 
 pub fn run(a: TrackArgs) -> anyhow::Result<()> {
+    // Every check on the paths comes before any work: nothing is read or tracked for an
+    // output that could not be written.
+    check_input("", &a.input)?;
+    let mut inputs = vec![("", a.input.as_path())];
+    if let Some(m) = a.tracker.model.as_deref() {
+        check_input("--model", m)?;
+        inputs.push(("--model", m));
+    }
+    let mut outputs = vec![("-o", a.output.as_path())];
+    let json_file = a.json.as_deref().filter(|p| p.as_os_str() != "-");
+    if let Some(j) = json_file {
+        outputs.push(("--json", j));
+    }
+    let staged = Staged::prepare(&inputs, &outputs)?;
     let opts = ReadOptions {
         points_topic: a.points_topic.clone(),
         boxes_topic: a.boxes_topic.clone(),
@@ -31,12 +46,12 @@ pub fn run(a: TrackArgs) -> anyhow::Result<()> {
     // An int8 model file (from `sdftrack quantize`) tracks with the int8 decoder.
     match a.tracker.model.as_deref() {
         Some(path) => match read_model_file(path, parse_any)? {
-            (AnyModel::Int8(q), bytes) => run_with(&a, &log, &*q, blob_crc(&bytes)),
-            (AnyModel::F32(m), bytes) => run_with(&a, &log, &*m, blob_crc(&bytes)),
+            (AnyModel::Int8(q), bytes) => run_with(&a, staged, &log, &*q, blob_crc(&bytes)),
+            (AnyModel::F32(m), bytes) => run_with(&a, staged, &log, &*m, blob_crc(&bytes)),
         },
         None => {
             let (model, checksum) = load_model(None)?;
-            run_with(&a, &log, &*model, checksum)
+            run_with(&a, staged, &log, &*model, checksum)
         }
     }
 }
@@ -56,7 +71,13 @@ fn parse_any(bytes: &[u8]) -> Result<AnyModel, ModelError> {
     }
 }
 
-fn run_with<D>(a: &TrackArgs, log: &Tracklet, model: &D, checksum: u32) -> anyhow::Result<()>
+fn run_with<D>(
+    a: &TrackArgs,
+    staged: Staged,
+    log: &Tracklet,
+    model: &D,
+    checksum: u32,
+) -> anyhow::Result<()>
 where
     D: SdfDecoder<64> + Sync,
     D::Prepared: Sync,
@@ -93,8 +114,10 @@ where
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
+    // Both files are written to their temporaries, then renamed together (or neither).
+    let writer = LogWriter::to_file(staged.file(0)?, staged.target(0))?;
     write_output(
-        &a.output,
+        writer,
         a.copy_inputs,
         &input_name,
         log,
@@ -103,10 +126,27 @@ where
         checksum,
         &config,
     )?;
-    if let Some(path) = &a.json {
-        write_json(path, &runs)?;
+    let json = a.json.as_ref().map(|_| json_lines(&runs));
+    if let (Some(text), true) = (&json, staged.len() > 1) {
+        let mut f = staged.file(1)?;
+        f.write_all(text.as_bytes())
+            .and_then(|_| f.sync_all())
+            .with_context(|| format!("--json {}: cannot write", staged.target(1).display()))?;
+    }
+    staged.commit()?;
+    if let (Some(text), None) = (&json, a.json.as_deref().filter(|p| p.as_os_str() != "-")) {
+        std::io::stdout()
+            .write_all(text.as_bytes())
+            .context("--json -: cannot write to stdout")?;
     }
     for r in &runs {
+        for w in r.warnings() {
+            eprintln!(
+                "sdftrack: warning: {}: track {:?}: {w}",
+                a.input.display(),
+                r.track_id
+            );
+        }
         let n = r.frames.len();
         eprintln!(
             "tracked {:?}: {n} frames in {:.2} s ({:.1} frames/s), wrote {}",
@@ -119,28 +159,51 @@ where
     Ok(())
 }
 
-/// One JSON object per frame and track.
+/// One JSON object per frame and track. A frame with non-finite results is flagged: health
+/// "NonFinite", `non_finite` lists what, and those values are left out (JSON has no NaN).
 pub fn frame_json(r: &TrackRun, i: usize) -> serde_json::Value {
     let f = &r.frames[i];
     let p = f.result.pose;
-    json!({
+    let bad = f.non_finite();
+    let mut v = json!({
         "track_id": r.track_id,
         "frame": i,
         "time_ns": f.time_ns,
-        "pose": {"x": p.x, "y": p.y, "z": p.z, "yaw": p.yaw},
-        "size": {"l": f.result.bbox.l, "w": f.result.bbox.w, "h": f.result.bbox.h},
         "points_used": f.result.points_used,
         "points_in_crop": f.result.points_in_crop,
         "invalid_points": f.result.invalid_points,
-        "sdf_loss": f.result.sdf_loss,
-        "chamfer_loss": f.result.chamfer_loss,
         "iterations": f.result.iterations,
         "shape_updated": f.result.shape_updated,
-        "health": format!("{:?}", f.result.health),
-    })
+        "health": if bad.is_empty() {
+            format!("{:?}", f.result.health)
+        } else {
+            "NonFinite".to_string()
+        },
+    });
+    let fields = [
+        ("pose", json!({"x": p.x, "y": p.y, "z": p.z, "yaw": p.yaw})),
+        (
+            "size",
+            json!({"l": f.result.bbox.l, "w": f.result.bbox.w, "h": f.result.bbox.h}),
+        ),
+        ("sdf_loss", json!(f.result.sdf_loss)),
+        ("chamfer_loss", json!(f.result.chamfer_loss)),
+    ];
+    if let Some(o) = v.as_object_mut() {
+        for (k, x) in fields {
+            if !bad.contains(&k) {
+                o.insert(k.to_string(), x);
+            }
+        }
+        if !bad.is_empty() {
+            o.insert("non_finite".to_string(), json!(bad));
+        }
+    }
+    v
 }
 
-fn write_json(path: &std::path::Path, runs: &[TrackRun]) -> anyhow::Result<()> {
+/// The JSON lines of every frame of every run.
+fn json_lines(runs: &[TrackRun]) -> String {
     let mut text = String::new();
     for r in runs {
         for i in 0..r.frames.len() {
@@ -148,24 +211,17 @@ fn write_json(path: &std::path::Path, runs: &[TrackRun]) -> anyhow::Result<()> {
             text.push('\n');
         }
     }
-    if path.as_os_str() == "-" {
-        std::io::stdout().write_all(text.as_bytes())?;
-        return Ok(());
-    }
-    let tmp = path.with_extension("json.partial");
-    std::fs::write(&tmp, text).with_context(|| format!("{}: cannot write", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))?;
-    Ok(())
+    text
 }
 
 /// Writes the output channels of formats.md (and the inputs with `copy_inputs`).
 #[allow(clippy::too_many_arguments)]
-pub fn write_output<D>(
-    output: &std::path::Path,
+pub fn write_output<'r, D>(
+    mut w: LogWriter,
     copy_inputs: bool,
     input_name: &str,
     log: &Tracklet,
-    runs: &[TrackRun],
+    runs: &'r [TrackRun],
     model: &D,
     checksum: u32,
     config: &sdftrack_core::track::TrackerConfig,
@@ -174,7 +230,6 @@ where
     D: SdfDecoder<64> + Sync,
     D::Prepared: Sync,
 {
-    let mut w = LogWriter::create(output)?;
     let frame_id = log
         .scans
         .first()
@@ -184,10 +239,15 @@ where
         w.tracklet(log)?;
     }
     for (i, scan) in log.scans.iter().enumerate() {
+        // A frame with non-finite results is left out (flagged in the JSON instead): its
+        // numbers would be written as null, which no reader takes back.
+        let sound = |r: &'r TrackRun| -> Option<&'r TrackedFrame> {
+            r.frames.get(i).filter(|f| f.non_finite().is_empty())
+        };
         let boxes: Vec<TrackBox> = runs
             .iter()
             .filter_map(|r| {
-                r.frames.get(i).map(|f| TrackBox {
+                sound(r).map(|f| TrackBox {
                     track_id: r.track_id.clone(),
                     bbox: f.result.bbox,
                 })
@@ -202,13 +262,13 @@ where
         )?;
         let mut used = Vec::new();
         for r in runs {
-            if let Some(f) = r.frames.get(i) {
+            if let Some(f) = sound(r) {
                 used.extend_from_slice(&f.object_points);
             }
         }
         w.point_cloud("/sdftrack/object_points", scan.time_ns, &frame_id, &used)?;
         for r in runs {
-            let Some(f) = r.frames.get(i) else { continue };
+            let Some(f) = sound(r) else { continue };
             let changed = i == 0 || r.frames.get(i - 1).is_some_and(|p| p.code != f.code);
             if !changed {
                 continue;
@@ -219,18 +279,20 @@ where
             let mesh = decoder_mesh(model, &code, half, LOG_MESH_RESOLUTION)
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
             let s = 1.0 / r.model_scale;
-            let tris: Vec<[f32; 3]> = mesh
-                .triangles
-                .iter()
-                .flat_map(|t| t.map(|v| mesh.vertices[v as usize].map(|c| c * s)))
-                .collect();
-            w.triangle_mesh(
+            let vertices: Vec<[f32; 3]> = mesh.vertices.iter().map(|v| v.map(|c| c * s)).collect();
+            if !vertices.iter().flatten().all(|c| c.is_finite()) {
+                continue;
+            }
+            // Indexed: each vertex once. With many tracks (--all-tracks) the shapes are most
+            // of the log, and repeating every triangle's corners made it several times larger.
+            w.indexed_mesh(
                 "/sdftrack/shape",
                 scan.time_ns,
                 &frame_id,
                 &r.track_id,
                 f.result.pose,
-                &tris,
+                &vertices,
+                &mesh.triangles,
                 SHAPE_COLOR,
             )?;
         }

@@ -145,7 +145,14 @@ pub(crate) fn decode_point_cloud_json(data: &[u8]) -> Result<DecodedCloud, Cloud
         }
         bytes.len() / stride
     };
-    let raw = unpack(&bytes, count, stride, |i| i * stride, &axes, false)?;
+    let raw = unpack(
+        &bytes,
+        count,
+        stride,
+        |i| i.checked_mul(stride),
+        &axes,
+        false,
+    )?;
     let points = raw
         .into_iter()
         .map(|p| {

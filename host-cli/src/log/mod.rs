@@ -8,6 +8,7 @@
 //!   chunked (uncompressed) with indexes, statistics and CRCs.
 //! - Reading: [`read_tracklet`] over bytes (CRCs checked, zstd chunks through `ruzstd`),
 //!   [`read_tracklet_file`] over a path; [`ReadOptions`] picks topics and the track.
+//! - Temporary output files: [`TempFiles`], removed by the binary's signal handler.
 //! - Errors: [`LogError`], one line each; file-level functions prefix the path.
 
 mod cloud_json;
@@ -16,6 +17,7 @@ mod packed;
 mod pointcloud2;
 mod reader;
 mod scene;
+mod temp;
 mod types;
 mod writer;
 mod zstd;
@@ -27,10 +29,11 @@ pub use pointcloud2::{
 };
 pub use reader::{first_box, read_tracklet, read_tracklet_file, ReadOptions};
 pub use scene::quaternion_yaw;
+pub use temp::{TempFiles, TempFilesGuard};
 pub use types::{Scan, TrackBox, Tracklet};
 pub use writer::{
-    boxes_json, point_cloud_json, timestamp_json, triangle_mesh_json, write_tracklet_file,
-    write_tracklet_to_vec, yaw_quaternion, LogWriter, GT_BOX_COLOR, OBJECT_FRAME, POINT_CLOUD_NAME,
-    POINT_CLOUD_SCHEMA, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, TOPIC_GT_BOXES, TOPIC_GT_SHAPE,
-    TOPIC_POINTS,
+    boxes_json, indexed_mesh_json, point_cloud_json, timestamp_json, triangle_mesh_json,
+    write_tracklet_file, write_tracklet_to_vec, yaw_quaternion, LogWriter, GT_BOX_COLOR,
+    OBJECT_FRAME, POINT_CLOUD_NAME, POINT_CLOUD_SCHEMA, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA,
+    TOPIC_GT_BOXES, TOPIC_GT_SHAPE, TOPIC_POINTS,
 };

@@ -135,16 +135,22 @@ pub(crate) struct Axis {
 
 /// Extracts (x, y, z) of `count` records of `stride` bytes from `data` (missing axes read 0).
 /// Records whose coordinates are not finite (ROS's "no return" NaNs) are dropped.
+/// `record_at(i)` is the byte offset of record `i`, `None` when it overflows. Every offset
+/// comes from the message, so all arithmetic is checked: a field offset near `u64::MAX` is an
+/// error, not a wrap-around.
 pub(crate) fn unpack(
     data: &[u8],
     count: usize,
     stride: usize,
-    record_at: impl Fn(usize) -> usize,
+    record_at: impl Fn(usize) -> Option<usize>,
     axes: &[Option<Axis>; 3],
     big_endian: bool,
 ) -> Result<Vec<[f64; 3]>, String> {
     for a in axes.iter().flatten() {
-        if a.offset + a.ty.size() > stride {
+        if a.offset
+            .checked_add(a.ty.size())
+            .map_or(true, |end| end > stride)
+        {
             return Err(format!(
                 "field at offset {} ({} bytes) does not fit the point stride {stride}",
                 a.offset,
@@ -152,24 +158,31 @@ pub(crate) fn unpack(
             ));
         }
     }
-    if count > 0 && record_at(count - 1) + stride > data.len() {
-        return Err(format!(
+    let too_short = || {
+        format!(
             "{count} points of {stride} bytes need more than the {} data bytes",
             data.len()
-        ));
+        )
+    };
+    if count > 0 {
+        let end = record_at(count - 1).and_then(|s| s.checked_add(stride));
+        if end.map_or(true, |e| e > data.len()) {
+            return Err(too_short());
+        }
     }
-    let mut out = Vec::with_capacity(count);
+    // Every field fits a record and records lie in `data`, so `count` is bounded by the data.
+    let mut out = Vec::with_capacity(count.min(data.len()));
     for i in 0..count {
-        let start = record_at(i);
-        let rec = data
-            .get(start..start + stride)
+        let rec = record_at(i)
+            .and_then(|start| data.get(start..start.checked_add(stride)?))
             .ok_or_else(|| format!("point {i} lies outside the data"))?;
         let mut p = [0.0f64; 3];
         for (c, axis) in p.iter_mut().zip(axes) {
             if let Some(a) = axis {
-                *c =
-                    a.ty.read(&rec[a.offset..], big_endian)
-                        .ok_or_else(|| format!("point {i} is cut short"))?;
+                *c = rec
+                    .get(a.offset..)
+                    .and_then(|b| a.ty.read(b, big_endian))
+                    .ok_or_else(|| format!("point {i} is cut short"))?;
             }
         }
         if p.iter().all(|c| c.is_finite()) {
@@ -177,4 +190,57 @@ pub(crate) fn unpack(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_field_offset_near_the_top_of_the_range_is_an_error() {
+        let data = [0u8; 24];
+        for offset in [usize::MAX, usize::MAX - 2, usize::MAX - 3] {
+            let axes = [
+                Some(Axis {
+                    offset,
+                    ty: Numeric::F32,
+                }),
+                Some(Axis {
+                    offset: 4,
+                    ty: Numeric::F32,
+                }),
+                None,
+            ];
+            let err = unpack(&data, 2, 12, |i| Some(i * 12), &axes, false).unwrap_err();
+            assert!(err.contains("does not fit the point stride"), "{err}");
+        }
+    }
+
+    #[test]
+    fn a_record_offset_that_overflows_is_an_error() {
+        let data = [0u8; 24];
+        let axes = [
+            Some(Axis {
+                offset: 0,
+                ty: Numeric::F32,
+            }),
+            Some(Axis {
+                offset: 4,
+                ty: Numeric::F32,
+            }),
+            None,
+        ];
+        let err = unpack(
+            &data,
+            2,
+            12,
+            |i| (usize::MAX - 4).checked_add(i),
+            &axes,
+            false,
+        )
+        .unwrap_err();
+        assert!(err.contains("need more than"), "{err}");
+        let pts = unpack(&data, 2, 12, |i| Some(i * 12), &axes, false).unwrap();
+        assert_eq!(pts, vec![[0.0; 3]; 2]);
+    }
 }

@@ -256,9 +256,14 @@ pub(crate) fn decode_pointcloud2(msg: &[u8]) -> Result<DecodedCloud, CloudError>
             "z" => 2,
             _ => continue,
         };
+        if count == 0 {
+            return Err(CloudError::Bad(format!(
+                "point field {name} has count 0 (it holds no value)"
+            )));
+        }
         match Numeric::from_ros(datatype) {
-            Some(ty) if count >= 1 => axes[slot] = Some(Axis { offset, ty }),
-            _ => bad_type = Some((name, datatype)),
+            Some(ty) => axes[slot] = Some(Axis { offset, ty }),
+            None => bad_type = Some((name, datatype)),
         }
     }
     if let Some((name, code)) = bad_type {
@@ -285,11 +290,30 @@ pub(crate) fn decode_pointcloud2(msg: &[u8]) -> Result<DecodedCloud, CloudError>
     let count = height
         .checked_mul(width)
         .ok_or_else(|| "height x width overflows".to_string())?;
+    // The rows must cover the data exactly: points beyond height x width would be silently
+    // left out, and a short buffer means a broken message.
+    let expected = if count == 0 {
+        Some(0)
+    } else {
+        height.checked_mul(row_step)
+    };
+    if expected != Some(data.len()) {
+        return Err(CloudError::Bad(format!(
+            "data has {} bytes but height {height} x row_step {row_step} ({width} points of {point_step} bytes a row) is {}",
+            data.len(),
+            expected.map_or("more than fits in memory".to_string(), |e| e.to_string())
+        )));
+    }
+    let w = width.max(1);
     let raw = unpack(
         data,
         count,
         point_step,
-        |i| (i / width.max(1)) * row_step + (i % width.max(1)) * point_step,
+        |i| {
+            (i / w)
+                .checked_mul(row_step)?
+                .checked_add((i % w).checked_mul(point_step)?)
+        },
         &axes,
         data_be,
     )?;

@@ -317,7 +317,7 @@ pub fn read_tracklet(bytes: &[u8], opts: &ReadOptions) -> Result<Tracklet, LogEr
             let decoded = decode_scene_boxes(&m.data).map_err(|why| LogError::BadMessage {
                 topic: box_topic.clone(),
                 log_time: m.log_time,
-                why,
+                why: format!("box of scan {i}: {why}"),
             })?;
             boxes[i].extend(decoded.into_iter().filter(|b| match &opts.track_id {
                 Some(t) => &b.track_id == t,
@@ -365,6 +365,14 @@ pub fn read_tracklet_file(
     opts: &ReadOptions,
 ) -> Result<Tracklet, LogError> {
     let path = path.as_ref();
+    // A device (/dev/zero), FIFO or folder would be read without end or not at all.
+    let meta = std::fs::metadata(path).map_err(|e| LogError::from(e).in_file(path))?;
+    if !meta.is_file() {
+        return Err(LogError::Io(
+            "is not a regular file (a directory, device, FIFO or socket)".into(),
+        )
+        .in_file(path));
+    }
     let bytes = std::fs::read(path).map_err(|e| LogError::from(e).in_file(path))?;
     read_tracklet(&bytes, opts).map_err(|e| e.in_file(path))
 }

@@ -34,17 +34,44 @@ pub(crate) fn decode_scene_boxes(data: &[u8]) -> Result<Vec<TrackBox>, String> {
             let p = field(pose, "position")?;
             let o = field(pose, "orientation")?;
             let q = [num(o, "x")?, num(o, "y")?, num(o, "z")?, num(o, "w")?];
+            // A zero (or overflowing) quaternion is no rotation: it would read as yaw 0.
+            let norm = q.iter().map(|c| c * c).sum::<f64>().sqrt();
+            if !(norm.is_finite() && norm > 1e-6) {
+                return Err(format!(
+                    "orientation ({}, {}, {}, {}) is not a rotation (its norm is {norm})",
+                    q[0], q[1], q[2], q[3]
+                ));
+            }
+            // Values are checked as the f32 the tracker gets: 1e39 is finite JSON, infinite f32.
+            let value = |v: &serde_json::Value, key: &str, what: &str| -> Result<f32, String> {
+                let x = num(v, key)? as f32;
+                if x.is_finite() {
+                    Ok(x)
+                } else {
+                    Err(format!(
+                        "{what} {key} = {} is not a finite f32",
+                        num(v, key)?
+                    ))
+                }
+            };
             let size = field(cube, "size")?;
+            let [l, w, h] = ["x", "y", "z"].map(|k| value(size, k, "size"));
+            let (l, w, h) = (l?, w?, h?);
+            for (k, v) in [("x", l), ("y", w), ("z", h)] {
+                if v <= 0.0 {
+                    return Err(format!("size {k} = {v} is not positive"));
+                }
+            }
             Ok(BoundingBox {
                 pose: Pose {
-                    x: num(p, "x")? as f32,
-                    y: num(p, "y")? as f32,
-                    z: num(p, "z")? as f32,
-                    yaw: quaternion_yaw(q) as f32,
+                    x: value(p, "x", "position")?,
+                    y: value(p, "y", "position")?,
+                    z: value(p, "z", "position")?,
+                    yaw: quaternion_yaw(q.map(|c| c / norm)) as f32,
                 },
-                l: num(size, "x")? as f32,
-                w: num(size, "y")? as f32,
-                h: num(size, "z")? as f32,
+                l,
+                w,
+                h,
             })
         };
         let bbox = parse().map_err(|m| format!("entity {id}: cube {m}"))?;
@@ -70,4 +97,56 @@ pub(crate) fn has_cubes(data: &[u8]) -> bool {
             })
         })
         .unwrap_or(false)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    fn update(size: [f64; 3], q: [f64; 4], x: f64) -> Vec<u8> {
+        serde_json::to_vec(&json!({"entities": [{"id": "car", "cubes": [{
+            "pose": {"position": {"x": x, "y": 0.0, "z": 0.0},
+                     "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]}},
+            "size": {"x": size[0], "y": size[1], "z": size[2]},
+        }]}]}))
+        .unwrap()
+    }
+
+    #[test]
+    fn sound_boxes_decode_with_their_yaw() {
+        let half = 0.25f64;
+        let b = decode_scene_boxes(&update(
+            [4.0, 2.0, 1.5],
+            [0.0, 0.0, half.sin(), half.cos()],
+            1.0,
+        ))
+        .unwrap();
+        assert_eq!(b.len(), 1);
+        assert!((b[0].bbox.pose.yaw - 0.5).abs() < 1e-6);
+        // A quaternion that is not unit length is normalised, not rejected.
+        let b = decode_scene_boxes(&update([4.0, 2.0, 1.5], [0.0, 0.0, 0.0, 2.0], 1.0)).unwrap();
+        assert_eq!(b[0].bbox.pose.yaw, 0.0);
+    }
+
+    #[test]
+    fn boxes_that_cannot_be_tracked_are_refused_by_entity() {
+        let unit = [0.0, 0.0, 0.0, 1.0];
+        for (bytes, says) in [
+            (update([1e39, 2.0, 1.5], unit, 0.0), "not a finite f32"),
+            (
+                update([0.0, 2.0, 1.5], unit, 0.0),
+                "size x = 0 is not positive",
+            ),
+            (
+                update([4.0, -2.0, 1.5], unit, 0.0),
+                "size y = -2 is not positive",
+            ),
+            (update([4.0, 2.0, 1.5], [0.0; 4], 0.0), "not a rotation"),
+            (update([4.0, 2.0, 1.5], unit, 1e39), "position x"),
+        ] {
+            let err = decode_scene_boxes(&bytes).unwrap_err();
+            assert!(err.contains("entity car") && err.contains(says), "{err}");
+        }
+    }
 }

@@ -2,10 +2,14 @@
 //! (or an in-memory buffer), never leaving partial output behind.
 //!
 //! A file is written to a temporary sibling and renamed into place by [`LogWriter::finish`];
-//! if the writer is dropped unfinished, or finishing fails, the temporary file is removed.
+//! if the writer is dropped unfinished, or finishing fails, the temporary file is removed. The
+//! temporary file is listed in [`TempFiles`] meanwhile, so an interrupted process removes it
+//! too. [`LogWriter::to_file`] writes into a file the caller opened and commits itself (several
+//! outputs renamed into place together).
 
 use super::error::LogError;
 use super::pointcloud2::{POINT_CLOUD2_NAME, POINT_CLOUD2_SCHEMA};
+use super::temp::TempFiles;
 use super::types::{TrackBox, Tracklet};
 use base64::Engine;
 use sdftrack_core::geometry::Pose;
@@ -82,8 +86,10 @@ static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 /// CRCs, so validating readers (Foxglove, Python `mcap`) accept it.
 pub struct LogWriter {
     writer: Option<mcap::Writer<Sink>>,
-    /// (final path, temporary path) for file output.
+    /// (final path, temporary path) for file output that `finish` renames into place.
     target: Option<(PathBuf, PathBuf)>,
+    /// The path errors name (the final path of file output).
+    label: Option<PathBuf>,
     channels: BTreeMap<String, ChannelSlot>,
 }
 
@@ -91,13 +97,34 @@ impl std::fmt::Debug for LogWriter {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LogWriter")
             .field("target", &self.target)
+            .field("label", &self.label)
             .field("channels", &self.channels)
             .finish()
     }
 }
 
 fn mcap_err(e: mcap::McapError) -> LogError {
-    LogError::Mcap(e.to_string())
+    match e {
+        // The OS error ("No space left on device") is what the user needs to see.
+        mcap::McapError::Io(io) => LogError::Io(io.to_string()),
+        other => LogError::Mcap(other.to_string()),
+    }
+}
+
+/// Refuses to replace `path` unless it is absent or a regular file: renaming over a device
+/// node, FIFO, socket or symbolic link would replace that special file with ours.
+pub(crate) fn check_replaceable(path: &Path) -> Result<(), LogError> {
+    match std::fs::symlink_metadata(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(e.into()),
+        Ok(m) if m.file_type().is_symlink() => Err(LogError::Io(
+            "is a symbolic link; outputs are written only as regular files".into(),
+        )),
+        Ok(m) if !m.is_file() => Err(LogError::Io(
+            "is not a regular file (a directory, device, FIFO or socket); outputs are written only as regular files".into(),
+        )),
+        Ok(_) => Ok(()),
+    }
 }
 
 fn options() -> mcap::WriteOptions {
@@ -225,6 +252,49 @@ pub fn triangle_mesh_json(
     json!({ "deletions": [], "entities": [Value::Object(e)] })
 }
 
+/// A coordinate as the JSON of mesh vertices carries it: rounded to 0.1 mm, which is far
+/// below any mesh's cell and keeps each number a few characters long.
+fn mesh_coordinate(v: f32) -> f64 {
+    (f64::from(v) * 1e4).round() / 1e4
+}
+
+/// The JSON of a `foxglove.SceneUpdate` with one entity holding one indexed triangle list:
+/// each vertex once in `points`, three `indices` per triangle. Several times smaller than
+/// [`triangle_mesh_json`], where every triangle repeats its corners.
+pub fn indexed_mesh_json(
+    time_ns: u64,
+    frame_id: &str,
+    entity_id: &str,
+    pose: &Pose,
+    vertices: &[[f32; 3]],
+    triangles: &[[u32; 3]],
+    color: [f32; 4],
+) -> Value {
+    let points: Vec<Value> = vertices
+        .iter()
+        .map(|p| {
+            json!({
+                "x": mesh_coordinate(p[0]),
+                "y": mesh_coordinate(p[1]),
+                "z": mesh_coordinate(p[2]),
+            })
+        })
+        .collect();
+    let indices: Vec<u32> = triangles.iter().flatten().copied().collect();
+    let mut e = entity_json(time_ns, frame_id, entity_id);
+    e.insert(
+        "triangles".into(),
+        json!([{
+            "pose": pose_json(pose),
+            "points": points,
+            "color": color_json(color),
+            "colors": [],
+            "indices": indices,
+        }]),
+    );
+    json!({ "deletions": [], "entities": [Value::Object(e)] })
+}
+
 impl LogWriter {
     /// Starts a log that [`finish`](Self::finish) renames to `path`; until then the bytes go
     /// to a temporary sibling file.
@@ -239,13 +309,17 @@ impl LogWriter {
             .ok_or_else(|| LogError::Io("the output path has no file name".into()))?
             .to_string_lossy()
             .into_owned();
+        check_replaceable(path)?;
         let dir = path.parent().unwrap_or_else(|| Path::new(""));
         let mut attempt = 0u32;
         let (file, temp) = loop {
             let n = TEMP_COUNTER.fetch_add(1, Ordering::Relaxed);
             let temp = dir.join(format!(".{name}.tmp{n}"));
             match OpenOptions::new().write(true).create_new(true).open(&temp) {
-                Ok(f) => break (f, temp),
+                Ok(f) => {
+                    TempFiles::register(&temp);
+                    break (f, temp);
+                }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && attempt < 1000 => {
                     attempt += 1;
                 }
@@ -255,6 +329,7 @@ impl LogWriter {
         let mut w = LogWriter {
             writer: None,
             target: Some((path.to_path_buf(), temp)),
+            label: Some(path.to_path_buf()),
             channels: BTreeMap::new(),
         };
         // On error `w` drops here and removes the temporary file.
@@ -266,6 +341,23 @@ impl LogWriter {
         Ok(w)
     }
 
+    /// Starts a log written straight into `file`, an empty file the caller opened (e.g. its
+    /// own temporary file, committed together with other outputs). [`finish`](Self::finish)
+    /// completes and syncs it but renames nothing; errors name `path`, the file's final name.
+    pub fn to_file(file: File, path: impl AsRef<Path>) -> Result<LogWriter, LogError> {
+        let path = path.as_ref();
+        Ok(LogWriter {
+            writer: Some(
+                options()
+                    .create(Sink::File(BufWriter::new(file)))
+                    .map_err(|e| mcap_err(e).in_file(path))?,
+            ),
+            target: None,
+            label: Some(path.to_path_buf()),
+            channels: BTreeMap::new(),
+        })
+    }
+
     /// Starts a log in memory; [`finish_to_vec`](Self::finish_to_vec) returns its bytes.
     pub fn in_memory() -> Result<LogWriter, LogError> {
         Ok(LogWriter {
@@ -275,8 +367,17 @@ impl LogWriter {
                     .map_err(mcap_err)?,
             ),
             target: None,
+            label: None,
             channels: BTreeMap::new(),
         })
+    }
+
+    /// `e` prefixed with the output's path (file output).
+    fn located(&self, e: LogError) -> LogError {
+        match &self.label {
+            Some(p) if !matches!(e, LogError::File { .. }) => e.in_file(p),
+            _ => e,
+        }
     }
 
     fn inner(&mut self) -> Result<&mut mcap::Writer<Sink>, LogError> {
@@ -289,6 +390,29 @@ impl LogWriter {
     /// A topic keeps the schema it was first used with; another one is an error.
     #[allow(clippy::too_many_arguments)]
     pub fn raw_message(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema_encoding: &str,
+        schema_data: &[u8],
+        message_encoding: &str,
+        time_ns: u64,
+        data: &[u8],
+    ) -> Result<(), LogError> {
+        self.raw_message_inner(
+            topic,
+            schema_name,
+            schema_encoding,
+            schema_data,
+            message_encoding,
+            time_ns,
+            data,
+        )
+        .map_err(|e| self.located(e))
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn raw_message_inner(
         &mut self,
         topic: &str,
         schema_name: &str,
@@ -347,10 +471,12 @@ impl LogWriter {
         time_ns: u64,
         value: &Value,
     ) -> Result<(), LogError> {
-        let data = serde_json::to_vec(value).map_err(|e| LogError::BadMessage {
-            topic: topic.to_string(),
-            log_time: time_ns,
-            why: e.to_string(),
+        let data = serde_json::to_vec(value).map_err(|e| {
+            self.located(LogError::BadMessage {
+                topic: topic.to_string(),
+                log_time: time_ns,
+                why: e.to_string(),
+            })
         })?;
         self.raw_message(
             topic,
@@ -405,6 +531,41 @@ impl LogWriter {
         self.json_message(topic, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, time_ns, &v)
     }
 
+    /// Writes a `foxglove.SceneUpdate` with one indexed `TriangleListPrimitive` (see
+    /// [`indexed_mesh_json`]): object-frame `vertices`, `triangles` indexing them, placed by
+    /// `pose`. Fails on an index outside `vertices`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn indexed_mesh(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        frame_id: &str,
+        entity_id: &str,
+        pose: Pose,
+        vertices: &[[f32; 3]],
+        triangles: &[[u32; 3]],
+        color: [f32; 4],
+    ) -> Result<(), LogError> {
+        if let Some(t) = triangles
+            .iter()
+            .find(|t| t.iter().any(|&i| i as usize >= vertices.len()))
+        {
+            let e = LogError::BadMessage {
+                topic: topic.to_string(),
+                log_time: time_ns,
+                why: format!(
+                    "triangle {t:?} indexes past the {} vertices",
+                    vertices.len()
+                ),
+            };
+            return Err(self.located(e));
+        }
+        let v = indexed_mesh_json(
+            time_ns, frame_id, entity_id, &pose, vertices, triangles, color,
+        );
+        self.json_message(topic, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, time_ns, &v)
+    }
+
     /// Writes a CDR `sensor_msgs/msg/PointCloud2` (e.g. from [`encode_pointcloud2`]) on a
     /// channel with the `ros2msg` schema, as ROS 2 recordings carry them.
     ///
@@ -427,7 +588,10 @@ impl LogWriter {
             name: name.to_string(),
             metadata: map.clone(),
         };
-        self.inner()?.write_metadata(&record).map_err(mcap_err)
+        let r = self
+            .inner()
+            .and_then(|w| w.write_metadata(&record).map_err(mcap_err));
+        r.map_err(|e| self.located(e))
     }
 
     /// Writes a whole tracklet: `/lidar/points`, `/gt/boxes` (where a scan has boxes),
@@ -460,16 +624,24 @@ impl LogWriter {
     pub fn finish(mut self) -> Result<(), LogError> {
         let target = self.target.clone();
         let result = self.finish_sink().and_then(|sink| match (sink, &target) {
-            (Sink::File(bw), Some((path, temp))) => {
+            (Sink::File(bw), target) => {
                 let file = bw
                     .into_inner()
                     .map_err(|e| LogError::Io(e.error().to_string()))?;
                 file.sync_all()?;
                 drop(file);
-                std::fs::rename(temp, path)?;
+                if let Some((path, temp)) = target {
+                    // Checked again here: the path may have changed since `create`. The
+                    // registry stays locked over the rename so an interrupt cannot remove the
+                    // temporary file half-way.
+                    check_replaceable(path)?;
+                    let mut temps = TempFiles::lock();
+                    std::fs::rename(temp, path)?;
+                    temps.forget(temp);
+                }
                 Ok(())
             }
-            _ => Ok(()),
+            (Sink::Memory(_), _) => Ok(()),
         });
         match result {
             Ok(()) => {
@@ -477,10 +649,7 @@ impl LogWriter {
                 self.target = None;
                 Ok(())
             }
-            Err(e) => Err(match target {
-                Some((path, _)) => e.in_file(&path),
-                None => e,
-            }),
+            Err(e) => Err(self.located(e)),
         }
     }
 
@@ -512,7 +681,8 @@ impl Drop for LogWriter {
             drop(w.into_inner());
         }
         if let Some((_, temp)) = self.target.take() {
-            let _ = std::fs::remove_file(temp);
+            let _ = std::fs::remove_file(&temp);
+            TempFiles::forget(&temp);
         }
     }
 }
@@ -521,7 +691,7 @@ impl Drop for LogWriter {
 pub fn write_tracklet_file(path: impl AsRef<Path>, t: &Tracklet) -> Result<(), LogError> {
     let path = path.as_ref();
     let mut w = LogWriter::create(path)?;
-    w.tracklet(t).map_err(|e| e.in_file(path))?;
+    w.tracklet(t)?;
     w.finish()
 }
 

@@ -13,6 +13,19 @@ use std::collections::HashMap;
 /// Largest accepted resolution (cells per axis): 513^3 samples is already 540 MB.
 pub const MAX_RESOLUTION: usize = 512;
 
+/// Refuses a grid resolution of 0 or above [`MAX_RESOLUTION`]. Callers that allocate the
+/// grid themselves call this first: `(resolution + 1)^3` samples of a huge resolution would
+/// abort on allocation, or overflow to a zero-sized grid.
+pub fn check_resolution(resolution: usize) -> Result<(), ShapeError> {
+    if resolution == 0 || resolution > MAX_RESOLUTION {
+        return Err(ShapeError::BadParameter(
+            "marching-cubes resolution (1 to 512)",
+            resolution as f64,
+        ));
+    }
+    Ok(())
+}
+
 /// The six tetrahedra of a cube as corner codes (bit 0: +x, bit 1: +y, bit 2: +z), each a
 /// monotone path from corner 0 to corner 7.
 const TETS: [[u8; 4]; 6] = [
@@ -57,12 +70,7 @@ pub fn marching_cubes<F>(
 where
     F: Fn([f32; 3]) -> f32 + Sync,
 {
-    if resolution == 0 || resolution > MAX_RESOLUTION {
-        return Err(ShapeError::BadParameter(
-            "marching-cubes resolution",
-            resolution as f64,
-        ));
-    }
+    check_resolution(resolution)?;
     for k in 0..3 {
         if !(lo[k].is_finite() && hi[k].is_finite() && hi[k] > lo[k]) {
             return Err(ShapeError::BadParameter(
@@ -99,12 +107,7 @@ pub fn marching_cubes_grid(
     hi: [f32; 3],
     resolution: usize,
 ) -> Result<Mesh, ShapeError> {
-    if resolution == 0 || resolution > MAX_RESOLUTION {
-        return Err(ShapeError::BadParameter(
-            "marching-cubes resolution",
-            resolution as f64,
-        ));
-    }
+    check_resolution(resolution)?;
     let n = resolution;
     let s = n + 1;
     if values.len() != s * s * s {
