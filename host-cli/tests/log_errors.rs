@@ -346,3 +346,120 @@ fn bad_messages_name_topic_and_time() {
         "{err}"
     );
 }
+
+#[test]
+fn a_corrupted_record_length_in_a_complete_file_is_corruption_not_truncation() {
+    let good = write_tracklet_to_vec(&tracklet(2)).unwrap();
+    let n = good.len();
+    let summary_start =
+        u64::from_le_bytes(good[n - 8 - 20..n - 8 - 12].try_into().unwrap()) as usize;
+    // The first summary record's u64 length (after its opcode) now runs past the end.
+    let mut bad = good.clone();
+    bad[summary_start + 1..summary_start + 9].copy_from_slice(&(u64::MAX / 4).to_le_bytes());
+    let err = read(&bad).unwrap_err();
+    assert!(matches!(err, LogError::Corrupted(_)), "{err}");
+    one_line(&err);
+    // A file cut short is still reported as truncated.
+    let err = read(&bad[..n - 4]).unwrap_err();
+    assert!(matches!(err, LogError::Truncated(_)), "{err}");
+}
+
+#[test]
+fn a_foxglove_field_offset_near_u64_max_is_a_bad_message() {
+    for offset in [u64::MAX, u64::MAX - 3] {
+        let msg = json!({
+            "timestamp": {"sec": 0, "nsec": 0}, "frame_id": "f",
+            "point_stride": 12,
+            "fields": [{"name": "x", "offset": offset, "type": 7}, {"name": "y", "offset": 4, "type": 7}],
+            "data": "AAAAAAAAAAAAAAAA",
+        });
+        let mut w = LogWriter::in_memory().unwrap();
+        w.raw_message(
+            "/c",
+            POINT_CLOUD_NAME,
+            "jsonschema",
+            POINT_CLOUD_SCHEMA.as_bytes(),
+            "json",
+            3,
+            msg.to_string().as_bytes(),
+        )
+        .unwrap();
+        let err = read(&w.finish_to_vec().unwrap()).unwrap_err();
+        assert!(
+            matches!(&err, LogError::BadMessage { log_time: 3, why, .. } if why.contains("does not fit")),
+            "{err}"
+        );
+    }
+}
+
+/// Boxes the tracker cannot start from are refused at the reader, naming scan and entity.
+#[test]
+fn boxes_from_the_log_are_checked_like_init() {
+    for (l, yaw_quat, says) in [
+        (0.0f64, [0.0, 0.0, 0.0, 1.0], "size x = 0"),
+        (-1.0, [0.0, 0.0, 0.0, 1.0], "size x = -1"),
+        (1e39, [0.0, 0.0, 0.0, 1.0], "not a finite f32"),
+        (1.0, [0.0, 0.0, 0.0, 0.0], "not a rotation"),
+    ] {
+        let mut w = LogWriter::in_memory().unwrap();
+        w.tracklet(&Tracklet {
+            boxes: vec![],
+            ..tracklet(2)
+        })
+        .unwrap();
+        for (k, time) in [10u64, 11].into_iter().enumerate() {
+            let size = if k == 1 { l } else { 1.0 };
+            let q = if k == 1 {
+                yaw_quat
+            } else {
+                [0.0, 0.0, 0.0, 1.0]
+            };
+            let update = json!({"deletions": [], "entities": [{"id": "a", "cubes": [{
+                "pose": {"position": {"x": 0, "y": 0, "z": 0},
+                         "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]}},
+                "size": {"x": size, "y": 1, "z": 1}}]}]});
+            w.raw_message(
+                "/gt/boxes",
+                sdftrack::log::SCENE_UPDATE_NAME,
+                "jsonschema",
+                sdftrack::log::SCENE_UPDATE_SCHEMA.as_bytes(),
+                "json",
+                time,
+                update.to_string().as_bytes(),
+            )
+            .unwrap();
+        }
+        let err = read(&w.finish_to_vec().unwrap()).unwrap_err();
+        let s = err.to_string();
+        assert!(
+            matches!(&err, LogError::BadMessage { log_time: 11, .. })
+                && s.contains("scan 1")
+                && s.contains("entity a")
+                && s.contains(says),
+            "{s}"
+        );
+    }
+}
+
+/// A full disk: the error names the output and carries the OS error.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_full_disk_names_the_file_and_the_os_error() {
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let mut w = LogWriter::to_file(full, "out.mcap").unwrap();
+    let mut result = Ok(());
+    for k in 0..200u64 {
+        let pts: Vec<[f32; 3]> = (0..2000).map(|i| [i as f32, k as f32, 0.0]).collect();
+        result = w.point_cloud("/p", k, "f", &pts);
+        if result.is_err() {
+            break;
+        }
+    }
+    let err = result.and_then(|_| w.finish()).unwrap_err();
+    let s = err.to_string();
+    assert!(s.starts_with("out.mcap: "), "{s}");
+    assert!(s.contains("No space left on device"), "{s}");
+}

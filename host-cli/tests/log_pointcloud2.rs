@@ -182,3 +182,47 @@ fn field_outside_point_step_is_refused_by_the_encoder() {
         "{err}"
     );
 }
+
+/// Reads one CDR message as the only scan channel.
+fn read_one(m: &[u8]) -> Result<Tracklet, LogError> {
+    let mut w = LogWriter::in_memory().unwrap();
+    w.pointcloud2("/pc2", 9, m).unwrap();
+    read_tracklet(&w.finish_to_vec().unwrap(), &ReadOptions::default())
+}
+
+#[test]
+fn data_beyond_width_times_height_is_an_error_not_dropped_points() {
+    let p = points(5, 1.0);
+    let mut m = encode_pointcloud2(0, "f", &p, &Pc2Layout::xyz_f32()).unwrap();
+    assert_eq!(read_one(&m).unwrap().scans[0].points.len(), 5);
+    // width (bytes 24..28 after the 4-byte header, the stamp and frame id "f") says 4.
+    assert_eq!(u32::from_le_bytes(m[24..28].try_into().unwrap()), 5);
+    m[24..28].copy_from_slice(&4u32.to_le_bytes());
+    let err = read_one(&m).unwrap_err();
+    assert!(
+        matches!(&err, LogError::BadMessage { why, .. } if why.contains("data has 60 bytes")),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_coordinate_field_of_count_zero_is_named_as_such() {
+    let mut m = encode_pointcloud2(0, "f", &[[1.0, 2.0, 3.0]], &Pc2Layout::xyz_f32()).unwrap();
+    // The x field's count (after its name, offset and datatype) becomes 0.
+    assert_eq!(u32::from_le_bytes(m[48..52].try_into().unwrap()), 1);
+    m[48..52].copy_from_slice(&0u32.to_le_bytes());
+    let err = read_one(&m).unwrap_err();
+    assert!(
+        matches!(&err, LogError::BadMessage { why, .. } if why.contains("field x has count 0")),
+        "{err}"
+    );
+    assert!(!err.to_string().contains("unsupported type"), "{err}");
+}
+
+#[test]
+fn a_field_offset_near_u32_max_is_an_error() {
+    let mut m = encode_pointcloud2(0, "f", &[[1.0, 2.0, 3.0]], &Pc2Layout::xyz_f32()).unwrap();
+    m[40..44].copy_from_slice(&u32::MAX.to_le_bytes());
+    let err = read_one(&m).unwrap_err();
+    assert!(err.to_string().contains("does not fit"), "{err}");
+}

@@ -184,6 +184,10 @@ pub struct TrackArgs {
     /// Copy the input scans and ground-truth boxes into the output.
     #[arg(long)]
     pub copy_inputs: bool,
+    /// Refuse to start when the output log would be larger than this (MB, estimated before
+    /// tracking; each track's shape mesh, written whenever its code changes, dominates).
+    #[arg(long, default_value_t = 8192)]
+    pub max_output_mb: u64,
     #[command(flatten)]
     pub tracker: TrackerArgs,
 }

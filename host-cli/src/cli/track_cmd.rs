@@ -19,6 +19,10 @@ use std::io::Write;
 /// `sdftrack mesh` exports finer ones).
 const LOG_MESH_RESOLUTION: usize = 20;
 
+/// Upper bound of one shape message at [`LOG_MESH_RESOLUTION`] (an indexed mesh of a car is
+/// ~6000 vertices and ~12000 triangles, about 400 KB of JSON).
+const MESH_BYTES_BOUND: u64 = 450_000;
+
 const TRACK_COLOR: [f32; 4] = [0.1, 0.9, 0.2, 0.8];
 const SHAPE_COLOR: [f32; 4] = [0.3, 0.6, 1.0, 0.6];
 
@@ -95,6 +99,7 @@ where
         vec![a.track_id.clone()]
     };
     let config = a.tracker.config();
+    check_output_budget(a, log, ids.len(), &config)?;
     let pb = bar(ids.len() as u64, "tracking");
     let mut runs = Vec::new();
     for id in ids {
@@ -154,6 +159,35 @@ where
             r.seconds,
             n as f64 / r.seconds.max(1e-9),
             a.output.display()
+        );
+    }
+    Ok(())
+}
+
+/// Refuses, before any tracking, an output log estimated above `--max-output-mb`: with many
+/// tracks (`--all-tracks`) the shape meshes, one per track whenever its code changes, can be a
+/// thousand times the input.
+fn check_output_budget(
+    a: &TrackArgs,
+    log: &Tracklet,
+    tracks: usize,
+    config: &sdftrack_core::track::TrackerConfig,
+) -> anyhow::Result<()> {
+    let frames = log.scans.len() as u64;
+    // The code changes in frames 1..=adapt_frames at most, plus the first mesh.
+    let meshes = frames.min(u64::from(config.adapt_frames).saturating_add(1));
+    let points: u64 = log.scans.iter().map(|s| s.points.len() as u64).sum();
+    let copied = if a.copy_inputs { points * 17 } else { 0 };
+    let estimate = (tracks as u64)
+        .saturating_mul(meshes.saturating_mul(MESH_BYTES_BOUND) + frames * 4096)
+        .saturating_add(copied);
+    let limit = a.max_output_mb.saturating_mul(1 << 20);
+    if estimate > limit {
+        bail!(
+            "{}: {tracks} track(s) x {meshes} shape meshes would write about {} MB, over --max-output-mb {}; pass --adapt-frames N (shapes change, and are written, in the first N frames only), track fewer ids, or raise --max-output-mb",
+            a.output.display(),
+            estimate >> 20,
+            a.max_output_mb
         );
     }
     Ok(())

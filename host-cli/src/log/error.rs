@@ -10,6 +10,9 @@ pub enum LogError {
     NotMcap,
     /// The file ends before a record or the footer is complete.
     Truncated(String),
+    /// The file is complete (it ends with the MCAP magic) but a record inside is malformed,
+    /// e.g. a length that runs past the end.
+    Corrupted(String),
     /// A chunk, data section or summary CRC does not match its content.
     CrcMismatch(String),
     /// No channel carries point clouds.
@@ -88,6 +91,7 @@ impl fmt::Display for LogError {
         match self {
             LogError::NotMcap => write!(f, "not an MCAP file (no MCAP magic at the start)"),
             LogError::Truncated(what) => write!(f, "truncated MCAP file: {what}"),
+            LogError::Corrupted(what) => write!(f, "corrupted MCAP file: {what}"),
             LogError::CrcMismatch(what) => write!(f, "CRC mismatch: {what}"),
             LogError::NoPointCloud => write!(
                 f,

@@ -88,8 +88,19 @@ fn read_contents(bytes: &[u8]) -> Result<Contents, LogError> {
         .map_err(map_mcap)?;
     let mut pos = 0usize;
     let mut c = Contents::default();
+    // A file that ends with the magic has its full length: running out of bytes inside it
+    // means a record's length is wrong (corruption), not that the file was cut short.
+    let complete = bytes.len() >= 2 * mcap::MAGIC.len() && bytes.ends_with(mcap::MAGIC);
+    let map = |e: McapError| {
+        match map_mcap(e) {
+        LogError::Truncated(what) if complete => LogError::Corrupted(format!(
+            "{what}, yet the file ends with the MCAP end magic (a record's length or offset is wrong)"
+        )),
+        other => other,
+    }
+    };
     while let Some(event) = reader.next_event() {
-        match event.map_err(map_mcap)? {
+        match event.map_err(map)? {
             LinearReadEvent::ReadRequest(need) => {
                 let n = need.min(bytes.len() - pos);
                 reader.insert(n).copy_from_slice(&bytes[pos..pos + n]);
@@ -97,7 +108,7 @@ fn read_contents(bytes: &[u8]) -> Result<Contents, LogError> {
                 pos += n;
             }
             LinearReadEvent::Record { opcode, data } => {
-                match mcap::parse_record(opcode, data).map_err(map_mcap)? {
+                match mcap::parse_record(opcode, data).map_err(map)? {
                     Record::Schema { header, .. } => {
                         c.schemas.insert(header.id, header.name);
                     }

@@ -90,9 +90,35 @@ pub fn tracklet_file_name(i: usize) -> String {
     format!("t{i:03}.mcap")
 }
 
+/// A suite folder must be new or empty: writing into a used one would overwrite some files
+/// and keep others (a stale tracklet that `eval` then counts).
+fn refuse_non_empty(out_dir: &Path) -> Result<(), SimError> {
+    let io = |message: String| SimError::Io {
+        path: out_dir.to_path_buf(),
+        message,
+    };
+    match std::fs::symlink_metadata(out_dir) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(io(e.to_string())),
+        Ok(m) if !m.is_dir() => return Err(io("is not a folder".into())),
+        Ok(_) => {}
+    }
+    let mut entries = std::fs::read_dir(out_dir).map_err(|e| io(e.to_string()))?;
+    if let Some(first) = entries.next() {
+        let name = first
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .unwrap_or_default();
+        return Err(io(format!(
+            "the folder is not empty (it holds {name:?}, ...): a suite goes into a new or empty folder"
+        )));
+    }
+    Ok(())
+}
+
 /// Simulates suite `kind` of `seed` with `options` into `out_dir` (created if missing): one
-/// MCAP per tracklet and `suite.json`. `progress(done, total)` is called (from worker
-/// threads) as tracklets finish. On error everything written so far is removed.
+/// MCAP per tracklet and `suite.json`. An existing `out_dir` must be empty. `progress(done,
+/// total)` is called (from worker threads) as tracklets finish. On error everything written so
+/// far is removed.
 ///
 /// Two passes: the first 10 scans of every tracklet give the difficulty split; the full
 /// simulation then writes each file (with its difficulty in the metadata) as soon as it is
@@ -105,6 +131,7 @@ pub fn run_simulate(
     progress: impl Fn(usize, usize) + Sync,
 ) -> Result<SuiteIndex, SimError> {
     options.lidar.validate().map_err(SimError::Options)?;
+    refuse_non_empty(out_dir)?;
     let created_dir = !out_dir.exists();
     std::fs::create_dir_all(out_dir).map_err(|e| SimError::Io {
         path: out_dir.to_path_buf(),
@@ -204,4 +231,38 @@ pub fn run_simulate(
         return Err(e);
     }
     Ok(index)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_folder_that_is_not_empty_is_refused_and_left_alone() {
+        let dir = tempfile::tempdir().unwrap();
+        let stale = dir.path().join("t007.mcap");
+        std::fs::write(&stale, b"an old tracklet").unwrap();
+        let err = run_simulate(
+            dir.path(),
+            SuiteKind::Mini,
+            1,
+            &SimOptions::default(),
+            |_, _| {},
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("not empty"), "{err}");
+        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(names.len(), 1, "nothing written");
+        assert_eq!(std::fs::read(&stale).unwrap(), b"an old tracklet");
+        // A file where the folder should be.
+        let err = run_simulate(
+            &stale,
+            SuiteKind::Mini,
+            1,
+            &SimOptions::default(),
+            |_, _| {},
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("not a folder"), "{err}");
+    }
 }
