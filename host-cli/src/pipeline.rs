@@ -272,3 +272,99 @@ pub fn ground_truth(t: &Tracklet, track_id: &str) -> Vec<Option<BoundingBox>> {
         .map(|bs| bs.iter().find(|b| b.track_id == track_id).map(|b| b.bbox))
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::log::{Scan, TrackBox};
+    use sdftrack_core::geometry::Pose;
+
+    fn car(x: f32, l: f32) -> BoundingBox {
+        BoundingBox::new(Pose::new(x, 0.0, 0.8, 0.0), l, 1.8, 1.5)
+    }
+
+    fn log_with(b: BoundingBox) -> Tracklet {
+        Tracklet {
+            scans: vec![Scan::default()],
+            boxes: vec![vec![TrackBox {
+                track_id: "target".into(),
+                bbox: b,
+            }]],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_first_box_is_checked_like_init() {
+        assert!(first_box(&log_with(car(10.0, 4.0)), &TrackOptions::default()).is_ok());
+        for (b, says) in [
+            (car(10.0, 0.0), "length is 0"),
+            (car(10.0, -4.0), "length is -4"),
+            (car(f32::NAN, 4.0), "x is NaN"),
+            (car(10.0, f32::INFINITY), "length is inf"),
+        ] {
+            let err = first_box(&log_with(b), &TrackOptions::default()).unwrap_err();
+            assert!(
+                matches!(&err, TrackError::BadFirstBox(id, why) if id == "target" && why.contains(says)),
+                "{err}"
+            );
+        }
+        let opts = TrackOptions {
+            init: Some(car(1.0, -1.0)),
+            ..TrackOptions::default()
+        };
+        let err = first_box(&log_with(car(10.0, 4.0)), &opts).unwrap_err();
+        assert!(matches!(err, TrackError::BadFirstBox(..)), "{err}");
+    }
+
+    fn frame(health: Health, in_crop: u32, sdf_loss: f32) -> TrackedFrame {
+        TrackedFrame {
+            time_ns: 0,
+            result: FrameResult {
+                pose: Pose::default(),
+                bbox: car(0.0, 4.0),
+                points_used: 0,
+                points_in_crop: in_crop,
+                invalid_points: 0,
+                sdf_loss,
+                chamfer_loss: 0.0,
+                iterations: 0,
+                shape_updated: false,
+                health,
+            },
+            object_points: Vec::new(),
+            code: vec![0.0; 4],
+        }
+    }
+
+    fn run(frames: Vec<TrackedFrame>) -> TrackRun {
+        TrackRun {
+            track_id: "target".into(),
+            first_box: car(0.0, 4.0),
+            frames,
+            history: Vec::new(),
+            model_scale: 1.0,
+            seconds: 0.0,
+        }
+    }
+
+    #[test]
+    fn warnings_tell_of_an_empty_first_box_lost_frames_and_non_finite_results() {
+        let good = run(vec![frame(Health::Ok, 50, 0.1), frame(Health::Ok, 40, 0.1)]);
+        assert!(good.warnings().is_empty());
+        let empty = run(vec![
+            frame(Health::NoPoints, 0, 0.0),
+            frame(Health::Lost, 0, 0.0),
+            frame(Health::Lost, 0, 0.0),
+        ]);
+        let w = empty.warnings();
+        assert_eq!(w.len(), 2, "{w:?}");
+        assert!(w[0].contains("holds no point") && w[1].contains("all 2 frames"));
+        let bad = run(vec![
+            frame(Health::Ok, 50, 0.1),
+            frame(Health::Ok, 40, f32::INFINITY),
+        ]);
+        assert_eq!(bad.frames[1].non_finite(), vec!["sdf_loss"]);
+        assert!(bad.warnings()[0].contains("1 of 2 frames gave non-finite"));
+    }
+}

@@ -433,3 +433,20 @@ pub fn contact_sheet(
         labels.iter().map(|l| l.as_str()).zip(images).collect();
     crate::plot::contact_sheet(&pairs, 4, path)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decoder_mesh_refuses_a_resolution_before_allocating_its_grid() {
+        let model = crate::model_io::load_default();
+        // 100001^3 samples would abort on allocation; usize::MAX + 1 wraps to a zero grid.
+        for r in [0, 100_000, usize::MAX] {
+            let err = decoder_mesh(&*model, &model.mean_code, [0.5; 3], r).unwrap_err();
+            assert!(err.to_string().contains("resolution"), "{err}");
+        }
+        let m = decoder_mesh(&*model, &model.mean_code, [0.5; 3], 8).unwrap();
+        assert!(!m.triangles.is_empty());
+    }
+}

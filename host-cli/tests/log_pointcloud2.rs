@@ -195,9 +195,14 @@ fn data_beyond_width_times_height_is_an_error_not_dropped_points() {
     let p = points(5, 1.0);
     let mut m = encode_pointcloud2(0, "f", &p, &Pc2Layout::xyz_f32()).unwrap();
     assert_eq!(read_one(&m).unwrap().scans[0].points.len(), 5);
-    // width (bytes 24..28 after the 4-byte header, the stamp and frame id "f") says 4.
+    // width (bytes 24..28 after the 4-byte header, the stamp and frame id "f") and row_step
+    // (100..104, after the three fields, is_bigendian and point_step) say 4 points.
     assert_eq!(u32::from_le_bytes(m[24..28].try_into().unwrap()), 5);
+    assert_eq!(u32::from_le_bytes(m[100..104].try_into().unwrap()), 60);
     m[24..28].copy_from_slice(&4u32.to_le_bytes());
+    // A row longer than its points is padding, which ROS allows: still 4 points.
+    assert_eq!(read_one(&m).unwrap().scans[0].points.len(), 4);
+    m[100..104].copy_from_slice(&48u32.to_le_bytes());
     let err = read_one(&m).unwrap_err();
     assert!(
         matches!(&err, LogError::BadMessage { why, .. } if why.contains("data has 60 bytes")),
