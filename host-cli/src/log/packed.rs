@@ -149,7 +149,7 @@ pub(crate) fn unpack(
     for a in axes.iter().flatten() {
         if a.offset
             .checked_add(a.ty.size())
-            .map_or(true, |end| end > stride)
+            .is_none_or(|end| end > stride)
         {
             return Err(format!(
                 "field at offset {} ({} bytes) does not fit the point stride {stride}",
@@ -166,7 +166,7 @@ pub(crate) fn unpack(
     };
     if count > 0 {
         let end = record_at(count - 1).and_then(|s| s.checked_add(stride));
-        if end.map_or(true, |e| e > data.len()) {
+        if end.is_none_or(|e| e > data.len()) {
             return Err(too_short());
         }
     }
