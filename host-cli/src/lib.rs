@@ -7,6 +7,8 @@ pub use sdftrack_core as core;
 pub mod family;
 pub mod log;
 pub mod model_io;
+#[cfg(feature = "cli")]
+pub mod outside;
 pub mod pipeline;
 
 #[cfg(feature = "cli")]

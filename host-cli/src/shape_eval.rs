@@ -5,6 +5,7 @@ use crate::eval::ShapeSource;
 use crate::log::Tracklet;
 use crate::pipeline::{ground_truth, TrackRun};
 use crate::shape::{acd, marching_cubes, marching_cubes_grid, recall, voxel_downsample, Mesh};
+use crate::sim::{TargetSource, TargetVehicle};
 use rayon::prelude::*;
 use sdftrack_core::model::{DefaultMlp, SdfDecoder, DEFAULT_LATENT};
 use sdftrack_core::rng::SplitMix64;
@@ -268,21 +269,28 @@ pub struct ShapeEvalRow {
     pub recall: f64,
 }
 
-/// The shape-eval report.
+/// The shape-eval report of one shape source.
 #[derive(Debug, Clone, Serialize)]
 pub struct ShapeEvalReport {
-    /// Held-out shapes evaluated.
+    /// Where the shapes came from: `family` (held out) or `outside` (never trained on).
+    pub source: String,
+    /// Shapes evaluated.
     pub shapes: usize,
     /// The rows.
     pub rows: Vec<ShapeEvalRow>,
 }
 
 impl ShapeEvalReport {
-    /// A Markdown table.
+    /// A Markdown table, headed by its source.
     pub fn table(&self) -> String {
+        let what = if self.source == TargetSource::Outside.name() {
+            "outside the training family"
+        } else {
+            "held out from the training family"
+        };
         let mut s = format!(
-            "Held-out shapes: {}\n\n| input | points | ACD (m^2 x100) | Recall@0.2 m (%) |\n|---|---|---|---|\n",
-            self.shapes
+            "Shapes ({}): {} {what}\n\n| input | points | ACD (m^2 x100) | Recall@0.2 m (%) |\n|---|---|---|---|\n",
+            self.source, self.shapes
         );
         for r in &self.rows {
             s.push_str(&format!(
@@ -309,11 +317,20 @@ fn mesh_scores_vs_surface(mesh: Option<Mesh>, surface: &[[f32; 3]]) -> (f64, f64
     )
 }
 
-/// Fits codes (Eq. 3) to held-out shapes from dense points, one LiDAR view at 10 m and at
+/// [`shape_eval_source`] on held-out shapes of the family.
+pub fn shape_eval(model: &DefaultMlp, shapes: usize) -> ShapeEvalReport {
+    shape_eval_source(model, shapes, TargetSource::Family)
+}
+
+/// Fits codes (Eq. 3) to the first `shapes` shapes of `source` (held-out family shapes, or
+/// outside shapes the decoder never saw) from dense points, one LiDAR view at 10 m and at
 /// 30 m, and 10 views along a drive-by, and scores each against the true surface, with the
 /// mean shape as the reference row.
-pub fn shape_eval(model: &DefaultMlp, shapes: usize) -> ShapeEvalReport {
-    use crate::family::Vehicle;
+pub fn shape_eval_source(
+    model: &DefaultMlp,
+    shapes: usize,
+    source: TargetSource,
+) -> ShapeEvalReport {
     use crate::train::{fit_code, FitOptions};
     let inputs = [
         "true surface, meshed the same way (floor)",
@@ -326,7 +343,7 @@ pub fn shape_eval(model: &DefaultMlp, shapes: usize) -> ShapeEvalReport {
     let per_shape: Vec<Vec<(f64, f64, f64)>> = (0..shapes as u32)
         .into_par_iter()
         .map(|i| {
-            let v = Vehicle::heldout(i);
+            let v = TargetVehicle::generate(source, i);
             let s = v.model_scale();
             let (l, w, h) = v.size();
             let half = 0.5 * l.max(w).max(h);
@@ -395,23 +412,40 @@ pub fn shape_eval(model: &DefaultMlp, shapes: usize) -> ShapeEvalReport {
             }
         })
         .collect();
-    ShapeEvalReport { shapes, rows }
+    ShapeEvalReport {
+        source: source.name().to_string(),
+        shapes,
+        rows,
+    }
 }
 
-/// A PNG contact sheet: held-out shapes (truth) next to their reconstructions from dense
-/// points, rendered from the same 3/4 view.
+/// A PNG contact sheet: held-out family shapes (truth) next to their reconstructions from
+/// dense points, rendered from the same 3/4 view.
 pub fn contact_sheet(
     model: &DefaultMlp,
     shapes: usize,
     path: &std::path::Path,
 ) -> Result<(), crate::plot::PlotError> {
-    use crate::family::Vehicle;
+    contact_sheet_sources(model, shapes, &[TargetSource::Family], path)
+}
+
+/// [`contact_sheet`] over the first `shapes` shapes of each of `sources` in turn (outside
+/// shapes are labelled `outside`).
+pub fn contact_sheet_sources(
+    model: &DefaultMlp,
+    shapes: usize,
+    sources: &[TargetSource],
+    path: &std::path::Path,
+) -> Result<(), crate::plot::PlotError> {
     use crate::plot::{render_sdf, View};
     use crate::train::{fit_code, FitOptions};
     let mut images = Vec::new();
     let mut labels = Vec::new();
-    for i in 0..shapes as u32 {
-        let v = Vehicle::heldout(i);
+    let all = sources
+        .iter()
+        .flat_map(|&src| (0..shapes as u32).map(move |i| (src, i)));
+    for (source, i) in all {
+        let v = TargetVehicle::generate(source, i);
         let s = v.model_scale();
         let mut rng = sdftrack_core::rng::SplitMix64::new(77 + u64::from(i));
         let pts: Vec<[f32; 3]> = v
@@ -424,8 +458,12 @@ pub fn contact_sheet(
         let view = View::three_quarter(0.5);
         images.push(render_sdf(|p| v.sdf_model(p), &view, 200, 150)?);
         images.push(render_sdf(|p| grid.value(p), &view, 200, 150)?);
-        labels.push(format!("{} {}", i, v.class.name().replace('_', " ")));
-        labels.push(format!("{i} fitted"));
+        let prefix = match source {
+            TargetSource::Family => String::new(),
+            TargetSource::Outside => "out ".to_string(),
+        };
+        labels.push(format!("{prefix}{i} {}", v.kind_name().replace('_', " ")));
+        labels.push(format!("{prefix}{i} fitted"));
     }
     let pairs: Vec<(&str, crate::plot::Image)> =
         labels.iter().map(|l| l.as_str()).zip(images).collect();

@@ -219,18 +219,45 @@ pub struct EvalArgs {
     pub int8_model: Option<PathBuf>,
 }
 
+/// Where the evaluated or drawn shapes come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ShapeSourceArg {
+    /// Held-out shapes of the training family.
+    Family,
+    /// Shapes from outside the family (`sdftrack::outside`), never used in training.
+    Outside,
+    /// Both, family first.
+    Both,
+}
+
+impl ShapeSourceArg {
+    /// The sources it names, family first.
+    pub fn sources(self) -> Vec<sdftrack::sim::TargetSource> {
+        use sdftrack::sim::TargetSource;
+        match self {
+            ShapeSourceArg::Family => vec![TargetSource::Family],
+            ShapeSourceArg::Outside => vec![TargetSource::Outside],
+            ShapeSourceArg::Both => TargetSource::ALL.to_vec(),
+        }
+    }
+}
+
 /// `sdftrack mesh`.
 #[derive(Debug, Args)]
 pub struct MeshArgs {
     /// Output mesh (.ply or .obj), or the contact sheet (.png) with --contact-sheet.
     #[arg(long, short)]
     pub out: PathBuf,
-    /// Which shape: "mean" or a held-out shape index to fit (dense points).
+    /// Which shape: "mean" or a shape index (of --source) to fit (dense points).
     #[arg(long, default_value = "mean")]
     pub shape: String,
     /// Write a PNG contact sheet of held-out shapes next to their reconstructions.
     #[arg(long)]
     pub contact_sheet: bool,
+    /// Which shapes: the family's held-out ones, outside ones (never trained on), or both
+    /// (contact sheet only).
+    #[arg(long, value_enum, default_value_t = ShapeSourceArg::Family)]
+    pub source: ShapeSourceArg,
     /// Marching-cubes resolution.
     #[arg(long, default_value_t = 64)]
     pub resolution: usize,
@@ -242,9 +269,13 @@ pub struct MeshArgs {
 /// `sdftrack shape-eval`.
 #[derive(Debug, Args)]
 pub struct ShapeEvalArgs {
-    /// Held-out shapes to evaluate.
+    /// Shapes to evaluate (per source).
     #[arg(long, default_value_t = 8)]
     pub shapes: usize,
+    /// Which shapes: the family's held-out ones, outside ones (never trained on), or both
+    /// (one table each).
+    #[arg(long, value_enum, default_value_t = ShapeSourceArg::Both)]
+    pub source: ShapeSourceArg,
     /// JSON to stdout instead of the table.
     #[arg(long)]
     pub json: bool,

@@ -1,10 +1,10 @@
 //! `sdftrack mesh`, `sdftrack shape-eval`, `sdftrack quantize`, and model loading.
 
-use super::args::{MeshArgs, QuantizeArgs, RoundingArg, ShapeEvalArgs};
+use super::args::{MeshArgs, QuantizeArgs, RoundingArg, ShapeEvalArgs, ShapeSourceArg};
 use anyhow::{bail, Context};
-use sdftrack::family::Vehicle;
 use sdftrack::model_io::{load_default, parse_model, read_model_file, DEFAULT_MODEL};
 use sdftrack::shape_eval::decoder_mesh;
+use sdftrack::sim::{TargetSource, TargetVehicle};
 use sdftrack::train::{fit_code, FitOptions};
 use sdftrack_core::model::DefaultMlp;
 use sdftrack_core::rng::SplitMix64;
@@ -30,8 +30,8 @@ pub fn blob_crc(bytes: &[u8]) -> u32 {
         .map_or(0, |c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
 }
 
-/// Dense surface points of a held-out vehicle, in the model frame.
-fn dense_model_points(v: &Vehicle, n: usize, seed: u64) -> Vec<[f32; 3]> {
+/// Dense surface points of a vehicle, in the model frame.
+fn dense_model_points(v: &TargetVehicle, n: usize, seed: u64) -> Vec<[f32; 3]> {
     let s = v.model_scale();
     let mut rng = SplitMix64::new(seed);
     v.sample_surface(n, &mut rng)
@@ -43,19 +43,23 @@ fn dense_model_points(v: &Vehicle, n: usize, seed: u64) -> Vec<[f32; 3]> {
 pub fn mesh(a: MeshArgs) -> anyhow::Result<()> {
     let (model, _) = load_model(a.model.as_deref())?;
     if a.contact_sheet {
-        return sdftrack::shape_eval::contact_sheet(&model, 8, &a.out)
+        return sdftrack::shape_eval::contact_sheet_sources(&model, 8, &a.source.sources(), &a.out)
             .map_err(|e| anyhow::anyhow!("{e}"));
     }
     let code = if a.shape == "mean" {
         model.mean_code
     } else {
         let i: u32 = a.shape.parse().with_context(|| {
-            format!(
-                "--shape {:?}: expected \"mean\" or a held-out shape index",
-                a.shape
-            )
+            format!("--shape {:?}: expected \"mean\" or a shape index", a.shape)
         })?;
-        let pts = dense_model_points(&Vehicle::heldout(i), 4000, 1);
+        let source = match a.source {
+            ShapeSourceArg::Family => TargetSource::Family,
+            ShapeSourceArg::Outside => TargetSource::Outside,
+            ShapeSourceArg::Both => {
+                bail!("--source both: a single shape needs --source family or outside")
+            }
+        };
+        let pts = dense_model_points(&TargetVehicle::generate(source, i), 4000, 1);
         fit_code(&model, &pts, &FitOptions::default())
     };
     let m =
@@ -80,11 +84,18 @@ pub fn mesh(a: MeshArgs) -> anyhow::Result<()> {
 
 pub fn shape_eval(a: ShapeEvalArgs) -> anyhow::Result<()> {
     let (model, _) = load_model(a.model.as_deref())?;
-    let report = sdftrack::shape_eval::shape_eval(&model, a.shapes);
+    let reports: Vec<_> = a
+        .source
+        .sources()
+        .into_iter()
+        .map(|s| sdftrack::shape_eval::shape_eval_source(&model, a.shapes, s))
+        .collect();
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        // One report per source, each naming its source.
+        println!("{}", serde_json::to_string_pretty(&reports)?);
     } else {
-        println!("{}", report.table());
+        let tables: Vec<String> = reports.iter().map(|r| r.table()).collect();
+        println!("{}", tables.join("\n"));
     }
     Ok(())
 }

@@ -2,7 +2,9 @@
 //! rendered into [`Tracklet`](crate::log::Tracklet) logs with ground truth.
 //!
 //! - [`Ground`]: sloped (up to 2 %), rough (a few cm) height field.
-//! - [`Scene`]: the target (a held-out [`Vehicle`](crate::family::Vehicle)) on a [`Path`]
+//! - [`Scene`]: the target (a [`TargetVehicle`]: a held-out [`Vehicle`](crate::family::Vehicle)
+//!   or, per [`TrackletSpec::target_source`], an outside
+//!   [`ExtrudedVehicle`](crate::outside::ExtrudedVehicle)) on a [`Path`]
 //!   ([`Maneuver`]: cruise, accelerate, brake, turn, lane change, stop and go, weave; yaw
 //!   follows the velocity), a static or moving ego sensor, parked and moving cars (training
 //!   shapes, never the target; some pass between sensor and target), poles, walls, bushes.
@@ -22,6 +24,7 @@ mod output;
 mod raycast;
 mod scene;
 mod suite;
+mod target;
 mod trajectory;
 
 pub use ground::Ground;
@@ -32,9 +35,10 @@ pub use raycast::{cast_scan, target_sector, ScanReturns};
 pub use scene::{Scene, SensorPose};
 pub use suite::{
     assign_difficulty, simulate, simulate_frames, simulate_full, split_by_points, suite,
-    Difficulty, EgoMode, SimTracklet, SuiteKind, TrackletSpec, DIFFICULTY_FRAMES, SIM_METADATA,
-    TARGET_ID, TRUE_SURFACE_POINTS,
+    Difficulty, EgoMode, SimTracklet, SuiteKind, TargetSource, TrackletSpec, DIFFICULTY_FRAMES,
+    SIM_METADATA, TARGET_ID, TRUE_SURFACE_POINTS,
 };
+pub use target::{source_seed, TargetVehicle};
 pub use trajectory::{Maneuver, Path, PathState};
 
 #[cfg(test)]

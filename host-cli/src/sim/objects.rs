@@ -3,6 +3,7 @@
 
 use crate::family::primitives::rounded_box;
 use crate::family::Vehicle;
+use crate::outside::ExtrudedVehicle;
 use sdftrack_core::geometry::Pose;
 use sdftrack_core::rng::SplitMix64;
 use std::sync::Arc;
@@ -12,6 +13,8 @@ use std::sync::Arc;
 pub enum Shape {
     /// A vehicle of the family (local frame = its object frame).
     Vehicle(Arc<Vehicle>),
+    /// A vehicle from outside the family (local frame = its object frame).
+    Extruded(Arc<ExtrudedVehicle>),
     /// A vertical pole: radius, height (m).
     Pole {
         /// Radius (m).
@@ -57,6 +60,7 @@ impl Shape {
     pub fn half_extents(&self) -> [f32; 3] {
         match self {
             Shape::Vehicle(v) => [0.5 * v.length, 0.5 * v.width, 0.5 * v.height],
+            Shape::Extruded(v) => [0.5 * v.length, 0.5 * v.width, 0.5 * v.height],
             Shape::Pole { radius, height } => [*radius, *radius, 0.5 * height],
             Shape::Wall { half } => *half,
             Shape::Bush { radius, waves } => {
@@ -70,6 +74,7 @@ impl Shape {
     pub fn sdf(&self, q: [f32; 3]) -> f32 {
         match self {
             Shape::Vehicle(v) => v.sdf(q),
+            Shape::Extruded(v) => v.sdf(q),
             Shape::Pole { radius, height } => {
                 let d = [
                     (q[0] * q[0] + q[1] * q[1]).sqrt() - radius,

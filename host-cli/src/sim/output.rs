@@ -62,8 +62,10 @@ pub struct SuiteEntry {
     pub frames: usize,
     /// The target's class.
     pub class: String,
-    /// The target's held-out shape index.
+    /// The target's shape index in its source's stream.
     pub shape_index: u32,
+    /// Where the target's shape comes from: `family` (held out) or `outside`.
+    pub shape_source: String,
     /// The target's manoeuvre.
     pub maneuver: String,
     /// The sensor's motion.
@@ -156,6 +158,7 @@ pub fn run_simulate(
                 frames: sim.target_points.len(),
                 class,
                 shape_index: spec.target_shape,
+                shape_source: spec.target_source.name().to_string(),
                 maneuver: spec.maneuver.name().to_string(),
                 ego: spec.ego.name().to_string(),
             })

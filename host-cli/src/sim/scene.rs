@@ -11,8 +11,9 @@
 use super::ground::Ground;
 use super::objects::{footprint, footprints_overlap, Placed, Shape};
 use super::suite::{EgoMode, TrackletSpec};
+use super::target::TargetVehicle;
 use super::trajectory::Path;
-use crate::family::{Vehicle, HELDOUT_SEED};
+use crate::family::Vehicle;
 use sdftrack_core::geometry::{BoundingBox, Pose};
 use sdftrack_core::rng::SplitMix64;
 use std::f32::consts::PI;
@@ -78,8 +79,8 @@ enum Ego {
 pub struct Scene {
     /// The ground.
     pub ground: Ground,
-    /// The target's shape (a held-out vehicle).
-    pub target: Arc<Vehicle>,
+    /// The target's shape (a held-out family vehicle or an outside one).
+    pub target: TargetVehicle,
     target_shape: Arc<Shape>,
     path: Path,
     ego: Ego,
@@ -102,8 +103,9 @@ impl Scene {
         let mut rng = SplitMix64::new(spec.seed ^ 0x5CE4_E000_0000_0001);
         let roughness = rng.uniform(0.01, 0.04);
         let ground = Ground::random(&mut rng, 0.02, roughness);
-        let target = Arc::new(Vehicle::generate(HELDOUT_SEED, spec.target_shape));
-        let target_shape = Arc::new(Shape::Vehicle(target.clone()));
+        // Drawn from its own stream: the scene's random numbers are the same for either source.
+        let target = TargetVehicle::generate(spec.target_source, spec.target_shape);
+        let target_shape = Arc::new(target.shape());
         let duration = spec.frames as f32 / spec.lidar.rate_hz;
         let yaw0 = rng.uniform(-PI, PI);
         // A static sensor keeps the target near its nominal distance: the target travels at
@@ -235,7 +237,7 @@ impl Scene {
                 let v = Vehicle::training(train_index(rng));
                 let speed = rng.uniform(4.0, 12.0);
                 // Late enough that it is clear of the sight line during the first frames.
-                let earliest = first_frames + (v.length + self.target.length + 2.0) / speed;
+                let earliest = first_frames + (v.length + self.target.size().0 + 2.0) / speed;
                 let latest = 0.85 * dur;
                 if earliest < latest {
                     let t_occ = rng.uniform(earliest, latest);

@@ -3,8 +3,8 @@
 use super::lidar::LidarConfig;
 use super::raycast::cast_scan;
 use super::scene::Scene;
+use super::target::source_seed;
 use super::trajectory::Maneuver;
-use crate::family::HELDOUT_SEED;
 use crate::log::{Scan, TrackBox, Tracklet};
 use sdftrack_core::rng::SplitMix64;
 use std::collections::BTreeMap;
@@ -40,6 +40,35 @@ impl EgoMode {
     }
 }
 
+/// Where a tracklet's target shape comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
+pub enum TargetSource {
+    /// A held-out vehicle of the training family ([`crate::family::HELDOUT_SEED`]).
+    #[default]
+    Family,
+    /// A vehicle from outside the family, never used in training
+    /// ([`crate::outside::OUTSIDE_SEED`]).
+    Outside,
+}
+
+impl TargetSource {
+    /// Both sources, family first.
+    pub const ALL: [TargetSource; 2] = [TargetSource::Family, TargetSource::Outside];
+
+    /// `family` or `outside` (the `shape_source` of the metadata and `suite.json`).
+    pub fn name(self) -> &'static str {
+        match self {
+            TargetSource::Family => "family",
+            TargetSource::Outside => "outside",
+        }
+    }
+
+    /// The source with the given [`name`](Self::name), if any.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.name() == name)
+    }
+}
+
 /// Which suite.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SuiteKind {
@@ -68,8 +97,10 @@ pub struct TrackletSpec {
     pub seed: u64,
     /// Number of scans.
     pub frames: usize,
-    /// Index of the target in the held-out stream ([`HELDOUT_SEED`]).
+    /// Index of the target in its source's stream (see [`target_source`](Self::target_source)).
     pub target_shape: u32,
+    /// Where the target comes from: the family's held-out stream or the outside vehicles.
+    pub target_source: TargetSource,
     /// Nominal sensor-to-target distance at the start (m).
     pub distance: f32,
     /// How the sensor moves.
@@ -186,6 +217,7 @@ pub fn suite(kind: SuiteKind, seed: u64) -> Vec<TrackletSpec> {
                         seed: rng.next_u64(),
                         frames: 100 + rng.below(51) as usize,
                         target_shape: base_shape + i as u32,
+                        target_source: TargetSource::Family,
                         distance: dist[i],
                         ego,
                         maneuver: if ego == EgoMode::Static {
@@ -214,6 +246,7 @@ pub fn suite(kind: SuiteKind, seed: u64) -> Vec<TrackletSpec> {
                     seed: rng.next_u64(),
                     frames: 20,
                     target_shape: base_shape + i as u32,
+                    target_source: TargetSource::Family,
                     distance,
                     ego,
                     maneuver,
@@ -312,12 +345,14 @@ fn metadata(sim: &SimTracklet, scene: &Scene) -> BTreeMap<String, String> {
     };
     put("seed", spec.seed.to_string());
     put("index", spec.index.to_string());
-    put("class", v.class.name().to_string());
-    put("length", format!("{:.4}", v.length));
-    put("width", format!("{:.4}", v.width));
-    put("height", format!("{:.4}", v.height));
+    let (length, width, height) = v.size();
+    put("class", v.kind_name().to_string());
+    put("length", format!("{length:.4}"));
+    put("width", format!("{width:.4}"));
+    put("height", format!("{height:.4}"));
     put("shape_index", spec.target_shape.to_string());
-    put("shape_seed", HELDOUT_SEED.to_string());
+    put("shape_seed", source_seed(spec.target_source).to_string());
+    put("shape_source", v.source_name().to_string());
     put("frames", sim.target_points.len().to_string());
     put("ego", spec.ego.name().to_string());
     put("maneuver", spec.maneuver.name().to_string());

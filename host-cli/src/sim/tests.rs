@@ -11,6 +11,7 @@ fn spec(distance: f32, ego: EgoMode, maneuver: Maneuver, frames: usize) -> Track
         seed: 0xABCD_0000 + distance as u64,
         frames,
         target_shape: 7,
+        target_source: TargetSource::Family,
         distance,
         ego,
         maneuver,
@@ -292,4 +293,64 @@ fn occluders_pass_between_sensor_and_target() {
         }
     }
     assert!(occluded >= 2, "only {occluded} of 6 tracklets occluded");
+}
+
+#[test]
+fn outside_target_simulates_on_the_extruded_surface() {
+    let mut s = spec(12.0, EgoMode::Follow, Maneuver::Turn, 12);
+    s.target_source = TargetSource::Outside;
+    s.target_shape = 3;
+    s.lidar.range_noise = 0.0;
+    s.lidar.dropout = 0.0;
+    let v = crate::outside::ExtrudedVehicle::outside(3);
+    let scene = Scene::build(&s);
+    assert_eq!(scene.target, TargetVehicle::Outside(v.clone().into()));
+    match &*scene.objects_at(0.0)[0].shape {
+        Shape::Extruded(e) => assert_eq!(**e, v),
+        other => panic!("target is {other:?}"),
+    }
+    let sim = simulate_full(&s);
+    let t = &sim.tracklet;
+    let (mut on, mut total) = (0usize, 0usize);
+    for (scan, boxes) in t.scans.iter().zip(&t.boxes) {
+        let b = boxes[0].bbox;
+        assert_eq!((b.l, b.w, b.h), v.size());
+        for p in scan.points.iter().filter(|p| b.contains(**p, 1.0)) {
+            total += 1;
+            // Ground returns inside the box sit under the body; the rest are on the car.
+            let q = b.pose.to_object(*p);
+            if v.sdf(q).abs() < 0.01 {
+                on += 1;
+            }
+        }
+    }
+    let sum: usize = sim.target_points.iter().sum();
+    assert!(sum > 1000, "only {sum} target points");
+    assert!(
+        on as f32 >= 0.9 * total as f32,
+        "{on} of {total} on the car"
+    );
+    assert!(on >= sum * 9 / 10, "{on} on the car of {sum} target points");
+    let surf = t.true_surface.as_ref().unwrap();
+    assert_eq!(surf.len(), TRUE_SURFACE_POINTS);
+    assert!(surf.iter().all(|p| v.sdf(*p).abs() < 1e-3));
+    let m = &t.metadata[SIM_METADATA];
+    assert_eq!(m["shape_source"], "outside");
+    assert_eq!(m["class"], v.body_type());
+    assert_eq!(m["shape_seed"], crate::outside::OUTSIDE_SEED.to_string());
+    assert_eq!(m["length"], format!("{:.4}", v.length));
+    // The family default is unchanged and says so.
+    let fam = simulate_frames(&spec(12.0, EgoMode::Follow, Maneuver::Turn, 12), 1);
+    let fm = &fam.tracklet.metadata[SIM_METADATA];
+    assert_eq!(fm["shape_source"], "family");
+    assert_eq!(fm["shape_seed"], HELDOUT_SEED.to_string());
+    assert_eq!(
+        TargetSource::from_name("outside"),
+        Some(TargetSource::Outside)
+    );
+    assert_eq!(TargetSource::default(), TargetSource::Family);
+    assert!(suite(SuiteKind::Standard, 1)
+        .iter()
+        .chain(&suite(SuiteKind::Mini, 1))
+        .all(|s| s.target_source == TargetSource::Family));
 }
