@@ -97,7 +97,7 @@ fn fillet(a: [f32; 2], v: [f32; 2], b: [f32; 2], r: f32, segments: usize) -> Opt
     let cos = (u1[0] * u2[0] + u1[1] * u2[1]).clamp(-1.0, 1.0);
     let theta = cos.acos();
     // Nearly straight (nothing to round) or folded back (degenerate).
-    if theta > std::f32::consts::PI - 1e-3 || theta < 1e-3 {
+    if !(1e-3..=std::f32::consts::PI - 1e-3).contains(&theta) {
         return None;
     }
     let half_tan = (0.5 * theta).tan();

@@ -258,6 +258,8 @@ fn run_simulate_writes_and_validates() {
         let t = crate::log::read_tracklet_file(out.join(&e.file), &Default::default()).unwrap();
         assert_eq!(t.scans.len(), e.frames);
         assert_eq!(t.metadata[SIM_METADATA]["difficulty"], e.difficulty);
+        assert_eq!(e.shape_source, "family");
+        assert_eq!(t.metadata[SIM_METADATA]["shape_source"], e.shape_source);
         assert_eq!(
             t.true_surface.as_ref().map(Vec::len),
             Some(TRUE_SURFACE_POINTS)
