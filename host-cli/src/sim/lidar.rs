@@ -10,6 +10,9 @@ pub enum BeamPattern {
     Hdl32,
     /// VLP-16-like: 16 beams evenly from +15 to -15 deg.
     Vlp16,
+    /// Ouster OS1-64-like: 64 beams evenly from +16.6 to -16.6 deg (1024 or 2048 columns:
+    /// 0.35 or 0.176 deg azimuth steps, set in [`LidarConfig::h_res_deg`]).
+    Os1_64,
 }
 
 impl BeamPattern {
@@ -25,23 +28,30 @@ impl BeamPattern {
                 .map(|i| 10.67 - i as f32 * (10.67 + 30.67) / 31.0)
                 .collect(),
             BeamPattern::Vlp16 => (0..16).map(|i| 15.0 - 2.0 * i as f32).collect(),
+            BeamPattern::Os1_64 => (0..64).map(|i| 16.6 - i as f32 * 33.2 / 63.0).collect(),
         }
     }
 
-    /// A short name (`hdl64`, `hdl32`, `vlp16`).
+    /// A short name (`hdl64`, `hdl32`, `vlp16`, `os1-64`).
     pub fn name(self) -> &'static str {
         match self {
             BeamPattern::Hdl64 => "hdl64",
             BeamPattern::Hdl32 => "hdl32",
             BeamPattern::Vlp16 => "vlp16",
+            BeamPattern::Os1_64 => "os1-64",
         }
     }
 
     /// The pattern with the given [`name`](Self::name), if any.
     pub fn from_name(s: &str) -> Option<Self> {
-        [BeamPattern::Hdl64, BeamPattern::Hdl32, BeamPattern::Vlp16]
-            .into_iter()
-            .find(|p| p.name() == s)
+        [
+            BeamPattern::Hdl64,
+            BeamPattern::Hdl32,
+            BeamPattern::Vlp16,
+            BeamPattern::Os1_64,
+        ]
+        .into_iter()
+        .find(|p| p.name() == s)
     }
 }
 

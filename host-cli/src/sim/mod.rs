@@ -10,25 +10,40 @@
 //!   variants, 0.17 deg azimuth steps, 10 Hz, 2 cm range noise, 3 % dropouts, 100 m range.
 //! - [`cast_scan`]: rays over the azimuth sector around the target, sphere-traced against the
 //!   exact SDFs of the objects whose boxes they cross and the ground.
+//! - [`load_background`], [`GroundMap`], [`composite`], [`simulate_real`],
+//!   [`run_simulate_real`]: the real-world test bench, targets composited into real recorded
+//!   scans (`docs/bench.md`).
 //! - [`suite`], [`simulate`], [`assign_difficulty`], [`run_simulate`]: suites of tracklets,
 //!   their difficulty split (LiDAR_SOT rule) and files (one MCAP each plus `suite.json`).
 //!
 //! Everything is deterministic in the seeds.
 
+mod background;
 mod ground;
 mod lidar;
 mod objects;
 mod output;
 mod raycast;
+mod real;
 mod scene;
 mod suite;
 mod trajectory;
 
+pub use background::{
+    elevation_of, estimate_elevations, estimate_h_res_deg, load_background, nearest_beam,
+    write_kitti_bin, Background, BackgroundError, GroundMap, EGO_RADIUS, GROUND_CELL,
+    GROUND_RADIUS, OBSTACLE_BAND,
+};
 pub use ground::Ground;
 pub use lidar::{BeamPattern, LidarConfig};
 pub use objects::{Placed, Shape};
 pub use output::{run_simulate, tracklet_file_name, SimError, SimOptions, SuiteEntry, SuiteIndex};
 pub use raycast::{cast_scan, target_sector, ScanReturns};
+pub use real::{
+    composite, ground_under, real_suite_specs, run_simulate_real, simulate_real,
+    simulate_real_frames, BinnedScan, RealBackground, RealError, RealSpec, MIN_START_POINTS,
+    OBSTACLE_MARGIN, PLACEMENT_TRIES, RANGE_LIMITS,
+};
 pub use scene::{Scene, SensorPose};
 pub use suite::{
     assign_difficulty, simulate, simulate_frames, simulate_full, split_by_points, suite,
@@ -37,5 +52,7 @@ pub use suite::{
 };
 pub use trajectory::{Maneuver, Path, PathState};
 
+#[cfg(test)]
+mod real_tests;
 #[cfg(test)]
 mod tests;
