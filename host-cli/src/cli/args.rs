@@ -127,6 +127,31 @@ pub struct SimulateArgs {
     /// LiDAR beams (64, 32 or 16).
     #[arg(long, default_value_t = 64)]
     pub beams: u32,
+    /// Real recorded scans to composite the targets into instead of synthetic scenes
+    /// (KITTI .bin, .pcd, .mcap or FILE.mcap@k for its k-th scan; see docs/bench.md).
+    #[arg(long, num_args = 1.., value_name = "FILE")]
+    pub background: Vec<PathBuf>,
+    /// Real-background tracklets to write (dealt over the backgrounds).
+    #[arg(long, default_value_t = 20)]
+    pub count: usize,
+    /// Frames per real-background tracklet.
+    #[arg(long, default_value_t = 100)]
+    pub frames: usize,
+    /// Beam pattern of the background scans: estimated from each scan, or a named sensor.
+    #[arg(long, value_enum, default_value_t = SensorName::Auto)]
+    pub sensor: SensorName,
+}
+
+/// The beam pattern of real background scans.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SensorName {
+    /// Estimated from the scan's point elevations.
+    Auto,
+    /// Velodyne HDL-64E (KITTI).
+    Hdl64,
+    /// Ouster OS1-64.
+    #[value(name = "os1-64")]
+    Os1_64,
 }
 
 /// `sdftrack train`.

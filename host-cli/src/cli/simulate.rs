@@ -1,9 +1,12 @@
 //! `sdftrack simulate`.
 
-use super::args::{SimulateArgs, SuiteName};
+use super::args::{SensorName, SimulateArgs, SuiteName};
 use super::progress::bar;
-use anyhow::bail;
-use sdftrack::sim::{run_simulate, BeamPattern, LidarConfig, SimOptions, SuiteKind};
+use anyhow::{bail, Context};
+use sdftrack::sim::{
+    load_background, real_suite_specs, run_simulate, run_simulate_real, BeamPattern, LidarConfig,
+    RealBackground, SimOptions, SuiteKind,
+};
 
 pub fn kind(s: SuiteName) -> SuiteKind {
     match s {
@@ -13,6 +16,9 @@ pub fn kind(s: SuiteName) -> SuiteKind {
 }
 
 pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
+    if !a.background.is_empty() {
+        return run_real(a);
+    }
     let pattern = match a.beams {
         64 => BeamPattern::Hdl64,
         32 => BeamPattern::Hdl32,
@@ -35,6 +41,58 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
     let count = |d: &str| index.tracklets.iter().filter(|t| t.difficulty == d).count();
     println!(
         "wrote {} tracklets ({} easy, {} medium, {} hard) to {} in {:.1} s",
+        index.tracklets.len(),
+        count("easy"),
+        count("medium"),
+        count("hard"),
+        a.out.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// `simulate --background FILE...`: targets composited into real scans.
+fn run_real(a: SimulateArgs) -> anyhow::Result<()> {
+    if a.count == 0 || a.frames == 0 {
+        bail!("--count and --frames must be at least 1");
+    }
+    let pattern = match a.sensor {
+        SensorName::Auto => None,
+        SensorName::Hdl64 => Some(BeamPattern::Hdl64),
+        SensorName::Os1_64 => Some(BeamPattern::Os1_64),
+    };
+    let mut backgrounds = Vec::with_capacity(a.background.len());
+    for path in &a.background {
+        let bg = load_background(path)?;
+        let n = bg.points.len();
+        let rb = RealBackground::new(bg, pattern)
+            .map_err(anyhow::Error::msg)
+            .with_context(|| format!("{}: beam pattern", path.display()))?;
+        println!(
+            "{}: {n} points, {} {} beams, {:.3} deg azimuth steps",
+            path.display(),
+            rb.elevations.len(),
+            rb.sensor,
+            rb.h_res_deg
+        );
+        backgrounds.push(rb);
+    }
+    let specs = real_suite_specs(
+        &backgrounds,
+        a.count,
+        a.frames,
+        a.seed,
+        &LidarConfig::default(),
+    );
+    let start = std::time::Instant::now();
+    let pb = bar(specs.len() as u64, "simulating");
+    let index = run_simulate_real(&a.out, &specs, a.seed, |done, _| {
+        pb.set_position(done as u64);
+    })?;
+    pb.finish_and_clear();
+    let count = |d: &str| index.tracklets.iter().filter(|t| t.difficulty == d).count();
+    println!(
+        "wrote {} real-background tracklets ({} easy, {} medium, {} hard) to {} in {:.1} s",
         index.tracklets.len(),
         count("easy"),
         count("medium"),

@@ -42,7 +42,7 @@ pub use raycast::{cast_scan, target_sector, ScanReturns};
 pub use real::{
     composite, ground_under, real_suite_specs, run_simulate_real, simulate_real,
     simulate_real_frames, BinnedScan, RealBackground, RealError, RealSpec, MIN_START_POINTS,
-    OBSTACLE_MARGIN, PLACEMENT_TRIES, RANGE_LIMITS,
+    OBSTACLE_MARGIN, PLACEMENT_TRIES, RANGE_LIMITS, WHEEL_SPREAD,
 };
 pub use scene::{Scene, SensorPose};
 pub use suite::{

@@ -38,6 +38,8 @@ pub const RANGE_LIMITS: (f32, f32) = (5.0, 45.0);
 pub const OBSTACLE_MARGIN: f32 = 0.5;
 /// Target points frame 0 must have.
 pub const MIN_START_POINTS: usize = 20;
+/// The most the ground may differ (m) between the four wheel contacts of a placement.
+pub const WHEEL_SPREAD: f32 = 0.12;
 /// Placements tried before giving up.
 pub const PLACEMENT_TRIES: usize = 3000;
 
@@ -343,7 +345,8 @@ impl From<BackgroundError> for RealError {
 const WHEELS: [(f32, f32); 4] = [(0.7, 0.8), (0.7, -0.8), (-0.7, 0.8), (-0.7, -0.8)];
 
 /// The box bottom under a target at (x, y, yaw): the mean ground at its four wheel contacts
-/// (`None` where any is unobserved, or they differ by more than 0.3 m: not drivable).
+/// (`None` where any is unobserved, or they differ by more than [`WHEEL_SPREAD`]: a level
+/// vehicle cannot stand there, e.g. astride a curb).
 pub fn ground_under(map: &GroundMap, x: f32, y: f32, yaw: f32, half: [f32; 3]) -> Option<f32> {
     let (s, c) = yaw.sin_cos();
     let mut zs = [0.0f32; 4];
@@ -354,7 +357,7 @@ pub fn ground_under(map: &GroundMap, x: f32, y: f32, yaw: f32, half: [f32; 3]) -
     let (lo, hi) = zs
         .iter()
         .fold((f32::MAX, f32::MIN), |m, &z| (m.0.min(z), m.1.max(z)));
-    (hi - lo <= 0.3).then(|| zs.iter().sum::<f32>() / 4.0)
+    (hi - lo <= WHEEL_SPREAD).then(|| zs.iter().sum::<f32>() / 4.0)
 }
 
 /// The per-frame poses of a placement.

@@ -656,27 +656,73 @@ fn fetched_scans() -> Option<Vec<(PathBuf, String)>> {
 fn composite_on_fetched_scans() {
     let Some(scans) = fetched_scans() else { return };
     assert!(!scans.is_empty());
-    for (path, sensor) in scans.iter().take(4) {
+    for (path, sensor) in &scans {
         let bg = load_background(path).unwrap();
         let points = bg.points.clone();
         let pattern = BeamPattern::from_name(sensor).expect("known sensor");
+        // The estimated beams span the sensor's nominal ones. (They do not sit exactly on
+        // them: KITTI's HDL-64E is calibrated per laser, and its lasers' vertical offsets
+        // split a few beams at short range.)
+        let nominal = pattern.elevations_deg();
+        let est: Vec<f32> = estimate_elevations(&points, bg.origin)
+            .iter()
+            .map(|e| e.to_degrees())
+            .collect();
+        let on = est
+            .iter()
+            .filter(|e| nominal.iter().any(|n| (n - *e).abs() < 0.15))
+            .count();
+        println!(
+            "{}: {} beams estimated ({:.2} to {:.2} deg), {on} within 0.15 deg of the {sensor} pattern",
+            path.display(),
+            est.len(),
+            est[0],
+            est[est.len() - 1],
+        );
+        // The Ouster recording is indoors: its lowest beams hit the floor within the 3 m the
+        // estimate ignores.
+        let bottom_tol = if pattern == BeamPattern::Os1_64 {
+            3.0
+        } else {
+            1.5
+        };
+        assert!(
+            (48..=72).contains(&est.len()),
+            "{}: beams {est:?}",
+            path.display()
+        );
+        assert!((est[0] - nominal[0]).abs() < 1.5, "top beam {}", est[0]);
+        assert!(
+            (est[est.len() - 1] - nominal[63]).abs() < bottom_tol,
+            "bottom beam {}",
+            est[est.len() - 1]
+        );
+        if pattern == BeamPattern::Os1_64 {
+            // The Ouster recording is indoors (ranges under about 11 m): no room to drive a
+            // car 5-45 m away, so it is only checked for loading and its beams.
+            continue;
+        }
         let rb = RealBackground::new(bg, Some(pattern)).unwrap();
         let spec = real_spec(rb, 15.0, 11, noiseless());
         let sim = simulate_real(&spec).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        // Reference ground: the median height of the scan's low points within 1 m of a wheel
-        // (its raw points, not the ground map).
+        // Reference ground: the median height of the 8 scan points nearest a wheel
+        // (horizontally, within 3 m; the raw points, not the ground map), leaving out what
+        // stands 0.3 m or more above the lowest of them.
         let reference = |x: f32, y: f32| {
-            let mut z: Vec<f32> = points
+            let mut near: Vec<(f32, f32)> = points
                 .iter()
-                .filter(|p| (p[0] - x).powi(2) + (p[1] - y).powi(2) < 1.0)
-                .map(|p| p[2])
+                .map(|p| ((p[0] - x).powi(2) + (p[1] - y).powi(2), p[2]))
+                .filter(|&(d2, _)| d2 < 9.0)
                 .collect();
+            let lo = near.iter().map(|e| e.1).fold(f32::INFINITY, f32::min);
+            near.retain(|e| e.1 < lo + 0.3);
+            near.sort_by(|a, b| a.0.total_cmp(&b.0));
+            near.truncate(8);
+            let mut z: Vec<f32> = near.iter().map(|e| e.1).collect();
             z.sort_by(f32::total_cmp);
-            let lo = *z.first()?;
-            let low: Vec<f32> = z.into_iter().filter(|&v| v < lo + 0.15).collect();
-            Some(low[low.len() / 2])
+            z.get(z.len() / 2).copied()
         };
-        check_tracklet(&spec, &sim, reference, 0.08);
+        check_tracklet(&spec, &sim, reference, 0.05);
         println!(
             "{}: {} points, target points {:?}",
             path.display(),

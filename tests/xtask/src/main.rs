@@ -15,6 +15,9 @@
 //! - `web`, `serve`, `track-json`: build the web page (`wasm/www/`), serve it on 127.0.0.1,
 //!   and write the native tracker's poses for `tests/web/` (see those modules).
 //!
+//! - `fetch-scans`: real KITTI HDL-64E and Ouster OS1-64 scans for the real-world test bench,
+//!   cached under `target/scans/` (see `fetch_scans`).
+//!
 //! Adding a golden case: an entry in [`cases::CASES`] here, in `wasm/src/golden.rs` and in
 //! `tests/firmware/src/cases.rs`, under the same name, and a `golden_NAME` image in
 //! `tests/firmware/src/bin` listed in `cross::GOLDEN_IMAGES`.
@@ -23,6 +26,7 @@ mod cases;
 mod compare;
 mod cross;
 mod demo;
+mod fetch_scans;
 mod footprint;
 mod golden_stream;
 mod process;
@@ -50,15 +54,16 @@ fn main() -> ExitCode {
         Some("serve") => serve::main(&args[1..]),
         Some("track-json") => track_json::main(&args[1..]),
         Some("validate") => validate::main(&args[1..]),
+        Some("fetch-scans") => fetch_scans::main(&args[1..]),
         Some("-h" | "--help") => {
             println!(
-                "usage: cargo xtask cross | validate | web | serve [--port N] | track-json IN OUT"
+                "usage: cargo xtask cross | validate | fetch-scans | web | serve [--port N] | track-json IN OUT"
             );
             ExitCode::SUCCESS
         }
         _ => {
             eprintln!(
-                "usage: cargo xtask cross | validate | web | serve [--port N] | track-json IN OUT"
+                "usage: cargo xtask cross | validate | fetch-scans | web | serve [--port N] | track-json IN OUT"
             );
             ExitCode::from(2)
         }
