@@ -147,7 +147,7 @@ fn parse_kitti_bin(bytes: &[u8]) -> Result<Vec<[f32; 3]>, String> {
     {
         return Err("not a KITTI .bin scan (the content is an MCAP or PCD file)".into());
     }
-    if bytes.len() % 16 != 0 {
+    if !bytes.len().is_multiple_of(16) {
         return Err(format!(
             "size {} bytes is not a multiple of 16 (KITTI records are 4 x f32): truncated or not a KITTI scan",
             bytes.len()
@@ -401,7 +401,7 @@ pub fn write_kitti_bin(path: &Path, points: &[[f32; 3]]) -> std::io::Result<()> 
 
 /// Side of a [`GroundMap`] cell (m).
 pub const GROUND_CELL: f32 = 0.5;
-/// Radius of the neighbourhood [`GroundMap::height_at`] pools (m).
+/// Radius of the neighbourhood [`GroundMap::height_at`] pools (m), near the sensor.
 pub const GROUND_RADIUS: f32 = 2.0;
 /// Lows that agree within this (m) form one ground candidate.
 const GROUND_AGREE: f32 = 0.1;
@@ -499,7 +499,8 @@ impl GroundMap {
         Some(j as usize * self.nx + i as usize)
     }
 
-    /// The robust ground at cell (i, j). Of the cell lows within [`GROUND_RADIUS`], the base
+    /// The robust ground at cell (i, j). Of the cell lows within [`GROUND_RADIUS`] (or 8 % of
+    /// the cell's distance from the sensor at the frame origin, when that is more), the base
     /// is the lowest group of at least 3 that agree within [`GROUND_AGREE`] and hold at least
     /// a fifth of them (its median): sparse returns below the road, car bodies and walls do
     /// not make a group that low. The cell's own level (its low, or the median of its
@@ -507,7 +508,14 @@ impl GroundMap {
     /// base (a curb or a sidewalk is ground; a car body, 0.3 m or more up, is not); then the
     /// ground is the median of the nearby lows within 5 cm of that level.
     fn pool(&self, i: usize, j: usize) -> Option<f32> {
-        let lows = self.lows_near(i, j, (GROUND_RADIUS / GROUND_CELL).round() as i64);
+        // Far from the sensor the rings spread apart (an HDL-64E's are metres apart at
+        // 40 m): the pool grows with the range, 8 % of it, so far ground is still seen.
+        let (cx, cy) = (
+            self.x0 + (i as f32 + 0.5) * GROUND_CELL,
+            self.y0 + (j as f32 + 0.5) * GROUND_CELL,
+        );
+        let radius = GROUND_RADIUS.max(0.08 * (cx * cx + cy * cy).sqrt());
+        let lows = self.lows_near(i, j, (radius / GROUND_CELL).round() as i64);
         let need = 3.max(lows.len().div_ceil(5));
         let mut base = None;
         for a in 0..lows.len() {

@@ -370,8 +370,10 @@ fn frame_rng(seed: u64, k: usize) -> SplitMix64 {
     SplitMix64::new(seed ^ (k as u64 + 1).wrapping_mul(0xA076_1D64_78BD_642F))
 }
 
-/// Seeded retries: a start at about the nominal distance, a random azimuth and heading, the
-/// path of the manoeuvre (speed capped like a static sensor's synthetic scene); kept when
+/// Seeded retries: a start at about the nominal distance (widening as tries fail), a random
+/// azimuth and heading, the
+/// path of the manoeuvre (speed capped like a static sensor's synthetic scene, tighter as
+/// tries fail); kept when
 /// every frame's box (plus [`OBSTACLE_MARGIN`]) is clear of obstacles, on observed ground,
 /// within [`RANGE_LIMITS`], and frame 0 shows [`MIN_START_POINTS`] target points.
 fn place(spec: &RealSpec, map: &GroundMap, scan: &BinnedScan) -> Result<Placement, String> {
@@ -383,11 +385,19 @@ fn place(spec: &RealSpec, map: &GroundMap, scan: &BinnedScan) -> Result<Placemen
     let o = spec.background.origin;
     let (mut obstacle, mut ground, mut range, mut hidden) = (0usize, 0usize, 0usize, 0usize);
     'tries: for attempt in 0..PLACEMENT_TRIES {
-        let dist = (d_nom * rng.uniform(0.9, 1.1)).clamp(RANGE_LIMITS.0, RANGE_LIMITS.1);
+        // The start distance widens as tries fail: a third at +-10 % of the nominal, a third
+        // at +-25 %, the last third from half of it (far ground is sparse in real scans).
+        // The speed cap tightens likewise: real streets are short and lined with parked cars.
+        let (lo, hi, slow) = match 3 * attempt / PLACEMENT_TRIES {
+            0 => (0.9, 1.1, 1.0),
+            1 => (0.75, 1.25, 0.6),
+            _ => (0.5, 1.1, 0.35),
+        };
+        let dist = (d_nom * rng.uniform(lo, hi)).clamp(RANGE_LIMITS.0, RANGE_LIMITS.1);
         let az = rng.uniform(-PI, PI);
         let yaw0 = rng.uniform(-PI, PI);
         let start = (o[0] + dist * az.cos(), o[1] + dist * az.sin(), yaw0);
-        let path = Path::generate(spec.maneuver, duration + 0.5, start, vmax, &mut rng);
+        let path = Path::generate(spec.maneuver, duration + 0.5, start, slow * vmax, &mut rng);
         let mut poses = Vec::with_capacity(spec.frames);
         for k in 0..spec.frames {
             let st = path.at_time(k as f32 / spec.lidar.rate_hz);

@@ -243,7 +243,7 @@ fn real_like_scan() -> Vec<[f32; 3]> {
             if d[1] > 0.0 {
                 let t = CURB_Y / d[1];
                 let zz = t * d[2];
-                if zz >= -SENSOR_H && zz < -SENSOR_H + CURB_H && t < best {
+                if (-SENSOR_H..-SENSOR_H + CURB_H).contains(&zz) && t < best {
                     best = t;
                 }
             }

@@ -63,11 +63,9 @@ fn cached(dir: &Path) -> bool {
         return false;
     };
     !list.is_empty()
-        && list.iter().all(|e| {
-            e["file"]
-                .as_str()
-                .is_some_and(|f| dir.join(f).is_file())
-        })
+        && list
+            .iter()
+            .all(|e| e["file"].as_str().is_some_and(|f| dir.join(f).is_file()))
 }
 
 fn run() -> Result<()> {
@@ -139,12 +137,22 @@ fn run() -> Result<()> {
             bail!("could not create a venv at {}", venv.display());
         }
         let ok = Command::new(&py)
-            .args(["-m", "pip", "install", "-q", "--disable-pip-version-check", "pyarrow"])
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "-q",
+                "--disable-pip-version-check",
+                "pyarrow",
+            ])
             .status()
             .context("pip install pyarrow")?
             .success();
         if !ok || !has_pyarrow(&py) {
-            bail!("could not install pyarrow into {} (offline?)", venv.display());
+            bail!(
+                "could not install pyarrow into {} (offline?)",
+                venv.display()
+            );
         }
     }
 
