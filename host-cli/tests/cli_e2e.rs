@@ -85,12 +85,12 @@ fn simulate_track_and_eval_the_mini_suite() {
             "eval",
             "--json",
             "--only",
-            "full (fast),baseline (ICP)",
+            "full (fast),baseline (standard ICP)",
         ],
         d,
     ));
     let v: serde_json::Value = serde_json::from_str(&report).unwrap();
-    for row in ["full (fast)", "baseline (ICP)"] {
+    for row in ["full (fast)", "baseline (standard ICP)"] {
         for g in ["all", "easy", "medium", "hard"] {
             let s = &v["runs"][row][g];
             for k in ["success", "precision", "accuracy", "robustness", "fps"] {

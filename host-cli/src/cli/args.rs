@@ -110,6 +110,9 @@ pub enum SuiteName {
     Standard,
     /// A few short tracklets, for tests.
     Mini,
+    /// Suite v2: the standard suite plus 20 synthetic tracklets with vehicles from outside the
+    /// training family and 40 targets composited into real scans (needs `--scans`).
+    V2,
 }
 
 /// `sdftrack simulate`.
@@ -124,6 +127,10 @@ pub struct SimulateArgs {
     /// Seed of the suite.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Folder of real scans with their `scans.json` (`cargo xtask fetch-scans` fills
+    /// `target/scans`), for `--suite v2`.
+    #[arg(long, default_value = "target/scans")]
+    pub scans: PathBuf,
     /// LiDAR beams (64, 32 or 16).
     #[arg(long, default_value_t = 64)]
     pub beams: u32,

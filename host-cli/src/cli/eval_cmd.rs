@@ -97,10 +97,20 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         c.score_shape = !a.no_shape;
     }
     if !a.only.is_empty() {
+        let unknown: Vec<&String> = a
+            .only
+            .iter()
+            .filter(|o| !configs.iter().any(|c| &&c.name == o))
+            .collect();
         configs.retain(|c| a.only.iter().any(|o| o == &c.name));
-        if configs.is_empty() {
+        if configs.is_empty() || !unknown.is_empty() {
             bail!(
-                "--only matched no row; rows are: {}",
+                "--only: no row named {}; rows are: {}",
+                unknown
+                    .iter()
+                    .map(|u| format!("{u:?}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
                 standard_configs(1)
                     .iter()
                     .map(|c| c.name.clone())

@@ -10,7 +10,7 @@ use sdftrack::sim::{
 
 pub fn kind(s: SuiteName) -> SuiteKind {
     match s {
-        SuiteName::Standard => SuiteKind::Standard,
+        SuiteName::Standard | SuiteName::V2 => SuiteKind::Standard,
         SuiteName::Mini => SuiteKind::Mini,
     }
 }
@@ -18,6 +18,9 @@ pub fn kind(s: SuiteName) -> SuiteKind {
 pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
     if !a.background.is_empty() {
         return run_real(a);
+    }
+    if a.suite == SuiteName::V2 {
+        return run_v2(a);
     }
     let pattern = match a.beams {
         64 => BeamPattern::Hdl64,
@@ -93,6 +96,32 @@ fn run_real(a: SimulateArgs) -> anyhow::Result<()> {
     let count = |d: &str| index.tracklets.iter().filter(|t| t.difficulty == d).count();
     println!(
         "wrote {} real-background tracklets ({} easy, {} medium, {} hard) to {} in {:.1} s",
+        index.tracklets.len(),
+        count("easy"),
+        count("medium"),
+        count("hard"),
+        a.out.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// `simulate --suite v2`: synthetic, outside-shape and real-background tracklets.
+fn run_v2(a: SimulateArgs) -> anyhow::Result<()> {
+    let start = std::time::Instant::now();
+    let pb = bar(0, "simulating suite v2");
+    let (index, notes) = sdftrack::sim::run_simulate_v2(&a.out, a.seed, &a.scans, |done, total| {
+        pb.set_length(total as u64);
+        pb.set_position(done as u64);
+    })
+    .map_err(anyhow::Error::msg)?;
+    pb.finish_and_clear();
+    for n in notes {
+        eprintln!("note: {n}");
+    }
+    let count = |d: &str| index.tracklets.iter().filter(|t| t.difficulty == d).count();
+    println!(
+        "wrote {} tracklets ({} easy, {} medium, {} hard) to {} in {:.1} s",
         index.tracklets.len(),
         count("easy"),
         count("medium"),

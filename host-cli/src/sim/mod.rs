@@ -29,6 +29,7 @@ mod raycast;
 mod real;
 mod scene;
 mod suite;
+mod suite_v2;
 mod target;
 mod trajectory;
 
@@ -43,7 +44,7 @@ pub use objects::{Placed, Shape};
 pub use output::{run_simulate, tracklet_file_name, SimError, SimOptions, SuiteEntry, SuiteIndex};
 pub use raycast::{cast_scan, target_sector, ScanReturns};
 pub use real::{
-    composite, ground_under, real_suite_specs, run_simulate_real, simulate_real,
+    composite, ground_under, real_suite_specs, real_suite_specs_from, run_simulate_real, simulate_real,
     simulate_real_frames, BinnedScan, RealBackground, RealError, RealSpec, MIN_START_POINTS,
     OBSTACLE_MARGIN, PLACEMENT_TRIES, RANGE_LIMITS, WHEEL_SPREAD,
 };
@@ -52,6 +53,10 @@ pub use suite::{
     assign_difficulty, simulate, simulate_frames, simulate_full, split_by_points, suite,
     Difficulty, EgoMode, SimTracklet, SuiteKind, TargetSource, TrackletSpec, DIFFICULTY_FRAMES,
     SIM_METADATA, TARGET_ID, TRUE_SURFACE_POINTS,
+};
+pub use suite_v2::{
+    load_scan_list, run_simulate_v2, suite_v2, V2Item, V2_REAL, V2_REAL_FRAMES, V2_SYNTHETIC_FAMILY,
+    V2_SYNTHETIC_OUTSIDE,
 };
 pub use target::{source_seed, TargetVehicle};
 pub use trajectory::{Maneuver, Path, PathState};

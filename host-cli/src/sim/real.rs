@@ -20,7 +20,8 @@ use super::suite::{
     TARGET_ID, TRUE_SURFACE_POINTS,
 };
 use super::trajectory::{Maneuver, Path};
-use crate::family::Vehicle;
+use super::suite::TargetSource;
+use super::target::TargetVehicle;
 use crate::log::{write_tracklet_file, LogError, Scan, TrackBox, Tracklet};
 use rayon::prelude::*;
 use sdftrack_core::geometry::{wrap_angle, BoundingBox, Pose};
@@ -279,6 +280,8 @@ pub struct RealSpec {
     pub target: Arc<Shape>,
     /// Held-out index of the target shape, for the record.
     pub shape_index: u32,
+    /// Where the target's shape comes from (the family's held-out stream or outside it).
+    pub target_source: TargetSource,
     /// Object-frame surface samples of the target (the log's true shape).
     pub true_surface: Vec<[f32; 3]>,
     /// What the target does.
@@ -514,6 +517,7 @@ pub fn simulate_real_frames(spec: &RealSpec, frames: usize) -> Result<SimTrackle
             maneuver: spec.maneuver,
             clutter: 0.0,
             lidar: spec.lidar,
+            target_source: spec.target_source,
         },
         tracklet,
         target_points,
@@ -547,9 +551,13 @@ fn metadata(
     put("beams", spec.elevations.len().to_string());
     put("seed", spec.seed.to_string());
     put("index", spec.index.to_string());
-    if let Shape::Vehicle(v) = spec.target.as_ref() {
-        put("class", v.class.name().to_string());
+    match spec.target.as_ref() {
+        Shape::Vehicle(v) => put("class", v.class.name().to_string()),
+        Shape::Extruded(v) => put("class", v.body_type().to_string()),
+        _ => {}
     }
+    put("shape_source", spec.target_source.name().to_string());
+    put("shape_seed", super::target::source_seed(spec.target_source).to_string());
     put("length", format!("{:.4}", 2.0 * h[0]));
     put("width", format!("{:.4}", 2.0 * h[1]));
     put("height", format!("{:.4}", 2.0 * h[2]));
@@ -653,6 +661,19 @@ pub fn real_suite_specs(
     seed: u64,
     lidar: &LidarConfig,
 ) -> Vec<RealSpec> {
+    real_suite_specs_from(backgrounds, count, frames, seed, lidar, TargetSource::Family)
+}
+
+/// [`real_suite_specs`] with targets from `source` (the same placements and motions: the
+/// target only changes shape).
+pub fn real_suite_specs_from(
+    backgrounds: &[RealBackground],
+    count: usize,
+    frames: usize,
+    seed: u64,
+    lidar: &LidarConfig,
+    source: TargetSource,
+) -> Vec<RealSpec> {
     if backgrounds.is_empty() {
         return Vec::new();
     }
@@ -673,7 +694,7 @@ pub fn real_suite_specs(
         .map(|i| {
             let bg = &backgrounds[order[i % order.len()]];
             let shape_index = base_shape + i as u32;
-            let v = Vehicle::heldout(shape_index);
+            let v = TargetVehicle::generate(source, shape_index);
             let tseed = rng.next_u64();
             let mut surf_rng = SplitMix64::new(tseed ^ 0x7E5F_ACE0_0000_0001);
             let true_surface = v.sample_surface(TRUE_SURFACE_POINTS, &mut surf_rng);
@@ -685,8 +706,9 @@ pub fn real_suite_specs(
                 background: bg.background.clone(),
                 sensor: bg.sensor.clone(),
                 elevations: bg.elevations.clone(),
-                target: Arc::new(Shape::Vehicle(Arc::new(v))),
+                target: Arc::new(v.shape()),
                 shape_index,
+                target_source: source,
                 true_surface,
                 maneuver: REAL_MANEUVERS[rng.below(REAL_MANEUVERS.len() as u32) as usize],
                 distance,
@@ -767,6 +789,7 @@ pub fn run_simulate_real(
                 shape_index: spec.shape_index,
                 maneuver: spec.maneuver.name().to_string(),
                 ego: EgoMode::Static.name().to_string(),
+                shape_source: spec.target_source.name().to_string(),
             })
         })
         .collect();

@@ -375,6 +375,7 @@ fn real_spec(bg: RealBackground, distance: f32, seed: u64, lidar: LidarConfig) -
         elevations: bg.elevations,
         target: Arc::new(Shape::Vehicle(Arc::new(v))),
         shape_index: 7,
+        target_source: crate::sim::TargetSource::Family,
         true_surface,
         maneuver: Maneuver::Cruise,
         distance,
