@@ -91,7 +91,9 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
     let ablations: [(&str, fn(&mut TrackerConfig)); 7] = [
         ("w/o scan ground", |c| c.ground_from_scan = false),
         ("w/o recovery", |c| c.recovery = false),
-        ("w/o frame-1 registration", |c| c.register_first_motion = false),
+        ("w/o frame-1 registration", |c| {
+            c.register_first_motion = false
+        }),
         ("w/o multi-start", |c| c.multi_start = false),
         ("w/o frame Chamfer", |c| c.frame_chamfer = false),
         ("w/o guarded adaptation", |c| c.guarded_adaptation = false),

@@ -275,10 +275,24 @@ mod tests {
         // Only a wall of points high above the reference: nothing inside the depth window.
         let pts: Vec<[f32; 3]> = (0..100).map(|i| [i as f32 * 0.05, 0.0, 3.0]).collect();
         assert!(grid
-            .fit(&pts, Pose::new(2.0, 0.0, 0.0, 0.0), [3.0, 2.0], [1.0, 1.0], -1.0, 1.5)
+            .fit(
+                &pts,
+                Pose::new(2.0, 0.0, 0.0, 0.0),
+                [3.0, 2.0],
+                [1.0, 1.0],
+                -1.0,
+                1.5
+            )
             .is_none());
         assert!(grid
-            .fit(&[], Pose::new(0.0, 0.0, 0.0, 0.0), [3.0, 2.0], [1.0, 1.0], 0.0, 1.5)
+            .fit(
+                &[],
+                Pose::new(0.0, 0.0, 0.0, 0.0),
+                [3.0, 2.0],
+                [1.0, 1.0],
+                0.0,
+                1.5
+            )
             .is_none());
     }
 }

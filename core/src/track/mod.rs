@@ -64,7 +64,8 @@ impl FrameSet {
         let total = src.len();
         self.n = 0;
         for (j, p) in src.iter().enumerate() {
-            let take = total <= FRAME_SET || (j * FRAME_SET) / total != ((j + 1) * FRAME_SET) / total;
+            let take =
+                total <= FRAME_SET || (j * FRAME_SET) / total != ((j + 1) * FRAME_SET) / total;
             if take {
                 if let Some(slot) = self.pts.get_mut(self.n) {
                     *slot = frame.object(p);
@@ -443,11 +444,19 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             return (pose, iters, chamfer);
         }
         let mut best = (pose, chamfer, loss);
-        let flipped = Pose::new(predicted.x, predicted.y, predicted.z, predicted.yaw + core::f32::consts::PI);
+        let flipped = Pose::new(
+            predicted.x,
+            predicted.y,
+            predicted.z,
+            predicted.yaw + core::f32::consts::PI,
+        );
         let starts = [
             self.centroid_aligned(predicted),
             self.coasted(),
-            crate::geometry::Pose { yaw: crate::geometry::wrap_angle(flipped.yaw), ..flipped },
+            crate::geometry::Pose {
+                yaw: crate::geometry::wrap_angle(flipped.yaw),
+                ..flipped
+            },
         ];
         for s in starts {
             let (p, i, c, l) = self.solve_pose_lm(s, detection);

@@ -153,7 +153,11 @@ mod tests {
             let (s, c) = (libm::sinf(dyaw), libm::cosf(dyaw));
             for p in cur.iter_mut() {
                 let (dx, dy) = (p[0] - cs[0], p[1] - cs[1]);
-                *p = [c * dx - s * dy + cd[0], s * dx + c * dy + cd[1], p[2] + cd[2] - cs[2]];
+                *p = [
+                    c * dx - s * dy + cd[0],
+                    s * dx + c * dy + cd[1],
+                    p[2] + cd[2] - cs[2],
+                ];
             }
             total_yaw += dyaw;
             total_z += cd[2] - cs[2];

@@ -190,7 +190,10 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             loss += l;
             chamfer_mean += c;
         }
-        if let Some(g) = self.ground.filter(|_| cfg.ground_from_scan && cfg.ground_weight > 0.0) {
+        if let Some(g) = self
+            .ground
+            .filter(|_| cfg.ground_from_scan && cfg.ground_weight > 0.0)
+        {
             // The box bottom rests on the ground at the first frame's offset.
             let bottom = pose.z - 0.5 * self.size[2] - self.ground_offset;
             let r = (bottom - g.height(pose.x, pose.y)) * self.scale;

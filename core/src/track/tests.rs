@@ -405,7 +405,12 @@ fn a_parked_car_beside_the_target_does_not_capture_it() {
     let obj = surface_points([0.0; 3], 500, &mut rng);
     let parked_pose = {
         let p = road_pose(8, 1.0);
-        Pose::new(p.x, p.y - 2.4, road(p.x, p.y - 2.4, f32::INFINITY) + 0.8, 0.0)
+        Pose::new(
+            p.x,
+            p.y - 2.4,
+            road(p.x, p.y - 2.4, f32::INFINITY) + 0.8,
+            0.0,
+        )
     };
     let parked = scan(parked_pose, &obj);
     let mut tr = T::new(&dec, TrackerConfig::fast());
@@ -440,7 +445,11 @@ fn an_occluded_target_coasts_and_is_reacquired() {
     let first = BoundingBox::new(road_pose(0, 1.0), 4.4, 2.0, 1.6);
     let mut frame_points = |t: usize, visible: bool| {
         let truth = road_pose(t, 1.0);
-        let mut pts = if visible { scan(truth, &obj) } else { Vec::new() };
+        let mut pts = if visible {
+            scan(truth, &obj)
+        } else {
+            Vec::new()
+        };
         pts.extend(road_points(truth, f32::INFINITY, 1500, &mut rng));
         pts
     };

@@ -50,7 +50,15 @@ struct Row {
 /// The groups every row is pooled over: the difficulty split, then the background and the
 /// target's shape source.
 const GROUPS: [&str; 10] = [
-    "all", "easy", "medium", "hard", "synthetic", "real", "family", "outside", "real hard",
+    "all",
+    "easy",
+    "medium",
+    "hard",
+    "synthetic",
+    "real",
+    "family",
+    "outside",
+    "real hard",
     "recorded",
 ];
 

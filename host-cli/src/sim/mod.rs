@@ -44,9 +44,9 @@ pub use objects::{Placed, Shape};
 pub use output::{run_simulate, tracklet_file_name, SimError, SimOptions, SuiteEntry, SuiteIndex};
 pub use raycast::{cast_scan, target_sector, ScanReturns};
 pub use real::{
-    composite, ground_under, real_suite_specs, real_suite_specs_from, run_simulate_real, simulate_real,
-    simulate_real_frames, BinnedScan, RealBackground, RealError, RealSpec, MIN_START_POINTS,
-    OBSTACLE_MARGIN, PLACEMENT_TRIES, RANGE_LIMITS, WHEEL_SPREAD,
+    composite, ground_under, real_suite_specs, real_suite_specs_from, run_simulate_real,
+    simulate_real, simulate_real_frames, BinnedScan, RealBackground, RealError, RealSpec,
+    MIN_START_POINTS, OBSTACLE_MARGIN, PLACEMENT_TRIES, RANGE_LIMITS, WHEEL_SPREAD,
 };
 pub use scene::{Scene, SensorPose};
 pub use suite::{
@@ -55,8 +55,8 @@ pub use suite::{
     SIM_METADATA, TARGET_ID, TRUE_SURFACE_POINTS,
 };
 pub use suite_v2::{
-    load_scan_list, run_simulate_v2, suite_v2, V2Item, V2_REAL, V2_REAL_FRAMES, V2_SYNTHETIC_FAMILY,
-    V2_SYNTHETIC_OUTSIDE,
+    load_scan_list, run_simulate_v2, suite_v2, V2Item, V2_REAL, V2_REAL_FRAMES,
+    V2_SYNTHETIC_FAMILY, V2_SYNTHETIC_OUTSIDE,
 };
 pub use target::{source_seed, TargetVehicle};
 pub use trajectory::{Maneuver, Path, PathState};

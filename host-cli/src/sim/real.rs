@@ -15,13 +15,13 @@ use super::lidar::{BeamPattern, LidarConfig};
 use super::objects::{footprint, Placed, Shape};
 use super::output::{tracklet_file_name, SuiteEntry, SuiteIndex};
 use super::raycast::{target_sector, ScanReturns};
+use super::suite::TargetSource;
 use super::suite::{
     split_by_points, EgoMode, SimTracklet, TrackletSpec, DIFFICULTY_FRAMES, SIM_METADATA,
     TARGET_ID, TRUE_SURFACE_POINTS,
 };
-use super::trajectory::{Maneuver, Path};
-use super::suite::TargetSource;
 use super::target::TargetVehicle;
+use super::trajectory::{Maneuver, Path};
 use crate::log::{write_tracklet_file, LogError, Scan, TrackBox, Tracklet};
 use rayon::prelude::*;
 use sdftrack_core::geometry::{wrap_angle, BoundingBox, Pose};
@@ -557,7 +557,10 @@ fn metadata(
         _ => {}
     }
     put("shape_source", spec.target_source.name().to_string());
-    put("shape_seed", super::target::source_seed(spec.target_source).to_string());
+    put(
+        "shape_seed",
+        super::target::source_seed(spec.target_source).to_string(),
+    );
     put("length", format!("{:.4}", 2.0 * h[0]));
     put("width", format!("{:.4}", 2.0 * h[1]));
     put("height", format!("{:.4}", 2.0 * h[2]));
@@ -661,7 +664,14 @@ pub fn real_suite_specs(
     seed: u64,
     lidar: &LidarConfig,
 ) -> Vec<RealSpec> {
-    real_suite_specs_from(backgrounds, count, frames, seed, lidar, TargetSource::Family)
+    real_suite_specs_from(
+        backgrounds,
+        count,
+        frames,
+        seed,
+        lidar,
+        TargetSource::Family,
+    )
 }
 
 /// [`real_suite_specs`] with targets from `source` (the same placements and motions: the

@@ -11,6 +11,7 @@
 //! Half the targets come from outside the family. The difficulty split (LiDAR_SOT rule) is
 //! taken over the whole suite, from a first pass over each tracklet's first 10 frames.
 
+use super::background::load_background;
 use super::lidar::{BeamPattern, LidarConfig};
 use super::output::{tracklet_file_name, SuiteEntry, SuiteIndex};
 use super::real::{real_suite_specs_from, simulate_real_frames, RealBackground, RealSpec};
@@ -18,7 +19,6 @@ use super::suite::{
     simulate_frames, split_by_points, suite, SimTracklet, SuiteKind, TargetSource, TrackletSpec,
     DIFFICULTY_FRAMES, SIM_METADATA,
 };
-use super::background::load_background;
 use crate::log::write_tracklet_file;
 use rayon::prelude::*;
 use serde::Deserialize;
