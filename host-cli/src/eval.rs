@@ -72,6 +72,9 @@ pub fn baseline_config() -> TrackerConfig {
     c
 }
 
+/// A row that switches one mechanism off: its name and the switch.
+type Ablation = (&'static str, fn(&mut TrackerConfig));
+
 /// The rows of the paper's tables (Tables 3-4, Fig. 3) plus the baseline.
 pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
     let row = |name: &str, config: TrackerConfig| EvalConfig {
@@ -88,7 +91,7 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
     let mut rows = vec![row("full (fast)", fast)];
     rows.push(row("fast v1 (first release)", TrackerConfig::fast_v1()));
     // Each real-scan mechanism off in turn.
-    let ablations: [(&str, fn(&mut TrackerConfig)); 7] = [
+    let ablations: [Ablation; 7] = [
         ("w/o scan ground", |c| c.ground_from_scan = false),
         ("w/o recovery", |c| c.recovery = false),
         ("w/o frame-1 registration", |c| {
