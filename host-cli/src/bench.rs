@@ -35,7 +35,11 @@ pub fn measure(model: &DefaultMlp, frames: usize) -> Vec<BenchRow> {
     let mut rows = Vec::new();
     for (preset, config, budget) in [
         ("fast", TrackerConfig::fast(), frames),
-        ("fast v1 (first release, reference)", TrackerConfig::fast_v1(), frames),
+        (
+            "fast v1 (first release, reference)",
+            TrackerConfig::fast_v1(),
+            frames,
+        ),
         ("paper", TrackerConfig::paper(), (frames / 10).max(5)),
     ] {
         let (mut n, mut secs, mut pts) = (0usize, 0.0f64, 0.0f64);
