@@ -41,16 +41,7 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
         pb.set_position(done as u64);
     })?;
     pb.finish_and_clear();
-    let count = |d: &str| index.tracklets.iter().filter(|t| t.difficulty == d).count();
-    println!(
-        "wrote {} tracklets ({} easy, {} medium, {} hard) to {} in {:.1} s",
-        index.tracklets.len(),
-        count("easy"),
-        count("medium"),
-        count("hard"),
-        a.out.display(),
-        start.elapsed().as_secs_f64()
-    );
+    print_written(&index, &a.out, start);
     Ok(())
 }
 
@@ -119,6 +110,16 @@ fn run_v2(a: SimulateArgs) -> anyhow::Result<()> {
     for n in notes {
         eprintln!("note: {n}");
     }
+    print_written(&index, &a.out, start);
+    Ok(())
+}
+
+/// The one-line summary of a written suite.
+fn print_written(
+    index: &sdftrack::sim::SuiteIndex,
+    out: &std::path::Path,
+    start: std::time::Instant,
+) {
     let count = |d: &str| index.tracklets.iter().filter(|t| t.difficulty == d).count();
     println!(
         "wrote {} tracklets ({} easy, {} medium, {} hard) to {} in {:.1} s",
@@ -126,8 +127,7 @@ fn run_v2(a: SimulateArgs) -> anyhow::Result<()> {
         count("easy"),
         count("medium"),
         count("hard"),
-        a.out.display(),
+        out.display(),
         start.elapsed().as_secs_f64()
     );
-    Ok(())
 }
