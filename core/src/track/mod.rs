@@ -364,6 +364,8 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             self.adapt_code();
             result.shape_updated = true;
         }
+        // The residuals left by the solve, with the pose they belong to (skips a forward pass).
+        let mut residuals_at: Option<(Pose, f32)> = None;
         let new_pose = if solved {
             self.starved = 0;
             let start = if cfg.centroid_init {
@@ -371,9 +373,10 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             } else {
                 predicted
             };
-            let (pose, iters, chamfer) = self.solve_pose(start, predicted, detection);
+            let (pose, iters, chamfer, sdf) = self.solve_pose(start, predicted, detection);
             result.iterations = iters;
             result.chamfer_loss = chamfer;
+            residuals_at = sdf.map(|l| (pose, l));
             pose
         } else {
             self.starved = self.starved.saturating_add(1);
@@ -386,7 +389,10 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         result.health = self.health_for(n);
         if solved {
             let frame = Frame::new(self.pose, self.scale);
-            result.sdf_loss = self.update_residuals(&frame);
+            result.sdf_loss = match residuals_at {
+                Some((p, l)) if p == self.pose => l,
+                _ => self.update_residuals(&frame),
+            };
             let trusted = self.adaptation_trusted(n, Some(result.sdf_loss));
             if trusted || !cfg.guarded_adaptation {
                 self.add_to_history(&frame);
@@ -422,13 +428,14 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
     }
 
     /// The pose solve of one frame: the chosen solver from `start`, then, when it ends with a
-    /// high SDF loss, the multi-start set; returns (pose, iterations, Chamfer loss).
+    /// high SDF loss, the multi-start set; returns (pose, iterations, Chamfer loss, and the
+    /// mean SDF loss when `self.residuals` already hold that pose's residuals).
     fn solve_pose(
         &mut self,
         start: Pose,
         predicted: Pose,
         detection: Option<&BoundingBox>,
-    ) -> (Pose, u16, f32) {
+    ) -> (Pose, u16, f32, Option<f32>) {
         let (pose, mut iters, chamfer, loss) = match self.cfg.solver {
             Solver::Fast => self.solve_pose_lm(start, detection),
             Solver::Paper => {
@@ -437,11 +444,11 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             }
         };
         if !(self.cfg.multi_start && self.cfg.solver == Solver::Fast) {
-            return (pose, iters, chamfer);
+            return (pose, iters, chamfer, None);
         }
         let sdf = self.update_residuals(&Frame::new(pose, self.scale));
         if sdf <= self.cfg.multi_start_loss {
-            return (pose, iters, chamfer);
+            return (pose, iters, chamfer, Some(sdf));
         }
         let mut best = (pose, chamfer, loss);
         let flipped = Pose::new(
@@ -467,7 +474,8 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
                 best = (p, c, l);
             }
         }
-        (best.0, iters, best.1)
+        let current = (best.0 == pose).then_some(sdf);
+        (best.0, iters, best.1, current)
     }
 
     /// The previous pose moved by the motion model's translation only (z from the ground when

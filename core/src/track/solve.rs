@@ -44,7 +44,13 @@ fn nearest_within(pts: &[[f32; 3]], p: &[f32; 3], max2: f32) -> Option<[f32; 3]>
     let mut hit = None;
     for q in pts {
         let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        // Adding non-negative terms never lowers a rounded sum, so a first term already at
+        // `best` rules the point out: the same answer as the full sum, cheaper.
+        let dx2 = d[0] * d[0];
+        if dx2 >= best {
+            continue;
+        }
+        let d2 = dx2 + d[1] * d[1] + d[2] * d[2];
         if d2 < best {
             best = d2;
             hit = Some(*q);
