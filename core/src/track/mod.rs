@@ -455,16 +455,9 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             predicted.x,
             predicted.y,
             predicted.z,
-            predicted.yaw + core::f32::consts::PI,
+            crate::geometry::wrap_angle(predicted.yaw + core::f32::consts::PI),
         );
-        let starts = [
-            self.centroid_aligned(predicted),
-            self.coasted(),
-            crate::geometry::Pose {
-                yaw: crate::geometry::wrap_angle(flipped.yaw),
-                ..flipped
-            },
-        ];
+        let starts = [self.centroid_aligned(predicted), self.coasted(), flipped];
         for s in starts {
             let (p, i, c, l) = self.solve_pose_lm(s, detection);
             iters = iters.saturating_add(i);
@@ -600,14 +593,16 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         } else {
             1.0
         };
-        let m = [
-            (new_pose.x - self.pose_solved.x) / frames,
-            (new_pose.y - self.pose_solved.y) / frames,
-            (new_pose.z - self.pose_solved.z) / frames,
-            crate::geometry::wrap_angle(new_pose.yaw - self.pose_solved.yaw) / frames,
-        ];
+        // Recovery measures from the last solved pose; without it, from the previous pose
+        // (solved or predicted), as the first release did.
         let m = if self.cfg.recovery {
-            m
+            let from = self.pose_solved;
+            [
+                (new_pose.x - from.x) / frames,
+                (new_pose.y - from.y) / frames,
+                (new_pose.z - from.z) / frames,
+                crate::geometry::wrap_angle(new_pose.yaw - from.yaw) / frames,
+            ]
         } else {
             [
                 new_pose.x - self.pose.x,
