@@ -9,6 +9,7 @@
 //! neighbours between two views of a moving car pair points at different heights, whereas the
 //! ground (or the SDF solve after this) fixes z well.
 
+use super::solve::nearest_within;
 use super::Tracker;
 use crate::geometry::{wrap_angle, Pose};
 use crate::model::SdfDecoder;
@@ -30,7 +31,7 @@ pub(crate) fn procrustes_step(
     // First pass: the pairs' centroids.
     let (mut cs, mut cd, mut n) = ([0.0f32; 3], [0.0f32; 3], 0usize);
     for p in src.clone() {
-        if let Some(q) = nearest(dst, p, g2) {
+        if let Some(q) = nearest_within(dst, &p, g2) {
             for ((s, d), (&a, &b)) in cs.iter_mut().zip(cd.iter_mut()).zip(p.iter().zip(q.iter())) {
                 *s += a;
                 *d += b;
@@ -47,7 +48,7 @@ pub(crate) fn procrustes_step(
     // Second pass: the xy cross-covariance of the centred pairs.
     let (mut sxx, mut sxy, mut syx, mut syy) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
     for p in src {
-        if let Some(q) = nearest(dst, p, g2) {
+        if let Some(q) = nearest_within(dst, &p, g2) {
             let (ax, ay) = (p[0] - cs[0], p[1] - cs[1]);
             let (bx, by) = (q[0] - cd[0], q[1] - cd[1]);
             sxx += ax * bx;
@@ -58,27 +59,6 @@ pub(crate) fn procrustes_step(
     }
     let dyaw = libm::atan2f(sxy - syx, sxx + syy);
     Some((dyaw, cs, cd))
-}
-
-/// The nearest point of `dst` to `p` within squared distance `g2` (first of equals).
-fn nearest(dst: &[[f32; 3]], p: [f32; 3], g2: f32) -> Option<[f32; 3]> {
-    let mut best = g2;
-    let mut hit = None;
-    for q in dst {
-        let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-        // Adding non-negative terms never lowers a rounded sum, so a first term already at
-        // `best` rules the point out: the same answer as the full sum, cheaper.
-        let dx2 = d[0] * d[0];
-        if dx2 >= best {
-            continue;
-        }
-        let d2 = dx2 + d[1] * d[1] + d[2] * d[2];
-        if d2 < best {
-            best = d2;
-            hit = Some(*q);
-        }
-    }
-    hit
 }
 
 impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: usize>

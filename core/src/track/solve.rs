@@ -39,7 +39,7 @@ fn dot3(a: &[f32; 3], b: &[f32; 3]) -> f32 {
 }
 
 /// The nearest of `pts` to `p` within squared distance `max2` (the first of equals).
-fn nearest_within(pts: &[[f32; 3]], p: &[f32; 3], max2: f32) -> Option<[f32; 3]> {
+pub(crate) fn nearest_within(pts: &[[f32; 3]], p: &[f32; 3], max2: f32) -> Option<[f32; 3]> {
     let mut best = max2;
     let mut hit = None;
     for q in pts {
