@@ -1,6 +1,7 @@
 //! `sdftrack bench`: the tracker's frames per second per object on one core, both presets,
 //! on simulated tracklets of the mini suite (tracking loop only; decoding excluded).
 
+use crate::accel::Level;
 use crate::pipeline::{track, TrackOptions};
 use crate::sim::{simulate, suite, SuiteKind};
 use sdftrack_core::model::DefaultMlp;
@@ -9,8 +10,8 @@ use sdftrack_core::track::TrackerConfig;
 /// One preset's measurement.
 #[derive(Debug, Clone)]
 pub struct BenchRow {
-    /// Preset name.
-    pub preset: &'static str,
+    /// Preset name and the kernels' level.
+    pub preset: String,
     /// Frames tracked.
     pub frames: usize,
     /// Seconds spent in the tracking loop.
@@ -33,15 +34,24 @@ pub fn measure(model: &DefaultMlp, frames: usize) -> Vec<BenchRow> {
         .map(|s| simulate(&s))
         .collect();
     let mut rows = Vec::new();
-    for (preset, config, budget) in [
-        ("fast", TrackerConfig::fast(), frames),
-        (
-            "fast v1 (first release, reference)",
-            TrackerConfig::fast_v1(),
-            frames,
-        ),
-        ("paper", TrackerConfig::paper(), (frames / 10).max(5)),
-    ] {
+    let best = Level::detect();
+    // fast on the widest kernels and on the baseline ones (the same bits), the first
+    // release as it ran (baseline kernels), and the paper preset.
+    let mut wanted = vec![("fast", TrackerConfig::fast(), best, frames)];
+    if best != Level::Baseline {
+        wanted.push(("fast", TrackerConfig::fast(), Level::Baseline, frames));
+    }
+    wanted.push((
+        "fast v1 (first release)",
+        TrackerConfig::fast_v1(),
+        Level::Baseline,
+        frames,
+    ));
+    wanted.push(("paper", TrackerConfig::paper(), best, (frames / 10).max(5)));
+    let rows_wanted = wanted
+        .into_iter()
+        .map(|(p, c, l, b)| (format!("{p} [{}]", l.name()), c, l, b));
+    for (preset, config, kernels, budget) in rows_wanted {
         let (mut n, mut secs, mut pts) = (0usize, 0.0f64, 0.0f64);
         'outer: loop {
             for t in &tracklets {
@@ -50,6 +60,7 @@ pub fn measure(model: &DefaultMlp, frames: usize) -> Vec<BenchRow> {
                     t,
                     &TrackOptions {
                         config,
+                        kernels,
                         ..TrackOptions::default()
                     },
                 ) {

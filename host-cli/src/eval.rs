@@ -300,7 +300,7 @@ fn track_and_score<D>(
     opts: &TrackOptions,
 ) -> Option<TrackletScore>
 where
-    D: SdfDecoder<64> + Sync,
+    D: crate::accel::HostDecoder,
     D::Prepared: Sync,
 {
     let run = match (cfg.method, cfg.embedded) {

@@ -3,6 +3,7 @@
 
 pub use sdftrack_core as core;
 
+pub mod accel;
 #[cfg(feature = "cli")]
 pub mod family;
 pub mod log;

@@ -1,9 +1,9 @@
 //! Tracking a decoded tracklet: the one loop every shell runs (CLI, eval, wasm, firmware
 //! checks), so they cannot drift apart.
 
+use crate::accel::{HostDecoder, Level};
 use crate::log::Tracklet;
 use sdftrack_core::geometry::BoundingBox;
-use sdftrack_core::model::SdfDecoder;
 use sdftrack_core::track::{FrameResult, Health, Tracker, TrackerConfig};
 use std::fmt;
 
@@ -19,6 +19,8 @@ pub struct TrackOptions {
     pub init: Option<BoundingBox>,
     /// Keep each frame's object points (for the output log).
     pub keep_points: bool,
+    /// Which compilation of the decoder's kernels runs (the same bits; only the speed).
+    pub kernels: Level,
 }
 
 impl Default for TrackOptions {
@@ -28,6 +30,7 @@ impl Default for TrackOptions {
             track_id: None,
             init: None,
             keep_points: false,
+            kernels: Level::detect(),
         }
     }
 }
@@ -210,7 +213,7 @@ pub fn first_box(t: &Tracklet, opts: &TrackOptions) -> Result<(String, BoundingB
 }
 
 /// Tracks one object through the tracklet with `model` and the default capacities.
-pub fn track<D: SdfDecoder<64>>(
+pub fn track<D: HostDecoder>(
     model: &D,
     t: &Tracklet,
     opts: &TrackOptions,
@@ -219,7 +222,7 @@ pub fn track<D: SdfDecoder<64>>(
 }
 
 /// Tracks with the microcontroller's capacities (`EmbeddedTracker`: 256 points, 1024 voxels).
-pub fn track_embedded<D: SdfDecoder<64>>(
+pub fn track_embedded<D: HostDecoder>(
     model: &D,
     t: &Tracklet,
     opts: &TrackOptions,
@@ -228,13 +231,16 @@ pub fn track_embedded<D: SdfDecoder<64>>(
 }
 
 /// Tracks with `P` points per frame and `N` history voxels (`S = 2 N` slots).
-pub fn track_with<D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize>(
+pub fn track_with<D: HostDecoder, const P: usize, const N: usize, const S: usize>(
     model: &D,
     t: &Tracklet,
     opts: &TrackOptions,
 ) -> Result<TrackRun, TrackError> {
     let (track_id, first) = first_box(t, opts)?;
-    let mut tracker: Box<Tracker<'_, D, 64, P, N, S>> = Box::new(Tracker::new(model, opts.config));
+    // The host's widest vector unit (the same bits as the baseline kernels).
+    let wide = model.wide_at(opts.kernels);
+    let mut tracker: Box<Tracker<'_, D::Wide<'_>, 64, P, N, S>> =
+        Box::new(Tracker::new(&wide, opts.config));
     let start = std::time::Instant::now();
     let mut frames = Vec::with_capacity(t.scans.len());
     for (i, scan) in t.scans.iter().enumerate() {

@@ -60,8 +60,8 @@ pub struct CodeBias<const H: usize>(pub [f32; H]);
 /// static and accounted for.
 #[derive(Clone, Debug)]
 pub struct Scratch<const H: usize> {
-    /// Pre-activations of the hidden layers: `act[layer][point][unit]`.
-    act: [[[f32; H]; BLOCK]; 4],
+    /// Pre-activations of the hidden layers, unit-major: `act[layer][unit][point]`.
+    act: [Lanes<H>; 4],
     /// Back-propagated gradient, unit-major (`g[unit][point]`) so blocks vectorise over points.
     g: [[f32; BLOCK]; H],
     /// Second gradient buffer (the layer below).
@@ -72,7 +72,7 @@ impl<const H: usize> Scratch<H> {
     /// Zeroed scratch.
     pub const fn new() -> Self {
         Self {
-            act: [[[0.0; H]; BLOCK]; 4],
+            act: [[[0.0; BLOCK]; H]; 4],
             g: [[0.0; BLOCK]; H],
             g2: [[0.0; BLOCK]; H],
         }
@@ -154,12 +154,34 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
         CodeBias(acc)
     }
 
-    /// Layer-1 pre-activation for a point: the code bias, then `p_x`, `p_y`, `p_z` terms.
+    /// Layer-1 pre-activations of a block, unit-major: the code bias, then the `p_x`, `p_y`,
+    /// `p_z` terms (lanes past the block's points hold the origin's values, never read).
     #[inline(always)]
-    fn layer1(&self, cb: &CodeBias<H>, p: &[f32; 3], out: &mut [f32; H]) {
-        *out = cb.0;
-        for (&pi, row) in p.iter().zip(self.w1p.iter()) {
-            axpy(out, pi, row);
+    fn layer1_block(&self, cb: &CodeBias<H>, pts: &[[f32; 3]], x: &mut Lanes<H>) {
+        let mut coord = [[0.0f32; BLOCK]; 3];
+        for (lane, p) in pts.iter().enumerate() {
+            for (c, &v) in coord.iter_mut().zip(p.iter()) {
+                if let Some(slot) = c.get_mut(lane) {
+                    *slot = v;
+                }
+            }
+        }
+        let [px, py, pz] = &coord;
+        let [wx, wy, wz] = &self.w1p;
+        let weights = wx.iter().zip(wy.iter()).zip(wz.iter());
+        for ((xj, &c), ((&a, &b), &d)) in x.iter_mut().zip(cb.0.iter()).zip(weights) {
+            for ((((v, &qx), &qy), &qz), _) in xj
+                .iter_mut()
+                .zip(px.iter())
+                .zip(py.iter())
+                .zip(pz.iter())
+                .zip(0..BLOCK)
+            {
+                *v = c;
+                *v += qx * a;
+                *v += qy * b;
+                *v += qz * d;
+            }
         }
     }
 
@@ -167,17 +189,18 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
     ///
     /// `x` holds the block's layer-1 pre-activations on entry; with `keep = Some(act)` the
     /// pre-activations of all four hidden layers are stored for the backward pass.
+    #[inline(always)]
     fn forward_block(
         &self,
-        x: &mut [[f32; H]; BLOCK],
+        x: &mut Lanes<H>,
         n: usize,
-        mut keep: Option<&mut [[[f32; H]; BLOCK]; 4]>,
+        mut keep: Option<&mut [Lanes<H>; 4]>,
         out: &mut [f32],
     ) {
         if let Some(act) = keep.as_deref_mut() {
             act[0] = *x;
         }
-        let mut y = [[0.0f32; H]; BLOCK];
+        let mut y = [[0.0f32; BLOCK]; H];
         for ((w, b), slot) in self.w.iter().zip(self.b.iter()).zip(1usize..) {
             dense_block(w, b, x, &mut y);
             if let Some(act) = keep.as_deref_mut() {
@@ -187,12 +210,14 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
             }
             core::mem::swap(x, &mut y);
         }
-        for (o, xp) in out.iter_mut().zip(x.iter()).take(n) {
-            let mut s = self.b5;
-            for (&xi, &wi) in xp.iter().zip(self.w5.iter()) {
-                s += relu(xi) * wi;
+        let mut s = [self.b5; BLOCK];
+        for (xi, &wi) in x.iter().zip(self.w5.iter()) {
+            for (sp, &v) in s.iter_mut().zip(xi.iter()) {
+                *sp += relu(v) * wi;
             }
-            *o = s;
+        }
+        for (o, &v) in out.iter_mut().zip(s.iter()).take(n) {
+            *o = v;
         }
     }
 
@@ -201,12 +226,17 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
     /// `out[i] = f(points[i], z)` for `i < min(points.len(), out.len())`. The result for a point
     /// does not depend on the batch it came in.
     pub fn forward(&self, cb: &CodeBias<H>, points: &[[f32; 3]], out: &mut [f32]) {
-        let mut x = [[0.0f32; H]; BLOCK];
+        self.forward_inline(cb, points, out);
+    }
+
+    /// [`Mlp::forward`], always inlined: a shell compiles it inside a function with wider
+    /// vector units enabled (`#[target_feature]`) to dispatch at run time. The same bits.
+    #[inline(always)]
+    pub fn forward_inline(&self, cb: &CodeBias<H>, points: &[[f32; 3]], out: &mut [f32]) {
+        let mut x = [[0.0f32; BLOCK]; H];
         for (pts, outs) in points.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
             let n = pts.len().min(outs.len());
-            for (xp, p) in x.iter_mut().zip(pts.iter()) {
-                self.layer1(cb, p, xp);
-            }
+            self.layer1_block(cb, pts, &mut x);
             self.forward_block(&mut x, n, None, outs);
         }
     }
@@ -227,6 +257,19 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
         cb: &CodeBias<H>,
         points: &[[f32; 3]],
         out: &mut [SdfGrad],
+        dz: Option<&mut [[f32; L]]>,
+        scratch: &mut Scratch<H>,
+    ) {
+        self.backward_inline(cb, points, out, dz, scratch);
+    }
+
+    /// [`Mlp::backward`], always inlined (see [`Mlp::forward_inline`]).
+    #[inline(always)]
+    pub fn backward_inline(
+        &self,
+        cb: &CodeBias<H>,
+        points: &[[f32; 3]],
+        out: &mut [SdfGrad],
         mut dz: Option<&mut [[f32; L]]>,
         scratch: &mut Scratch<H>,
     ) {
@@ -235,7 +278,7 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
             Some(d) => n_all.min(d.len()),
             None => n_all,
         };
-        let mut x = [[0.0f32; H]; BLOCK];
+        let mut x = [[0.0f32; BLOCK]; H];
         let mut start = 0;
         while start < n_all {
             let n = (n_all - start).min(BLOCK);
@@ -243,23 +286,40 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
             let (Some(pts), Some(outs)) = (points.get(start..end), out.get_mut(start..end)) else {
                 return;
             };
-            for (xp, p) in x.iter_mut().zip(pts.iter()) {
-                self.layer1(cb, p, xp);
-            }
+            self.layer1_block(cb, pts, &mut x);
             let mut vals = [0.0f32; BLOCK];
             self.forward_block(&mut x, n, Some(&mut scratch.act), &mut vals);
             self.backward_block(scratch, n);
-            // scratch.g now holds df/d(layer-1 pre-activation), unit-major.
-            for (k, (o, &v)) in outs.iter_mut().zip(vals.iter()).enumerate() {
-                let mut dp = [0.0f32; 3];
-                for (d, row) in dp.iter_mut().zip(self.w1p.iter()) {
-                    let mut s = 0.0f32;
-                    for (&wj, gj) in row.iter().zip(scratch.g.iter()) {
-                        s += wj * gj.get(k).copied().unwrap_or(0.0);
-                    }
-                    *d = s;
+            // scratch.g now holds df/d(layer-1 pre-activation), unit-major; df/dp = W1p g,
+            // `j` ascending, the three axes interleaved (independent chains).
+            let mut dp = [[0.0f32; BLOCK]; 3];
+            let [wx, wy, wz] = &self.w1p;
+            let weights = wx.iter().zip(wy.iter()).zip(wz.iter());
+            for (gj, ((&a, &b), &c)) in scratch.g.iter().zip(weights) {
+                let [dx, dy, dzp] = &mut dp;
+                for (((sx, sy), sz), &gv) in dx
+                    .iter_mut()
+                    .zip(dy.iter_mut())
+                    .zip(dzp.iter_mut())
+                    .zip(gj.iter())
+                {
+                    *sx += a * gv;
+                    *sy += b * gv;
+                    *sz += c * gv;
                 }
-                *o = SdfGrad { sdf: v, dp };
+            }
+            let [dx, dy, dzp] = &dp;
+            for ((((o, &v), &gx), &gy), &gz) in outs
+                .iter_mut()
+                .zip(vals.iter())
+                .zip(dx.iter())
+                .zip(dy.iter())
+                .zip(dzp.iter())
+            {
+                *o = SdfGrad {
+                    sdf: v,
+                    dp: [gx, gy, gz],
+                };
             }
             if let Some(dzs) = dz.as_deref_mut().and_then(|d| d.get_mut(start..end)) {
                 self.code_grad_block(scratch, dzs);
@@ -268,16 +328,13 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
         }
     }
 
-    /// df/dz = W1z g for the block's points (`k` outer, so each value is one dot product).
+    /// df/dz = W1z g for the block's points: the transposed product over the code rows.
+    #[inline(always)]
     fn code_grad_block(&self, scratch: &Scratch<H>, dzs: &mut [[f32; L]]) {
-        for (k, row) in self.w1z.iter().enumerate() {
-            let mut acc = [0.0f32; BLOCK];
-            for (&wj, gj) in row.iter().zip(scratch.g.iter()) {
-                for (a, &g) in acc.iter_mut().zip(gj.iter()) {
-                    *a += wj * g;
-                }
-            }
-            for (d, &a) in dzs.iter_mut().zip(acc.iter()) {
+        let mut dzt = [[0.0f32; BLOCK]; L];
+        transposed_block(&self.w1z, &scratch.g, &mut dzt);
+        for (k, row) in dzt.iter().enumerate() {
+            for (d, &a) in dzs.iter_mut().zip(row.iter()) {
                 if let Some(slot) = d.get_mut(k) {
                     *slot = a;
                 }
@@ -286,31 +343,21 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
     }
 
     /// Back-propagates from the output to layer 1's pre-activation, leaving it in `scratch.g`.
+    #[inline(always)]
     fn backward_block(&self, scratch: &mut Scratch<H>, n: usize) {
         let Scratch { act, g, g2 } = scratch;
-        // df/d(pre-activation of layer 4) = w5 * relu'(a4).
-        for (j, (gj, &w5j)) in g.iter_mut().zip(self.w5.iter()).enumerate() {
-            for (p, gp) in gj.iter_mut().enumerate() {
-                let a = if p < n {
-                    act[3].get(p).and_then(|r| r.get(j)).copied().unwrap_or(0.0)
-                } else {
-                    0.0
-                };
-                *gp = if a > 0.0 { w5j } else { 0.0 };
+        // df/d(pre-activation of layer 4) = w5 * relu'(a4); lanes past the block are zero.
+        for ((gj, &w5j), aj) in g.iter_mut().zip(self.w5.iter()).zip(act[3].iter()) {
+            for (p, (gp, &a)) in gj.iter_mut().zip(aj.iter()).enumerate() {
+                *gp = if p < n && a > 0.0 { w5j } else { 0.0 };
             }
         }
         // Through layers 4, 3, 2: g_in[i] = relu'(a_in[i]) * sum_j w[i][j] g_out[j].
-        for (layer, below) in [(2usize, 2usize), (1, 1), (0, 0)] {
-            let (Some(w), Some(a_in)) = (self.w.get(layer), act.get(below)) else {
-                return;
-            };
+        for (w, a_in) in self.w.iter().zip(act.iter().take(INNER)).rev() {
             transposed_block(w, g, g2);
-            for (i, gi) in g2.iter_mut().enumerate() {
-                for (p, gp) in gi.iter_mut().enumerate() {
-                    let on = a_in.get(p).and_then(|r| r.get(i)).is_some_and(|&v| v > 0.0);
-                    if !on {
-                        *gp = 0.0;
-                    }
+            for (gi, ai) in g2.iter_mut().zip(a_in.iter()) {
+                for (gp, &a) in gi.iter_mut().zip(ai.iter()) {
+                    *gp = if a > 0.0 { *gp } else { 0.0 };
                 }
             }
             core::mem::swap(g, g2);
@@ -341,69 +388,70 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
     }
 }
 
-/// Outputs computed together by [`dense_block`]: a tile of `TILE` outputs for all `BLOCK`
-/// points stays in registers while the weight rows stream past once.
+/// A block's values for each of `H` units, unit-major (`x[unit][lane]`): every inner loop runs
+/// over the `BLOCK` lanes of one unit, contiguous, so it fills a vector register of any width.
+pub type Lanes<const H: usize> = [[f32; BLOCK]; H];
+
+/// Outputs computed together by [`dense_block`]: `TILE` rows of `BLOCK` lanes stay in
+/// registers while the weight rows stream past once.
 const TILE: usize = 4;
 
 /// Rows of the transposed product computed together by [`transposed_block`] (independent
 /// accumulator chains, so the adds pipeline).
 const ROWS: usize = 4;
 
-/// `y[p][j] = b[j] + sum_i relu(x[p][i]) w[i][j]` for every lane `p` of the block, `i`
+/// `y[j][p] = b[j] + sum_i relu(x[i][p]) w[i][j]` for every lane `p` of the block, `i`
 /// ascending: the same order as [`axpy`], register-tiled over `TILE` outputs.
 #[inline(always)]
-fn dense_block<const H: usize>(
-    w: &[[f32; H]; H],
-    b: &[f32; H],
-    x: &[[f32; H]; BLOCK],
-    y: &mut [[f32; H]; BLOCK],
-) {
+fn dense_block<const H: usize>(w: &[[f32; H]; H], b: &[f32; H], x: &Lanes<H>, y: &mut Lanes<H>) {
     let mut h = [[0.0f32; BLOCK]; H];
-    for (p, xp) in x.iter().enumerate() {
-        for (hi, &xv) in h.iter_mut().zip(xp.iter()) {
-            if let Some(slot) = hi.get_mut(p) {
-                *slot = relu(xv);
-            }
+    for (hi, xi) in h.iter_mut().zip(x.iter()) {
+        for (hv, &xv) in hi.iter_mut().zip(xi.iter()) {
+            *hv = relu(xv);
         }
     }
-    let mut j0 = 0;
-    while j0 + TILE <= H {
-        let mut acc = [tile(b, j0); BLOCK];
+    let mut outs = y.chunks_exact_mut(TILE);
+    let mut biases = b.chunks_exact(TILE);
+    for (j0, (yt, bt)) in (&mut outs).zip(&mut biases).enumerate() {
+        let mut acc = [[0.0f32; BLOCK]; TILE];
+        for (a, &bv) in acc.iter_mut().zip(bt.iter()) {
+            *a = [bv; BLOCK];
+        }
         for (row, hi) in w.iter().zip(h.iter()) {
-            let wt = tile(row, j0);
-            for (a, &xv) in acc.iter_mut().zip(hi.iter()) {
-                for (av, &wv) in a.iter_mut().zip(wt.iter()) {
-                    *av += xv * wv;
+            let wt = tile(row, j0 * TILE);
+            for (a, &wv) in acc.iter_mut().zip(wt.iter()) {
+                for (av, &hv) in a.iter_mut().zip(hi.iter()) {
+                    *av += hv * wv;
                 }
             }
         }
-        for (yp, a) in y.iter_mut().zip(acc.iter()) {
-            if let Some(dst) = yp.get_mut(j0..j0 + TILE) {
-                dst.copy_from_slice(a);
-            }
+        for (dst, a) in yt.iter_mut().zip(acc.iter()) {
+            *dst = *a;
         }
-        j0 += TILE;
     }
     // Outputs past the last whole tile (H not a multiple of TILE), same order.
-    for j in j0..H {
-        for (p, yp) in y.iter_mut().enumerate() {
-            let mut s = b.get(j).copied().unwrap_or(0.0);
-            for (row, hi) in w.iter().zip(h.iter()) {
-                s += hi.get(p).copied().unwrap_or(0.0) * row.get(j).copied().unwrap_or(0.0);
-            }
-            if let Some(slot) = yp.get_mut(j) {
-                *slot = s;
+    let first = H - outs.len();
+    for ((j, yj), &bj) in (first..)
+        .zip(outs.into_remainder().iter_mut())
+        .zip(biases.remainder())
+    {
+        let mut acc = [bj; BLOCK];
+        for (row, hi) in w.iter().zip(h.iter()) {
+            let wv = row.get(j).copied().unwrap_or(0.0);
+            for (av, &hv) in acc.iter_mut().zip(hi.iter()) {
+                *av += hv * wv;
             }
         }
+        *yj = acc;
     }
 }
 
 /// `g_in[i][p] = sum_j w[i][j] g[j][p]`, `j` ascending, `ROWS` rows at a time.
 #[inline(always)]
-fn transposed_block<const H: usize>(
-    w: &[[f32; H]; H],
-    g: &[[f32; BLOCK]; H],
-    g_in: &mut [[f32; BLOCK]; H],
+fn transposed_block<const N: usize, const H: usize>(
+    w: &[[f32; H]; N],
+    g: &Lanes<H>,
+    g_in: &mut [[f32; BLOCK]; N],
 ) {
     let mut rows = w.chunks_exact(ROWS);
     let mut outs = g_in.chunks_exact_mut(ROWS);

@@ -83,7 +83,7 @@ fn run_with<D>(
     checksum: u32,
 ) -> anyhow::Result<()>
 where
-    D: SdfDecoder<64> + Sync,
+    D: sdftrack::accel::HostDecoder,
     D::Prepared: Sync,
 {
     let ids: Vec<Option<String>> = if a.all_tracks {

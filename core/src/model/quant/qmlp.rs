@@ -198,7 +198,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
     }
 
     /// A point's coordinates at `in_scale`, rounded and clamped to `+-qmax`.
-    #[inline]
+    #[inline(always)]
     fn quantize_point(&self, p: &[f32; 3]) -> [i16; 3] {
         let q = f32::from(self.qmax);
         p.map(|v| {
@@ -213,6 +213,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
 
     /// The integer forward pass for the first `n <= BLOCK` points of `pts`; with `keep`, the
     /// quantised pre-activations of the four hidden layers are stored for the backward pass.
+    #[inline(always)]
     fn forward_block(
         &self,
         cb: &QCodeBias<H>,
@@ -259,6 +260,13 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
     /// SDF values for a batch of points sharing one code:
     /// `out[i] = f(points[i])` for `i < min(points.len(), out.len())`.
     pub fn forward(&self, cb: &QCodeBias<H>, points: &[[f32; 3]], out: &mut [f32]) {
+        self.forward_inline(cb, points, out);
+    }
+
+    /// [`QMlp::forward`], always inlined: a shell compiles it inside a function with wider
+    /// vector units enabled (`#[target_feature]`) to dispatch at run time. The same bits.
+    #[inline(always)]
+    pub fn forward_inline(&self, cb: &QCodeBias<H>, points: &[[f32; 3]], out: &mut [f32]) {
         let mut vals = [0.0f32; BLOCK];
         for (pts, outs) in points.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
             let n = pts.len().min(outs.len());
@@ -286,10 +294,36 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         self.backward_with(cb, points, out, dz, scratch, DEFAULT_DZ_PATH);
     }
 
+    /// [`QMlp::backward`], always inlined (see [`QMlp::forward_inline`]).
+    #[inline(always)]
+    pub fn backward_inline(
+        &self,
+        cb: &QCodeBias<H>,
+        points: &[[f32; 3]],
+        out: &mut [SdfGrad],
+        dz: Option<&mut [[f32; L]]>,
+        scratch: &mut QScratch<H>,
+    ) {
+        self.backward_with_inline(cb, points, out, dz, scratch, DEFAULT_DZ_PATH);
+    }
+
     /// Values and gradients for a batch of points sharing one code, df/dz (when asked for)
     /// by the given path. For each `i < n` (the shortest slice): `out[i]` gets `f` and
     /// `df/dp`, `dz[i]` gets `df/dz`.
     pub fn backward_with(
+        &self,
+        cb: &QCodeBias<H>,
+        points: &[[f32; 3]],
+        out: &mut [SdfGrad],
+        dz: Option<&mut [[f32; L]]>,
+        scratch: &mut QScratch<H>,
+        path: DzPath,
+    ) {
+        self.backward_with_inline(cb, points, out, dz, scratch, path);
+    }
+
+    #[inline(always)]
+    fn backward_with_inline(
         &self,
         cb: &QCodeBias<H>,
         points: &[[f32; 3]],
@@ -334,6 +368,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
     }
 
     /// Integer df/dz: the layer-1 gradient requantised for `s1z`, then `W1z` in `i32`.
+    #[inline(always)]
     fn code_grad_int(&self, scratch: &mut QScratch<H>, n: usize, dzs: &mut [[f32; L]]) {
         let QScratch { y, g2, acc, .. } = scratch;
         let [y1, ..] = &*y;
@@ -349,6 +384,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
 
     /// f32 df/dz: `h[p][j] = (acc[p][j] * sigma_2) * s1z[j]` where the unit is on, then
     /// `dz[p][k] = sum_j w1z[k][j] * h[p][j]`, `j` ascending, vectorised across the points.
+    #[inline(always)]
     fn code_grad_f32(&self, scratch: &QScratch<H>, dzs: &mut [[f32; L]]) {
         let s2 = self.grad_scale[1];
         let [y1, ..] = &scratch.y;
@@ -384,6 +420,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
     /// Back-propagates from the output to layer 1: leaves the requantised layer-1 gradient in
     /// `scratch.g` (scale `sigma_1 / s1p`) and layer 2's transposed accumulators in
     /// `scratch.acc` (scale `sigma_2`).
+    #[inline(always)]
     fn backward_block(&self, scratch: &mut QScratch<H>, n: usize) {
         let QScratch { y, g, g2, acc } = scratch;
         let [y1, y2, y3, y4] = &*y;
