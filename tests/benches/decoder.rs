@@ -1,8 +1,10 @@
 //! Decoder throughput: forward and backward (with and without df/dz) of the default-dims
 //! model on batches of points, against a single-threaded SGEMM of the same shapes.
 //!
-//! `cargo bench -p sdftrack-tests --bench decoder` (add `RUSTFLAGS="-C target-cpu=native"`
-//! for the wide vector units; the core never uses FMA, so results stay bit-identical).
+//! `cargo bench -p sdftrack-tests --bench decoder`. Each kernel is measured as the core
+//! compiles it for the target's baseline (SSE2 on x86-64) and as the host runs it where the
+//! CPU has AVX2 (`sdftrack::accel`: the same code compiled inside a `#[target_feature]`
+//! function; no FMA, so the bits are the same), for the f32 and the int8 model.
 //!
 //! FLOPs count 2 per multiply-add of the real work per point (the per-code `W1z z + b1` is
 //! done once per batch and left out):
@@ -16,7 +18,8 @@
 // A benchmark reports numbers; indexing and unwrap on its own fixed buffers are fine here.
 #![allow(clippy::unwrap_used, clippy::indexing_slicing)]
 
-use sdftrack_core::model::{DefaultMlp, Scratch, SdfGrad, DEFAULT_HIDDEN, DEFAULT_LATENT};
+use sdftrack::accel::{Level, Wide};
+use sdftrack_core::model::{DefaultMlp, SdfDecoder, SdfGrad, DEFAULT_HIDDEN, DEFAULT_LATENT};
 use sdftrack_core::rng::SplitMix64;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -55,35 +58,17 @@ fn measure(mut f: impl FnMut()) -> f64 {
 fn main() {
     // One thread: the decoder is single-threaded, so the reference must be too.
     std::env::set_var("MATMUL_NUM_THREADS", "1");
-    let native = cfg!(target_feature = "avx2");
-    println!(
-        "decoder bench: L={L} H={H}, batch {BATCH} points, build: {}",
-        if native {
-            "with AVX2 (target-cpu=native or similar)"
-        } else {
-            "x86-64 baseline (SSE2)"
-        }
-    );
+    println!("decoder bench: L={L} H={H}, batch {BATCH} points, one thread");
 
     let mut mlp = Box::new(DefaultMlp::zeroed());
     mlp.fill_random(7);
+    let qmlp = sdftrack::model_io::load_default_qmodel();
     let mut rng = SplitMix64::new(11);
     let mut z = [0.0f32; L];
     z.iter_mut().for_each(|v| *v = 0.3 * rng.normal());
-    let cb = mlp.code_bias(&z);
     let points: Vec<[f32; 3]> = (0..BATCH)
         .map(|_| [0; 3].map(|_: i32| rng.uniform(-0.6, 0.6)))
         .collect();
-    let mut sdf = vec![0.0f32; BATCH];
-    let mut grads = vec![
-        SdfGrad {
-            sdf: 0.0,
-            dp: [0.0; 3]
-        };
-        BATCH
-    ];
-    let mut dz = vec![[0.0f32; L]; BATCH];
-    let mut scratch = Box::new(Scratch::<H>::new());
 
     let fwd_macs = 3 * H + 3 * H * H + H;
     let bwd_macs = fwd_macs + 3 * H * H + 3 * H;
@@ -99,48 +84,75 @@ fn main() {
     });
     let gemm_gflops = 2.0 * (BATCH * H * H) as f64 / t_gemm / 1e9;
 
+    println!(
+        "{:<34} {:>10} {:>12} {:>9} {:>10}",
+        "kernel", "ns/point", "MAC/point", "GFLOP/s", "of SGEMM"
+    );
+    let mut levels = vec![Level::Baseline];
+    if Level::best() != Level::Baseline {
+        levels.push(Level::best());
+    }
+    for level in levels {
+        let f32_rows = kernels(&Wide::at(&*mlp, level), &z, &points);
+        let int8_rows = kernels(&Wide::at(&*qmlp, level), &z, &points);
+        for (model, rows) in [("f32", f32_rows), ("int8", int8_rows)] {
+            for ((name, t), macs) in rows.into_iter().zip([fwd_macs, bwd_macs, bwd_dz_macs]) {
+                let gflops = 2.0 * (macs * BATCH) as f64 / t / 1e9;
+                println!(
+                    "{:<34} {:>10.1} {macs:>12} {gflops:>9.2} {:>9.1}%",
+                    format!("{model} {name} [{}]", level.name()),
+                    t / BATCH as f64 * 1e9,
+                    100.0 * gflops / gemm_gflops
+                );
+            }
+        }
+    }
+    println!(
+        "{:<34} {:>10.1} {:>12} {gemm_gflops:>9.2} {:>9.1}%",
+        "sgemm [Bx128]*[128x128]",
+        t_gemm / BATCH as f64 * 1e9,
+        H * H,
+        100.0
+    );
+    println!("(int8 GFLOP/s counts its integer multiply-adds the same way)");
+}
+
+/// Seconds per batch of forward, backward and backward with df/dz through a decoder.
+fn kernels<D: SdfDecoder<L>>(d: &D, z: &[f32; L], points: &[[f32; 3]]) -> [(&'static str, f64); 3] {
+    let cb = d.prepare(z);
+    let mut sdf = vec![0.0f32; points.len()];
+    let mut grads = vec![
+        SdfGrad {
+            sdf: 0.0,
+            dp: [0.0; 3]
+        };
+        points.len()
+    ];
+    let mut dz = vec![[0.0f32; L]; points.len()];
+    let mut scratch = Box::new(D::new_scratch());
     let t_fwd = measure(|| {
-        mlp.forward(&cb, black_box(&points), &mut sdf);
+        d.eval(&cb, black_box(points), &mut sdf);
         black_box(&sdf);
     });
     let t_bwd = measure(|| {
-        mlp.backward(&cb, black_box(&points), &mut grads, None, &mut scratch);
+        d.eval_grad(&cb, black_box(points), &mut grads, None, &mut scratch);
         black_box(&grads);
     });
     let t_bwd_dz = measure(|| {
-        mlp.backward(
+        d.eval_grad(
             &cb,
-            black_box(&points),
+            black_box(points),
             &mut grads,
             Some(&mut dz),
             &mut scratch,
         );
         black_box(&dz);
     });
-
-    println!(
-        "{:<22} {:>10} {:>12} {:>9} {:>10}",
-        "kernel", "ns/point", "MAC/point", "GFLOP/s", "of SGEMM"
-    );
-    for (name, t, macs) in [
-        ("forward", t_fwd, fwd_macs),
-        ("backward (no dz)", t_bwd, bwd_macs),
-        ("backward + dz", t_bwd_dz, bwd_dz_macs),
-    ] {
-        let gflops = 2.0 * (macs * BATCH) as f64 / t / 1e9;
-        println!(
-            "{name:<22} {:>10.1} {macs:>12} {gflops:>9.2} {:>9.1}%",
-            t / BATCH as f64 * 1e9,
-            100.0 * gflops / gemm_gflops
-        );
-    }
-    println!(
-        "{:<22} {:>10.1} {:>12} {gemm_gflops:>9.2} {:>9.1}%",
-        "sgemm [Bx128]*[128x128]",
-        t_gemm / BATCH as f64 * 1e9,
-        H * H,
-        100.0
-    );
+    [
+        ("forward", t_fwd),
+        ("backward (no dz)", t_bwd),
+        ("backward + dz", t_bwd_dz),
+    ]
 }
 
 /// `c = a * b` for row-major `a: [BATCH x H]`, `b: [H x H]`, `c: [BATCH x H]`.

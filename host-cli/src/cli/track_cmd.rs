@@ -108,6 +108,7 @@ where
             track_id: id,
             init: a.init,
             keep_points: true,
+            ..TrackOptions::default()
         };
         let run = track(model, log, &o).with_context(|| a.input.display().to_string())?;
         runs.push(run);
