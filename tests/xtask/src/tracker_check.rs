@@ -132,8 +132,9 @@ fn is_all_zero(m: &DefaultMlp) -> bool {
         && zero(&m.mean_code)
 }
 
-/// Tracks the tracklet on the host with `model`; the values the images emit.
-pub fn native<D: SdfDecoder<64>>(model: &D, t: &CroppedTracklet) -> Result<Vec<u32>> {
+/// Tracks the tracklet on the host with `model` (on the widest kernels the CPU has); the
+/// values the images emit.
+pub fn native<D: sdftrack::accel::HostDecoder>(model: &D, t: &CroppedTracklet) -> Result<Vec<u32>> {
     let run = track_embedded(model, &t.to_tracklet(), &TrackOptions::default())
         .map_err(|e| anyhow::anyhow!("tracking natively: {e}"))?;
     let mut out = Vec::with_capacity(run.frames.len() * VALUES_PER_FRAME);
