@@ -13,7 +13,7 @@ use crate::golden_stream::CaseValues;
 use crate::track_data::{self, CroppedTracklet};
 use anyhow::{bail, Context, Result};
 use sdftrack::core::golden;
-use sdftrack::core::model::{DefaultMlp, DefaultQMlp, SdfDecoder};
+use sdftrack::core::model::{DefaultMlp, DefaultQMlp};
 use sdftrack::model_io::{encode_model, load_model_file};
 use sdftrack::pipeline::{track_embedded, TrackOptions};
 use std::path::Path;
