@@ -23,6 +23,9 @@ pub enum DzPath {
     Dequantised,
 }
 
+/// Code rows of the f32 df/dz product computed together (independent accumulator chains).
+const DZ_ROWS: usize = 4;
+
 /// The df/dz path [`SdfDecoder::eval_grad`] uses (chosen by measurement, see the module docs).
 pub const DEFAULT_DZ_PATH: DzPath = DzPath::Dequantised;
 
@@ -401,17 +404,22 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
                 }
             }
         }
-        for (k, row) in self.w1z.iter().enumerate() {
-            let mut acc = [0.0f32; BLOCK];
-            for (&w, hj) in row.iter().zip(h.iter()) {
-                let wf = f32::from(w);
-                for (a, &hv) in acc.iter_mut().zip(hj.iter()) {
-                    *a += wf * hv;
+        // Four code rows at a time: independent accumulator chains, so the adds pipeline.
+        for (k0, rows) in (0..).step_by(DZ_ROWS).zip(self.w1z.chunks(DZ_ROWS)) {
+            let mut acc = [[0.0f32; BLOCK]; DZ_ROWS];
+            for (j, hj) in h.iter().enumerate() {
+                for (a, row) in acc.iter_mut().zip(rows.iter()) {
+                    let wf = f32::from(row.get(j).copied().unwrap_or(0));
+                    for (av, &hv) in a.iter_mut().zip(hj.iter()) {
+                        *av += wf * hv;
+                    }
                 }
             }
-            for (d, &a) in dzs.iter_mut().zip(acc.iter()) {
-                if let Some(slot) = d.get_mut(k) {
-                    *slot = a;
+            for (k, a) in (k0..).zip(acc.iter().take(rows.len())) {
+                for (d, &v) in dzs.iter_mut().zip(a.iter()) {
+                    if let Some(slot) = d.get_mut(k) {
+                        *slot = v;
+                    }
                 }
             }
         }
