@@ -1,7 +1,7 @@
 //! Tracking a decoded tracklet: the one loop every shell runs (CLI, eval, wasm, firmware
 //! checks), so they cannot drift apart.
 
-use crate::log::Tracklet;
+use crate::log::{Scan, TrackBox, Tracklet};
 use sdftrack_core::geometry::BoundingBox;
 use sdftrack_core::model::SdfDecoder;
 use sdftrack_core::track::{FrameResult, Health, Tracker, TrackerConfig};
@@ -152,31 +152,55 @@ impl TrackRun {
     /// What the user should know about this run although it completed: a first box holding
     /// no point, every later frame lost, frames with non-finite results. One line each.
     pub fn warnings(&self) -> Vec<String> {
+        let mut t = FrameTally::default();
+        for f in &self.frames {
+            t.add(f);
+        }
+        t.warnings()
+    }
+}
+
+/// What [`TrackRun::warnings`] reports, gathered one frame at a time (for runs whose frames
+/// are not kept).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct FrameTally {
+    frames: usize,
+    first_points_in_crop: Option<u32>,
+    later_lost: usize,
+    non_finite: usize,
+}
+
+impl FrameTally {
+    /// Counts the next frame of the run.
+    pub fn add(&mut self, f: &TrackedFrame) {
+        if self.frames == 0 {
+            self.first_points_in_crop = Some(f.result.points_in_crop);
+        } else if f.result.health == Health::Lost {
+            self.later_lost += 1;
+        }
+        if !f.non_finite().is_empty() {
+            self.non_finite += 1;
+        }
+        self.frames += 1;
+    }
+
+    /// The warnings of [`TrackRun::warnings`] for the frames counted.
+    pub fn warnings(&self) -> Vec<String> {
         let mut w = Vec::new();
-        if let Some(f) = self.frames.first() {
-            if f.result.points_in_crop == 0 {
-                w.push(
-                    "the first box holds no point of the first scan (is it in the scan's frame and place?)"
-                        .to_string(),
-                );
-            }
+        if self.first_points_in_crop == Some(0) {
+            w.push(
+                "the first box holds no point of the first scan (is it in the scan's frame and place?)"
+                    .to_string(),
+            );
         }
-        let later = self.frames.get(1..).unwrap_or(&[]);
-        if !later.is_empty() && later.iter().all(|f| f.result.health == Health::Lost) {
-            w.push(format!(
-                "all {} frames after the first were Lost",
-                later.len()
-            ));
+        let later = self.frames.saturating_sub(1);
+        if later > 0 && self.later_lost == later {
+            w.push(format!("all {later} frames after the first were Lost"));
         }
-        let bad = self
-            .frames
-            .iter()
-            .filter(|f| !f.non_finite().is_empty())
-            .count();
-        if bad > 0 {
+        if self.non_finite > 0 {
             w.push(format!(
-                "{bad} of {} frames gave non-finite results (flagged NonFinite, left out of the output log)",
-                self.frames.len()
+                "{} of {} frames gave non-finite results (flagged NonFinite, left out of the output log)",
+                self.non_finite, self.frames
             ));
         }
         w
@@ -185,7 +209,17 @@ impl TrackRun {
 
 /// Picks the track id and first box.
 pub fn first_box(t: &Tracklet, opts: &TrackOptions) -> Result<(String, BoundingBox), TrackError> {
-    if t.scans.is_empty() {
+    first_box_of(t.scans.len(), t.boxes.first().map(Vec::as_slice), opts)
+}
+
+/// Picks the track id and first box from a log of `scans` scans whose first scan has
+/// `first_boxes` (the streaming reader's view of [`first_box`]).
+pub fn first_box_of(
+    scans: usize,
+    first_boxes: Option<&[TrackBox]>,
+    opts: &TrackOptions,
+) -> Result<(String, BoundingBox), TrackError> {
+    if scans == 0 {
         return Err(TrackError::NoScans);
     }
     if let Some(b) = opts.init {
@@ -193,7 +227,7 @@ pub fn first_box(t: &Tracklet, opts: &TrackOptions) -> Result<(String, BoundingB
         check_box(&b).map_err(|why| TrackError::BadFirstBox(id.clone(), why))?;
         return Ok((id, b));
     }
-    let boxes = t.boxes.first().ok_or(TrackError::NoFirstBox)?;
+    let boxes = first_boxes.ok_or(TrackError::NoFirstBox)?;
     let pick = match &opts.track_id {
         Some(id) => boxes
             .iter()
@@ -234,35 +268,114 @@ pub fn track_with<D: SdfDecoder<64>, const P: usize, const N: usize, const S: us
     opts: &TrackOptions,
 ) -> Result<TrackRun, TrackError> {
     let (track_id, first) = first_box(t, opts)?;
-    let mut tracker: Box<Tracker<'_, D, 64, P, N, S>> = Box::new(Tracker::new(model, opts.config));
-    let start = std::time::Instant::now();
-    let mut frames = Vec::with_capacity(t.scans.len());
-    for (i, scan) in t.scans.iter().enumerate() {
-        let result = if i == 0 {
-            tracker.init(&first, &scan.points)
+    let mut stepper = TrackStepper::<D, P, N, S>::new(model, track_id, first, opts);
+    let frames = t.scans.iter().map(|scan| stepper.step(scan)).collect();
+    Ok(stepper.into_run(frames))
+}
+
+/// The tracking loop of [`track_with`], fed one scan at a time: for logs read one scan at a
+/// time ([`LogReader`](crate::log::LogReader)), and for several tracks stepped together over
+/// one pass of the scans. Frame 0 starts the tracker from the first box, each later scan
+/// steps it; the frames are the same bits as [`track_with`]'s.
+pub struct TrackStepper<'m, D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize> {
+    tracker: Box<Tracker<'m, D, 64, P, N, S>>,
+    track_id: String,
+    first: BoundingBox,
+    keep_points: bool,
+    frames: usize,
+    seconds: f64,
+}
+
+/// A [`TrackStepper`] with the default capacities (those of [`track`]).
+pub type Stepper<'m, D> = TrackStepper<'m, D, 512, 4096, 8192>;
+
+impl<D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize> fmt::Debug
+    for TrackStepper<'_, D, P, N, S>
+{
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("TrackStepper")
+            .field("track_id", &self.track_id)
+            .field("frames", &self.frames)
+            .finish()
+    }
+}
+
+impl<'m, D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize>
+    TrackStepper<'m, D, P, N, S>
+{
+    /// A tracker for `track_id` that starts from `first` at the first scan it is given
+    /// (`first` as [`first_box`] or [`first_box_of`] picked it).
+    pub fn new(model: &'m D, track_id: String, first: BoundingBox, opts: &TrackOptions) -> Self {
+        TrackStepper {
+            tracker: Box::new(Tracker::new(model, opts.config)),
+            track_id,
+            first,
+            keep_points: opts.keep_points,
+            frames: 0,
+            seconds: 0.0,
+        }
+    }
+
+    /// Tracks the next scan (the first one starts the tracker).
+    pub fn step(&mut self, scan: &Scan) -> TrackedFrame {
+        let start = std::time::Instant::now();
+        let result = if self.frames == 0 {
+            self.tracker.init(&self.first, &scan.points)
         } else {
-            tracker.step(&scan.points, None)
+            self.tracker.step(&scan.points, None)
         };
-        frames.push(TrackedFrame {
+        let frame = TrackedFrame {
             time_ns: scan.time_ns,
             result,
-            object_points: if opts.keep_points {
-                tracker.object_points().to_vec()
+            object_points: if self.keep_points {
+                self.tracker.object_points().to_vec()
             } else {
                 Vec::new()
             },
-            code: tracker.code().to_vec(),
-        });
+            code: self.tracker.code().to_vec(),
+        };
+        self.frames += 1;
+        self.seconds += start.elapsed().as_secs_f64();
+        frame
     }
-    let seconds = start.elapsed().as_secs_f64();
-    Ok(TrackRun {
-        track_id,
-        first_box: first,
-        frames,
-        history: tracker.history().points().collect(),
-        model_scale: tracker.model_scale(),
-        seconds,
-    })
+
+    /// The tracked id.
+    pub fn track_id(&self) -> &str {
+        &self.track_id
+    }
+
+    /// The first box.
+    pub fn first_box(&self) -> BoundingBox {
+        self.first
+    }
+
+    /// Object-to-model scale of the track.
+    pub fn model_scale(&self) -> f32 {
+        self.tracker.model_scale()
+    }
+
+    /// Scans tracked so far.
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+
+    /// Wall time spent tracking so far (s).
+    pub fn seconds(&self) -> f64 {
+        self.seconds
+    }
+
+    /// The run, with `frames` the frames [`step`](Self::step) returned (all of them, or fewer
+    /// where the caller kept only what it needs).
+    pub fn into_run(self, frames: Vec<TrackedFrame>) -> TrackRun {
+        TrackRun {
+            track_id: self.track_id,
+            first_box: self.first,
+            frames,
+            history: self.tracker.history().points().collect(),
+            model_scale: self.tracker.model_scale(),
+            seconds: self.seconds,
+        }
+    }
 }
 
 /// The ground-truth box of `track_id` in each scan (None where the log has none).
@@ -276,7 +389,6 @@ pub fn ground_truth(t: &Tracklet, track_id: &str) -> Vec<Option<BoundingBox>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::log::{Scan, TrackBox};
     use sdftrack_core::geometry::Pose;
 
     fn car(x: f32, l: f32) -> BoundingBox {

@@ -220,6 +220,11 @@ pub struct TrackArgs {
     /// tracking; each track's shape mesh, written whenever its code changes, dominates).
     #[arg(long, default_value_t = 8192)]
     pub max_output_mb: u64,
+    /// Read the whole log into memory before tracking, each id tracked in turn (the reference
+    /// path; memory grows with the log). By default scans are read one at a time from the
+    /// chunk index; both give the same results.
+    #[arg(long)]
+    pub whole_log: bool,
     #[command(flatten)]
     pub tracker: TrackerArgs,
 }

@@ -256,6 +256,24 @@ impl Staged {
         &self.entries[i].temp
     }
 
+    /// A scratch file next to output `i`, for parts of an output assembled at the end (e.g.
+    /// one track's JSON lines); registered as temporary, removed when dropped.
+    pub fn scratch(&self, i: usize) -> anyhow::Result<Scratch> {
+        let e = &self.entries[i];
+        let (path, file) = create_sibling(&e.target, "part").with_context(|| {
+            format!(
+                "{} {}: cannot create a file next to it",
+                e.flag,
+                e.target.display()
+            )
+        })?;
+        TempFiles::register(&path);
+        Ok(Scratch {
+            path,
+            file: std::io::BufWriter::new(file),
+        })
+    }
+
     /// How many outputs are staged.
     pub fn len(&self) -> usize {
         self.entries.len()
@@ -335,6 +353,34 @@ impl Staged {
                 ))
             }
         }
+    }
+}
+
+/// A temporary file written first and read back at the end (see [`Staged::scratch`]).
+#[derive(Debug)]
+pub struct Scratch {
+    path: PathBuf,
+    file: std::io::BufWriter<File>,
+}
+
+impl Scratch {
+    /// Where to write (buffered).
+    pub fn writer(&mut self) -> &mut std::io::BufWriter<File> {
+        &mut self.file
+    }
+
+    /// Copies everything written so far to `out`.
+    pub fn copy_to(&mut self, out: &mut dyn std::io::Write) -> std::io::Result<u64> {
+        std::io::Write::flush(&mut self.file)?;
+        let mut f = File::open(&self.path)?;
+        std::io::copy(&mut f, out)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+        TempFiles::forget(&self.path);
     }
 }
 

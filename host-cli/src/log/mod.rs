@@ -7,16 +7,20 @@
 //!   [`write_tracklet_file`] / [`write_tracklet_to_vec`] for a whole [`Tracklet`]. Files are
 //!   chunked (uncompressed) with indexes, statistics and CRCs.
 //! - Reading: [`read_tracklet`] over bytes (CRCs checked, zstd chunks through `ruzstd`),
-//!   [`read_tracklet_file`] over a path; [`ReadOptions`] picks topics and the track.
+//!   [`read_tracklet_file`] over a path, both with every message in memory; [`LogReader`] over
+//!   a file (or bytes) one scan at a time, from the summary's chunk index, so memory stays
+//!   flat in the log's length (the CLI's `track`). [`ReadOptions`] picks topics and the track.
 //! - Temporary output files: [`TempFiles`], removed by the binary's signal handler.
 //! - Errors: [`LogError`], one line each; file-level functions prefix the path.
 
+mod chunk;
 mod cloud_json;
 mod error;
 mod packed;
 mod pointcloud2;
 mod reader;
 mod scene;
+mod stream;
 mod temp;
 mod types;
 mod writer;
@@ -29,6 +33,7 @@ pub use pointcloud2::{
 };
 pub use reader::{first_box, read_tracklet, read_tracklet_file, ReadOptions};
 pub use scene::quaternion_yaw;
+pub use stream::LogReader;
 pub use temp::{TempFiles, TempFilesGuard};
 pub use types::{Scan, TrackBox, Tracklet};
 pub use writer::{

@@ -1,5 +1,9 @@
 //! `read_tracklet`: a whole MCAP file (bytes, no file system, so the wasm build uses it) into
 //! a [`Tracklet`]: CRCs checked, chunks decompressed (none, zstd), channels chosen.
+//!
+//! The channel choice (which channel holds the scans, the boxes, the true shape) works on a
+//! [`Catalog`] of messages and a [`Fetch`] of their bytes, so the in-memory reader here and the
+//! streaming [`LogReader`](super::LogReader) share it and cannot choose differently.
 
 use super::cloud_json::{decode_point_cloud_json, CloudError, DecodedCloud};
 use super::error::LogError;
@@ -27,16 +31,16 @@ pub struct ReadOptions {
 
 /// How a channel's messages decode as point clouds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum CloudKind {
+pub(crate) enum CloudKind {
     FoxgloveJson,
     Ros2Cdr,
 }
 
-#[derive(Debug)]
-struct ChannelInfo {
-    topic: String,
-    schema_name: String,
-    message_encoding: String,
+#[derive(Debug, Clone)]
+pub(crate) struct ChannelInfo {
+    pub topic: String,
+    pub schema_name: String,
+    pub message_encoding: String,
 }
 
 #[derive(Debug)]
@@ -55,7 +59,7 @@ struct Contents {
     metadata: BTreeMap<String, BTreeMap<String, String>>,
 }
 
-fn map_mcap(e: McapError) -> LogError {
+pub(crate) fn map_mcap(e: McapError) -> LogError {
     match e {
         McapError::BadMagic => LogError::Truncated("no MCAP magic at the end".into()),
         McapError::UnexpectedEof => LogError::Truncated("ends in the middle of a record".into()),
@@ -144,7 +148,7 @@ fn read_contents(bytes: &[u8]) -> Result<Contents, LogError> {
     Ok(c)
 }
 
-fn cloud_kind(ch: &ChannelInfo) -> Option<CloudKind> {
+pub(crate) fn cloud_kind(ch: &ChannelInfo) -> Option<CloudKind> {
     match (ch.schema_name.as_str(), ch.message_encoding.as_str()) {
         (POINT_CLOUD_NAME, "json") => Some(CloudKind::FoxgloveJson),
         (POINT_CLOUD2_NAME | "sensor_msgs/PointCloud2", "cdr") => Some(CloudKind::Ros2Cdr),
@@ -152,10 +156,15 @@ fn cloud_kind(ch: &ChannelInfo) -> Option<CloudKind> {
     }
 }
 
-fn decode_cloud(kind: CloudKind, topic: &str, m: &RawMessage) -> Result<DecodedCloud, LogError> {
+fn decode_cloud(
+    kind: CloudKind,
+    topic: &str,
+    log_time: u64,
+    data: &[u8],
+) -> Result<DecodedCloud, LogError> {
     let r = match kind {
-        CloudKind::FoxgloveJson => decode_point_cloud_json(&m.data),
-        CloudKind::Ros2Cdr => decode_pointcloud2(&m.data),
+        CloudKind::FoxgloveJson => decode_point_cloud_json(data),
+        CloudKind::Ros2Cdr => decode_pointcloud2(data),
     };
     r.map_err(|e| match e {
         CloudError::FieldType(field, ty) => LogError::UnsupportedFieldType {
@@ -165,41 +174,121 @@ fn decode_cloud(kind: CloudKind, topic: &str, m: &RawMessage) -> Result<DecodedC
         },
         CloudError::Bad(why) => LogError::BadMessage {
             topic: topic.to_string(),
-            log_time: m.log_time,
+            log_time,
             why,
         },
     })
 }
 
-/// Reads a tracklet from the bytes of an MCAP file.
-///
-/// Scans: `points_topic`, else the only point-cloud channel (a cloud in frame "object", the
-/// true shape, is not a candidate). Boxes: `boxes_topic`, else the only SceneUpdate channel
-/// with cubes; a box message belongs to the scan with the same log time. When the file has box
-/// channels (or `boxes_topic` is given), the first scan must have a box (of `track_id`, when
-/// given); a file with no box channel at all reads with empty boxes (the caller then needs
-/// `--init`).
-pub fn read_tracklet(bytes: &[u8], opts: &ReadOptions) -> Result<Tracklet, LogError> {
-    let c = read_contents(bytes)?;
-    let first_message = |id: u16| c.messages.iter().find(|m| m.channel_id == id);
+/// Where a message's bytes are, for the container reader that listed it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Loc {
+    /// Index into the in-memory reader's messages.
+    Memory(usize),
+    /// The message record at `offset` of the decompressed records of chunk `chunk` (the
+    /// streaming reader's chunk table).
+    Chunk { chunk: usize, offset: usize },
+    /// A message record outside chunks, at file offset `offset`, with a body of `len` bytes.
+    Record { offset: u64, len: u64 },
+}
 
+/// One message the selection may need: of a point-cloud or SceneUpdate channel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Entry {
+    pub channel: u16,
+    pub log_time: u64,
+    pub loc: Loc,
+}
+
+/// What a container reader hands the channel selection: channels, the messages in log-time
+/// order (file order breaking ties) and the metadata.
+#[derive(Debug, Default)]
+pub(crate) struct Catalog {
+    pub channels: BTreeMap<u16, ChannelInfo>,
+    pub entries: Vec<Entry>,
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+}
+
+impl Catalog {
+    fn first_message(&self, id: u16) -> Option<&Entry> {
+        self.entries.iter().find(|m| m.channel == id)
+    }
+
+    fn messages_of(&self, id: u16) -> impl Iterator<Item = &Entry> {
+        self.entries.iter().filter(move |m| m.channel == id)
+    }
+
+    fn topic_of(&self, id: u16) -> &str {
+        self.channels.get(&id).map_or("", |ch| ch.topic.as_str())
+    }
+}
+
+/// Whether the selection can use a channel's messages at all (a point cloud or a
+/// SceneUpdate); the streaming reader lists only these.
+pub(crate) fn is_candidate(ch: &ChannelInfo) -> bool {
+    cloud_kind(ch).is_some()
+        || (ch.schema_name == SCENE_UPDATE_NAME && ch.message_encoding == "json")
+}
+
+/// The bytes of a listed message.
+pub(crate) trait Fetch {
+    fn fetch(&mut self, e: &Entry) -> Result<&[u8], LogError>;
+}
+
+/// The messages of the in-memory reader.
+struct MemoryFetch<'a>(&'a [RawMessage]);
+
+impl Fetch for MemoryFetch<'_> {
+    fn fetch(&mut self, e: &Entry) -> Result<&[u8], LogError> {
+        match e.loc {
+            Loc::Memory(i) => self
+                .0
+                .get(i)
+                .map(|m| m.data.as_slice())
+                .ok_or_else(|| LogError::Mcap(format!("no message {i}"))),
+            other => Err(LogError::Mcap(format!(
+                "message location {other:?} is not in memory"
+            ))),
+        }
+    }
+}
+
+/// The scan channel, chosen, and the point-cloud channels the true shape may come from.
+#[derive(Debug, Clone)]
+pub(crate) struct ScanChoice {
+    pub channel: u16,
+    pub kind: CloudKind,
+    pub topic: String,
+    /// Every point-cloud channel: (id, kind, whether its first message is in frame "object").
+    clouds: Vec<(u16, CloudKind, bool)>,
+}
+
+/// Chooses the scan channel. Scans: `points_topic`, else the only point-cloud channel with
+/// messages (a cloud in frame "object", the true shape, is not a candidate).
+pub(crate) fn choose_scans(
+    c: &Catalog,
+    f: &mut dyn Fetch,
+    opts: &ReadOptions,
+) -> Result<ScanChoice, LogError> {
     // Point-cloud channels, and which of them are object-frame shapes.
     let mut clouds: Vec<(u16, CloudKind, bool)> = Vec::new();
     for (&id, ch) in &c.channels {
         let Some(kind) = cloud_kind(ch) else { continue };
-        let object_frame = match first_message(id) {
-            Some(m) => decode_cloud(kind, &ch.topic, m)
-                .map(|d| d.frame_id == OBJECT_FRAME)
-                .unwrap_or(false),
+        let object_frame = match c.first_message(id) {
+            Some(m) => match f.fetch(m) {
+                Ok(data) => decode_cloud(kind, &ch.topic, m.log_time, data)
+                    .map(|d| d.frame_id == OBJECT_FRAME)
+                    .unwrap_or(false),
+                Err(e) => return Err(e),
+            },
             None => false,
         };
         clouds.push((id, kind, object_frame));
     }
-    let topic_of = |id: u16| c.channels.get(&id).map_or("", |ch| ch.topic.as_str());
 
     let (scan_id, scan_kind) = match &opts.points_topic {
         Some(t) => {
-            let found = clouds.iter().find(|(id, _, _)| topic_of(*id) == t);
+            let found = clouds.iter().find(|(id, _, _)| c.topic_of(*id) == t);
             match found {
                 Some(&(id, kind, _)) => (id, kind),
                 None => {
@@ -218,7 +307,7 @@ pub fn read_tracklet(bytes: &[u8], opts: &ReadOptions) -> Result<Tracklet, LogEr
         None => {
             let candidates: Vec<&(u16, CloudKind, bool)> = clouds
                 .iter()
-                .filter(|(id, _, object)| !object && first_message(*id).is_some())
+                .filter(|(id, _, object)| !object && c.first_message(*id).is_some())
                 .collect();
             match candidates.as_slice() {
                 [] => return Err(LogError::NoPointCloud),
@@ -228,47 +317,75 @@ pub fn read_tracklet(bytes: &[u8], opts: &ReadOptions) -> Result<Tracklet, LogEr
                         what: "point-cloud",
                         topics: many
                             .iter()
-                            .map(|(id, _, _)| topic_of(*id).to_string())
+                            .map(|(id, _, _)| c.topic_of(*id).to_string())
                             .collect(),
                     })
                 }
             }
         }
     };
-    let scan_topic = topic_of(scan_id).to_string();
+    Ok(ScanChoice {
+        channel: scan_id,
+        kind: scan_kind,
+        topic: c.topic_of(scan_id).to_string(),
+        clouds,
+    })
+}
 
-    let mut scans = Vec::new();
-    for m in c.messages.iter().filter(|m| m.channel_id == scan_id) {
-        let d = decode_cloud(scan_kind, &scan_topic, m)?;
-        scans.push(Scan {
-            time_ns: m.log_time,
-            frame_id: d.frame_id,
-            points: d.points,
-        });
-    }
+/// The scans' messages, in order.
+pub(crate) fn scan_entries(c: &Catalog, choice: &ScanChoice) -> Vec<Entry> {
+    c.messages_of(choice.channel).copied().collect()
+}
 
-    // The true shape: an object-frame cloud other than the scans, /gt/shape preferred.
-    let shapes: Vec<&(u16, CloudKind, bool)> = clouds
+/// Decodes one scan message.
+pub(crate) fn decode_scan(choice: &ScanChoice, e: &Entry, data: &[u8]) -> Result<Scan, LogError> {
+    let d = decode_cloud(choice.kind, &choice.topic, e.log_time, data)?;
+    Ok(Scan {
+        time_ns: e.log_time,
+        frame_id: d.frame_id,
+        points: d.points,
+    })
+}
+
+/// The true shape and each scan's boxes (`scan_times`: the scans' log times, in order).
+///
+/// The true shape: an object-frame cloud other than the scans, /gt/shape preferred. Boxes:
+/// `boxes_topic`, else the only SceneUpdate channel with cubes; a box message belongs to the
+/// scan with the same log time (the first scan wins if two share a time). When the file has
+/// box channels (or `boxes_topic` is given), the first scan must have a box (of `track_id`,
+/// when given); a file with no box channel at all reads with empty boxes.
+pub(crate) fn read_shape_and_boxes(
+    c: &Catalog,
+    f: &mut dyn Fetch,
+    choice: &ScanChoice,
+    scan_times: &[u64],
+    opts: &ReadOptions,
+) -> Result<(Option<Vec<[f32; 3]>>, Vec<Vec<TrackBox>>), LogError> {
+    let scan_id = choice.channel;
+    let shapes: Vec<&(u16, CloudKind, bool)> = choice
+        .clouds
         .iter()
         .filter(|(id, _, object)| *object && *id != scan_id)
         .collect();
     let shape = shapes
         .iter()
-        .find(|(id, _, _)| topic_of(*id) == TOPIC_GT_SHAPE)
+        .find(|(id, _, _)| c.topic_of(*id) == TOPIC_GT_SHAPE)
         .or(if shapes.len() == 1 {
             shapes.first()
         } else {
             None
         });
     let true_surface = match shape {
-        Some(&&(id, kind, _)) => match first_message(id) {
-            Some(m) => Some(decode_cloud(kind, topic_of(id), m)?.points),
+        Some(&&(id, kind, _)) => match c.first_message(id) {
+            Some(m) => {
+                let data = f.fetch(m)?;
+                Some(decode_cloud(kind, c.topic_of(id), m.log_time, data)?.points)
+            }
             None => None,
         },
         None => None,
     };
 
-    // Boxes.
     let scene_ids: Vec<u16> = c
         .channels
         .iter()
@@ -276,7 +393,7 @@ pub fn read_tracklet(bytes: &[u8], opts: &ReadOptions) -> Result<Tracklet, LogEr
         .map(|(&id, _)| id)
         .collect();
     let box_id = match &opts.boxes_topic {
-        Some(t) => match scene_ids.iter().find(|&&id| topic_of(id) == t) {
+        Some(t) => match scene_ids.iter().find(|&&id| c.topic_of(id) == t) {
             Some(&id) => Some(id),
             None => {
                 return Err(if c.channels.values().any(|ch| &ch.topic == t) {
@@ -291,68 +408,106 @@ pub fn read_tracklet(bytes: &[u8], opts: &ReadOptions) -> Result<Tracklet, LogEr
             }
         },
         None => {
-            let with_cubes: Vec<u16> = scene_ids
-                .iter()
-                .copied()
-                .filter(|&id| {
-                    c.messages
-                        .iter()
-                        .any(|m| m.channel_id == id && has_cubes(&m.data))
-                })
-                .collect();
+            let mut with_cubes: Vec<u16> = Vec::new();
+            for &id in &scene_ids {
+                for m in c.messages_of(id) {
+                    if has_cubes(f.fetch(m)?) {
+                        with_cubes.push(id);
+                        break;
+                    }
+                }
+            }
             match with_cubes.as_slice() {
                 [] => None,
                 [only] => Some(*only),
                 many => {
                     return Err(LogError::SeveralCandidates {
                         what: "box",
-                        topics: many.iter().map(|&id| topic_of(id).to_string()).collect(),
+                        topics: many.iter().map(|&id| c.topic_of(id).to_string()).collect(),
                     })
                 }
             }
         }
     };
 
-    let mut boxes: Vec<Vec<TrackBox>> = vec![Vec::new(); scans.len()];
+    let mut boxes: Vec<Vec<TrackBox>> = vec![Vec::new(); scan_times.len()];
     if let Some(bid) = box_id {
-        let box_topic = topic_of(bid).to_string();
+        let box_topic = c.topic_of(bid).to_string();
         // Scan index by log time (the first scan wins if two share a time).
         let mut by_time: BTreeMap<u64, usize> = BTreeMap::new();
-        for (i, s) in scans.iter().enumerate() {
-            by_time.entry(s.time_ns).or_insert(i);
+        for (i, &t) in scan_times.iter().enumerate() {
+            by_time.entry(t).or_insert(i);
         }
-        for m in c.messages.iter().filter(|m| m.channel_id == bid) {
+        for m in c.messages_of(bid) {
             let Some(&i) = by_time.get(&m.log_time) else {
                 continue;
             };
-            let decoded = decode_scene_boxes(&m.data).map_err(|why| LogError::BadMessage {
+            let decoded = decode_scene_boxes(f.fetch(m)?).map_err(|why| LogError::BadMessage {
                 topic: box_topic.clone(),
                 log_time: m.log_time,
                 why: format!("box of scan {i}: {why}"),
             })?;
-            boxes[i].extend(decoded.into_iter().filter(|b| match &opts.track_id {
-                Some(t) => &b.track_id == t,
-                None => true,
-            }));
+            if let Some(slot) = boxes.get_mut(i) {
+                slot.extend(decoded.into_iter().filter(|b| match &opts.track_id {
+                    Some(t) => &b.track_id == t,
+                    None => true,
+                }));
+            }
         }
-        if let (Some(first), Some(first_boxes)) = (scans.first(), boxes.first()) {
+        if let (Some(&first), Some(first_boxes)) = (scan_times.first(), boxes.first()) {
             if first_boxes.is_empty() {
                 return Err(LogError::NoFirstBoxes {
                     topic: match &opts.track_id {
                         Some(t) => format!("{box_topic} (track id {t})"),
                         None => box_topic,
                     },
-                    log_time: first.time_ns,
+                    log_time: first,
                 });
             }
         }
     }
+    Ok((true_surface, boxes))
+}
 
+/// Reads a tracklet from the bytes of an MCAP file, every message in memory (the browser
+/// build's reader, and the reference the streaming [`LogReader`](super::LogReader) is checked
+/// against).
+///
+/// Scans: `points_topic`, else the only point-cloud channel (a cloud in frame "object", the
+/// true shape, is not a candidate). Boxes: `boxes_topic`, else the only SceneUpdate channel
+/// with cubes; a box message belongs to the scan with the same log time. When the file has box
+/// channels (or `boxes_topic` is given), the first scan must have a box (of `track_id`, when
+/// given); a file with no box channel at all reads with empty boxes (the caller then needs
+/// `--init`).
+pub fn read_tracklet(bytes: &[u8], opts: &ReadOptions) -> Result<Tracklet, LogError> {
+    let contents = read_contents(bytes)?;
+    let catalog = Catalog {
+        entries: contents
+            .messages
+            .iter()
+            .enumerate()
+            .map(|(i, m)| Entry {
+                channel: m.channel_id,
+                log_time: m.log_time,
+                loc: Loc::Memory(i),
+            })
+            .collect(),
+        channels: contents.channels,
+        metadata: contents.metadata,
+    };
+    let mut fetch = MemoryFetch(&contents.messages);
+    let choice = choose_scans(&catalog, &mut fetch, opts)?;
+    let mut scans = Vec::new();
+    for e in scan_entries(&catalog, &choice) {
+        scans.push(decode_scan(&choice, &e, fetch.fetch(&e)?)?);
+    }
+    let times: Vec<u64> = scans.iter().map(|s| s.time_ns).collect();
+    let (true_surface, boxes) = read_shape_and_boxes(&catalog, &mut fetch, &choice, &times, opts)?;
     Ok(Tracklet {
         scans,
         boxes,
         true_surface,
-        metadata: c.metadata,
+        metadata: catalog.metadata,
     })
 }
 

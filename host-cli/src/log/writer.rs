@@ -10,7 +10,7 @@
 use super::error::LogError;
 use super::pointcloud2::{POINT_CLOUD2_NAME, POINT_CLOUD2_SCHEMA};
 use super::temp::TempFiles;
-use super::types::{TrackBox, Tracklet};
+use super::types::{Scan, TrackBox, Tracklet};
 use base64::Engine;
 use sdftrack_core::geometry::Pose;
 use serde_json::{json, Value};
@@ -598,23 +598,41 @@ impl LogWriter {
     /// `/gt/shape` (the true surface, frame "object", at the first scan's time) and metadata.
     pub fn tracklet(&mut self, t: &Tracklet) -> Result<(), LogError> {
         let t0 = t.scans.first().map_or(0, |s| s.time_ns);
-        if let Some(surface) = &t.true_surface {
-            self.point_cloud(TOPIC_GT_SHAPE, t0, OBJECT_FRAME, surface)?;
-        }
+        self.tracklet_shape(t0, t.true_surface.as_deref())?;
         for (i, scan) in t.scans.iter().enumerate() {
-            self.point_cloud(TOPIC_POINTS, scan.time_ns, &scan.frame_id, &scan.points)?;
-            if let Some(b) = t.boxes.get(i).filter(|b| !b.is_empty()) {
-                self.boxes(
-                    TOPIC_GT_BOXES,
-                    scan.time_ns,
-                    &scan.frame_id,
-                    b,
-                    GT_BOX_COLOR,
-                )?;
-            }
+            self.tracklet_scan(scan, t.boxes.get(i).map_or(&[][..], Vec::as_slice))?;
         }
         for (name, map) in &t.metadata {
             self.metadata(name, map)?;
+        }
+        Ok(())
+    }
+
+    /// The true shape of a tracklet (`/gt/shape`, frame "object", at `t0`), when it has one:
+    /// the first part of [`tracklet`](Self::tracklet), for writers that go scan by scan.
+    pub fn tracklet_shape(
+        &mut self,
+        t0: u64,
+        surface: Option<&[[f32; 3]]>,
+    ) -> Result<(), LogError> {
+        match surface {
+            Some(s) => self.point_cloud(TOPIC_GT_SHAPE, t0, OBJECT_FRAME, s),
+            None => Ok(()),
+        }
+    }
+
+    /// One scan of a tracklet (`/lidar/points`) and its boxes (`/gt/boxes`, when it has any),
+    /// as [`tracklet`](Self::tracklet) writes them.
+    pub fn tracklet_scan(&mut self, scan: &Scan, boxes: &[TrackBox]) -> Result<(), LogError> {
+        self.point_cloud(TOPIC_POINTS, scan.time_ns, &scan.frame_id, &scan.points)?;
+        if !boxes.is_empty() {
+            self.boxes(
+                TOPIC_GT_BOXES,
+                scan.time_ns,
+                &scan.frame_id,
+                boxes,
+                GT_BOX_COLOR,
+            )?;
         }
         Ok(())
     }

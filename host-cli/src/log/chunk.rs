@@ -1,0 +1,199 @@
+//! Chunk records of the streaming reader: a chunk's records decompressed and CRC-checked
+//! ([`chunk_records`], through the one [`decompress_chunk`]), and the records inside walked
+//! ([`walk_records`]) or one message taken out ([`message_at`]).
+
+use super::error::LogError;
+use super::reader::map_mcap;
+use super::zstd::RuzstdDecompressor;
+use mcap::records::{op, Record};
+use mcap::sans_io::decompressor::Decompressor;
+use mcap::McapError;
+
+/// Output is grown this much at a time while decompressing: a chunk's stated uncompressed size
+/// is not trusted to allocate.
+const GROW: usize = 1 << 20;
+
+/// The records of a chunk, decompressed: `compression` as the chunk names it, `data` its
+/// compressed records, `uncompressed_size` the length they must decompress to. Uncompressed
+/// ("") and zstd (pure Rust, so the wasm build reads it too) are supported; any other name is
+/// [`LogError::UnsupportedCompression`].
+pub(crate) fn decompress_chunk(
+    compression: &str,
+    data: &[u8],
+    uncompressed_size: u64,
+) -> Result<Vec<u8>, LogError> {
+    match compression {
+        "" => {
+            if data.len() as u64 != uncompressed_size {
+                return Err(LogError::Mcap(format!(
+                    "uncompressed chunk size mismatch: expected {uncompressed_size}, got {}",
+                    data.len()
+                )));
+            }
+            Ok(data.to_vec())
+        }
+        "zstd" => {
+            let want = usize::try_from(uncompressed_size).map_err(|_| {
+                LogError::Mcap(format!(
+                    "zstd chunk of {uncompressed_size} bytes is too large"
+                ))
+            })?;
+            let mut d = RuzstdDecompressor::new();
+            let mut out = Vec::new();
+            let mut consumed = 0usize;
+            while out.len() < want {
+                let start = out.len();
+                out.resize(start + (want - start).min(GROW), 0);
+                let src = data.get(consumed..).unwrap_or(&[]);
+                let dst = out.get_mut(start..).unwrap_or(&mut []);
+                let r = d.decompress(src, dst).map_err(map_mcap)?;
+                consumed += r.consumed;
+                out.truncate(start + r.wrote);
+                if r.consumed == 0 && r.wrote == 0 {
+                    return Err(LogError::Mcap(format!(
+                        "zstd: the chunk's data ends after {} of its {want} uncompressed bytes",
+                        out.len()
+                    )));
+                }
+            }
+            // Bytes after the stated size are padding, as the linear reader treats them.
+            Ok(out)
+        }
+        other => Err(LogError::UnsupportedCompression(other.to_string())),
+    }
+}
+
+/// The records of the chunk whose record body is `body`: decompressed, and checked against the
+/// chunk's CRC when it has one.
+pub(crate) fn chunk_records(body: &[u8]) -> Result<Vec<u8>, LogError> {
+    let Record::Chunk { header, data } = mcap::parse_record(op::CHUNK, body).map_err(map_mcap)?
+    else {
+        return Err(LogError::Mcap(
+            "a chunk record did not parse as a chunk".into(),
+        ));
+    };
+    let records = decompress_chunk(&header.compression, &data, header.uncompressed_size)?;
+    if header.uncompressed_crc != 0 {
+        let calculated = crc32fast::hash(&records);
+        if calculated != header.uncompressed_crc {
+            return Err(map_mcap(McapError::BadChunkCrc {
+                saved: header.uncompressed_crc,
+                calculated,
+            }));
+        }
+    }
+    Ok(records)
+}
+
+/// Opcode and body length of the record header at the start of `b`, if `b` holds one.
+pub(crate) fn record_header(b: &[u8]) -> Option<(u8, u64)> {
+    let opcode = *b.first()?;
+    let len: [u8; 8] = b.get(1..9)?.try_into().ok()?;
+    Some((opcode, u64::from_le_bytes(len)))
+}
+
+/// Calls `visit(offset, opcode, body)` for each record of a chunk's `records`, in order; a
+/// record running past the end is [`McapError::UnexpectedEoc`].
+pub(crate) fn walk_records(
+    records: &[u8],
+    mut visit: impl FnMut(usize, u8, &[u8]) -> Result<(), LogError>,
+    map: impl Fn(McapError) -> LogError,
+) -> Result<(), LogError> {
+    let mut at = 0usize;
+    while at < records.len() {
+        let rest = records.get(at..).unwrap_or(&[]);
+        let (opcode, len) = record_header(rest).ok_or_else(|| map(McapError::UnexpectedEoc))?;
+        let body = usize::try_from(len)
+            .ok()
+            .and_then(|n| rest.get(9..9usize.checked_add(n)?))
+            .ok_or_else(|| map(McapError::UnexpectedEoc))?;
+        visit(at, opcode, body)?;
+        at += 9 + body.len();
+    }
+    Ok(())
+}
+
+/// The channel, log time and data of the message record at `offset` of `records`; `None` when
+/// no message record is there.
+pub(crate) fn message_at(records: &[u8], offset: usize) -> Option<(u16, u64, &[u8])> {
+    let rest = records.get(offset..)?;
+    let (opcode, len) = record_header(rest)?;
+    if opcode != op::MESSAGE {
+        return None;
+    }
+    let body = rest.get(9..9usize.checked_add(usize::try_from(len).ok()?)?)?;
+    message_body(body)
+}
+
+/// Channel, log time and data of a message record's body (channel u16, sequence u32, log time
+/// u64, publish time u64, data).
+pub(crate) fn message_body(body: &[u8]) -> Option<(u16, u64, &[u8])> {
+    let channel = u16::from_le_bytes(body.get(0..2)?.try_into().ok()?);
+    let log_time = u64::from_le_bytes(body.get(6..14)?.try_into().ok()?);
+    Some((channel, log_time, body.get(22..)?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decompression_checks_sizes_and_names() {
+        assert_eq!(decompress_chunk("", b"abc", 3).unwrap(), b"abc");
+        assert!(matches!(
+            decompress_chunk("", b"abc", 4),
+            Err(LogError::Mcap(_))
+        ));
+        assert_eq!(
+            decompress_chunk("lz4", b"abc", 3),
+            Err(LogError::UnsupportedCompression("lz4".into()))
+        );
+        let data: Vec<u8> = (0..300_000u32).map(|i| (i % 251) as u8).collect();
+        let packed = ruzstd::encoding::compress_to_vec(
+            &data[..],
+            ruzstd::encoding::CompressionLevel::Fastest,
+        );
+        assert_eq!(
+            decompress_chunk("zstd", &packed, data.len() as u64).unwrap(),
+            data
+        );
+        // A stated size past what the data holds is an error after the real output, never an
+        // allocation of the stated size.
+        for size in [data.len() as u64 + 1, 1 << 40] {
+            assert!(matches!(
+                decompress_chunk("zstd", &packed, size),
+                Err(LogError::Mcap(_))
+            ));
+        }
+    }
+
+    #[test]
+    fn records_are_walked_and_messages_found() {
+        let mut records = Vec::new();
+        let mut body = Vec::new();
+        body.extend_from_slice(&7u16.to_le_bytes());
+        body.extend_from_slice(&0u32.to_le_bytes());
+        body.extend_from_slice(&42u64.to_le_bytes());
+        body.extend_from_slice(&42u64.to_le_bytes());
+        body.extend_from_slice(b"hello");
+        records.push(op::MESSAGE);
+        records.extend_from_slice(&(body.len() as u64).to_le_bytes());
+        records.extend_from_slice(&body);
+        let mut seen = Vec::new();
+        walk_records(
+            &records,
+            |at, opcode, b| {
+                seen.push((at, opcode, b.len()));
+                Ok(())
+            },
+            map_mcap,
+        )
+        .unwrap();
+        assert_eq!(seen, vec![(0, op::MESSAGE, body.len())]);
+        assert_eq!(message_at(&records, 0), Some((7, 42, &b"hello"[..])));
+        assert_eq!(message_at(&records, 1), None);
+        // A record cut short.
+        let err = walk_records(&records[..records.len() - 1], |_, _, _| Ok(()), map_mcap);
+        assert!(matches!(err, Err(LogError::Truncated(_))), "{err:?}");
+    }
+}
