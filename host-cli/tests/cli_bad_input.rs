@@ -511,3 +511,145 @@ fn an_interrupted_track_leaves_nothing_behind() {
         assert!(!d.join("out.mcap").exists() && !d.join("f.json").exists());
     }
 }
+
+/// Item 3 for `train`: `-o` is checked like `track`'s outputs before any training: not the
+/// `--resume` input, not the `--checkpoint` (the model would overwrite the checkpoint), not a
+/// link or special file, its folder there; and the checkpoint is checked the same way.
+#[cfg(unix)]
+#[test]
+fn train_outputs_are_checked_before_any_training() {
+    use std::os::unix::fs::FileTypeExt;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("ck.bin"), b"a checkpoint").unwrap();
+    let started = Instant::now();
+    refused(
+        &sdftrack(
+            &["train", "--quick", "-o", "ck.bin", "--resume", "ck.bin"],
+            d,
+        ),
+        &["-o ck.bin", "same file as the input --resume"],
+    );
+    refused(
+        &sdftrack(
+            &["train", "--quick", "-o", "x.sdfm", "--checkpoint", "x.sdfm"],
+            d,
+        ),
+        &["both name x.sdfm"],
+    );
+    assert!(!d.join("x.sdfm").exists());
+    let fifo = Command::new("mkfifo").arg(d.join("pipe")).status().unwrap();
+    assert!(fifo.success());
+    refused(
+        &sdftrack(&["train", "--quick", "-o", "pipe"], d),
+        &["-o pipe", "not a regular file"],
+    );
+    refused(
+        &sdftrack(
+            &["train", "--quick", "-o", "m.sdfm", "--checkpoint", "pipe"],
+            d,
+        ),
+        &["--checkpoint pipe", "not a regular file"],
+    );
+    std::os::unix::fs::symlink("ck.bin", d.join("sym.sdfm")).unwrap();
+    refused(
+        &sdftrack(&["train", "--quick", "-o", "sym.sdfm"], d),
+        &["sym.sdfm", "symbolic link"],
+    );
+    refused(
+        &sdftrack(&["train", "--quick", "-o", "nowhere/m.sdfm"], d),
+        &["nowhere/m.sdfm", "is not there"],
+    );
+    // All refused before any training started (a quick run takes seconds).
+    assert!(started.elapsed() < Duration::from_secs(20));
+    assert!(std::fs::symlink_metadata(d.join("pipe"))
+        .unwrap()
+        .file_type()
+        .is_fifo());
+    assert_eq!(std::fs::read(d.join("ck.bin")).unwrap(), b"a checkpoint");
+    assert!(hidden(d).is_empty(), "{:?}", hidden(d));
+}
+
+/// Item 3 for `eval`: the report files in `--out` are checked before any tracking and
+/// written all or none; a failing run leaves no folder it created.
+#[cfg(unix)]
+#[test]
+fn eval_outputs_are_checked_before_any_work_and_written_all_or_none() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::create_dir(d.join("suite")).unwrap();
+    write_log(&d.join("suite"), "t000.mcap", 4);
+    let input = std::fs::read(d.join("suite/t000.mcap")).unwrap();
+    let eval = |out: &str| {
+        sdftrack(
+            &[
+                "eval",
+                "--suite",
+                "suite",
+                "--out",
+                out,
+                "--only",
+                "full (fast)",
+                "--no-shape",
+            ],
+            d,
+        )
+    };
+    // A report file that is a link to an input, a FIFO, a folder: refused before any row ran.
+    std::fs::create_dir(d.join("out")).unwrap();
+    std::os::unix::fs::symlink("../suite/t000.mcap", d.join("out/report.json")).unwrap();
+    let err = refused(&eval("out"), &["out/report.json", "symbolic link"]);
+    assert!(!err.contains("row"), "{err}");
+    std::fs::remove_file(d.join("out/report.json")).unwrap();
+    let fifo = Command::new("mkfifo")
+        .arg(d.join("out/success.png"))
+        .status()
+        .unwrap();
+    assert!(fifo.success());
+    refused(&eval("out"), &["out/success.png", "not a regular file"]);
+    std::fs::remove_file(d.join("out/success.png")).unwrap();
+    std::fs::create_dir(d.join("out/report.md")).unwrap();
+    refused(&eval("out"), &["out/report.md", "is a directory"]);
+    assert_eq!(std::fs::read(d.join("suite/t000.mcap")).unwrap(), input);
+    assert!(!d.join("out/report.json").exists());
+    // `--out` naming a file, or inside a file.
+    std::fs::write(d.join("notes.txt"), b"notes").unwrap();
+    refused(&eval("notes.txt"), &["notes.txt", "is not a folder"]);
+    assert_eq!(std::fs::read(d.join("notes.txt")).unwrap(), b"notes");
+    // A run that fails after the checks (a bad --int8-model) leaves no folder behind.
+    std::fs::write(d.join("bad.sdfm"), b"not a model").unwrap();
+    let o = sdftrack(
+        &[
+            "eval",
+            "--suite",
+            "suite",
+            "--out",
+            "fresh",
+            "--int8-model",
+            "bad.sdfm",
+        ],
+        d,
+    );
+    assert!(!o.status.success());
+    assert!(!d.join("fresh").exists(), "{}", stderr(&o));
+    // A good run writes the reports and the plots it has rows for, and nothing else.
+    ok(&eval("fresh"));
+    let mut files: Vec<String> = std::fs::read_dir(d.join("fresh"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    assert_eq!(
+        files,
+        [
+            "distance.png",
+            "precision.png",
+            "report.json",
+            "report.md",
+            "success.png"
+        ]
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("fresh/report.json")).unwrap()).unwrap();
+    assert!(report["runs"]["full (fast)"]["all"]["success"].is_number());
+}

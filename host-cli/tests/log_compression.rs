@@ -9,75 +9,8 @@ use sdftrack::log::{
     read_tracklet, read_tracklet_file, write_tracklet_to_vec, LogError, ReadOptions, Scan, Tracklet,
 };
 
-const MAGIC: &[u8] = b"\x89MCAP0\r\n";
-
-fn u64_at(b: &[u8], at: usize) -> u64 {
-    u64::from_le_bytes(b[at..at + 8].try_into().unwrap())
-}
-
-fn record(out: &mut Vec<u8>, op: u8, body: &[u8]) {
-    out.push(op);
-    out.extend_from_slice(&(body.len() as u64).to_le_bytes());
-    out.extend_from_slice(body);
-}
-
-/// Rewrites every chunk with `compression` and `compress(records) -> bytes`.
-fn recompress(file: &[u8], compression: &str, compress: impl Fn(&[u8]) -> Vec<u8>) -> Vec<u8> {
-    assert_eq!(&file[..8], MAGIC);
-    let mut out = MAGIC.to_vec();
-    let mut pos = 8;
-    let mut chunks = 0;
-    loop {
-        let op = file[pos];
-        let len = u64_at(file, pos + 1) as usize;
-        let body = &file[pos + 9..pos + 9 + len];
-        pos += 9 + len;
-        match op {
-            0x06 => {
-                // start, end, uncompressed_size, uncompressed_crc, compression, records.
-                let head = &body[..28];
-                let clen = u32::from_le_bytes(body[28..32].try_into().unwrap()) as usize;
-                assert_eq!(clen, 0, "input chunks are uncompressed");
-                let rlen = u64_at(body, 32) as usize;
-                let records = &body[40..40 + rlen];
-                let packed = compress(records);
-                let mut b = head.to_vec();
-                b.extend_from_slice(&(compression.len() as u32).to_le_bytes());
-                b.extend_from_slice(compression.as_bytes());
-                b.extend_from_slice(&(packed.len() as u64).to_le_bytes());
-                b.extend_from_slice(&packed);
-                record(&mut out, 0x06, &b);
-                chunks += 1;
-            }
-            0x07 => {} // message index: offsets into the old chunk
-            0x0F => {
-                record(&mut out, 0x0F, &0u32.to_le_bytes()); // data end, no CRC
-                break;
-            }
-            _ => record(&mut out, op, body),
-        }
-    }
-    assert!(chunks > 0);
-    // Footer without summary.
-    record(&mut out, 0x02, &[0u8; 20]);
-    out.extend_from_slice(MAGIC);
-    out
-}
-
-fn zstd(records: &[u8]) -> Vec<u8> {
-    ruzstd::encoding::compress_to_vec(records, ruzstd::encoding::CompressionLevel::Fastest)
-}
-
-/// Two frames with a skippable frame between them.
-fn zstd_multi_frame(records: &[u8]) -> Vec<u8> {
-    let (a, b) = records.split_at(records.len() / 3);
-    let mut out = zstd(a);
-    out.extend_from_slice(&0x184D_2A53u32.to_le_bytes());
-    out.extend_from_slice(&5u32.to_le_bytes());
-    out.extend_from_slice(b"skip!");
-    out.extend_from_slice(&zstd(b));
-    out
-}
+mod common;
+use common::{recompress, u64_at, zstd, zstd_multi_frame};
 
 fn big_tracklet() -> Tracklet {
     // ~300 KB of points per scan so chunks span several 128 KiB zstd blocks.

@@ -463,3 +463,30 @@ fn a_full_disk_names_the_file_and_the_os_error() {
     assert!(s.starts_with("out.mcap: "), "{s}");
     assert!(s.contains("No space left on device"), "{s}");
 }
+
+/// A record inside an uncompressed chunk whose length runs past the chunk: an error, never a
+/// panic (the `mcap` crate's linear reader subtracted past zero here; chunks are now taken
+/// apart by our own chunk code in both readers).
+#[test]
+fn a_record_running_past_its_chunk_is_an_error_not_a_panic() {
+    let good = write_tracklet_to_vec(&tracklet(3)).unwrap();
+    // The first record after the header is the first chunk: opcode, u64 length, then the
+    // 40-byte header (no compression name) and its records.
+    let header = 8 + 9 + u64::from_le_bytes(good[9..17].try_into().unwrap()) as usize;
+    assert_eq!(good[header], 0x06);
+    let records = header + 9 + 40;
+    let records_len = u64::from_le_bytes(good[records - 8..records].try_into().unwrap());
+    for extra in [1u64, 9, 1000] {
+        let mut bad = good.clone();
+        bad[records + 1..records + 9].copy_from_slice(&(records_len + extra).to_le_bytes());
+        let err = read(&bad).unwrap_err();
+        one_line(&err);
+        let streamed = sdftrack::log::LogReader::from_bytes(&bad, &ReadOptions::default())
+            .and_then(|r| r.into_tracklet())
+            .unwrap_err();
+        assert_eq!(
+            std::mem::discriminant(&err),
+            std::mem::discriminant(&streamed)
+        );
+    }
+}

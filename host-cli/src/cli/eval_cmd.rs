@@ -1,6 +1,7 @@
 //! `sdftrack eval` and `sdftrack bench`.
 
 use super::args::{BenchArgs, EvalArgs};
+use super::output::{check_input, Staged};
 use super::progress::bar;
 use super::shape_cmds::load_model;
 use anyhow::{bail, Context};
@@ -13,6 +14,7 @@ use sdftrack_core::metrics::SuccessPrecision;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::Path;
 
 /// Reads every `*.mcap` of a folder, sorted by file name.
@@ -86,7 +88,90 @@ fn groups(scores: &[TrackletScore], infos: &[TrackletInfo]) -> BTreeMap<&'static
         .collect()
 }
 
+/// The files `eval` writes into `--out`, in the order they are staged.
+const REPORT_FILES: [&str; 6] = [
+    "report.md",
+    "report.json",
+    "success.png",
+    "precision.png",
+    "distance.png",
+    "adaptation.png",
+];
+
+/// The staged report files, and the `--out` folder when this run created it: dropped without
+/// a commit, the temporary files go and then the folder (when empty), so a command that fails
+/// leaves nothing behind.
+struct Reports {
+    staged: Option<Staged>,
+    created: Option<std::path::PathBuf>,
+}
+
+impl Reports {
+    fn staged(&mut self) -> anyhow::Result<&mut Staged> {
+        self.staged
+            .as_mut()
+            .ok_or_else(|| anyhow::anyhow!("the reports are already written"))
+    }
+
+    fn commit(&mut self) -> anyhow::Result<()> {
+        if let Some(s) = self.staged.take() {
+            s.commit()?;
+        }
+        self.created = None;
+        Ok(())
+    }
+}
+
+impl Drop for Reports {
+    fn drop(&mut self) {
+        drop(self.staged.take());
+        if let Some(p) = self.created.take() {
+            let _ = std::fs::remove_dir(p);
+        }
+    }
+}
+
+/// Checks the inputs and the report files before any work, and stages the files (see
+/// `output.rs`); creates `--out` when it is not there.
+fn stage_outputs(a: &EvalArgs) -> anyhow::Result<Reports> {
+    let mut inputs: Vec<(&str, &Path)> = Vec::new();
+    for (flag, p) in [("--model", &a.model), ("--int8-model", &a.int8_model)] {
+        if let Some(p) = p.as_deref() {
+            check_input(flag, p)?;
+            inputs.push((flag, p));
+        }
+    }
+    let suite_files: Vec<std::path::PathBuf> = std::fs::read_dir(&a.suite)
+        .map(|d| {
+            d.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+                .collect()
+        })
+        .unwrap_or_default();
+    for p in &suite_files {
+        inputs.push(("--suite", p));
+    }
+    let created = match std::fs::symlink_metadata(&a.out) {
+        Ok(m) if m.is_dir() || (m.file_type().is_symlink() && a.out.is_dir()) => None,
+        Ok(_) => bail!("--out {}: is not a folder", a.out.display()),
+        Err(_) => {
+            std::fs::create_dir_all(&a.out)
+                .with_context(|| format!("--out {}: cannot create the folder", a.out.display()))?;
+            Some(a.out.clone())
+        }
+    };
+    let mut reports = Reports {
+        staged: None,
+        created,
+    };
+    let paths: Vec<std::path::PathBuf> = REPORT_FILES.iter().map(|f| a.out.join(f)).collect();
+    let outputs: Vec<(&str, &Path)> = paths.iter().map(|p| ("--out", p.as_path())).collect();
+    reports.staged = Some(Staged::prepare(&inputs, &outputs)?);
+    Ok(reports)
+}
+
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
+    let mut reports = stage_outputs(&a)?;
     let suite = load_suite(&a.suite)?;
     let (model, _) = load_model(a.model.as_deref())?;
     let qmodel = match (&a.int8_model, &a.model) {
@@ -160,16 +245,21 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         });
     }
     pb.finish_and_clear();
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("{}: cannot create", a.out.display()))?;
     let report = markdown(&rows, &infos);
     let json = json_report(&rows, &infos);
-    write_atomic(&a.out.join("report.md"), report.as_bytes())?;
-    write_atomic(
-        &a.out.join("report.json"),
-        serde_json::to_string_pretty(&json)?.as_bytes(),
-    )?;
-    plots(&rows, &infos, &a.out)?;
+    let staged = reports.staged()?;
+    write_file(staged, 0, report.as_bytes())?;
+    write_file(staged, 1, serde_json::to_string_pretty(&json)?.as_bytes())?;
+    let written = plots(&rows, &infos, &|name| {
+        let i = REPORT_FILES.iter().position(|f| *f == name).unwrap_or(0);
+        staged.temp_path(i).to_path_buf()
+    })?;
+    for (i, name) in REPORT_FILES.iter().enumerate().skip(2) {
+        if !written.contains(name) {
+            staged.discard(i);
+        }
+    }
+    reports.commit()?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&json)?);
     } else {
@@ -182,10 +272,12 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let tmp = path.with_extension("partial");
-    std::fs::write(&tmp, bytes).with_context(|| format!("{}: cannot write", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))
+/// Writes staged output `i` (synced: it is renamed into place at the commit).
+fn write_file(staged: &Staged, i: usize, bytes: &[u8]) -> anyhow::Result<()> {
+    let mut f = staged.file(i)?;
+    f.write_all(bytes)
+        .and_then(|_| f.sync_all())
+        .with_context(|| format!("{}: cannot write", staged.target(i).display()))
 }
 
 fn subset_note(r: &Row, n: usize) -> String {
@@ -425,17 +517,25 @@ fn curve_of(r: &Row, success: bool) -> Vec<(f64, f64)> {
     c.iter().map(|&(x, y)| (f64::from(x), y)).collect()
 }
 
-fn plots(rows: &[Row], infos: &[TrackletInfo], out: &Path) -> anyhow::Result<()> {
+/// Draws the plots into `path_of(file name)`; returns the names of those drawn.
+fn plots(
+    rows: &[Row],
+    infos: &[TrackletInfo],
+    path_of: &dyn Fn(&str) -> std::path::PathBuf,
+) -> anyhow::Result<Vec<&'static str>> {
+    let mut written = Vec::new();
     // A plot whose rows were not run (e.g. `--only` picked other rows) is skipped.
-    let line_plot =
-        |series: &[(&str, &[(f64, f64)])], title: &str, x: &str, y: &str, path: &Path| {
+    let mut line_plot =
+        |series: &[(&str, &[(f64, f64)])], title: &str, x: &str, y: &str, file: &'static str| {
             if series
                 .iter()
                 .all(|(_, pts)| pts.iter().all(|p| !p.1.is_finite()))
             {
                 return Ok(());
             }
-            sdftrack::plot::line_plot(series, title, x, y, path)
+            sdftrack::plot::line_plot(series, title, x, y, path_of(file))?;
+            written.push(file);
+            Ok::<(), sdftrack::plot::PlotError>(())
         };
     let main: Vec<&Row> = rows
         .iter()
@@ -458,7 +558,7 @@ fn plots(rows: &[Row], infos: &[TrackletInfo], out: &Path) -> anyhow::Result<()>
             .iter()
             .map(|(n, c)| (n.as_str(), c.as_slice()))
             .collect();
-        line_plot(&series, title, xl, "fraction of frames", &out.join(file))
+        line_plot(&series, title, xl, "fraction of frames", file)
             .map_err(|e| anyhow::anyhow!("{e}"))?;
     }
     // Fig. 7: Success by 10 m distance bin (bin centres on the x axis).
@@ -484,7 +584,7 @@ fn plots(rows: &[Row], infos: &[TrackletInfo], out: &Path) -> anyhow::Result<()>
         "Success by distance",
         "target distance (m, 10 m bins)",
         "Success",
-        &out.join("distance.png"),
+        "distance.png",
     )
     .map_err(|e| anyhow::anyhow!("{e}"))?;
     let adapt: Vec<(f64, &Row)> = [
@@ -512,11 +612,11 @@ fn plots(rows: &[Row], infos: &[TrackletInfo], out: &Path) -> anyhow::Result<()>
             "Adaptation curve (100 = every frame)",
             "frames with shape adaptation",
             "score",
-            &out.join("adaptation.png"),
+            "adaptation.png",
         )
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     }
-    Ok(())
+    Ok(written)
 }
 
 pub fn bench(a: BenchArgs) -> anyhow::Result<()> {

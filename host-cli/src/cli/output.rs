@@ -98,6 +98,8 @@ struct Entry {
     flag: String,
     target: PathBuf,
     temp: PathBuf,
+    /// Not produced after all (see [`Staged::discard`]): not committed.
+    discarded: bool,
 }
 
 /// Distinguishes temporary files of one process.
@@ -159,6 +161,66 @@ fn replace_problem(path: &Path) -> Option<String> {
     }
 }
 
+/// The checks of [`Staged::prepare`] alone, creating nothing: for outputs a command writes as
+/// it goes (a training checkpoint). Errors name the flag and the path.
+pub fn check_outputs(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) -> anyhow::Result<()> {
+    let mut ins = Vec::new();
+    for &(flag, path) in inputs {
+        // A missing input is reported by its reader; it cannot be an output's file anyway
+        // unless the output names the same path, which the canonical path catches.
+        if let Ok(canonical) = std::fs::canonicalize(path) {
+            let id = std::fs::metadata(path).ok().as_ref().and_then(file_id);
+            ins.push((flag, path, Resolved { canonical, id }));
+        }
+    }
+    let mut outs: Vec<(&str, &Path, Resolved)> = Vec::new();
+    for &(flag, path) in outputs {
+        let shown = path.display();
+        if path.as_os_str() == "-" {
+            bail!("{flag} -: this output must be a file (only --json can go to stdout as \"-\")");
+        }
+        let Some(name) = path.file_name() else {
+            bail!("{flag} {shown}: not a file name");
+        };
+        let parent = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        let dir = std::fs::canonicalize(parent)
+            .with_context(|| format!("{flag} {shown}: folder {} is not there", parent.display()))?;
+        if !dir.is_dir() {
+            bail!("{flag} {shown}: {} is not a folder", parent.display());
+        }
+        if let Some(why) = replace_problem(path) {
+            bail!("{flag} {shown}: {why}");
+        }
+        let id = std::fs::symlink_metadata(path)
+            .ok()
+            .as_ref()
+            .and_then(file_id);
+        let r = Resolved {
+            canonical: dir.join(name),
+            id,
+        };
+        if let Some((iflag, ipath, _)) = ins.iter().find(|(_, _, i)| i.same_file(&r)) {
+            let which = if iflag.is_empty() {
+                String::new()
+            } else {
+                format!("{iflag} ")
+            };
+            bail!(
+                "{flag} {shown}: is the same file as the input {which}{}; writing it would destroy the input",
+                ipath.display()
+            );
+        }
+        if let Some((oflag, _, _)) = outs.iter().find(|(_, _, o)| o.same_file(&r)) {
+            bail!("{oflag} and {flag} both name {shown}; give each output its own file");
+        }
+        outs.push((flag, path, r));
+    }
+    Ok(())
+}
+
 /// The outputs of one command, staged in temporary files until [`commit`](Self::commit).
 #[derive(Debug)]
 pub struct Staged {
@@ -169,67 +231,11 @@ impl Staged {
     /// Checks `outputs` (flag, path) against `inputs` (flag, path) and against each other, then
     /// creates one registered temporary file per output. Errors name the flag and the path.
     pub fn prepare(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) -> anyhow::Result<Staged> {
-        let mut ins = Vec::new();
-        for &(flag, path) in inputs {
-            // A missing input is reported by its reader; it cannot be an output's file anyway
-            // unless the output names the same path, which the canonical path catches.
-            if let Ok(canonical) = std::fs::canonicalize(path) {
-                let id = std::fs::metadata(path).ok().as_ref().and_then(file_id);
-                ins.push((flag, path, Resolved { canonical, id }));
-            }
-        }
-        let mut outs: Vec<(&str, &Path, Resolved)> = Vec::new();
-        for &(flag, path) in outputs {
-            let shown = path.display();
-            if path.as_os_str() == "-" {
-                bail!(
-                    "{flag} -: this output must be a file (only --json can go to stdout as \"-\")"
-                );
-            }
-            let Some(name) = path.file_name() else {
-                bail!("{flag} {shown}: not a file name");
-            };
-            let parent = match path.parent() {
-                Some(p) if !p.as_os_str().is_empty() => p,
-                _ => Path::new("."),
-            };
-            let dir = std::fs::canonicalize(parent).with_context(|| {
-                format!("{flag} {shown}: folder {} is not there", parent.display())
-            })?;
-            if !dir.is_dir() {
-                bail!("{flag} {shown}: {} is not a folder", parent.display());
-            }
-            if let Some(why) = replace_problem(path) {
-                bail!("{flag} {shown}: {why}");
-            }
-            let id = std::fs::symlink_metadata(path)
-                .ok()
-                .as_ref()
-                .and_then(file_id);
-            let r = Resolved {
-                canonical: dir.join(name),
-                id,
-            };
-            if let Some((iflag, ipath, _)) = ins.iter().find(|(_, _, i)| i.same_file(&r)) {
-                let which = if iflag.is_empty() {
-                    String::new()
-                } else {
-                    format!("{iflag} ")
-                };
-                bail!(
-                    "{flag} {shown}: is the same file as the input {which}{}; writing it would destroy the input",
-                    ipath.display()
-                );
-            }
-            if let Some((oflag, _, _)) = outs.iter().find(|(_, _, o)| o.same_file(&r)) {
-                bail!("{oflag} and {flag} both name {shown}; give each output its own file");
-            }
-            outs.push((flag, path, r));
-        }
+        check_outputs(inputs, outputs)?;
         let mut staged = Staged {
             entries: Vec::new(),
         };
-        for (flag, path, _) in outs {
+        for &(flag, path) in outputs {
             let (temp, file) = create_sibling(path, "tmp").with_context(|| {
                 format!("{flag} {}: cannot create a file next to it", path.display())
             })?;
@@ -240,6 +246,7 @@ impl Staged {
                 flag: flag.to_string(),
                 target: path.to_path_buf(),
                 temp,
+                discarded: false,
             });
         }
         Ok(staged)
@@ -274,6 +281,16 @@ impl Staged {
         })
     }
 
+    /// Drops output `i`: its temporary file is removed and the commit leaves its path as it
+    /// is (an output the command turned out to have nothing for).
+    pub fn discard(&mut self, i: usize) {
+        if let Some(e) = self.entries.get_mut(i) {
+            let _ = std::fs::remove_file(&e.temp);
+            TempFiles::forget(&e.temp);
+            e.discarded = true;
+        }
+    }
+
     /// How many outputs are staged.
     pub fn len(&self) -> usize {
         self.entries.len()
@@ -289,6 +306,7 @@ impl Staged {
     /// temporary-file registry throughout, so an interrupt waits for the commit.
     pub fn commit(mut self) -> anyhow::Result<()> {
         let mut temps = TempFiles::lock();
+        self.entries.retain(|e| !e.discarded);
         // A path may have changed while the command worked.
         for e in &self.entries {
             if let Some(why) = replace_problem(&e.target) {

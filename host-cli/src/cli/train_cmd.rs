@@ -1,14 +1,34 @@
 //! `sdftrack train`.
+//!
+//! The model (`-o`) goes through the output checks of [`Staged`] before any training: not an
+//! input (`--resume`), not a link, device, FIFO or folder, its folder there; it is written to
+//! a temporary file and renamed into place at the end. The checkpoint (`--checkpoint`) is
+//! written as the run goes (a stopped run resumes from it), so it is only checked the same way
+//! up front: it may be the `--resume` file (a run continuing its own checkpoint), never the
+//! model's.
 
 use super::args::TrainArgs;
+use super::output::{check_input, check_outputs, Staged};
+use anyhow::Context;
 use sdftrack::train::{train, Progress, TrainOptions};
+use std::io::Write;
 
 pub fn run(a: TrainArgs) -> anyhow::Result<()> {
+    let mut inputs = Vec::new();
+    if let Some(r) = a.resume.as_deref() {
+        check_input("--resume", r)?;
+        inputs.push(("--resume", r));
+    }
+    if let Some(c) = a.checkpoint.as_deref() {
+        check_outputs(&[], &[("-o", a.out.as_path()), ("--checkpoint", c)])?;
+    }
+    let staged = Staged::prepare(&inputs, &[("-o", a.out.as_path())])?;
     let mut o = TrainOptions {
         quick: a.quick,
         checkpoint: a.checkpoint,
         resume: a.resume,
-        out: Some(a.out.clone()),
+        // Written here, through the staged file.
+        out: None,
         ..TrainOptions::default()
     };
     if let Some(v) = a.shapes {
@@ -26,6 +46,13 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         eff.shapes, eff.samples_per_shape, eff.epochs, eff.seed
     );
     let r = train(&o, Progress::Bar)?;
+    let blob = sdftrack::model_io::encode_model(&r.model)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", a.out.display()))?;
+    let mut f = staged.file(0)?;
+    f.write_all(&blob)
+        .and_then(|_| f.sync_all())
+        .with_context(|| format!("{}: cannot write", a.out.display()))?;
+    staged.commit()?;
     println!(
         "loss {:.5} -> {:.5} over {} epochs ({:.0} samples/s, {:.1} s); wrote {}",
         r.initial_loss,

@@ -5,7 +5,7 @@
 use super::error::LogError;
 use super::reader::map_mcap;
 use super::zstd::RuzstdDecompressor;
-use mcap::records::{op, Record};
+use mcap::records::op;
 use mcap::sans_io::decompressor::Decompressor;
 use mcap::McapError;
 
@@ -63,26 +63,72 @@ pub(crate) fn decompress_chunk(
     }
 }
 
-/// The records of the chunk whose record body is `body`: decompressed, and checked against the
+/// The records of the chunk whose record body is `body`, decompressed and checked against the
 /// chunk's CRC when it has one.
 pub(crate) fn chunk_records(body: &[u8]) -> Result<Vec<u8>, LogError> {
-    let Record::Chunk { header, data } = mcap::parse_record(op::CHUNK, body).map_err(map_mcap)?
-    else {
-        return Err(LogError::Mcap(
-            "a chunk record did not parse as a chunk".into(),
-        ));
+    let (records, crc) = chunk_records_unchecked(body)?;
+    check_chunk_crc(&records, crc)?;
+    Ok(records)
+}
+
+/// The records of the chunk whose record body is `body`, decompressed, and the CRC they must
+/// have (0: none). The header is taken apart as the `mcap` linear reader does, with its errors.
+pub(crate) fn chunk_records_unchecked(body: &[u8]) -> Result<(Vec<u8>, u32), LogError> {
+    // Start and end time, uncompressed size, CRC, compression (u32 length + text), compressed
+    // size, then the records.
+    const FIXED: usize = 8 + 8 + 8 + 4 + 4 + 8;
+    let available = body.len() as u64;
+    let compression_len = body
+        .get(28..32)
+        .and_then(|b| b.try_into().ok())
+        .map(u32::from_le_bytes)
+        .ok_or(McapError::BadChunkLength {
+            header: FIXED as u64,
+            available,
+        })
+        .map_err(map_mcap)?;
+    let header_len = FIXED as u64 + u64::from(compression_len);
+    if header_len > available {
+        return Err(map_mcap(McapError::BadChunkLength {
+            header: header_len,
+            available,
+        }));
+    }
+    let header_len = header_len as usize;
+    let le_u64 = |at: usize| {
+        body.get(at..at + 8)
+            .and_then(|b| b.try_into().ok())
+            .map_or(0, u64::from_le_bytes)
     };
-    let records = decompress_chunk(&header.compression, &data, header.uncompressed_size)?;
-    if header.uncompressed_crc != 0 {
-        let calculated = crc32fast::hash(&records);
-        if calculated != header.uncompressed_crc {
+    let uncompressed_size = le_u64(16);
+    let crc = body
+        .get(24..28)
+        .and_then(|b| b.try_into().ok())
+        .map_or(0, u32::from_le_bytes);
+    let compression = body
+        .get(32..header_len - 8)
+        .and_then(|b| std::str::from_utf8(b).ok())
+        .ok_or_else(|| LogError::Mcap("a chunk's compression name is not UTF-8".into()))?;
+    let compressed_size = le_u64(header_len - 8);
+    let data = usize::try_from(compressed_size)
+        .ok()
+        .and_then(|n| body.get(header_len..header_len.checked_add(n)?))
+        .ok_or_else(|| map_mcap(McapError::UnexpectedEoc))?;
+    Ok((decompress_chunk(compression, data, uncompressed_size)?, crc))
+}
+
+/// Checks a chunk's decompressed records against its CRC (0: the chunk has none).
+pub(crate) fn check_chunk_crc(records: &[u8], crc: u32) -> Result<(), LogError> {
+    if crc != 0 {
+        let calculated = crc32fast::hash(records);
+        if calculated != crc {
             return Err(map_mcap(McapError::BadChunkCrc {
-                saved: header.uncompressed_crc,
+                saved: crc,
                 calculated,
             }));
         }
     }
-    Ok(records)
+    Ok(())
 }
 
 /// Opcode and body length of the record header at the start of `b`, if `b` holds one.

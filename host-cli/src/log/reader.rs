@@ -5,14 +5,14 @@
 //! [`Catalog`] of messages and a [`Fetch`] of their bytes, so the in-memory reader here and the
 //! streaming [`LogReader`](super::LogReader) share it and cannot choose differently.
 
+use super::chunk::{check_chunk_crc, chunk_records_unchecked, walk_records};
 use super::cloud_json::{decode_point_cloud_json, CloudError, DecodedCloud};
 use super::error::LogError;
 use super::pointcloud2::{decode_pointcloud2, POINT_CLOUD2_NAME};
 use super::scene::{decode_scene_boxes, has_cubes};
 use super::types::{Scan, TrackBox, Tracklet};
 use super::writer::{OBJECT_FRAME, POINT_CLOUD_NAME, SCENE_UPDATE_NAME, TOPIC_GT_SHAPE};
-use super::zstd::RuzstdDecompressor;
-use mcap::records::Record;
+use mcap::records::{op, Record};
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::McapError;
 use std::collections::BTreeMap;
@@ -76,33 +76,60 @@ pub(crate) fn map_mcap(e: McapError) -> LogError {
     }
 }
 
-/// Reads every record of an MCAP file, validating all CRCs the file carries.
+impl Contents {
+    /// One record, from a chunk or outside chunks.
+    fn record(
+        &mut self,
+        opcode: u8,
+        data: &[u8],
+        map: &dyn Fn(McapError) -> LogError,
+    ) -> Result<(), LogError> {
+        match mcap::parse_record(opcode, data).map_err(map)? {
+            Record::Schema { header, .. } => {
+                self.schemas.insert(header.id, header.name);
+            }
+            Record::Channel(ch) => {
+                let info = ChannelInfo {
+                    topic: ch.topic,
+                    schema_name: self.schemas.get(&ch.schema_id).cloned().unwrap_or_default(),
+                    message_encoding: ch.message_encoding,
+                };
+                self.channels.insert(ch.id, info);
+            }
+            Record::Message { header, data } => self.messages.push(RawMessage {
+                channel_id: header.channel_id,
+                log_time: header.log_time,
+                data: data.into_owned(),
+            }),
+            Record::Metadata(m) => {
+                self.metadata.entry(m.name).or_default().extend(m.metadata);
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+/// Reads every record of an MCAP file, validating all CRCs the file carries. The `mcap` linear
+/// reader takes the file record by record; each chunk is decompressed and its records walked
+/// by [`chunk`](super::chunk) (the code the streaming reader uses), the CRC checked at the
+/// chunk's end.
 fn read_contents(bytes: &[u8]) -> Result<Contents, LogError> {
     if bytes.get(..mcap::MAGIC.len()) != Some(mcap::MAGIC) {
         return Err(LogError::NotMcap);
     }
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
-            .with_validate_chunk_crcs(true)
+            .with_emit_chunks(true)
             .with_validate_data_section_crc(true)
             .with_validate_summary_section_crc(true),
     );
-    reader
-        .add_decompressor(RuzstdDecompressor::new())
-        .map_err(map_mcap)?;
     let mut pos = 0usize;
     let mut c = Contents::default();
     // A file that ends with the magic has its full length: running out of bytes inside it
     // means a record's length is wrong (corruption), not that the file was cut short.
     let complete = bytes.len() >= 2 * mcap::MAGIC.len() && bytes.ends_with(mcap::MAGIC);
-    let map = |e: McapError| {
-        match map_mcap(e) {
-        LogError::Truncated(what) if complete => LogError::Corrupted(format!(
-            "{what}, yet the file ends with the MCAP end magic (a record's length or offset is wrong)"
-        )),
-        other => other,
-    }
-    };
+    let map = move |e: McapError| whole_file(map_mcap(e), complete);
     while let Some(event) = reader.next_event() {
         match event.map_err(map)? {
             LinearReadEvent::ReadRequest(need) => {
@@ -111,41 +138,33 @@ fn read_contents(bytes: &[u8]) -> Result<Contents, LogError> {
                 reader.notify_read(n);
                 pos += n;
             }
-            LinearReadEvent::Record { opcode, data } => {
-                match mcap::parse_record(opcode, data).map_err(map)? {
-                    Record::Schema { header, .. } => {
-                        c.schemas.insert(header.id, header.name);
-                    }
-                    Record::Channel(ch) => {
-                        c.channels.insert(
-                            ch.id,
-                            ChannelInfo {
-                                topic: ch.topic,
-                                schema_name: c
-                                    .schemas
-                                    .get(&ch.schema_id)
-                                    .cloned()
-                                    .unwrap_or_default(),
-                                message_encoding: ch.message_encoding,
-                            },
-                        );
-                    }
-                    Record::Message { header, data } => c.messages.push(RawMessage {
-                        channel_id: header.channel_id,
-                        log_time: header.log_time,
-                        data: data.into_owned(),
-                    }),
-                    Record::Metadata(m) => {
-                        c.metadata.entry(m.name).or_default().extend(m.metadata);
-                    }
-                    _ => {}
-                }
+            LinearReadEvent::Record { opcode, data } if opcode == op::CHUNK => {
+                let (records, crc) =
+                    chunk_records_unchecked(data).map_err(|e| whole_file(e, complete))?;
+                walk_records(
+                    &records,
+                    |_, opcode, body| c.record(opcode, body, &map),
+                    map,
+                )?;
+                check_chunk_crc(&records, crc)?;
             }
+            LinearReadEvent::Record { opcode, data } => c.record(opcode, data, &map)?,
         }
     }
     // Messages in log-time order (stable: file order breaks ties).
     c.messages.sort_by_key(|m| m.log_time);
     Ok(c)
+}
+
+/// A file that ends with the magic has its full length: running out of bytes inside it means
+/// a record's length is wrong (corruption), not that the file was cut short.
+pub(crate) fn whole_file(e: LogError, complete: bool) -> LogError {
+    match e {
+        LogError::Truncated(what) if complete => LogError::Corrupted(format!(
+            "{what}, yet the file ends with the MCAP end magic (a record's length or offset is wrong)"
+        )),
+        other => other,
+    }
 }
 
 pub(crate) fn cloud_kind(ch: &ChannelInfo) -> Option<CloudKind> {

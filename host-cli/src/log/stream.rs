@@ -19,11 +19,14 @@
 //! from the file and decompressed ([`decompress_chunk`](super::chunk::decompress_chunk)) on
 //! demand, with the few most recent chunks kept. Chunk CRCs are checked on every decompression.
 
-use super::chunk::{chunk_records, message_at, message_body, record_header, walk_records};
+use super::chunk::{
+    check_chunk_crc, chunk_records, chunk_records_unchecked, message_at, message_body,
+    record_header, walk_records,
+};
 use super::error::LogError;
 use super::reader::{
-    choose_scans, decode_scan, is_candidate, map_mcap, read_shape_and_boxes, scan_entries, Catalog,
-    ChannelInfo, Entry, Fetch, Loc, ReadOptions, ScanChoice,
+    choose_scans, decode_scan, is_candidate, map_mcap, read_shape_and_boxes, scan_entries,
+    whole_file, Catalog, ChannelInfo, Entry, Fetch, Loc, ReadOptions, ScanChoice,
 };
 use super::types::{Scan, TrackBox, Tracklet};
 use mcap::records::{op, Record};
@@ -471,7 +474,10 @@ fn linear_listing(src: &mut dyn Source, complete: bool) -> Result<Listing, LogEr
                         offset: at,
                         len: 9 + data.len() as u64,
                     });
-                    let records = chunk_records(data).map_err(|e| whole_file(e, complete))?;
+                    // As the in-memory reader: the records are taken as they come and the
+                    // CRC is checked at the chunk's end.
+                    let (records, crc) =
+                        chunk_records_unchecked(data).map_err(|e| whole_file(e, complete))?;
                     walk_records(
                         &records,
                         |offset, opcode, body| {
@@ -479,6 +485,7 @@ fn linear_listing(src: &mut dyn Source, complete: bool) -> Result<Listing, LogEr
                         },
                         map,
                     )?;
+                    check_chunk_crc(&records, crc)?;
                 } else {
                     let loc = Loc::Record {
                         offset: at,
@@ -490,17 +497,6 @@ fn linear_listing(src: &mut dyn Source, complete: bool) -> Result<Listing, LogEr
         }
     }
     Ok(finish_listing(lister.catalog, chunks, false))
-}
-
-/// A file that ends with the magic has its full length: running out of bytes inside it means
-/// a record's length is wrong (corruption), not that the file was cut short.
-fn whole_file(e: LogError, complete: bool) -> LogError {
-    match e {
-        LogError::Truncated(what) if complete => LogError::Corrupted(format!(
-            "{what}, yet the file ends with the MCAP end magic (a record's length or offset is wrong)"
-        )),
-        other => other,
-    }
 }
 
 /// The file and its decompressed chunks, fetched on demand.
@@ -531,10 +527,12 @@ impl Store<'_> {
                 let rec = read_vec(&mut *self.src, c.offset, c.len)?;
                 let body = match (record_header(&rec), rec.get(9..)) {
                     (Some((op::CHUNK, len)), Some(body)) if len == c.len - 9 => body,
-                    _ => return Err(LogError::Corrupted(format!(
+                    _ => {
+                        return Err(LogError::Corrupted(format!(
                         "no chunk record of {} bytes at offset {}, where the chunk index points",
                         c.len, c.offset
-                    ))),
+                    )))
+                    }
                 };
                 let records = chunk_records(body)?;
                 self.cache.push_front((k, records));

@@ -15,6 +15,10 @@
 //! - `web`, `serve`, `track-json`: build the web page (`wasm/www/`), serve it on 127.0.0.1,
 //!   and write the native tracker's poses for `tests/web/` (see those modules).
 //!
+//! - `soak [--frames N] [--keep]`: a long log (10,000 frames by default) tracked by the release
+//!   binary with its memory sampled, flat, and the same results as its first half tracked on
+//!   its own (see `soak`).
+//!
 //! - `fetch-scans`: real KITTI HDL-64E and Ouster OS1-64 scans for the real-world test bench,
 //!   cached under `target/scans/` (see `fetch_scans`).
 //!
@@ -32,6 +36,7 @@ mod golden_stream;
 mod process;
 mod serve;
 mod setup;
+mod soak;
 mod track_data;
 mod track_json;
 mod tracker_check;
@@ -55,15 +60,16 @@ fn main() -> ExitCode {
         Some("track-json") => track_json::main(&args[1..]),
         Some("validate") => validate::main(&args[1..]),
         Some("fetch-scans") => fetch_scans::main(&args[1..]),
+        Some("soak") => soak::main(&args[1..]),
         Some("-h" | "--help") => {
             println!(
-                "usage: cargo xtask cross | validate | fetch-scans | web | serve [--port N] | track-json IN OUT"
+                "usage: cargo xtask cross | validate | soak [--frames N] [--keep] | fetch-scans | web | serve [--port N] | track-json IN OUT"
             );
             ExitCode::SUCCESS
         }
         _ => {
             eprintln!(
-                "usage: cargo xtask cross | validate | fetch-scans | web | serve [--port N] | track-json IN OUT"
+                "usage: cargo xtask cross | validate | soak [--frames N] [--keep] | fetch-scans | web | serve [--port N] | track-json IN OUT"
             );
             ExitCode::from(2)
         }
