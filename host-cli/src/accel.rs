@@ -87,7 +87,7 @@ impl<'a, M> Wide<'a, M> {
 /// A decoder the host can run at its widest level (the f32 and int8 models).
 pub trait HostDecoder: SdfDecoder<64> + Sync {
     /// This decoder wrapped for the host's widest level.
-    type Wide<'a>: SdfDecoder<64>
+    type Wide<'a>: SdfDecoder<64, Prepared = Self::Prepared, Scratch = Self::Scratch> + Sync
     where
         Self: 'a;
     /// The wrapper at `level` (the baseline where the CPU lacks it).
