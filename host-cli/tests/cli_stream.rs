@@ -35,8 +35,10 @@ fn simulated(frames: usize) -> Tracklet {
 
 /// Every message of an MCAP file as (topic, log time, bytes), sorted, and its metadata.
 type Messages = Vec<(String, u64, Vec<u8>)>;
+/// Metadata records as (name, sorted key/value pairs), sorted.
+type Metadata = Vec<(String, Vec<(String, String)>)>;
 
-fn messages(path: &Path) -> (Messages, Vec<(String, Vec<(String, String)>)>) {
+fn messages(path: &Path) -> (Messages, Metadata) {
     let bytes = std::fs::read(path).unwrap();
     let mut m: Messages = mcap::MessageStream::new(&bytes)
         .unwrap()

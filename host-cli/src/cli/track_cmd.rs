@@ -611,7 +611,7 @@ where
             .zip(frames)
             .zip(self.previous_codes.iter_mut())
         {
-            let changed = previous.as_ref().map_or(true, |p| *p != f.code);
+            let changed = !matches!(previous, Some(p) if *p == f.code);
             *previous = Some(f.code.clone());
             if !changed || !f.non_finite().is_empty() {
                 continue;

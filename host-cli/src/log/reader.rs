@@ -366,6 +366,9 @@ pub(crate) fn decode_scan(choice: &ScanChoice, e: &Entry, data: &[u8]) -> Result
     })
 }
 
+/// The true shape (when the log has one) and each scan's boxes.
+pub(crate) type ShapeAndBoxes = (Option<Vec<[f32; 3]>>, Vec<Vec<TrackBox>>);
+
 /// The true shape and each scan's boxes (`scan_times`: the scans' log times, in order).
 ///
 /// The true shape: an object-frame cloud other than the scans, /gt/shape preferred. Boxes:
@@ -379,7 +382,7 @@ pub(crate) fn read_shape_and_boxes(
     choice: &ScanChoice,
     scan_times: &[u64],
     opts: &ReadOptions,
-) -> Result<(Option<Vec<[f32; 3]>>, Vec<Vec<TrackBox>>), LogError> {
+) -> Result<ShapeAndBoxes, LogError> {
     let scan_id = choice.channel;
     let shapes: Vec<&(u16, CloudKind, bool)> = choice
         .clouds

@@ -772,3 +772,37 @@ impl Iterator for LogReader<'_> {
         self.next_scan()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::log::{write_tracklet_to_vec, Scan};
+
+    #[test]
+    fn scans_are_read_with_a_few_chunks_in_memory_at_most() {
+        // ~100 KB a scan, ~1 MB a chunk: a dozen chunks.
+        let t = Tracklet {
+            scans: (0..120u64)
+                .map(|k| Scan {
+                    time_ns: 10 * k,
+                    frame_id: "lidar".into(),
+                    points: (0..6000).map(|i| [i as f32, k as f32, 0.5]).collect(),
+                })
+                .collect(),
+            boxes: vec![Vec::new(); 120],
+            ..Tracklet::default()
+        };
+        let bytes = write_tracklet_to_vec(&t).unwrap();
+        let mut r = LogReader::from_bytes(&bytes, &ReadOptions::default()).unwrap();
+        assert!(r.is_indexed());
+        let chunks = r.store.chunks.len();
+        assert!(chunks > 2 * CACHE_CHUNKS, "{chunks} chunks");
+        let mut k = 0;
+        while let Some(scan) = r.next_scan() {
+            assert_eq!(scan.unwrap(), t.scans[k]);
+            k += 1;
+            assert!(r.store.cache.len() <= CACHE_CHUNKS);
+        }
+        assert_eq!(k, 120);
+    }
+}

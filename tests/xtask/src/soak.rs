@@ -271,12 +271,13 @@ fn run(frames: usize, keep: bool) -> anyhow::Result<()> {
             f64::NAN
         }
     };
-    if !(growth < MAX_GROWTH_MB) {
+    // NaN (no samples) fails too.
+    if growth.is_nan() || growth >= MAX_GROWTH_MB {
         failures.push(format!(
             "resident memory grew by {growth:.1} MB after the first fifth (limit {MAX_GROWTH_MB} MB)"
         ));
     }
-    if !(full.peak < MAX_PEAK_MB) {
+    if full.peak.is_nan() || full.peak >= MAX_PEAK_MB {
         failures.push(format!(
             "peak resident memory {:.1} MB (limit {MAX_PEAK_MB} MB)",
             full.peak
