@@ -145,23 +145,17 @@ pub(crate) fn decode_point_cloud_json(data: &[u8]) -> Result<DecodedCloud, Cloud
         }
         bytes.len() / stride
     };
-    let raw = unpack(
+    let points = unpack(
         &bytes,
         count,
         stride,
         |i| i.checked_mul(stride),
         &axes,
         false,
+        |p| match &transform {
+            Some(t) => t.apply(p),
+            None => p,
+        },
     )?;
-    let points = raw
-        .into_iter()
-        .map(|p| {
-            let p = match &transform {
-                Some(t) => t.apply(p),
-                None => p,
-            };
-            [p[0] as f32, p[1] as f32, p[2] as f32]
-        })
-        .collect();
     Ok(DecodedCloud { frame_id, points })
 }

@@ -16,6 +16,7 @@ mod error;
 mod packed;
 mod pointcloud2;
 mod reader;
+mod records;
 mod scene;
 mod temp;
 mod types;

@@ -133,8 +133,11 @@ pub(crate) struct Axis {
     pub ty: Numeric,
 }
 
-/// Extracts (x, y, z) of `count` records of `stride` bytes from `data` (missing axes read 0).
-/// Records whose coordinates are not finite (ROS's "no return" NaNs) are dropped.
+/// Extracts (x, y, z) of `count` records of `stride` bytes from `data` (missing axes read 0),
+/// moved by `place` (the message's pose, or the identity), as the f32 the tracker takes.
+/// Records whose coordinates are not finite (ROS's "no return" NaNs) are dropped; a finite
+/// value that does not fit an f32 (1e39 in an f64 field, or a pose that moves a point that
+/// far) is an error naming the point, never an infinite coordinate.
 /// `record_at(i)` is the byte offset of record `i`, `None` when it overflows. Every offset
 /// comes from the message, so all arithmetic is checked: a field offset near `u64::MAX` is an
 /// error, not a wrap-around.
@@ -145,7 +148,8 @@ pub(crate) fn unpack(
     record_at: impl Fn(usize) -> Option<usize>,
     axes: &[Option<Axis>; 3],
     big_endian: bool,
-) -> Result<Vec<[f64; 3]>, String> {
+    place: impl Fn([f64; 3]) -> [f64; 3],
+) -> Result<Vec<[f32; 3]>, String> {
     for a in axes.iter().flatten() {
         if a.offset
             .checked_add(a.ty.size())
@@ -185,9 +189,19 @@ pub(crate) fn unpack(
                     .ok_or_else(|| format!("point {i} is cut short"))?;
             }
         }
-        if p.iter().all(|c| c.is_finite()) {
-            out.push(p);
+        if !p.iter().all(|c| c.is_finite()) {
+            continue;
         }
+        let q = place(p);
+        let f = q.map(|c| c as f32);
+        if let Some(k) = f.iter().position(|c| !c.is_finite()) {
+            return Err(format!(
+                "point {i}: {} = {:e} is beyond the range of f32",
+                ["x", "y", "z"][k],
+                q[k]
+            ));
+        }
+        out.push(f);
     }
     Ok(out)
 }
@@ -211,7 +225,7 @@ mod tests {
                 }),
                 None,
             ];
-            let err = unpack(&data, 2, 12, |i| Some(i * 12), &axes, false).unwrap_err();
+            let err = unpack(&data, 2, 12, |i| Some(i * 12), &axes, false, |p| p).unwrap_err();
             assert!(err.contains("does not fit the point stride"), "{err}");
         }
     }
@@ -237,10 +251,11 @@ mod tests {
             |i| (usize::MAX - 4).checked_add(i),
             &axes,
             false,
+            |p| p,
         )
         .unwrap_err();
         assert!(err.contains("need more than"), "{err}");
-        let pts = unpack(&data, 2, 12, |i| Some(i * 12), &axes, false).unwrap();
+        let pts = unpack(&data, 2, 12, |i| Some(i * 12), &axes, false, |p| p).unwrap();
         assert_eq!(pts, vec![[0.0; 3]; 2]);
     }
 }

@@ -305,7 +305,7 @@ pub(crate) fn decode_pointcloud2(msg: &[u8]) -> Result<DecodedCloud, CloudError>
         )));
     }
     let w = width.max(1);
-    let raw = unpack(
+    let points = unpack(
         data,
         count,
         point_step,
@@ -316,10 +316,7 @@ pub(crate) fn decode_pointcloud2(msg: &[u8]) -> Result<DecodedCloud, CloudError>
         },
         &axes,
         data_be,
+        |p| p,
     )?;
-    let points = raw
-        .into_iter()
-        .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
-        .collect();
     Ok(DecodedCloud { frame_id, points })
 }

@@ -4,11 +4,11 @@
 use super::cloud_json::{decode_point_cloud_json, CloudError, DecodedCloud};
 use super::error::LogError;
 use super::pointcloud2::{decode_pointcloud2, POINT_CLOUD2_NAME};
+use super::records::{self, Record};
 use super::scene::{decode_scene_boxes, has_cubes};
 use super::types::{Scan, TrackBox, Tracklet};
 use super::writer::{OBJECT_FRAME, POINT_CLOUD_NAME, SCENE_UPDATE_NAME, TOPIC_GT_SHAPE};
 use super::zstd::RuzstdDecompressor;
-use mcap::records::Record;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::McapError;
 use std::collections::BTreeMap;
@@ -68,20 +68,33 @@ fn map_mcap(e: McapError) -> LogError {
         | McapError::BadSummaryCrc { .. }
         | McapError::BadAttachmentCrc { .. } => LogError::CrcMismatch(e.to_string()),
         McapError::UnsupportedCompression(c) => LogError::UnsupportedCompression(c),
+        McapError::RecordTooLarge { opcode, len } => LogError::Corrupted(format!(
+            "a record (opcode {opcode:#04x}) claims {len} bytes, more than {RECORD_LIMIT_FACTOR} times the file's length"
+        )),
+        McapError::ChunkTooLarge(len) => LogError::Corrupted(format!(
+            "a chunk claims {len} bytes, more than {RECORD_LIMIT_FACTOR} times the file's length"
+        )),
         other => LogError::Mcap(other.to_string()),
     }
 }
+
+/// No record may claim more than this many times the file's length: a zstd chunk may hold
+/// records larger than the file, but not by more than this (a claimed length beyond it is
+/// corruption, and would otherwise be allocated before anything checks it).
+const RECORD_LIMIT_FACTOR: usize = 64;
 
 /// Reads every record of an MCAP file, validating all CRCs the file carries.
 fn read_contents(bytes: &[u8]) -> Result<Contents, LogError> {
     if bytes.get(..mcap::MAGIC.len()) != Some(mcap::MAGIC) {
         return Err(LogError::NotMcap);
     }
+    records::check_chunks(bytes)?;
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_validate_chunk_crcs(true)
             .with_validate_data_section_crc(true)
-            .with_validate_summary_section_crc(true),
+            .with_validate_summary_section_crc(true)
+            .with_record_length_limit(bytes.len().saturating_mul(RECORD_LIMIT_FACTOR)),
     );
     reader
         .add_decompressor(RuzstdDecompressor::new())
@@ -107,36 +120,39 @@ fn read_contents(bytes: &[u8]) -> Result<Contents, LogError> {
                 reader.notify_read(n);
                 pos += n;
             }
-            LinearReadEvent::Record { opcode, data } => {
-                match mcap::parse_record(opcode, data).map_err(map)? {
-                    Record::Schema { header, .. } => {
-                        c.schemas.insert(header.id, header.name);
-                    }
-                    Record::Channel(ch) => {
-                        c.channels.insert(
-                            ch.id,
-                            ChannelInfo {
-                                topic: ch.topic,
-                                schema_name: c
-                                    .schemas
-                                    .get(&ch.schema_id)
-                                    .cloned()
-                                    .unwrap_or_default(),
-                                message_encoding: ch.message_encoding,
-                            },
-                        );
-                    }
-                    Record::Message { header, data } => c.messages.push(RawMessage {
-                        channel_id: header.channel_id,
-                        log_time: header.log_time,
-                        data: data.into_owned(),
-                    }),
-                    Record::Metadata(m) => {
-                        c.metadata.entry(m.name).or_default().extend(m.metadata);
-                    }
-                    _ => {}
+            LinearReadEvent::Record { opcode, data } => match records::parse(opcode, data)? {
+                Record::Schema { id, name } => {
+                    c.schemas.insert(id, name);
                 }
-            }
+                Record::Channel {
+                    id,
+                    schema_id,
+                    topic,
+                    message_encoding,
+                } => {
+                    c.channels.insert(
+                        id,
+                        ChannelInfo {
+                            topic,
+                            schema_name: c.schemas.get(&schema_id).cloned().unwrap_or_default(),
+                            message_encoding,
+                        },
+                    );
+                }
+                Record::Message {
+                    channel_id,
+                    log_time,
+                    data,
+                } => c.messages.push(RawMessage {
+                    channel_id,
+                    log_time,
+                    data: data.to_vec(),
+                }),
+                Record::Metadata { name, metadata } => {
+                    c.metadata.entry(name).or_default().extend(metadata);
+                }
+                Record::Other => {}
+            },
         }
     }
     // Messages in log-time order (stable: file order breaks ties).

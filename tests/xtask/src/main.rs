@@ -15,6 +15,9 @@
 //! - `web`, `serve`, `track-json`: build the web page (`wasm/www/`), serve it on 127.0.0.1,
 //!   and write the native tracker's poses for `tests/web/` (see those modules).
 //!
+//! - `fuzz`: the fuzz harness over the MCAP reader, the point-cloud and box decoders and the
+//!   model blob parsers (see `fuzz`; `cargo xtask fuzz --list` names the targets).
+//!
 //! - `fetch-scans`: real KITTI HDL-64E and Ouster OS1-64 scans for the real-world test bench,
 //!   cached under `target/scans/` (see `fetch_scans`).
 //!
@@ -28,6 +31,7 @@ mod cross;
 mod demo;
 mod fetch_scans;
 mod footprint;
+mod fuzz;
 mod golden_stream;
 mod process;
 mod serve;
@@ -39,6 +43,10 @@ mod validate;
 mod web;
 
 use std::process::ExitCode;
+
+/// The system allocator with the fuzz harness's memory guard (inactive outside `fuzz`).
+#[global_allocator]
+static ALLOC: fuzz::alloc::Guarded = fuzz::alloc::Guarded;
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -55,15 +63,16 @@ fn main() -> ExitCode {
         Some("track-json") => track_json::main(&args[1..]),
         Some("validate") => validate::main(&args[1..]),
         Some("fetch-scans") => fetch_scans::main(&args[1..]),
+        Some("fuzz") => fuzz::main(&args[1..]),
         Some("-h" | "--help") => {
             println!(
-                "usage: cargo xtask cross | validate | fetch-scans | web | serve [--port N] | track-json IN OUT"
+                "usage: cargo xtask cross | validate | fetch-scans | fuzz [--seconds S | --iterations N] [--seed S] [--target NAME] | web | serve [--port N] | track-json IN OUT"
             );
             ExitCode::SUCCESS
         }
         _ => {
             eprintln!(
-                "usage: cargo xtask cross | validate | fetch-scans | web | serve [--port N] | track-json IN OUT"
+                "usage: cargo xtask cross | validate | fetch-scans | fuzz [--seconds S | --iterations N] [--seed S] [--target NAME] | web | serve [--port N] | track-json IN OUT"
             );
             ExitCode::from(2)
         }
