@@ -80,7 +80,7 @@ fn a_pointcloud2_f64_coordinate_beyond_f32_is_an_error_not_an_infinite_point() {
 }
 
 #[test]
-fn a_record_claiming_u64_max_bytes_is_corruption_not_a_panic() {
+fn a_record_claiming_u64_max_bytes_is_an_error_not_a_panic() {
     // mcap: 17 bytes, a header record whose length is u64::MAX (the length plus its 9-byte
     // prefix overflowed inside the mcap crate).
     let mut bytes = MAGIC.to_vec();
@@ -89,12 +89,15 @@ fn a_record_claiming_u64_max_bytes_is_corruption_not_a_panic() {
     let err = read(&bytes).unwrap_err();
     let s = one_line(&err);
     assert!(
-        matches!(err, LogError::Corrupted(_))
-            && s.contains(
-                "claims 18446744073709551615 bytes, more than 64 times the file's length"
-            ),
+        matches!(err, LogError::Truncated(_))
+            && s.contains("a record (opcode 0x01) claims 18446744073709551615 bytes, more than the file can hold"),
         "{s}"
     );
+    // The same record in a file that ends with the end magic: corrupted, not cut short.
+    bytes.extend_from_slice(MAGIC);
+    let err = read(&bytes).unwrap_err();
+    assert!(matches!(err, LogError::Corrupted(_)), "{err}");
+    one_line(&err);
 }
 
 /// A file with one uncompressed chunk: its claimed records length, then `records`.

@@ -68,11 +68,13 @@ fn map_mcap(e: McapError) -> LogError {
         | McapError::BadSummaryCrc { .. }
         | McapError::BadAttachmentCrc { .. } => LogError::CrcMismatch(e.to_string()),
         McapError::UnsupportedCompression(c) => LogError::UnsupportedCompression(c),
-        McapError::RecordTooLarge { opcode, len } => LogError::Corrupted(format!(
-            "a record (opcode {opcode:#04x}) claims {len} bytes, more than {RECORD_LIMIT_FACTOR} times the file's length"
+        // Beyond the file (or, inside a zstd chunk, beyond what it could unpack to): reported
+        // like any record that runs past the end.
+        McapError::RecordTooLarge { opcode, len } => LogError::Truncated(format!(
+            "a record (opcode {opcode:#04x}) claims {len} bytes, more than the file can hold"
         )),
-        McapError::ChunkTooLarge(len) => LogError::Corrupted(format!(
-            "a chunk claims {len} bytes, more than {RECORD_LIMIT_FACTOR} times the file's length"
+        McapError::ChunkTooLarge(len) => LogError::Truncated(format!(
+            "a chunk claims {len} bytes, more than the file can hold"
         )),
         other => LogError::Mcap(other.to_string()),
     }
