@@ -267,10 +267,8 @@ mod tests {
             other => panic!("{other:?}"),
         }
         let mut meta = Vec::new();
-        for s in ["name"] {
-            meta.extend_from_slice(&(s.len() as u32).to_le_bytes());
-            meta.extend_from_slice(s.as_bytes());
-        }
+        meta.extend_from_slice(&4u32.to_le_bytes());
+        meta.extend_from_slice(b"name");
         let mut entries = Vec::new();
         for s in ["k", "v"] {
             entries.extend_from_slice(&(s.len() as u32).to_le_bytes());

@@ -40,7 +40,7 @@ use mutate::Rng;
 use std::panic::AssertUnwindSafe;
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use targets::{fnv, Target, TARGETS};
@@ -242,8 +242,6 @@ struct Current {
 static CURRENT: Mutex<Option<Current>> = Mutex::new(None);
 /// The last panic's message and place, from the panic hook.
 static PANIC: Mutex<Option<String>> = Mutex::new(None);
-/// Bumped at each input's start, so the watchdog knows it is still the same input.
-static GENERATION: AtomicU64 = AtomicU64::new(0);
 
 /// How an input failed.
 #[derive(Debug, Clone)]
@@ -323,20 +321,13 @@ fn on_refused(size: usize) {
 
 /// Starts the watchdog: an input running past `limit` is saved and the process exits 1.
 fn start_watchdog(limit: Duration) {
-    std::thread::spawn(move || {
-        let mut seen = (u64::MAX, Instant::now());
-        loop {
-            std::thread::sleep(Duration::from_millis(50));
-            let gen = GENERATION.load(Ordering::Relaxed);
-            if gen != seen.0 {
-                seen = (gen, Instant::now());
-                continue;
-            }
-            let Ok(guard) = CURRENT.lock() else { continue };
-            let Some(c) = guard.as_ref() else { continue };
-            if c.started.elapsed() > limit {
-                let elapsed = c.started.elapsed();
-                match save_crash(c.target, &c.input) {
+    std::thread::spawn(move || loop {
+        std::thread::sleep(Duration::from_millis(50));
+        let Ok(guard) = CURRENT.lock() else { continue };
+        let Some(c) = guard.as_ref() else { continue };
+        if c.started.elapsed() > limit {
+            let elapsed = c.started.elapsed();
+            match save_crash(c.target, &c.input) {
                     Ok(p) => eprintln!(
                         "\nHANG in {} (input {}, {} bytes): still running after {:.1} s\n  saved {}\n  reproduce: {}",
                         c.target,
@@ -348,49 +339,81 @@ fn start_watchdog(limit: Duration) {
                     ),
                     Err(e) => eprintln!("\nHANG in {}: saving the input failed: {e}", c.target),
                 }
-                std::process::exit(1);
-            }
+            std::process::exit(1);
         }
     });
 }
 
-/// Installs the panic hook (records instead of printing), the allocator hook and the watchdog.
+thread_local! {
+    /// Set while an input runs on this thread: its panics are recorded, not printed.
+    static CATCHING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Whether a caught panic is also printed with the default hook (`--input`: the backtrace
+/// helps).
+static VERBOSE: AtomicBool = AtomicBool::new(false);
+
+/// Installs (once) the panic hook (an input's panic is recorded; others print as usual), the
+/// allocator hook and the watchdog.
 fn install(timeout: Duration) {
-    std::panic::set_hook(Box::new(|info| {
-        let msg = match info.payload().downcast_ref::<&str>() {
-            Some(s) => (*s).to_string(),
-            None => info
-                .payload()
-                .downcast_ref::<String>()
-                .cloned()
-                .unwrap_or_else(|| "(no message)".into()),
-        };
-        let place = info
-            .location()
-            .map(|l| format!("{}:{}:{}", l.file(), l.line(), l.column()))
-            .unwrap_or_default();
-        if let Ok(mut p) = PANIC.lock() {
-            *p = Some(format!("at {place}: {msg}"));
-        }
-    }));
-    alloc::set_hook(on_refused);
-    start_watchdog(timeout);
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let default = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !CATCHING.with(|c| c.get()) {
+                return default(info);
+            }
+            let msg = match info.payload().downcast_ref::<&str>() {
+                Some(s) => (*s).to_string(),
+                None => info
+                    .payload()
+                    .downcast_ref::<String>()
+                    .cloned()
+                    .unwrap_or_else(|| "(no message)".into()),
+            };
+            let place = info
+                .location()
+                .map(|l| format!("{}:{}:{}", l.file(), l.line(), l.column()))
+                .unwrap_or_default();
+            if let Ok(mut p) = PANIC.lock() {
+                *p = Some(format!("at {place}: {msg}"));
+            }
+            if VERBOSE.load(Ordering::Relaxed) {
+                default(info);
+            }
+        }));
+        alloc::set_hook(on_refused);
+        start_watchdog(timeout);
+    });
 }
 
 /// Runs one input under all the checks.
 fn run_one(t: &'static Target, index: u64, input: Arc<Vec<u8>>) -> (Option<Failure>, usize) {
+    run_checked(t.name, t.allowance(input.len()), index, input, |b| t.run(b))
+}
+
+/// Runs `run` on `input` under `catch_unwind` and the allocator's `allowance`, visible to the
+/// watchdog as input `index` of `name`.
+fn run_checked(
+    name: &'static str,
+    allowance: usize,
+    index: u64,
+    input: Arc<Vec<u8>>,
+    run: impl Fn(&[u8]) -> Result<(), String>,
+) -> (Option<Failure>, usize) {
     if let Ok(mut c) = CURRENT.lock() {
         *c = Some(Current {
-            target: t.name,
+            target: name,
             index,
             input: Arc::clone(&input),
             started: Instant::now(),
         });
     }
-    GENERATION.fetch_add(1, Ordering::Relaxed);
     let base = alloc::live();
-    alloc::arm(t.allowance(input.len()));
-    let r = std::panic::catch_unwind(AssertUnwindSafe(|| t.run(&input)));
+    alloc::arm(allowance);
+    CATCHING.with(|c| c.set(true));
+    let r = std::panic::catch_unwind(AssertUnwindSafe(|| run(&input)));
+    CATCHING.with(|c| c.set(false));
     let usage = alloc::disarm(base);
     if let Ok(mut c) = CURRENT.lock() {
         *c = None;
@@ -581,6 +604,7 @@ fn read_input(p: &Path) -> Result<Vec<u8>> {
 
 fn replay(t: &'static Target, p: &Path, timeout: Duration) -> Result<bool> {
     let input = read_input(p)?;
+    VERBOSE.store(true, Ordering::Relaxed);
     install(timeout);
     let (failure, peak) = run_one(t, 0, Arc::new(input.clone()));
     match failure {
@@ -643,4 +667,77 @@ fn minimize(t: &'static Target, p: &Path) -> Result<()> {
     std::fs::write(&out, &best).with_context(|| format!("writing {}", out.display()))?;
     println!("minimized to {} bytes: {}", best.len(), out.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_panic_a_broken_property_and_an_oversized_request_are_each_caught() {
+        install(Duration::from_secs(60));
+        let input = Arc::new(vec![1, 2, 3]);
+        let (f, _) = run_checked("test", 1 << 20, 0, Arc::clone(&input), |b| {
+            let at = usize::from(b[0]) + 10;
+            std::hint::black_box(b[at]);
+            Ok(())
+        });
+        assert!(
+            matches!(&f, Some(Failure::Panic(m)) if m.contains("index out of bounds") && m.contains("fuzz/mod.rs")),
+            "{f:?}"
+        );
+        let (f, _) = run_checked("test", 1 << 20, 0, Arc::clone(&input), |_| {
+            Err("scan 3 has the non-finite point [inf, 0.0, 1.0]".into())
+        });
+        let f = f.unwrap();
+        assert_eq!(f.signature(), "scan has the non-finite point");
+        // A request beyond the allowance is refused (try_reserve sees the refusal instead of
+        // aborting) and reported.
+        let (f, _) = run_checked("test", 1 << 20, 0, Arc::clone(&input), |_| {
+            let mut v: Vec<u8> = Vec::new();
+            assert!(v.try_reserve(64 << 20).is_err());
+            Ok(())
+        });
+        assert!(
+            matches!(f, Some(Failure::Memory(n)) if n == 64 << 20),
+            "{f:?}"
+        );
+        // Within the allowance it is not, and the peak is measured.
+        let (f, peak) = run_checked("test", 64 << 20, 0, input, |_| {
+            let v = vec![7u8; 8 << 20];
+            std::hint::black_box(&v);
+            Ok(())
+        });
+        assert!(f.is_none(), "{f:?}");
+        assert!(peak >= 8 << 20, "{peak}");
+    }
+
+    #[test]
+    fn the_inputs_are_a_function_of_seed_target_and_index() {
+        let seeds = vec![
+            sdftrack::model_io::DEFAULT_QMODEL.to_vec(),
+            b"SDFM".to_vec(),
+        ];
+        for (k, t) in TARGETS.iter().enumerate() {
+            let make = |seed, i| t.generate(&mut Rng::new(input_seed(seed, k, i)), &seeds, &seeds);
+            let a: Vec<Vec<u8>> = (0..50).map(|i| make(1, i)).collect();
+            let b: Vec<Vec<u8>> = (0..50).map(|i| make(1, i)).collect();
+            let c: Vec<Vec<u8>> = (0..50).map(|i| make(2, i)).collect();
+            assert_eq!(a, b, "{}", t.name);
+            assert_ne!(a, c, "{}", t.name);
+        }
+    }
+
+    #[test]
+    fn minimizing_keeps_what_the_failure_needs() {
+        let fails = |b: &[u8]| b.windows(2).any(|w| w == b"xy") && b.contains(&b'z');
+        let input = b"aaaaxybbbbbbbbbzcccc".to_vec();
+        assert_eq!(minimize::bytes(input, &fails), b"xyz");
+        let v: serde_json::Value = serde_json::json!({"a": [1, 2, {"b": 3}], "c": {"d": "e"}});
+        let needs_b = |v: &serde_json::Value| v.to_string().contains("\"b\":3");
+        assert_eq!(
+            minimize::json(v, &needs_b),
+            serde_json::json!({"a": [{"b": 3}]})
+        );
+    }
 }

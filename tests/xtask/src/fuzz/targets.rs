@@ -173,7 +173,7 @@ impl Target {
         match self.kind {
             Kind::Mcap => {
                 check_read(read_tracklet(input, &ReadOptions::default()))?;
-                if fnv(input) % 4 == 0 {
+                if fnv(input).is_multiple_of(4) {
                     check_read(read_tracklet(
                         input,
                         &ReadOptions {
@@ -710,5 +710,93 @@ impl ModelPlan {
             mutate::fix_model_crc(&mut b);
         }
         b
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sdftrack::log::{write_tracklet_to_vec, Scan, TrackBox};
+
+    fn tracklet() -> Tracklet {
+        Tracklet {
+            scans: vec![Scan {
+                time_ns: 5,
+                frame_id: "lidar".into(),
+                points: vec![[1.0, 2.0, 3.0]; 10],
+            }],
+            boxes: vec![vec![TrackBox {
+                track_id: "target".into(),
+                bbox: sdftrack::core::geometry::BoundingBox::new(
+                    sdftrack::core::geometry::Pose::new(1.0, 2.0, 0.5, 0.1),
+                    4.0,
+                    1.8,
+                    1.5,
+                ),
+            }]],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn the_properties_catch_what_the_tracker_must_not_get() {
+        let good = tracklet();
+        assert!(check_tracklet(&good).is_ok());
+        let mut t = good.clone();
+        t.scans[0].points[3][1] = f32::INFINITY;
+        assert!(check_tracklet(&t).unwrap_err().contains("non-finite point"));
+        let mut t = good.clone();
+        t.boxes[0][0].bbox.w = 0.0;
+        assert!(check_tracklet(&t).unwrap_err().contains("is not sound"));
+        let mut t = good;
+        t.boxes.clear();
+        assert!(check_tracklet(&t).is_err());
+        assert!(check_error("two\nlines").is_err());
+        assert!(check_error(" ").is_err());
+    }
+
+    #[test]
+    fn zeroed_crcs_still_read_and_zstd_reads_the_same() {
+        let bytes = write_tracklet_to_vec(&tracklet()).unwrap();
+        let want = read_tracklet(&bytes, &ReadOptions::default()).unwrap();
+        let mut zeroed = bytes.clone();
+        mcap_bytes::zero_crcs(&mut zeroed);
+        assert_ne!(zeroed, bytes);
+        assert_eq!(
+            read_tracklet(&zeroed, &ReadOptions::default()).unwrap(),
+            want
+        );
+        let z = mcap_bytes::recompress_zstd(&bytes).unwrap();
+        assert!(z.windows(4).any(|w| w == b"zstd"));
+        assert_eq!(read_tracklet(&z, &ReadOptions::default()).unwrap(), want);
+        // The message walk finds the payloads the log was written with.
+        let names: Vec<String> = mcap_bytes::messages(&bytes)
+            .into_iter()
+            .map(|m| m.0)
+            .collect();
+        assert_eq!(names, ["foxglove.PointCloud", "foxglove.SceneUpdate"]);
+    }
+
+    #[test]
+    fn every_target_runs_its_seeds_clean() {
+        let log = write_tracklet_to_vec(&tracklet()).unwrap();
+        let msgs = mcap_bytes::messages(&log);
+        for t in &TARGETS {
+            let input = match t.kind {
+                Kind::Mcap => log.clone(),
+                Kind::CloudJson => msgs[0].1.clone(),
+                Kind::Scene => msgs[1].1.clone(),
+                Kind::Pc2 => sdftrack::log::encode_pointcloud2(
+                    5,
+                    "lidar",
+                    &[[1.0, 2.0, 3.0]],
+                    &sdftrack::log::Pc2Layout::xyz_f32(),
+                )
+                .unwrap(),
+                Kind::ModelF32 => sdftrack::model_io::DEFAULT_MODEL.to_vec(),
+                Kind::ModelInt8 => sdftrack::model_io::DEFAULT_QMODEL.to_vec(),
+            };
+            assert_eq!(t.run(&input), Ok(()), "{}", t.name);
+        }
     }
 }
