@@ -142,3 +142,36 @@ fn a_record_running_past_its_chunk_is_corruption_not_a_wrap_around() {
     let err = read(&cut[..cut.len() - 2]).unwrap_err();
     one_line(&err);
 }
+
+#[test]
+fn a_newline_in_an_id_or_a_topic_is_escaped_so_the_error_stays_one_line() {
+    // scene-update: an entity id that is a newline, and a cube without a pose.
+    let message = br#"{"entities":[{"cubes":[{}],"id":"\n"}]}"#;
+    let mut w = LogWriter::in_memory().unwrap();
+    w.point_cloud(TOPIC_POINTS, 1000, "lidar", &[[1.0, 2.0, 0.5]])
+        .unwrap();
+    w.raw_message(
+        "/gt/boxes",
+        sdftrack::log::SCENE_UPDATE_NAME,
+        "jsonschema",
+        sdftrack::log::SCENE_UPDATE_SCHEMA.as_bytes(),
+        "json",
+        1000,
+        message,
+    )
+    .unwrap();
+    let err = read(&w.finish_to_vec().unwrap()).unwrap_err();
+    let s = one_line(&err);
+    assert!(
+        s.contains(r"box of scan 0: entity \n: cube missing field pose"),
+        "{s}"
+    );
+    // Topics come from the file too.
+    let mut w = LogWriter::in_memory().unwrap();
+    for topic in ["/a\nb", "/c"] {
+        w.point_cloud(topic, 1000, "lidar", &[[1.0, 2.0, 0.5]])
+            .unwrap();
+    }
+    let err = read(&w.finish_to_vec().unwrap()).unwrap_err();
+    assert!(one_line(&err).contains(r"(/a\nb, /c)"), "{err}");
+}

@@ -87,7 +87,26 @@ impl LogError {
 }
 
 impl fmt::Display for LogError {
+    /// Topics, entity ids and field names come from the file: a control character in one (a
+    /// newline) is shown escaped, so every error stays one line.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        use fmt::Write;
+        let mut line = String::new();
+        self.render(&mut line)?;
+        for c in line.chars() {
+            if c.is_control() {
+                write!(f, "{}", c.escape_default())?;
+            } else {
+                f.write_char(c)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl LogError {
+    fn render(&self, f: &mut String) -> fmt::Result {
+        use fmt::Write;
         match self {
             LogError::NotMcap => write!(f, "not an MCAP file (no MCAP magic at the start)"),
             LogError::Truncated(what) => write!(f, "truncated MCAP file: {what}"),

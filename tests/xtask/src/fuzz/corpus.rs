@@ -175,7 +175,7 @@ fn track_output(dir: &Path, input: &[u8]) -> Result<Vec<u8>> {
     let out = dir.join("track-output.mcap");
     std::fs::write(&inp, input).with_context(|| format!("writing {}", inp.display()))?;
     let _ = std::fs::remove_file(&out);
-    let status = Command::new(env!("CARGO"))
+    let run = Command::new(env!("CARGO"))
         .current_dir(&root)
         .args([
             "run",
@@ -190,11 +190,14 @@ fn track_output(dir: &Path, input: &[u8]) -> Result<Vec<u8>> {
         .arg(&inp)
         .arg("-o")
         .arg(&out)
-        .stdout(std::process::Stdio::null())
-        .status()
+        .output()
         .context("running sdftrack track for the corpus")?;
-    if !status.success() {
-        bail!("sdftrack track on the corpus tracklet failed ({status})");
+    if !run.status.success() {
+        bail!(
+            "sdftrack track on the corpus tracklet failed ({}): {}",
+            run.status,
+            String::from_utf8_lossy(&run.stderr).trim()
+        );
     }
     let bytes = std::fs::read(&out).with_context(|| format!("reading {}", out.display()))?;
     std::fs::remove_file(&inp).ok();

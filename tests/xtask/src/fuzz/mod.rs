@@ -388,8 +388,18 @@ fn install(timeout: Duration) {
 }
 
 /// Runs one input under all the checks.
-fn run_one(t: &'static Target, index: u64, input: Arc<Vec<u8>>) -> (Option<Failure>, usize) {
+fn run_one(t: &'static Target, index: u64, input: Arc<Vec<u8>>) -> Outcome {
     run_checked(t.name, t.allowance(input.len()), index, input, |b| t.run(b))
+}
+
+/// What one input did.
+#[derive(Debug)]
+struct Outcome {
+    failure: Option<Failure>,
+    /// Most bytes held at once.
+    peak: usize,
+    /// Read or loaded, not refused with an error.
+    accepted: bool,
 }
 
 /// Runs `run` on `input` under `catch_unwind` and the allocator's `allowance`, visible to the
@@ -399,8 +409,8 @@ fn run_checked(
     allowance: usize,
     index: u64,
     input: Arc<Vec<u8>>,
-    run: impl Fn(&[u8]) -> Result<(), String>,
-) -> (Option<Failure>, usize) {
+    run: impl Fn(&[u8]) -> Result<bool, String>,
+) -> Outcome {
     if let Ok(mut c) = CURRENT.lock() {
         *c = Some(Current {
             target: name,
@@ -418,11 +428,12 @@ fn run_checked(
     if let Ok(mut c) = CURRENT.lock() {
         *c = None;
     }
+    let accepted = matches!(r, Ok(Ok(true)));
     let failure = if let Some(n) = usage.refused {
         Some(Failure::Memory(n))
     } else {
         match r {
-            Ok(Ok(())) => None,
+            Ok(Ok(_)) => None,
             Ok(Err(m)) => Some(Failure::Property(m)),
             Err(_) => Some(Failure::Panic(
                 PANIC
@@ -433,7 +444,11 @@ fn run_checked(
             )),
         }
     };
-    (failure, usage.peak)
+    Outcome {
+        failure,
+        peak: usage.peak,
+        accepted,
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -443,6 +458,7 @@ fn run_checked(
 #[derive(Debug, Default, Clone)]
 struct Stats {
     inputs: u64,
+    accepted: u64,
     busy: Duration,
     crashes: usize,
     signatures: Vec<String>,
@@ -519,9 +535,14 @@ fn fuzz(a: &Args) -> Result<bool> {
                 };
                 let input = Arc::new(input);
                 let t0 = Instant::now();
-                let (failure, peak) = run_one(t, i, Arc::clone(&input));
+                let Outcome {
+                    failure,
+                    peak,
+                    accepted,
+                } = run_one(t, i, Arc::clone(&input));
                 st.busy += t0.elapsed();
                 st.inputs += 1;
+                st.accepted += u64::from(accepted);
                 st.peak = st.peak.max(peak);
                 st.largest = st.largest.max(input.len());
                 if let Some(f) = failure {
@@ -567,15 +588,16 @@ fn fuzz(a: &Args) -> Result<bool> {
         }
     }
     println!(
-        "\n{:16} {:>10} {:>10} {:>8} {:>10} {:>10}",
-        "target", "inputs", "execs/s", "crashes", "largest", "peak MiB"
+        "\n{:16} {:>10} {:>9} {:>9} {:>8} {:>10} {:>9}",
+        "target", "inputs", "accepted", "execs/s", "crashes", "largest B", "peak MiB"
     );
     for (t, st) in a.targets.iter().zip(&stats) {
         let rate = st.inputs as f64 / st.busy.as_secs_f64().max(1e-9);
         println!(
-            "{:16} {:>10} {:>10.0} {:>8} {:>10} {:>10.1}",
+            "{:16} {:>10} {:>8.1}% {:>9.0} {:>8} {:>10} {:>9.1}",
             t.name,
             st.inputs,
+            100.0 * st.accepted as f64 / st.inputs.max(1) as f64,
             rate,
             st.crashes,
             st.largest,
@@ -606,7 +628,7 @@ fn replay(t: &'static Target, p: &Path, timeout: Duration) -> Result<bool> {
     let input = read_input(p)?;
     VERBOSE.store(true, Ordering::Relaxed);
     install(timeout);
-    let (failure, peak) = run_one(t, 0, Arc::new(input.clone()));
+    let Outcome { failure, peak, .. } = run_one(t, 0, Arc::new(input.clone()));
     match failure {
         None => {
             println!(
@@ -637,7 +659,7 @@ fn replay(t: &'static Target, p: &Path, timeout: Duration) -> Result<bool> {
 fn minimize(t: &'static Target, p: &Path) -> Result<()> {
     let mut best = read_input(p)?;
     install(Duration::from_secs(60));
-    let Some(f) = run_one(t, 0, Arc::new(best.clone())).0 else {
+    let Some(f) = run_one(t, 0, Arc::new(best.clone())).failure else {
         bail!("{} does not fail on {}", p.display(), t.name);
     };
     let sig = f.signature();
@@ -649,7 +671,7 @@ fn minimize(t: &'static Target, p: &Path) -> Result<()> {
     );
     let fails = |b: &[u8]| {
         run_one(t, 0, Arc::new(b.to_vec()))
-            .0
+            .failure
             .is_some_and(|f| f.signature() == sig)
     };
     if let Ok(v) = serde_json::from_slice::<serde_json::Value>(&best) {
@@ -677,39 +699,39 @@ mod tests {
     fn a_panic_a_broken_property_and_an_oversized_request_are_each_caught() {
         install(Duration::from_secs(60));
         let input = Arc::new(vec![1, 2, 3]);
-        let (f, _) = run_checked("test", 1 << 20, 0, Arc::clone(&input), |b| {
+        let f = run_checked("test", 1 << 20, 0, Arc::clone(&input), |b| {
             let at = usize::from(b[0]) + 10;
-            std::hint::black_box(b[at]);
-            Ok(())
-        });
+            Ok(std::hint::black_box(b[at]) > 0)
+        })
+        .failure;
         assert!(
             matches!(&f, Some(Failure::Panic(m)) if m.contains("index out of bounds") && m.contains("fuzz/mod.rs")),
             "{f:?}"
         );
-        let (f, _) = run_checked("test", 1 << 20, 0, Arc::clone(&input), |_| {
+        let f = run_checked("test", 1 << 20, 0, Arc::clone(&input), |_| {
             Err("scan 3 has the non-finite point [inf, 0.0, 1.0]".into())
-        });
+        })
+        .failure;
         let f = f.unwrap();
         assert_eq!(f.signature(), "scan has the non-finite point");
         // A request beyond the allowance is refused (try_reserve sees the refusal instead of
         // aborting) and reported.
-        let (f, _) = run_checked("test", 1 << 20, 0, Arc::clone(&input), |_| {
+        let f = run_checked("test", 1 << 20, 0, Arc::clone(&input), |_| {
             let mut v: Vec<u8> = Vec::new();
-            assert!(v.try_reserve(64 << 20).is_err());
-            Ok(())
-        });
+            Ok(v.try_reserve(64 << 20).is_err())
+        })
+        .failure;
         assert!(
             matches!(f, Some(Failure::Memory(n)) if n == 64 << 20),
             "{f:?}"
         );
         // Within the allowance it is not, and the peak is measured.
-        let (f, peak) = run_checked("test", 64 << 20, 0, input, |_| {
+        let o = run_checked("test", 64 << 20, 0, input, |_| {
             let v = vec![7u8; 8 << 20];
-            std::hint::black_box(&v);
-            Ok(())
+            Ok(!std::hint::black_box(&v).is_empty())
         });
-        assert!(f.is_none(), "{f:?}");
-        assert!(peak >= 8 << 20, "{peak}");
+        assert!(o.failure.is_none() && o.accepted, "{o:?}");
+        assert!(o.peak >= 8 << 20, "{}", o.peak);
     }
 
     #[test]

@@ -126,10 +126,11 @@ fn check_tracklet(t: &Tracklet) -> Result<(), String> {
     Ok(())
 }
 
-fn check_read(r: Result<Tracklet, LogError>) -> Result<(), String> {
+/// Checks a read's result; `Ok(true)` when the log was accepted.
+fn check_read(r: Result<Tracklet, LogError>) -> Result<bool, String> {
     match r {
-        Ok(t) => check_tracklet(&t),
-        Err(e) => check_error(&e.to_string()),
+        Ok(t) => check_tracklet(&t).map(|()| true),
+        Err(e) => check_error(&e.to_string()).map(|()| false),
     }
 }
 
@@ -140,9 +141,9 @@ fn wrap(f: impl FnOnce(&mut LogWriter) -> Result<(), LogError>) -> Result<Vec<u8
         .map_err(|e| format!("harness: finishing the log failed: {e}"))
 }
 
-fn read_both(bytes: &[u8], topics: ReadOptions) -> Result<(), String> {
-    check_read(read_tracklet(bytes, &ReadOptions::default()))?;
-    check_read(read_tracklet(bytes, &topics))
+fn read_both(bytes: &[u8], topics: ReadOptions) -> Result<bool, String> {
+    let a = check_read(read_tracklet(bytes, &ReadOptions::default()))?;
+    Ok(check_read(read_tracklet(bytes, &topics))? || a)
 }
 
 /// Evaluates a model that loaded: the code's precomputation, values and gradients.
@@ -168,11 +169,12 @@ fn exercise<D: SdfDecoder<64>>(m: &D) {
 }
 
 impl Target {
-    /// Runs one input. `Err` is a broken property (a bug); rejected input is `Ok`.
-    pub fn run(&self, input: &[u8]) -> Result<(), String> {
+    /// Runs one input. `Err` is a broken property (a bug); otherwise whether the input was
+    /// accepted (read or loaded) rather than refused with an error.
+    pub fn run(&self, input: &[u8]) -> Result<bool, String> {
         match self.kind {
             Kind::Mcap => {
-                check_read(read_tracklet(input, &ReadOptions::default()))?;
+                let accepted = check_read(read_tracklet(input, &ReadOptions::default()))?;
                 if fnv(input).is_multiple_of(4) {
                     check_read(read_tracklet(
                         input,
@@ -183,7 +185,7 @@ impl Target {
                         },
                     ))?;
                 }
-                Ok(())
+                Ok(accepted)
             }
             Kind::CloudJson => {
                 let log = wrap(|w| {
@@ -244,16 +246,16 @@ impl Target {
             Kind::ModelF32 => match sdftrack::model_io::parse_model(input) {
                 Ok(m) => {
                     exercise(&*m);
-                    Ok(())
+                    Ok(true)
                 }
-                Err(e) => check_error(&e.to_string()),
+                Err(e) => check_error(&e.to_string()).map(|()| false),
             },
             Kind::ModelInt8 => match sdftrack::model_io::parse_qmodel(input) {
                 Ok(m) => {
                     exercise(&*m);
-                    Ok(())
+                    Ok(true)
                 }
-                Err(e) => check_error(&e.to_string()),
+                Err(e) => check_error(&e.to_string()).map(|()| false),
             },
         }
     }
@@ -796,7 +798,7 @@ mod tests {
                 Kind::ModelF32 => sdftrack::model_io::DEFAULT_MODEL.to_vec(),
                 Kind::ModelInt8 => sdftrack::model_io::DEFAULT_QMODEL.to_vec(),
             };
-            assert_eq!(t.run(&input), Ok(()), "{}", t.name);
+            assert_eq!(t.run(&input), Ok(true), "{}", t.name);
         }
     }
 }
