@@ -19,6 +19,7 @@ mod error;
 mod packed;
 mod pointcloud2;
 mod reader;
+mod records;
 mod scene;
 mod stream;
 mod temp;

@@ -9,10 +9,11 @@ use super::chunk::{check_chunk_crc, chunk_records_unchecked, walk_records};
 use super::cloud_json::{decode_point_cloud_json, CloudError, DecodedCloud};
 use super::error::LogError;
 use super::pointcloud2::{decode_pointcloud2, POINT_CLOUD2_NAME};
+use super::records::{self, Record};
 use super::scene::{decode_scene_boxes, has_cubes};
 use super::types::{Scan, TrackBox, Tracklet};
 use super::writer::{OBJECT_FRAME, POINT_CLOUD_NAME, SCENE_UPDATE_NAME, TOPIC_GT_SHAPE};
-use mcap::records::{op, Record};
+use mcap::records::op;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::McapError;
 use std::collections::BTreeMap;
@@ -72,43 +73,60 @@ pub(crate) fn map_mcap(e: McapError) -> LogError {
         | McapError::BadSummaryCrc { .. }
         | McapError::BadAttachmentCrc { .. } => LogError::CrcMismatch(e.to_string()),
         McapError::UnsupportedCompression(c) => LogError::UnsupportedCompression(c),
+        // Beyond the file (or, inside a zstd chunk, beyond what it could unpack to): reported
+        // like any record that runs past the end.
+        McapError::RecordTooLarge { opcode, len } => LogError::Truncated(format!(
+            "a record (opcode {opcode:#04x}) claims {len} bytes, more than the file can hold"
+        )),
+        McapError::ChunkTooLarge(len) => LogError::Truncated(format!(
+            "a chunk claims {len} bytes, more than the file can hold"
+        )),
         other => LogError::Mcap(other.to_string()),
     }
 }
 
 impl Contents {
     /// One record, from a chunk or outside chunks.
-    fn record(
-        &mut self,
-        opcode: u8,
-        data: &[u8],
-        map: &dyn Fn(McapError) -> LogError,
-    ) -> Result<(), LogError> {
-        match mcap::parse_record(opcode, data).map_err(map)? {
-            Record::Schema { header, .. } => {
-                self.schemas.insert(header.id, header.name);
+    fn record(&mut self, opcode: u8, data: &[u8]) -> Result<(), LogError> {
+        match records::parse(opcode, data)? {
+            Record::Schema { id, name } => {
+                self.schemas.insert(id, name);
             }
-            Record::Channel(ch) => {
+            Record::Channel {
+                id,
+                schema_id,
+                topic,
+                message_encoding,
+            } => {
                 let info = ChannelInfo {
-                    topic: ch.topic,
-                    schema_name: self.schemas.get(&ch.schema_id).cloned().unwrap_or_default(),
-                    message_encoding: ch.message_encoding,
+                    topic,
+                    schema_name: self.schemas.get(&schema_id).cloned().unwrap_or_default(),
+                    message_encoding,
                 };
-                self.channels.insert(ch.id, info);
+                self.channels.insert(id, info);
             }
-            Record::Message { header, data } => self.messages.push(RawMessage {
-                channel_id: header.channel_id,
-                log_time: header.log_time,
-                data: data.into_owned(),
+            Record::Message {
+                channel_id,
+                log_time,
+                data,
+            } => self.messages.push(RawMessage {
+                channel_id,
+                log_time,
+                data: data.to_vec(),
             }),
-            Record::Metadata(m) => {
-                self.metadata.entry(m.name).or_default().extend(m.metadata);
+            Record::Metadata { name, metadata } => {
+                self.metadata.entry(name).or_default().extend(metadata);
             }
-            _ => {}
+            Record::Other => {}
         }
         Ok(())
     }
 }
+
+/// No record may claim more than this many times the file's length: a zstd chunk may hold
+/// records larger than the file, but not by more than this (a claimed length beyond it is
+/// corruption, and would otherwise be allocated before anything checks it).
+const RECORD_LIMIT_FACTOR: usize = 64;
 
 /// Reads every record of an MCAP file, validating all CRCs the file carries. The `mcap` linear
 /// reader takes the file record by record; each chunk is decompressed and its records walked
@@ -118,11 +136,13 @@ fn read_contents(bytes: &[u8]) -> Result<Contents, LogError> {
     if bytes.get(..mcap::MAGIC.len()) != Some(mcap::MAGIC) {
         return Err(LogError::NotMcap);
     }
+    records::check_chunks(bytes)?;
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_emit_chunks(true)
             .with_validate_data_section_crc(true)
-            .with_validate_summary_section_crc(true),
+            .with_validate_summary_section_crc(true)
+            .with_record_length_limit(bytes.len().saturating_mul(RECORD_LIMIT_FACTOR)),
     );
     let mut pos = 0usize;
     let mut c = Contents::default();
@@ -143,12 +163,12 @@ fn read_contents(bytes: &[u8]) -> Result<Contents, LogError> {
                     chunk_records_unchecked(data).map_err(|e| whole_file(e, complete))?;
                 walk_records(
                     &records,
-                    |_, opcode, body| c.record(opcode, body, &map),
+                    |_, opcode, body| c.record(opcode, body),
                     map,
                 )?;
                 check_chunk_crc(&records, crc)?;
             }
-            LinearReadEvent::Record { opcode, data } => c.record(opcode, data, &map)?,
+            LinearReadEvent::Record { opcode, data } => c.record(opcode, data)?,
         }
     }
     // Messages in log-time order (stable: file order breaks ties).
