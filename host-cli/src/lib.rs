@@ -10,13 +10,18 @@ pub mod model_io;
 #[cfg(feature = "cli")]
 pub mod outside;
 pub mod pipeline;
+pub mod results;
 
 #[cfg(feature = "cli")]
 pub mod bench;
 #[cfg(feature = "cli")]
+pub mod batch;
+#[cfg(feature = "cli")]
 pub mod eval;
 #[cfg(feature = "cli")]
 pub mod icp;
+#[cfg(feature = "cli")]
+pub mod output;
 #[cfg(feature = "cli")]
 pub mod plot;
 #[cfg(feature = "cli")]

@@ -3,7 +3,8 @@
 //! A model file is exactly core's blob (see `sdftrack_core::model`), so the same bytes load on
 //! the host, in the browser and on the microcontroller.
 
-use crate::core::model::{DefaultMlp, DefaultQMlp, ModelError};
+use crate::core::model::quant::FORMAT_INT8;
+use crate::core::model::{BlobHeader, DefaultMlp, DefaultQMlp, ModelError};
 use std::fmt;
 use std::io::Write;
 use std::path::Path;
@@ -104,6 +105,34 @@ pub fn load_qmodel_file(path: &Path) -> Result<Box<DefaultQMlp>, ModelFileError>
 /// Loads a model file; errors name the file.
 pub fn load_model_file(path: &Path) -> Result<Box<DefaultMlp>, ModelFileError> {
     read_model_file(path, parse_model).map(|(m, _)| m)
+}
+
+/// A model file of either number format: f32, or int8 (from `sdftrack quantize`), which
+/// tracks with the int8 decoder.
+#[derive(Debug, Clone)]
+pub enum AnyModel {
+    /// f32 weights.
+    F32(Box<DefaultMlp>),
+    /// int8 weights, int16 activations.
+    Int8(Box<DefaultQMlp>),
+}
+
+/// Parses a blob as the number format its header names.
+pub fn parse_any_model(bytes: &[u8]) -> Result<AnyModel, ModelError> {
+    if BlobHeader::parse(bytes)?.format == FORMAT_INT8 {
+        parse_qmodel(bytes).map(AnyModel::Int8)
+    } else {
+        parse_model(bytes).map(AnyModel::F32)
+    }
+}
+
+/// The CRC-32 a blob ends with (it names the model in the outputs; 0 for a blob too short to
+/// have one, which no parser accepts).
+pub fn blob_crc(bytes: &[u8]) -> u32 {
+    match bytes.len().checked_sub(4).and_then(|n| bytes.get(n..)) {
+        Some(&[a, b, c, d]) => u32::from_le_bytes([a, b, c, d]),
+        _ => 0,
+    }
 }
 
 /// The model's blob bytes.

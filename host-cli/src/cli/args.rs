@@ -1,7 +1,7 @@
 //! The command line.
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use sdftrack_core::geometry::{BoundingBox, Pose};
+use sdftrack_core::geometry::BoundingBox;
 use sdftrack_core::track::TrackerConfig;
 use std::path::PathBuf;
 
@@ -37,6 +37,8 @@ pub enum Command {
     Quantize(QuantizeArgs),
     /// Measure the tracker's frames per second on one core, for both presets.
     Bench(BenchArgs),
+    /// Track every tracklet of a manifest (or one shard of it) into a folder, resumably.
+    Batch(BatchArgs),
 }
 
 /// Which solver preset.
@@ -75,17 +77,21 @@ pub struct TrackerArgs {
 impl TrackerArgs {
     /// The tracker configuration these flags describe.
     pub fn config(&self) -> TrackerConfig {
-        let mut c = match self.preset {
-            Preset::Fast => TrackerConfig::fast(),
-            Preset::Paper => TrackerConfig::paper(),
-        };
-        c.use_shape_loss = !self.no_shape_loss;
-        c.use_chamfer = !self.no_chamfer;
-        c.use_regulariser = !self.no_regulariser;
-        if let Some(n) = self.adapt_frames {
-            c.adapt_frames = n;
+        self.flags().config()
+    }
+
+    /// The flags in the library's form (shared with the batch runs and the Python bindings).
+    pub fn flags(&self) -> sdftrack::batch::TrackerFlags {
+        sdftrack::batch::TrackerFlags {
+            preset: match self.preset {
+                Preset::Fast => sdftrack::batch::Preset::Fast,
+                Preset::Paper => sdftrack::batch::Preset::Paper,
+            },
+            no_shape_loss: self.no_shape_loss,
+            no_chamfer: self.no_chamfer,
+            no_regulariser: self.no_regulariser,
+            adapt_frames: self.adapt_frames,
         }
-        c
     }
 }
 
@@ -224,12 +230,44 @@ pub struct TrackArgs {
     pub tracker: TrackerArgs,
 }
 
+/// `sdftrack batch`.
+#[derive(Debug, Args)]
+pub struct BatchArgs {
+    /// The manifest: one tracklet per line, `LOG`, `LOG<TAB>TRACK_ID` or
+    /// `LOG<TAB>init=x,y,z,yaw,l,w,h` (logs relative to the manifest's folder; # comments).
+    pub manifest: PathBuf,
+    /// Output folder (created if missing): NNNNN-NAME.json per tracklet (.ply too with
+    /// --mesh) and a summary-I-of-N.json per shard.
+    #[arg(long, short)]
+    pub output: PathBuf,
+    /// Run shard I of N only (entries k with k % N == I), e.g.
+    /// $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT.
+    #[arg(long, default_value = "0/1", value_parser = parse_shard)]
+    pub shard: sdftrack::batch::Shard,
+    /// Also write each tracklet's final shape as NAME.ply (object frame, metres; a few MB
+    /// each). The result file holds the final code either way.
+    #[arg(long)]
+    pub mesh: bool,
+    /// Point-cloud topic of every log (default: the only point-cloud channel).
+    #[arg(long)]
+    pub points_topic: Option<String>,
+    /// Box topic of every log (default: the only SceneUpdate channel with cubes).
+    #[arg(long)]
+    pub boxes_topic: Option<String>,
+    #[command(flatten)]
+    pub tracker: TrackerArgs,
+}
+
 /// `sdftrack eval`.
 #[derive(Debug, Args)]
 pub struct EvalArgs {
     /// Folder of MCAP tracklets (e.g. from `sdftrack simulate`).
-    #[arg(long)]
-    pub suite: PathBuf,
+    #[arg(long, required_unless_present = "results")]
+    pub suite: Option<PathBuf>,
+    /// Score the finished outputs of `sdftrack batch` in this folder instead of tracking a
+    /// suite (the shape from each result's final code; --model must be the model that tracked).
+    #[arg(long, conflicts_with_all = ["suite", "only", "int8_model"])]
+    pub results: Option<PathBuf>,
     /// Folder for the Markdown report and PNG plots.
     #[arg(long, short, default_value = "eval")]
     pub out: PathBuf,
@@ -366,25 +404,9 @@ fn parse_resolution(s: &str) -> Result<usize, String> {
 }
 
 fn parse_box(s: &str) -> Result<BoundingBox, String> {
-    let v: Vec<f32> = s
-        .split(',')
-        .map(|x| {
-            x.trim()
-                .parse::<f32>()
-                .map_err(|_| format!("{x:?} is not a number"))
-        })
-        .collect::<Result<_, _>>()?;
-    let [x, y, z, yaw, l, w, h] = v[..] else {
-        return Err(format!(
-            "expected 7 values x,y,z,yaw,l,w,h, got {}",
-            v.len()
-        ));
-    };
-    if !(l > 0.0 && w > 0.0 && h > 0.0) || v.iter().any(|a| !a.is_finite()) {
-        return Err("sizes must be positive and all values finite".into());
-    }
-    let b = BoundingBox::new(Pose::new(x, y, z, yaw), l, w, h);
-    // The same check as boxes from the log get (a huge size can overflow once scaled).
-    sdftrack::pipeline::check_box(&b)?;
-    Ok(b)
+    sdftrack::batch::parse_box(s)
+}
+
+fn parse_shard(s: &str) -> Result<sdftrack::batch::Shard, String> {
+    sdftrack::batch::Shard::parse(s)
 }

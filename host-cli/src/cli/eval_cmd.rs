@@ -87,7 +87,13 @@ fn groups(scores: &[TrackletScore], infos: &[TrackletInfo]) -> BTreeMap<&'static
 }
 
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
-    let suite = load_suite(&a.suite)?;
+    if let Some(dir) = a.results.as_deref() {
+        return run_results(&a, dir);
+    }
+    let Some(suite_dir) = a.suite.as_deref() else {
+        bail!("give --suite DIR (tracklets to track) or --results DIR (outputs of sdftrack batch)");
+    };
+    let suite = load_suite(suite_dir)?;
     let (model, _) = load_model(a.model.as_deref())?;
     let qmodel = match (&a.int8_model, &a.model) {
         (Some(p), _) => sdftrack::model_io::load_qmodel_file(p)?,
@@ -160,16 +166,94 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         });
     }
     pb.finish_and_clear();
+    write_reports(&a, &rows, &infos)
+}
+
+/// `eval --results DIR`: the finished outputs of `sdftrack batch` scored as `eval` scores the
+/// runs it tracks itself, one row, without tracking anything.
+fn run_results(a: &EvalArgs, dir: &Path) -> anyhow::Result<()> {
+    use sdftrack::batch::{load_results, read_result_log, score_result, BatchModel};
+    let results = load_results(dir)?;
+    let first = &results[0];
+    let model = if a.no_shape {
+        // Not used for the tracking scores.
+        BatchModel::load(None)?
+    } else {
+        match a.model.as_deref() {
+            Some(p) => {
+                let m = BatchModel::load(Some(p))?;
+                if m.crc != first.model_crc {
+                    bail!(
+                        "--model {}: its CRC-32 is {:08x}, but {} was tracked with model {:08x}; give that model (or --no-shape)",
+                        p.display(),
+                        m.crc,
+                        first.path.display(),
+                        first.model_crc
+                    );
+                }
+                m
+            }
+            None => BatchModel::shipped_with_crc(first.model_crc).with_context(|| {
+                format!(
+                    "{} was tracked with model {:08x}, not a shipped one: give it with --model (or --no-shape)",
+                    first.path.display(),
+                    first.model_crc
+                )
+            })?,
+        }
+    };
+    let total = first.manifest_entries.max(results.len());
+    eprintln!(
+        "eval: {} finished result(s) of {total} manifest entries in {}",
+        results.len(),
+        dir.display()
+    );
+    let logs: Vec<Tracklet> = results
+        .par_iter()
+        .map(|r| {
+            read_result_log(r).with_context(|| format!("the log of {}", r.path.display()))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let mut infos: Vec<TrackletInfo> = results
+        .iter()
+        .zip(&logs)
+        .map(|(r, t)| sdftrack::eval::tracklet_info(&r.name, t, &r.run.track_id))
+        .collect();
+    assign_difficulty(&mut infos);
+    let pb = bar(results.len() as u64, "eval");
+    let scores: Vec<TrackletScore> = results
+        .par_iter()
+        .zip(logs.par_iter())
+        .enumerate()
+        .map(|(i, (r, t))| {
+            let s = score_result(i, r, t, &model.model, !a.no_shape);
+            pb.inc(1);
+            s
+        })
+        .collect();
+    pb.finish_and_clear();
+    let groups = groups(&scores, &infos);
+    let rows = vec![Row {
+        name: format!("batch results ({})", first.label),
+        subset: 1,
+        scores,
+        groups,
+    }];
+    write_reports(a, &rows, &infos)
+}
+
+/// Writes report.md, report.json and the plots into `--out` and prints the report.
+fn write_reports(a: &EvalArgs, rows: &[Row], infos: &[TrackletInfo]) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("{}: cannot create", a.out.display()))?;
-    let report = markdown(&rows, &infos);
-    let json = json_report(&rows, &infos);
+    let report = markdown(rows, infos);
+    let json = json_report(rows, infos);
     write_atomic(&a.out.join("report.md"), report.as_bytes())?;
     write_atomic(
         &a.out.join("report.json"),
         serde_json::to_string_pretty(&json)?.as_bytes(),
     )?;
-    plots(&rows, &infos, &a.out)?;
+    plots(rows, infos, &a.out)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&json)?);
     } else {

@@ -1,9 +1,9 @@
 //! Argument parsing and the subcommands.
 
 mod args;
+mod batch_cmd;
 mod demo;
 mod eval_cmd;
-mod output;
 mod progress;
 mod shape_cmds;
 mod simulate;
@@ -11,6 +11,8 @@ mod track_cmd;
 mod train_cmd;
 
 pub use args::Cli;
+// The output rules live in the library (the Python bindings write through them too).
+use sdftrack::output;
 use args::Command;
 
 /// Runs one parsed command line.
@@ -34,5 +36,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::ShapeEval(a) => shape_cmds::shape_eval(a),
         Command::Quantize(a) => shape_cmds::quantize(a),
         Command::Bench(a) => eval_cmd::bench(a),
+        Command::Batch(a) => batch_cmd::run(a),
     }
 }

@@ -22,14 +22,7 @@ pub fn load_model(path: Option<&Path>) -> anyhow::Result<(Box<DefaultMlp>, u32)>
     })
 }
 
-/// The CRC-32 a blob ends with (it names the model in the outputs).
-pub fn blob_crc(bytes: &[u8]) -> u32 {
-    bytes
-        .len()
-        .checked_sub(4)
-        .and_then(|n| bytes.get(n..))
-        .map_or(0, |c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-}
+pub use sdftrack::model_io::blob_crc;
 
 /// Dense surface points of a vehicle, in the model frame.
 fn dense_model_points(v: &TargetVehicle, n: usize, seed: u64) -> Vec<[f32; 3]> {

@@ -6,12 +6,11 @@ use super::progress::bar;
 use super::shape_cmds::{blob_crc, load_model};
 use anyhow::{bail, Context};
 use sdftrack::log::{read_tracklet_file, LogWriter, ReadOptions, TrackBox, Tracklet};
-use sdftrack::model_io::{parse_model, parse_qmodel, read_model_file};
+use sdftrack::model_io::{parse_any_model, read_model_file, AnyModel};
 use sdftrack::pipeline::{track, TrackOptions, TrackRun, TrackedFrame};
+use sdftrack::results::frame_json;
 use sdftrack::shape_eval::decoder_mesh;
-use sdftrack_core::model::quant::FORMAT_INT8;
-use sdftrack_core::model::{BlobHeader, DefaultMlp, DefaultQMlp, ModelError, SdfDecoder};
-use serde_json::json;
+use sdftrack_core::model::SdfDecoder;
 use std::collections::BTreeMap;
 use std::io::Write;
 
@@ -49,7 +48,7 @@ pub fn run(a: TrackArgs) -> anyhow::Result<()> {
     let log = read_tracklet_file(&a.input, &opts)?;
     // An int8 model file (from `sdftrack quantize`) tracks with the int8 decoder.
     match a.tracker.model.as_deref() {
-        Some(path) => match read_model_file(path, parse_any)? {
+        Some(path) => match read_model_file(path, parse_any_model)? {
             (AnyModel::Int8(q), bytes) => run_with(&a, staged, &log, &*q, blob_crc(&bytes)),
             (AnyModel::F32(m), bytes) => run_with(&a, staged, &log, &*m, blob_crc(&bytes)),
         },
@@ -57,21 +56,6 @@ pub fn run(a: TrackArgs) -> anyhow::Result<()> {
             let (model, checksum) = load_model(None)?;
             run_with(&a, staged, &log, &*model, checksum)
         }
-    }
-}
-
-/// A model file of either number format.
-enum AnyModel {
-    F32(Box<DefaultMlp>),
-    Int8(Box<DefaultQMlp>),
-}
-
-/// Parses a blob as the number format its header names.
-fn parse_any(bytes: &[u8]) -> Result<AnyModel, ModelError> {
-    if BlobHeader::parse(bytes)?.format == FORMAT_INT8 {
-        parse_qmodel(bytes).map(AnyModel::Int8)
-    } else {
-        parse_model(bytes).map(AnyModel::F32)
     }
 }
 
@@ -191,49 +175,6 @@ fn check_output_budget(
         );
     }
     Ok(())
-}
-
-/// One JSON object per frame and track. A frame with non-finite results is flagged: health
-/// "NonFinite", `non_finite` lists what, and those values are left out (JSON has no NaN).
-pub fn frame_json(r: &TrackRun, i: usize) -> serde_json::Value {
-    let f = &r.frames[i];
-    let p = f.result.pose;
-    let bad = f.non_finite();
-    let mut v = json!({
-        "track_id": r.track_id,
-        "frame": i,
-        "time_ns": f.time_ns,
-        "points_used": f.result.points_used,
-        "points_in_crop": f.result.points_in_crop,
-        "invalid_points": f.result.invalid_points,
-        "iterations": f.result.iterations,
-        "shape_updated": f.result.shape_updated,
-        "health": if bad.is_empty() {
-            format!("{:?}", f.result.health)
-        } else {
-            "NonFinite".to_string()
-        },
-    });
-    let fields = [
-        ("pose", json!({"x": p.x, "y": p.y, "z": p.z, "yaw": p.yaw})),
-        (
-            "size",
-            json!({"l": f.result.bbox.l, "w": f.result.bbox.w, "h": f.result.bbox.h}),
-        ),
-        ("sdf_loss", json!(f.result.sdf_loss)),
-        ("chamfer_loss", json!(f.result.chamfer_loss)),
-    ];
-    if let Some(o) = v.as_object_mut() {
-        for (k, x) in fields {
-            if !bad.contains(&k) {
-                o.insert(k.to_string(), x);
-            }
-        }
-        if !bad.is_empty() {
-            o.insert("non_finite".to_string(), json!(bad));
-        }
-    }
-    v
 }
 
 /// The JSON lines of every frame of every run.

@@ -1,6 +1,6 @@
 //! Outputs that never destroy the user's data.
 //!
-//! Every file a command writes goes through [`Staged`]: before any work starts, each output
+//! Every file a command (or the Python bindings) writes goes through [`Staged`]: before any work starts, each output
 //! path is checked (not `-`, its folder exists, not a symbolic link, device, FIFO, socket,
 //! directory or hard-linked file, not the same file as an input or another output) and a
 //! temporary sibling is created for it (which also proves the folder is writable). The command
@@ -10,7 +10,7 @@
 //! the process exits.
 
 use anyhow::{bail, Context};
-use sdftrack::log::TempFiles;
+use crate::log::TempFiles;
 use std::fs::{File, OpenOptions};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -259,6 +259,11 @@ impl Staged {
     /// How many outputs are staged.
     pub fn len(&self) -> usize {
         self.entries.len()
+    }
+
+    /// Whether no output is staged.
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
     }
 
     /// The final path of output `i`.
