@@ -67,7 +67,13 @@ pub struct Entry {
 impl Entry {
     /// An entry from its parts (as a manifest line gives them); `base` is the manifest's
     /// folder. The error says what is wrong with the spec.
-    pub fn new(index: usize, line: usize, log: &str, spec: &str, base: &Path) -> Result<Self, String> {
+    pub fn new(
+        index: usize,
+        line: usize,
+        log: &str,
+        spec: &str,
+        base: &Path,
+    ) -> Result<Self, String> {
         if log.is_empty() {
             return Err("no log file named".into());
         }
@@ -504,10 +510,9 @@ pub fn pending<'a>(
         match status(e, outdir, settings, model_crc) {
             Status::Pending => todo.push(e),
             Status::Complete => done += 1,
-            Status::Conflict(why) => conflicts.push(format!(
-                "{}: {why}",
-                output_paths(e, outdir).0.display()
-            )),
+            Status::Conflict(why) => {
+                conflicts.push(format!("{}: {why}", output_paths(e, outdir).0.display()))
+            }
         }
     }
     if !conflicts.is_empty() {
@@ -557,8 +562,9 @@ fn remove_stale_temporaries(target: &Path) {
     for f in list.flatten() {
         let n = f.file_name().to_string_lossy().into_owned();
         let ours = prefixes.iter().any(|p| {
-            n.strip_prefix(p.as_str())
-                .is_some_and(|rest| !rest.is_empty() && rest.chars().all(|c| c.is_ascii_digit() || c == '-'))
+            n.strip_prefix(p.as_str()).is_some_and(|rest| {
+                !rest.is_empty() && rest.chars().all(|c| c.is_ascii_digit() || c == '-')
+            })
         });
         if ours && f.file_type().is_ok_and(|t| t.is_file()) {
             let _ = std::fs::remove_file(f.path());
@@ -603,7 +609,11 @@ fn result_json(
     })
 }
 
-fn track_any(model: &AnyModel, log: &Tracklet, opts: &TrackOptions) -> Result<TrackRun, crate::pipeline::TrackError> {
+fn track_any(
+    model: &AnyModel,
+    log: &Tracklet,
+    opts: &TrackOptions,
+) -> Result<TrackRun, crate::pipeline::TrackError> {
     match model {
         AnyModel::F32(m) => track(&**m, log, opts),
         AnyModel::Int8(q) => track(&**q, log, opts),
@@ -667,8 +677,12 @@ pub fn run_entry(
         },
     };
     let log = read_tracklet_file(log_path, &opts)?;
-    let run = track_any(&model.model, &log, &entry.track_options(settings.tracker.config()))
-        .with_context(|| shown.clone())?;
+    let run = track_any(
+        &model.model,
+        &log,
+        &entry.track_options(settings.tracker.config()),
+    )
+    .with_context(|| shown.clone())?;
     let mut warnings = run.warnings();
     let mesh_file = if settings.mesh {
         let mesh = mesh_any(&model.model, &run).unwrap_or_else(|| {
@@ -677,14 +691,19 @@ pub fn run_entry(
         });
         mesh.write_ply(staged.temp_path(0))
             .map_err(|e| anyhow::anyhow!("{}: {e}", ply_path.display()))?;
-        ply_path.file_name().map(|n| n.to_string_lossy().into_owned())
+        ply_path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
     } else {
         None
     };
+    // Absolute, so `eval --results` finds the log from anywhere (and every driver writes the
+    // same file whatever its working folder).
+    let canonical = std::fs::canonicalize(log_path).unwrap_or_else(|_| log_path.clone());
     let v = result_json(
         entry,
         entries,
-        log_path,
+        &canonical,
         &run,
         settings,
         model.crc,
@@ -739,17 +758,41 @@ fn f32_of(v: &Value, what: &str) -> Result<f32, String> {
         .ok_or_else(|| format!("{what} is not a number"))
 }
 
-fn frame_of(v: &Value, code: Option<Vec<f32>>) -> Result<TrackedFrame, String> {
+/// One frame of a result file. A frame with a non-finite pose has neither pose nor size in
+/// the JSON: its pose reads back as NaN and its size as the first box's (the tracker keeps the
+/// first frame's size throughout).
+fn frame_of(
+    v: &Value,
+    code: Option<Vec<f32>>,
+    first: &BoundingBox,
+) -> Result<TrackedFrame, String> {
     let num = |k: &str, sub: &str| -> Result<f32, String> {
         match v.get(k) {
-            // Left out only when it was not finite.
+            None if k == "size" => Ok(match sub {
+                "l" => first.l,
+                "w" => first.w,
+                _ => first.h,
+            }),
             None => Ok(f32::NAN),
             Some(o) => f32_of(&o[sub], &format!("{k}.{sub}")),
         }
     };
-    let pose = Pose::new(num("pose", "x")?, num("pose", "y")?, num("pose", "z")?, num("pose", "yaw")?);
-    let bbox = BoundingBox::new(pose, num("size", "l")?, num("size", "w")?, num("size", "h")?);
-    let int = |k: &str| v[k].as_u64().ok_or_else(|| format!("{k} is not a whole number"));
+    let pose = Pose::new(
+        num("pose", "x")?,
+        num("pose", "y")?,
+        num("pose", "z")?,
+        num("pose", "yaw")?,
+    );
+    let bbox = BoundingBox::new(
+        pose,
+        num("size", "l")?,
+        num("size", "w")?,
+        num("size", "h")?,
+    );
+    let int = |k: &str| {
+        v[k].as_u64()
+            .ok_or_else(|| format!("{k} is not a whole number"))
+    };
     let loss = |k: &str| v.get(k).map_or(Ok(f32::NAN), |x| f32_of(x, k));
     let health = match v["health"].as_str() {
         Some("Ok") => Health::Ok,
@@ -782,24 +825,37 @@ pub fn parse_result(v: &Value, path: &Path) -> Result<LoadedResult, String> {
     if v["format"] != RESULT_FORMAT {
         return Err(format!("not a result file (format {})", v["format"]));
     }
-    let s = |k: &str| v[k].as_str().map(str::to_string).ok_or_else(|| format!("{k} missing"));
+    let s = |k: &str| {
+        v[k].as_str()
+            .map(str::to_string)
+            .ok_or_else(|| format!("{k} missing"))
+    };
     let code: Vec<f32> = v["final_code"]
         .as_array()
         .ok_or("final_code missing")?
         .iter()
         .map(|x| f32_of(x, "final_code"))
         .collect::<Result<_, _>>()?;
+    let b = &v["first_box"];
+    let g = |k: &str| f32_of(&b[k], &format!("first_box.{k}"));
+    let first_box = BoundingBox::new(
+        Pose::new(g("x")?, g("y")?, g("z")?, g("yaw")?),
+        g("l")?,
+        g("w")?,
+        g("h")?,
+    );
     let frames_v = v["frames"].as_array().ok_or("frames missing")?;
     let mut frames = Vec::with_capacity(frames_v.len());
     for (i, f) in frames_v.iter().enumerate() {
         let last = i + 1 == frames_v.len();
-        frames.push(frame_of(f, last.then(|| code.clone())).map_err(|e| format!("frame {i}: {e}"))?);
+        frames.push(
+            frame_of(f, last.then(|| code.clone()), &first_box)
+                .map_err(|e| format!("frame {i}: {e}"))?,
+        );
     }
-    let b = &v["first_box"];
-    let g = |k: &str| f32_of(&b[k], &format!("first_box.{k}"));
-    let first_box = BoundingBox::new(Pose::new(g("x")?, g("y")?, g("z")?, g("yaw")?), g("l")?, g("w")?, g("h")?);
     let log_path = PathBuf::from(s("log_path")?);
-    let model_crc = u32::from_str_radix(&s("model_crc32")?, 16).map_err(|_| "model_crc32 is not hex")?;
+    let model_crc =
+        u32::from_str_radix(&s("model_crc32")?, 16).map_err(|_| "model_crc32 is not hex")?;
     Ok(LoadedResult {
         path: path.to_path_buf(),
         index: v["entry"]["index"].as_u64().ok_or("entry.index missing")? as usize,
@@ -842,7 +898,8 @@ pub fn load_results(outdir: &Path) -> anyhow::Result<Vec<LoadedResult>> {
     files.sort();
     let mut out: Vec<LoadedResult> = Vec::new();
     for p in files {
-        let text = std::fs::read_to_string(&p).with_context(|| format!("{}: cannot read", p.display()))?;
+        let text =
+            std::fs::read_to_string(&p).with_context(|| format!("{}: cannot read", p.display()))?;
         let v: Value = serde_json::from_str(&text)
             .with_context(|| format!("{}: not a result file", p.display()))?;
         let r = parse_result(&v, &p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
@@ -946,7 +1003,13 @@ pub struct ShardReport {
 
 impl ShardReport {
     /// The summary file's JSON (`driver` names what ran it).
-    pub fn json(&self, manifest: &Path, settings: &Settings, model_crc: u32, driver: &str) -> Value {
+    pub fn json(
+        &self,
+        manifest: &Path,
+        settings: &Settings,
+        model_crc: u32,
+        driver: &str,
+    ) -> Value {
         json!({
             "format": SUMMARY_FORMAT,
             "driver": driver,
@@ -1023,7 +1086,11 @@ pub fn run_shard(
             }
             Err(e) => report.failed.push(Failure {
                 index: i,
-                log: manifest.entries.get(i).map(|e| e.log.clone()).unwrap_or_default(),
+                log: manifest
+                    .entries
+                    .get(i)
+                    .map(|e| e.log.clone())
+                    .unwrap_or_default(),
                 error: format!("{e:#}"),
             }),
         }
@@ -1043,7 +1110,6 @@ pub fn write_summary(outdir: &Path, name: &str, v: &Value) -> anyhow::Result<Pat
     staged.commit()?;
     Ok(path)
 }
-
 
 #[cfg(test)]
 mod tests;

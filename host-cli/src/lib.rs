@@ -13,9 +13,9 @@ pub mod pipeline;
 pub mod results;
 
 #[cfg(feature = "cli")]
-pub mod bench;
-#[cfg(feature = "cli")]
 pub mod batch;
+#[cfg(feature = "cli")]
+pub mod bench;
 #[cfg(feature = "cli")]
 pub mod eval;
 #[cfg(feature = "cli")]

@@ -9,8 +9,8 @@
 //! [`TempFiles`], which the SIGINT/SIGTERM handler of [`install_signal_cleanup`] empties before
 //! the process exits.
 
-use anyhow::{bail, Context};
 use crate::log::TempFiles;
+use anyhow::{bail, Context};
 use std::fs::{File, OpenOptions};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};

@@ -34,7 +34,10 @@ fn refused(o: &Output, says: &str) -> String {
 
 /// The mini suite in `dir/mini` (3 tracklets of 20 frames).
 fn mini(dir: &Path) -> Vec<String> {
-    ok(&sdftrack(&["simulate", "--suite", "mini", "--out", "mini"], dir));
+    ok(&sdftrack(
+        &["simulate", "--suite", "mini", "--out", "mini"],
+        dir,
+    ));
     let mut logs: Vec<String> = std::fs::read_dir(dir.join("mini"))
         .unwrap()
         .filter_map(|e| e.ok())
@@ -113,19 +116,38 @@ fn shards_cover_the_manifest_track_like_track_and_score_like_eval() {
     let logs = mini(d);
     std::fs::write(
         d.join("mini/manifest.tsv"),
-        format!("# the mini suite\n{}\n{}\ttarget\n\n{}\n", logs[0], logs[1], logs[2]),
+        format!(
+            "# the mini suite\n{}\n{}\ttarget\n\n{}\n",
+            logs[0], logs[1], logs[2]
+        ),
     )
     .unwrap();
     // Two shards into one folder, and the whole manifest into another.
     for s in ["0/2", "1/2"] {
-        ok(&sdftrack(&["batch", "mini/manifest.tsv", "-o", "sharded", "--shard", s], d));
+        ok(&sdftrack(
+            &["batch", "mini/manifest.tsv", "-o", "sharded", "--shard", s],
+            d,
+        ));
     }
-    ok(&sdftrack(&["batch", "mini/manifest.tsv", "-o", "whole", "--threads", "1"], d));
+    ok(&sdftrack(
+        &[
+            "batch",
+            "mini/manifest.tsv",
+            "-o",
+            "whole",
+            "--threads",
+            "1",
+        ],
+        d,
+    ));
     let sharded = results(&d.join("sharded"));
     let whole = results(&d.join("whole"));
     assert_eq!(sharded.len(), 3);
     assert_eq!(
-        whole.iter().map(|p| p.file_name().unwrap().to_owned()).collect::<Vec<_>>(),
+        whole
+            .iter()
+            .map(|p| p.file_name().unwrap().to_owned())
+            .collect::<Vec<_>>(),
         ["00000-t000.json", "00001-t001.json", "00002-t002.json"]
     );
     for (a, b) in sharded.iter().zip(&whole) {
@@ -134,16 +156,29 @@ fn shards_cover_the_manifest_track_like_track_and_score_like_eval() {
     }
     let s0 = json(&d.join("sharded/summary-0-of-2.json"));
     let s1 = json(&d.join("sharded/summary-1-of-2.json"));
-    assert_eq!((s0["entries"].as_u64(), s1["entries"].as_u64()), (Some(2), Some(1)));
+    assert_eq!(
+        (s0["entries"].as_u64(), s1["entries"].as_u64()),
+        (Some(2), Some(1))
+    );
     assert_eq!(s0["tracked"], 2);
     assert_eq!(s0["frames"], 40);
     assert!(s0["failed"].as_array().unwrap().is_empty());
     let w = json(&d.join("whole/summary-0-of-1.json"));
-    assert_eq!((w["tracked"].as_u64(), w["threads"].as_u64()), (Some(3), Some(1)));
+    assert_eq!(
+        (w["tracked"].as_u64(), w["threads"].as_u64()),
+        (Some(3), Some(1))
+    );
 
     // The frames are the lines `sdftrack track --json` writes.
     ok(&sdftrack(
-        &["track", &format!("mini/{}", logs[1]), "-o", "t.mcap", "--json", "t.json"],
+        &[
+            "track",
+            &format!("mini/{}", logs[1]),
+            "-o",
+            "t.mcap",
+            "--json",
+            "t.json",
+        ],
         d,
     ));
     let lines: Vec<Value> = std::fs::read_to_string(d.join("t.json"))
@@ -160,7 +195,10 @@ fn shards_cover_the_manifest_track_like_track_and_score_like_eval() {
     let again = sdftrack(&["batch", "mini/manifest.tsv", "-o", "whole"], d);
     ok(&again);
     let w = json(&d.join("whole/summary-0-of-1.json"));
-    assert_eq!((w["tracked"].as_u64(), w["already_complete"].as_u64()), (Some(0), Some(3)));
+    assert_eq!(
+        (w["tracked"].as_u64(), w["already_complete"].as_u64()),
+        (Some(0), Some(3))
+    );
     assert_eq!(timeless(json(&whole[0])), timeless(json(&sharded[0])));
 
     // eval --results scores the outputs exactly as eval scores its own runs.
@@ -169,7 +207,16 @@ fn shards_cover_the_manifest_track_like_track_and_score_like_eval() {
         d,
     ));
     let from_suite = ok(&sdftrack(
-        &["eval", "--suite", "mini", "--only", "full (fast)", "--json", "-o", "ev_suite"],
+        &[
+            "eval",
+            "--suite",
+            "mini",
+            "--only",
+            "full (fast)",
+            "--json",
+            "-o",
+            "ev_suite",
+        ],
         d,
     ));
     let (a, b) = (scores(&from_results), scores(&from_suite));
@@ -179,7 +226,12 @@ fn shards_cover_the_manifest_track_like_track_and_score_like_eval() {
         assert_eq!(va, vb, "{ka}");
     }
     let v: Value = serde_json::from_str(&from_results).unwrap();
-    assert!(v["runs"]["batch results (fast)"]["all"]["acd"].as_f64().unwrap() > 0.0);
+    assert!(
+        v["runs"]["batch results (fast)"]["all"]["acd"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
     assert!(d.join("ev_results/report.md").exists());
 }
 
@@ -191,7 +243,10 @@ fn wait_for_a_result(dir: &Path, child: &mut std::process::Child) {
             child.try_wait().unwrap().is_none(),
             "the batch ended before it was killed"
         );
-        assert!(start.elapsed() < Duration::from_secs(300), "no result file came");
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "no result file came"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
 }
@@ -228,8 +283,16 @@ fn a_killed_batch_resumes_where_it_stopped() {
     ok(&o);
     let err = String::from_utf8_lossy(&o.stderr);
     let s = json(&d.join("out/summary-0-of-1.json"));
-    assert_eq!(s["already_complete"].as_u64(), Some(before.len() as u64), "{err}");
-    assert_eq!(s["tracked"].as_u64(), Some(6 - before.len() as u64), "{err}");
+    assert_eq!(
+        s["already_complete"].as_u64(),
+        Some(before.len() as u64),
+        "{err}"
+    );
+    assert_eq!(
+        s["tracked"].as_u64(),
+        Some(6 - before.len() as u64),
+        "{err}"
+    );
     let after = results(&d.join("out"));
     assert_eq!(after.len(), 6);
     for k in 0..3 {
@@ -269,23 +332,45 @@ fn bad_manifests_shards_folders_and_logs_are_refused() {
     let d = dir.path();
     let logs = mini(d);
     std::fs::write(d.join("bad.tsv"), "mini/t000.mcap\tinit=1,2\n").unwrap();
-    refused(&sdftrack(&["batch", "bad.tsv", "-o", "out"], d), "bad.tsv line 1: init=1,2");
-    assert!(!d.join("out").exists(), "nothing written for a bad manifest");
-    refused(&sdftrack(&["batch", "missing.tsv", "-o", "out"], d), "missing.tsv");
-    std::fs::write(d.join("m.tsv"), format!("mini/{}\nmini/gone.mcap\n", logs[2])).unwrap();
+    refused(
+        &sdftrack(&["batch", "bad.tsv", "-o", "out"], d),
+        "bad.tsv line 1: init=1,2",
+    );
+    assert!(
+        !d.join("out").exists(),
+        "nothing written for a bad manifest"
+    );
+    refused(
+        &sdftrack(&["batch", "missing.tsv", "-o", "out"], d),
+        "missing.tsv",
+    );
+    std::fs::write(
+        d.join("m.tsv"),
+        format!("mini/{}\nmini/gone.mcap\n", logs[2]),
+    )
+    .unwrap();
     let o = sdftrack(&["batch", "m.tsv", "-o", "out", "--shard", "2/2"], d);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("from 0 to N-1"));
     std::fs::write(d.join("file"), b"x").unwrap();
-    refused(&sdftrack(&["batch", "m.tsv", "-o", "file"], d), "is not a folder");
+    refused(
+        &sdftrack(&["batch", "m.tsv", "-o", "file"], d),
+        "is not a folder",
+    );
 
     // A missing log fails its entry only; the summary lists it and the exit code says so.
-    let err = refused(&sdftrack(&["batch", "m.tsv", "-o", "out"], d), "1 of 2 tracklets");
+    let err = refused(
+        &sdftrack(&["batch", "m.tsv", "-o", "out"], d),
+        "1 of 2 tracklets",
+    );
     assert!(err.contains("gone.mcap"), "{err}");
     assert_eq!(results(&d.join("out")).len(), 1);
     let s = json(&d.join("out/summary-0-of-1.json"));
     assert_eq!(s["failed"][0]["index"], 1);
-    assert!(s["failed"][0]["error"].as_str().unwrap().contains("gone.mcap"));
+    assert!(s["failed"][0]["error"]
+        .as_str()
+        .unwrap()
+        .contains("gone.mcap"));
 
     // Other settings into the same folder: refused before any work.
     let err = refused(
@@ -294,10 +379,19 @@ fn bad_manifests_shards_folders_and_logs_are_refused() {
     );
     assert!(err.contains("00000-t002.json"), "{err}");
     // eval --results with another model than the one that tracked.
-    ok(&sdftrack(&["quantize", "--rounding", "nearest", "-o", "q.sdfm"], d));
+    ok(&sdftrack(
+        &["quantize", "--rounding", "nearest", "-o", "q.sdfm"],
+        d,
+    ));
     refused(
-        &sdftrack(&["eval", "--results", "out", "--model", "q.sdfm", "-o", "ev"], d),
+        &sdftrack(
+            &["eval", "--results", "out", "--model", "q.sdfm", "-o", "ev"],
+            d,
+        ),
         "was tracked with model",
     );
-    refused(&sdftrack(&["eval", "--results", "mini", "-o", "ev"], d), "no finished result files");
+    refused(
+        &sdftrack(&["eval", "--results", "mini", "-o", "ev"], d),
+        "no finished result files",
+    );
 }

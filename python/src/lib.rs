@@ -92,7 +92,10 @@ struct ModelRef {
     crc: u32,
 }
 
-fn intern(bytes: &[u8], parse: impl FnOnce(&[u8]) -> Result<AnyModel, PyErr>) -> PyResult<ModelRef> {
+fn intern(
+    bytes: &[u8],
+    parse: impl FnOnce(&[u8]) -> Result<AnyModel, PyErr>,
+) -> PyResult<ModelRef> {
     let crc = blob_crc(bytes);
     let mut models = MODELS
         .lock()
@@ -107,9 +110,8 @@ fn intern(bytes: &[u8], parse: impl FnOnce(&[u8]) -> Result<AnyModel, PyErr>) ->
 
 /// `model=`: None (the shipped f32 model), a path (str or os.PathLike), or a blob (bytes).
 fn model_arg(model: Option<&Bound<'_, PyAny>>) -> PyResult<ModelRef> {
-    let any = |b: &[u8]| {
-        parse_any_model(b).map_err(|e| ModelError::new_err(format!("model bytes: {e}")))
-    };
+    let any =
+        |b: &[u8]| parse_any_model(b).map_err(|e| ModelError::new_err(format!("model bytes: {e}")));
     match model {
         None => intern(DEFAULT_MODEL, any),
         Some(m) if m.is_none() => intern(DEFAULT_MODEL, any),
@@ -159,14 +161,20 @@ fn points_arg<'py>(obj: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArray2<'py, f3
             let converted = np
                 .getattr("ascontiguousarray")?
                 .call((obj, np.getattr("float32")?), None)
-                .map_err(|e| PyValueError::new_err(format!("points: not an N x 3 array of numbers ({e})")))?;
-            converted.extract::<PyReadonlyArray2<'py, f32>>().map_err(|_| {
-                let shape = converted
-                    .getattr("shape")
-                    .map(|s| s.to_string())
-                    .unwrap_or_else(|_| "?".into());
-                PyValueError::new_err(format!("points must be an N x 3 array, got shape {shape}"))
-            })?
+                .map_err(|e| {
+                    PyValueError::new_err(format!("points: not an N x 3 array of numbers ({e})"))
+                })?;
+            converted
+                .extract::<PyReadonlyArray2<'py, f32>>()
+                .map_err(|_| {
+                    let shape = converted
+                        .getattr("shape")
+                        .map(|s| s.to_string())
+                        .unwrap_or_else(|_| "?".into());
+                    PyValueError::new_err(format!(
+                        "points must be an N x 3 array, got shape {shape}"
+                    ))
+                })?
         }
     };
     if arr.shape()[1] != 3 {
@@ -289,8 +297,13 @@ fn mesh_code<'py>(
 ) -> PyResult<MeshArrays<'py>> {
     let code = code_arg(code)?;
     let size = [size.0, size.1, size.2];
-    check_box(&BoundingBox::new(Pose::default(), size[0], size[1], size[2]))
-        .map_err(|e| PyValueError::new_err(format!("size: {e}")))?;
+    check_box(&BoundingBox::new(
+        Pose::default(),
+        size[0],
+        size[1],
+        size[2],
+    ))
+    .map_err(|e| PyValueError::new_err(format!("size: {e}")))?;
     let m = model_arg(model)?;
     mesh_any(py, m.model, &code, size, resolution)
 }
@@ -438,13 +451,16 @@ struct Tracker {
 
 impl std::fmt::Debug for Tracker {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Tracker").field("frame", &self.frame).finish()
+        f.debug_struct("Tracker")
+            .field("frame", &self.frame)
+            .finish()
     }
 }
 
 impl Tracker {
     fn result(&self, r: CoreResult) -> FrameResult {
-        let (code, object_points) = with_tracker!(&self.inner, t => (t.code().to_vec(), t.object_points().to_vec()));
+        let (code, object_points) =
+            with_tracker!(&self.inner, t => (t.code().to_vec(), t.object_points().to_vec()));
         FrameResult {
             frame: self.frame,
             tracked: TrackedFrame {
@@ -469,7 +485,14 @@ impl Tracker {
         no_regulariser: bool,
         adapt_frames: Option<u32>,
     ) -> PyResult<Self> {
-        let config = flags(preset, no_shape_loss, no_chamfer, no_regulariser, adapt_frames)?.config();
+        let config = flags(
+            preset,
+            no_shape_loss,
+            no_chamfer,
+            no_regulariser,
+            adapt_frames,
+        )?
+        .config();
         let m = model_arg(model)?;
         let inner = match m.model {
             AnyModel::F32(f) => Inner::F32(Box::new(DefaultTracker::new(&**f, config))),
@@ -488,7 +511,12 @@ impl Tracker {
     ///
     /// Starts (or restarts) the track: frame 0 with its box (x, y, z, yaw, l, w, h, as
     /// `--init` takes it) and its scan (N x 3). Fits the first shape code.
-    fn init(&mut self, py: Python<'_>, points: &Bound<'_, PyAny>, r#box: &Bound<'_, PyAny>) -> PyResult<FrameResult> {
+    fn init(
+        &mut self,
+        py: Python<'_>,
+        points: &Bound<'_, PyAny>,
+        r#box: &Bound<'_, PyAny>,
+    ) -> PyResult<FrameResult> {
         let b = box_arg(r#box)?;
         check_box(&b).map_err(|why| {
             TrackError::new_err(PipelineTrackError::BadFirstBox("init".into(), why).to_string())
@@ -830,7 +858,8 @@ fn quantize<'py>(
     if let (Some(s), Some(o)) = (staged, &out) {
         std::fs::write(s.temp_path(0), &blob)
             .map_err(|e| OutputError::new_err(format!("{}: cannot write: {e}", o.display())))?;
-        s.commit().map_err(|e| OutputError::new_err(format!("{e:#}")))?;
+        s.commit()
+            .map_err(|e| OutputError::new_err(format!("{e:#}")))?;
     }
     Ok(PyBytes::new(py, &blob))
 }
@@ -918,7 +947,11 @@ impl Metrics {
         self.m.push(iou, distance);
     }
     /// push_boxes(truth, predicted) -> (iou, distance): one frame from two boxes.
-    fn push_boxes(&mut self, truth: &Bound<'_, PyAny>, predicted: &Bound<'_, PyAny>) -> PyResult<(f32, f32)> {
+    fn push_boxes(
+        &mut self,
+        truth: &Bound<'_, PyAny>,
+        predicted: &Bound<'_, PyAny>,
+    ) -> PyResult<(f32, f32)> {
         let (g, p) = boxes_pair(truth, predicted)?;
         Ok(self.m.push_boxes(&g, &p))
     }
@@ -974,7 +1007,13 @@ fn settings(
     adapt_frames: Option<u32>,
 ) -> PyResult<Settings> {
     Ok(Settings {
-        tracker: flags(preset, no_shape_loss, no_chamfer, no_regulariser, adapt_frames)?,
+        tracker: flags(
+            preset,
+            no_shape_loss,
+            no_chamfer,
+            no_regulariser,
+            adapt_frames,
+        )?,
         model,
         points_topic,
         boxes_topic,
@@ -1059,7 +1098,8 @@ fn batch_pending<'py>(
         no_regulariser,
         adapt_frames,
     )?;
-    let shard = Shard::parse(&format!("{}/{}", shard.0, shard.1)).map_err(|e| PyValueError::new_err(format!("shard {e}")))?;
+    let shard = Shard::parse(&format!("{}/{}", shard.0, shard.1))
+        .map_err(|e| PyValueError::new_err(format!("shard {e}")))?;
     let m = batch::read_manifest(&manifest).map_err(py_err)?;
     let crc = BatchModel::load(s.model.as_deref()).map_err(py_err)?.crc;
     batch::prepare_outdir(&outdir).map_err(py_err)?;

@@ -63,16 +63,21 @@ def test_ray_writes_the_outputs_of_sdftrack_batch(cluster, cli, mini, tmp_path):
         sdftrack.batch.run(manifest, tmp_path / "ray", mesh=True, no_chamfer=True, progress=False)
 
 
-def crash_once(entry, outdir, entries, settings):
-    """A task whose worker dies the first time it runs entry 1 (Ray then retries it)."""
-    marker = Path(outdir) / f"crashed-{entry['index']}"
-    if entry["index"] == 1 and not marker.exists():
-        marker.write_text("x")
-        os._exit(1)
-    return sdftrack.batch.track_entry(entry, outdir, entries, settings)
-
-
 def test_a_dead_worker_is_retried_and_bad_entries_are_listed(cluster, cli, mini, tmp_path):
+    # Defined here, so that Ray ships it by value (the workers cannot import this file).
+    def crash_once(entry, outdir, entries, settings):
+        """A task whose worker dies the first time it runs entry 1 (Ray then retries it)."""
+        import os
+        from pathlib import Path
+
+        import sdftrack.batch
+
+        marker = Path(outdir) / f"crashed-{entry['index']}"
+        if entry["index"] == 1 and not marker.exists():
+            marker.write_text("x")
+            os._exit(1)
+        return sdftrack.batch.track_entry(entry, outdir, entries, settings)
+
     manifest = tmp_path / "m.tsv"
     logs = sorted(mini.glob("*.mcap"))
     manifest.write_text(f"{logs[2]}\n{logs[1]}\n{tmp_path / 'gone.mcap'}\n")

@@ -31,13 +31,22 @@ fn manifest_lines_name_a_log_and_optionally_a_track_or_a_first_box() {
 fn bad_manifest_lines_are_refused_with_their_line_number() {
     for (text, says) in [
         ("a.mcap\n\tcar\n", "line 2: no log file named"),
-        ("a.mcap\tx\ty\n", "line 1: more than two tab-separated fields"),
-        ("a.mcap\tinit=1,2,3\n", "line 1: init=1,2,3: expected 7 values"),
+        (
+            "a.mcap\tx\ty\n",
+            "line 1: more than two tab-separated fields",
+        ),
+        (
+            "a.mcap\tinit=1,2,3\n",
+            "line 1: init=1,2,3: expected 7 values",
+        ),
         ("a.mcap\tinit=1,2,3,0,0,1,1\n", "sizes must be positive"),
         ("\n# nothing\n", "lists no tracklets"),
     ] {
         let err = entries(text).unwrap_err().to_string();
-        assert!(err.contains(says) && err.contains("m.tsv"), "{text:?}: {err}");
+        assert!(
+            err.contains(says) && err.contains("m.tsv"),
+            "{text:?}: {err}"
+        );
     }
 }
 
@@ -77,7 +86,9 @@ fn flags_give_the_commands_configuration_and_label() {
     assert_eq!(f.label(), "paper --no-chamfer --adapt-frames 5");
     assert_eq!(TrackerFlags::default().config(), TrackerConfig::fast());
     assert_eq!(TrackerFlags::default().label(), "fast");
-    assert!(Preset::parse("slow").unwrap_err().contains("\"fast\" or \"paper\""));
+    assert!(Preset::parse("slow")
+        .unwrap_err()
+        .contains("\"fast\" or \"paper\""));
 }
 
 fn frame(x: f32, code: Vec<f32>) -> TrackedFrame {
@@ -114,11 +125,23 @@ fn a_result_file_reads_back_to_the_same_bits() {
     };
     let entry = Entry::new(7, 9, "a.mcap", "car", Path::new("d")).unwrap();
     let settings = Settings::default();
-    let v = result_json(&entry, 10, Path::new("d/a.mcap"), &run, &settings, 0xabcd, None, &[]);
+    let v = result_json(
+        &entry,
+        10,
+        Path::new("d/a.mcap"),
+        &run,
+        &settings,
+        0xabcd,
+        None,
+        &[],
+    );
     // Through text, as the files are.
     let v: Value = serde_json::from_str(&serde_json::to_string_pretty(&v).unwrap()).unwrap();
     let back = parse_result(&v, Path::new("r.json")).unwrap();
-    assert_eq!((back.index, back.manifest_entries, back.model_crc), (7, 10, 0xabcd));
+    assert_eq!(
+        (back.index, back.manifest_entries, back.model_crc),
+        (7, 10, 0xabcd)
+    );
     assert_eq!(back.label, "fast");
     assert_eq!(back.run.track_id, "car");
     assert_eq!(back.run.first_box, run.first_box);
@@ -126,17 +149,27 @@ fn a_result_file_reads_back_to_the_same_bits() {
     assert_eq!(back.run.final_code(), code.as_slice());
     for (a, b) in back.run.frames.iter().zip(&run.frames) {
         let (p, q) = (a.result.bbox, b.result.bbox);
-        for (u, w) in [
-            (p.pose.x, q.pose.x),
-            (p.pose.y, q.pose.y),
-            (p.pose.yaw, q.pose.yaw),
-            (p.l, q.l),
-            (p.h, q.h),
-        ] {
-            // A non-finite pose is left out of the JSON and read back as NaN.
-            assert!(u.to_bits() == w.to_bits() || (u.is_nan() && w.is_nan()), "{u} {w}");
+        assert_eq!(
+            (p.l.to_bits(), p.w.to_bits(), p.h.to_bits()),
+            (q.l.to_bits(), q.w.to_bits(), q.h.to_bits())
+        );
+        if q.pose.x.is_finite() {
+            for (u, w) in [
+                (p.pose.x, q.pose.x),
+                (p.pose.y, q.pose.y),
+                (p.pose.z, q.pose.z),
+                (p.pose.yaw, q.pose.yaw),
+            ] {
+                assert_eq!(u.to_bits(), w.to_bits(), "{u} {w}");
+            }
+            assert_eq!(a.result.health, b.result.health);
+        } else {
+            // A non-finite pose is left out of the JSON (flagged NonFinite) and reads back as NaN.
+            assert!([p.pose.x, p.pose.y, p.pose.z, p.pose.yaw]
+                .iter()
+                .all(|v| v.is_nan()));
+            assert_eq!(a.result.health, Health::Lost);
         }
-        assert_eq!(a.result.health, b.result.health);
         assert_eq!(a.time_ns, 100);
         assert_eq!(a.result.points_used, 12);
     }
@@ -185,7 +218,9 @@ fn status_tells_a_finished_entry_from_another_entrys_or_settings_file() {
         panic!()
     };
     assert!(why.contains("a.mcap"), "{why}");
-    let err = pending([&other], out, &settings, 1).unwrap_err().to_string();
+    let err = pending([&other], out, &settings, 1)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("belong to another manifest"), "{err}");
 }
 
@@ -198,7 +233,12 @@ fn result_names_and_stale_temporaries() {
     assert!(!is_result_name(".00012-t000.json.tmp12-3"));
     let dir = tempfile::tempdir().unwrap();
     let target = dir.path().join("00001-a.json");
-    for n in [".00001-a.json.tmp123-4", ".00001-a.json.bak9-0", ".00001-a.json.tmpx", "00001-a.ply"] {
+    for n in [
+        ".00001-a.json.tmp123-4",
+        ".00001-a.json.bak9-0",
+        ".00001-a.json.tmpx",
+        "00001-a.ply",
+    ] {
         std::fs::write(dir.path().join(n), b"x").unwrap();
     }
     remove_stale_temporaries(&target);

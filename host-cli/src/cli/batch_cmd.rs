@@ -35,34 +35,25 @@ pub fn run(a: BatchArgs) -> anyhow::Result<()> {
     // Without a terminal (a cluster job's log) the bar is hidden: one line per tracklet.
     let log_lines = !std::io::IsTerminal::is_terminal(&std::io::stderr());
     let finished = AtomicUsize::new(0);
-    let report = run_shard(
-        &manifest,
-        &a.output,
-        shard,
-        &settings,
-        &model,
-        &|e, r| {
-            pb.inc(1);
-            let k = finished.fetch_add(1, Ordering::Relaxed) + 1;
-            let name = e.output_name();
-            match r {
-                Ok(o) => {
-                    for w in &o.warnings {
-                        pb.suspend(|| {
-                            eprintln!("sdftrack: warning: {}: {w}", e.log_path.display())
-                        });
-                    }
-                    if log_lines {
-                        eprintln!(
-                            "batch: {k} done: {name}: {} frames in {:.1} s",
-                            o.frames, o.seconds
-                        );
-                    }
+    let report = run_shard(&manifest, &a.output, shard, &settings, &model, &|e, r| {
+        pb.inc(1);
+        let k = finished.fetch_add(1, Ordering::Relaxed) + 1;
+        let name = e.output_name();
+        match r {
+            Ok(o) => {
+                for w in &o.warnings {
+                    pb.suspend(|| eprintln!("sdftrack: warning: {}: {w}", e.log_path.display()));
                 }
-                Err(err) => pb.suspend(|| eprintln!("batch: {name} failed: {err:#}")),
+                if log_lines {
+                    eprintln!(
+                        "batch: {k} done: {name}: {} frames in {:.1} s",
+                        o.frames, o.seconds
+                    );
+                }
             }
-        },
-    )?;
+            Err(err) => pb.suspend(|| eprintln!("batch: {name} failed: {err:#}")),
+        }
+    })?;
     pb.finish_and_clear();
     let summary = write_summary(
         &a.output,

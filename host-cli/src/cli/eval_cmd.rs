@@ -210,9 +210,7 @@ fn run_results(a: &EvalArgs, dir: &Path) -> anyhow::Result<()> {
     );
     let logs: Vec<Tracklet> = results
         .par_iter()
-        .map(|r| {
-            read_result_log(r).with_context(|| format!("the log of {}", r.path.display()))
-        })
+        .map(|r| read_result_log(r).with_context(|| format!("the log of {}", r.path.display())))
         .collect::<anyhow::Result<_>>()?;
     let mut infos: Vec<TrackletInfo> = results
         .iter()

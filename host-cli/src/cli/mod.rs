@@ -12,8 +12,8 @@ mod train_cmd;
 
 pub use args::Cli;
 // The output rules live in the library (the Python bindings write through them too).
-use sdftrack::output;
 use args::Command;
+use sdftrack::output;
 
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
