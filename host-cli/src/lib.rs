@@ -1,5 +1,6 @@
-//! sdftrack's host library: MCAP logs, the vehicle family, the simulator, the trainer and the
-//! evaluation, around the no_std core in `sdftrack-core`.
+//! sdftrack's host library: MCAP logs, the vehicle family, the simulator, the trainer, the
+//! evaluation and the batch runs, around the no_std core in `sdftrack-core`. The `sdftrack`
+//! command and the Python bindings (`python/`) are shells over it.
 
 pub use sdftrack_core as core;
 

@@ -238,7 +238,7 @@ fn shards_cover_the_manifest_track_like_track_and_score_like_eval() {
 /// Waits until `dir` holds at least one result file.
 fn wait_for_a_result(dir: &Path, child: &mut std::process::Child) {
     let start = Instant::now();
-    while !(dir.exists() && !results(dir).is_empty()) {
+    while !dir.exists() || results(dir).is_empty() {
         assert!(
             child.try_wait().unwrap().is_none(),
             "the batch ended before it was killed"

@@ -265,7 +265,8 @@ pub struct EvalArgs {
     #[arg(long, required_unless_present = "results")]
     pub suite: Option<PathBuf>,
     /// Score the finished outputs of `sdftrack batch` in this folder instead of tracking a
-    /// suite (the shape from each result's final code; --model must be the model that tracked).
+    /// suite: one row, the shape from each result's final code (--model must be the model that
+    /// tracked; --every and --paper-subset do not apply).
     #[arg(long, conflicts_with_all = ["suite", "only", "int8_model"])]
     pub results: Option<PathBuf>,
     /// Folder for the Markdown report and PNG plots.
