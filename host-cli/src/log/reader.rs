@@ -161,11 +161,7 @@ fn read_contents(bytes: &[u8]) -> Result<Contents, LogError> {
             LinearReadEvent::Record { opcode, data } if opcode == op::CHUNK => {
                 let (records, crc) =
                     chunk_records_unchecked(data).map_err(|e| whole_file(e, complete))?;
-                walk_records(
-                    &records,
-                    |_, opcode, body| c.record(opcode, body),
-                    map,
-                )?;
+                walk_records(&records, |_, opcode, body| c.record(opcode, body), map)?;
                 check_chunk_crc(&records, crc)?;
             }
             LinearReadEvent::Record { opcode, data } => c.record(opcode, data)?,
