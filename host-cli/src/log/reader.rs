@@ -1,5 +1,5 @@
 //! `read_tracklet`: a whole MCAP file (bytes, no file system, so the wasm build uses it) into
-//! a [`Tracklet`]: CRCs checked, chunks decompressed (none, zstd), channels chosen.
+//! a [`Tracklet`]: CRCs checked, chunks decompressed (none, zstd, lz4), channels chosen.
 
 use super::cloud_json::{decode_point_cloud_json, CloudError, DecodedCloud};
 use super::error::LogError;
@@ -7,7 +7,7 @@ use super::pointcloud2::{decode_pointcloud2, POINT_CLOUD2_NAME};
 use super::scene::{decode_scene_boxes, has_cubes};
 use super::types::{Scan, TrackBox, Tracklet};
 use super::writer::{OBJECT_FRAME, POINT_CLOUD_NAME, SCENE_UPDATE_NAME, TOPIC_GT_SHAPE};
-use super::zstd::RuzstdDecompressor;
+use super::compression::add_decompressors;
 use mcap::records::Record;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::McapError;
@@ -83,9 +83,7 @@ fn read_contents(bytes: &[u8]) -> Result<Contents, LogError> {
             .with_validate_data_section_crc(true)
             .with_validate_summary_section_crc(true),
     );
-    reader
-        .add_decompressor(RuzstdDecompressor::new())
-        .map_err(map_mcap)?;
+    add_decompressors(&mut reader).map_err(map_mcap)?;
     let mut pos = 0usize;
     let mut c = Contents::default();
     // A file that ends with the magic has its full length: running out of bytes inside it
