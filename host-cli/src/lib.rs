@@ -5,6 +5,8 @@ pub use sdftrack_core as core;
 
 #[cfg(feature = "cli")]
 pub mod family;
+#[cfg(feature = "cli")]
+pub mod kitti;
 pub mod log;
 pub mod model_io;
 #[cfg(feature = "cli")]
@@ -25,6 +27,8 @@ pub mod quantize;
 pub mod shape;
 #[cfg(feature = "cli")]
 pub mod shape_eval;
+#[cfg(feature = "cli")]
+pub mod shape_log;
 #[cfg(feature = "cli")]
 pub mod sim;
 #[cfg(feature = "cli")]

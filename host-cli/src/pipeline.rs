@@ -41,6 +41,8 @@ pub enum TrackError {
     NoFirstBox,
     /// The requested track id has no box in the first scan.
     UnknownTrack(String),
+    /// The requested track id has no box in any scan.
+    NoBoxOfTrack(String),
     /// The first box cannot start a tracker: (track id, what is wrong).
     BadFirstBox(String, String),
 }
@@ -54,6 +56,7 @@ impl fmt::Display for TrackError {
                 "no box for the first scan: give one with --init x,y,z,yaw,l,w,h"
             ),
             Self::UnknownTrack(id) => write!(f, "track id {id:?} has no box in the first scan"),
+            Self::NoBoxOfTrack(id) => write!(f, "track id {id:?} has no box in any scan"),
             Self::BadFirstBox(id, why) => {
                 write!(f, "the first box of track {id:?} cannot be tracked: {why}")
             }
@@ -133,7 +136,10 @@ pub struct TrackRun {
     pub track_id: String,
     /// The first box.
     pub first_box: BoundingBox,
-    /// Per-frame results, frame 0 (the given box) included.
+    /// The scan of `frames[0]`: the first with a box of the track (0 for `--init`).
+    pub first_scan: usize,
+    /// Per-frame results, frame 0 (the given box) included; `frames[j]` is scan
+    /// `first_scan + j`.
     pub frames: Vec<TrackedFrame>,
     /// The history's points at the end (object frame, metres).
     pub history: Vec<[f32; 3]>,
@@ -144,6 +150,11 @@ pub struct TrackRun {
 }
 
 impl TrackRun {
+    /// This run's frame of scan `scan`, if it tracked that scan.
+    pub fn frame_of_scan(&self, scan: usize) -> Option<&TrackedFrame> {
+        self.frames.get(scan.checked_sub(self.first_scan)?)
+    }
+
     /// The final shape code.
     pub fn final_code(&self) -> &[f32] {
         self.frames.last().map_or(&[], |f| f.code.as_slice())
@@ -209,13 +220,103 @@ pub fn first_box(t: &Tracklet, opts: &TrackOptions) -> Result<(String, BoundingB
     Ok((pick.track_id.clone(), pick.bbox))
 }
 
+/// Where a track starts and ends in a log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackSpan {
+    /// The tracked id.
+    pub track_id: String,
+    /// Its first box.
+    pub first_box: BoundingBox,
+    /// The scans tracked: from its first box to its last (all scans from 0 for `--init`).
+    pub scans: std::ops::Range<usize>,
+}
+
+/// Picks the track id, its first box and the scans to track: the object's span in the log,
+/// from the first scan with its box to the last (a KITTI object enters and leaves the
+/// sequence). Without a track id: "target" when the first scan with boxes has it, else that
+/// scan's first box. With `init`, every scan from the first.
+pub fn track_span(t: &Tracklet, opts: &TrackOptions) -> Result<TrackSpan, TrackError> {
+    if t.scans.is_empty() {
+        return Err(TrackError::NoScans);
+    }
+    let n = t.scans.len();
+    if let Some(b) = opts.init {
+        let id = opts.track_id.clone().unwrap_or_else(|| "init".into());
+        check_box(&b).map_err(|why| TrackError::BadFirstBox(id.clone(), why))?;
+        return Ok(TrackSpan {
+            track_id: id,
+            first_box: b,
+            scans: 0..n,
+        });
+    }
+    let scans = t.boxes.iter().take(n);
+    let id = match &opts.track_id {
+        Some(id) => id.clone(),
+        None => {
+            let first = scans
+                .clone()
+                .find(|b| !b.is_empty())
+                .ok_or(TrackError::NoFirstBox)?;
+            first
+                .iter()
+                .find(|b| b.track_id == "target")
+                .or_else(|| first.first())
+                .ok_or(TrackError::NoFirstBox)?
+                .track_id
+                .clone()
+        }
+    };
+    let of_id =
+        |bs: &Vec<crate::log::TrackBox>| bs.iter().find(|b| b.track_id == id).map(|b| b.bbox);
+    let (start, first) = scans
+        .clone()
+        .enumerate()
+        .find_map(|(i, bs)| of_id(bs).map(|b| (i, b)))
+        .ok_or_else(|| TrackError::NoBoxOfTrack(id.clone()))?;
+    let last = scans
+        .enumerate()
+        .filter(|(_, bs)| of_id(bs).is_some())
+        .map(|(i, _)| i)
+        .last()
+        .unwrap_or(start);
+    check_box(&first).map_err(|why| TrackError::BadFirstBox(id.clone(), why))?;
+    Ok(TrackSpan {
+        track_id: id,
+        first_box: first,
+        scans: start..last + 1,
+    })
+}
+
+/// Every track id with a box in the log, in order of first appearance (`--all-tracks`).
+pub fn all_track_ids(t: &Tracklet) -> Vec<String> {
+    let mut ids: Vec<String> = Vec::new();
+    for b in t.boxes.iter().flatten() {
+        if !ids.contains(&b.track_id) {
+            ids.push(b.track_id.clone());
+        }
+    }
+    ids
+}
+
 /// Tracks one object through the tracklet with `model` and the default capacities.
 pub fn track<D: SdfDecoder<64>>(
     model: &D,
     t: &Tracklet,
     opts: &TrackOptions,
 ) -> Result<TrackRun, TrackError> {
-    track_with::<D, 512, 4096, 8192>(model, t, opts)
+    track_observed(model, t, opts, |_, _| {})
+}
+
+/// [`track`], calling `on_frame(frame, is_last)` with each frame as soon as it is tracked (the
+/// output writer meshes shapes meanwhile, on another thread). The results are those of
+/// [`track`].
+pub fn track_observed<D: SdfDecoder<64>>(
+    model: &D,
+    t: &Tracklet,
+    opts: &TrackOptions,
+    on_frame: impl FnMut(&TrackedFrame, bool),
+) -> Result<TrackRun, TrackError> {
+    track_impl::<D, 512, 4096, 8192>(model, t, opts, on_frame)
 }
 
 /// Tracks with the microcontroller's capacities (`EmbeddedTracker`: 256 points, 1024 voxels).
@@ -233,17 +334,32 @@ pub fn track_with<D: SdfDecoder<64>, const P: usize, const N: usize, const S: us
     t: &Tracklet,
     opts: &TrackOptions,
 ) -> Result<TrackRun, TrackError> {
-    let (track_id, first) = first_box(t, opts)?;
+    track_impl::<D, P, N, S>(model, t, opts, |_, _| {})
+}
+
+fn track_impl<D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize>(
+    model: &D,
+    t: &Tracklet,
+    opts: &TrackOptions,
+    mut on_frame: impl FnMut(&TrackedFrame, bool),
+) -> Result<TrackRun, TrackError> {
+    let TrackSpan {
+        track_id,
+        first_box: first,
+        scans: span,
+    } = track_span(t, opts)?;
     let mut tracker: Box<Tracker<'_, D, 64, P, N, S>> = Box::new(Tracker::new(model, opts.config));
     let start = std::time::Instant::now();
-    let mut frames = Vec::with_capacity(t.scans.len());
-    for (i, scan) in t.scans.iter().enumerate() {
-        let result = if i == 0 {
+    let mut frames = Vec::with_capacity(span.len());
+    let first_scan = span.start;
+    let last_scan = span.end.saturating_sub(1);
+    for (i, scan) in t.scans.iter().enumerate().take(span.end).skip(span.start) {
+        let result = if i == first_scan {
             tracker.init(&first, &scan.points)
         } else {
             tracker.step(&scan.points, None)
         };
-        frames.push(TrackedFrame {
+        let frame = TrackedFrame {
             time_ns: scan.time_ns,
             result,
             object_points: if opts.keep_points {
@@ -252,12 +368,15 @@ pub fn track_with<D: SdfDecoder<64>, const P: usize, const N: usize, const S: us
                 Vec::new()
             },
             code: tracker.code().to_vec(),
-        });
+        };
+        on_frame(&frame, i == last_scan);
+        frames.push(frame);
     }
     let seconds = start.elapsed().as_secs_f64();
     Ok(TrackRun {
         track_id,
         first_box: first,
+        first_scan,
         frames,
         history: tracker.history().points().collect(),
         model_scale: tracker.model_scale(),
@@ -341,6 +460,7 @@ mod tests {
         TrackRun {
             track_id: "target".into(),
             first_box: car(0.0, 4.0),
+            first_scan: 0,
             frames,
             history: Vec::new(),
             model_scale: 1.0,

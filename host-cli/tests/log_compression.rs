@@ -221,7 +221,9 @@ fn the_writers_own_compressions_read_back_and_name_themselves_in_the_chunks() {
         );
         if c != Compression::None {
             assert!(bytes.len() < plain.len(), "{c}: {} bytes", bytes.len());
-            assert!(bytes.windows(c.name().len()).any(|w| w == c.name().as_bytes()));
+            assert!(bytes
+                .windows(c.name().len())
+                .any(|w| w == c.name().as_bytes()));
         }
         // The same bytes every time (single-threaded compression).
         assert_eq!(bytes, write_tracklet_to_vec_with(&t, c).unwrap(), "{c}");

@@ -3,11 +3,12 @@
 use super::args::DemoArgs;
 use super::output::Staged;
 use super::shape_cmds::load_model;
-use super::track_cmd::write_output;
+use super::track_cmd::{track_and_mesh, write_output, OutputOptions, Provenance};
 use anyhow::Context;
 use sdftrack::log::LogWriter;
-use sdftrack::pipeline::{ground_truth, track, TrackOptions};
+use sdftrack::pipeline::{ground_truth, TrackOptions};
 use sdftrack::plot::{bev_scan, colors};
+use sdftrack::shape_log::DEFAULT_MESH_THRESHOLD;
 use sdftrack::sim::{simulate, suite, SuiteKind};
 use sdftrack_core::metrics::TrackingMetrics;
 use sdftrack_core::track::TrackerConfig;
@@ -29,15 +30,18 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     let log = simulate(&spec);
     let (model, crc) = load_model(None)?;
     let config = TrackerConfig::fast();
-    let run = track(
+    let (mut runs, meshes) = track_and_mesh(
         &*model,
         &log,
-        &TrackOptions {
+        &[TrackOptions {
             config,
             keep_points: true,
             ..TrackOptions::default()
-        },
+        }],
+        DEFAULT_MESH_THRESHOLD,
+        || {},
     )?;
+    let run = runs.pop().context("no run")?;
 
     let gt = ground_truth(&log, &run.track_id);
     let mut m = TrackingMetrics::new();
@@ -60,14 +64,37 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     let png = a.out.join("demo.png");
     // Both files or neither, never over a link or special file.
     let staged = Staged::prepare(&[], &[("--out", &mcap), ("--out", &png)])?;
+    let out = OutputOptions {
+        copy_inputs: true,
+        compression: a.compression.get(),
+        ros2: None,
+    };
+    let prov = Provenance {
+        input: format!(
+            "simulated demo tracklet (seed {}, {} frames)",
+            a.seed, spec.frames
+        ),
+        input_file: None,
+        model: "shipped f32 model".into(),
+        model_crc32: crc,
+        settings: [
+            ("seed", a.seed.to_string()),
+            ("frames", spec.frames.to_string()),
+            ("preset", "fast".to_string()),
+            ("compression", out.compression.name().to_string()),
+            ("mesh_threshold", DEFAULT_MESH_THRESHOLD.to_string()),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect(),
+    };
     write_output(
-        LogWriter::to_file(staged.file(0)?, &mcap)?,
-        true,
-        "simulated demo tracklet",
+        LogWriter::to_file_with(staged.file(0)?, &mcap, out.compression)?,
+        &out,
         &log,
         std::slice::from_ref(&run),
-        &*model,
-        crc,
+        &meshes,
+        &prov,
         &config,
     )?;
     let last = log.scans.len() - 1;

@@ -105,7 +105,9 @@ impl Lz4Decompressor {
             return Err(err(format!("frame version {} (only 1 exists)", flg >> 6)));
         }
         if flg & 0x01 != 0 {
-            return Err(err("the frame needs a dictionary, which MCAP chunks never have"));
+            return Err(err(
+                "the frame needs a dictionary, which MCAP chunks never have",
+            ));
         }
         let max_block = match (bd >> 4) & 0x07 {
             4 => 64 << 10,

@@ -2,12 +2,12 @@
 //! a [`Tracklet`]: CRCs checked, chunks decompressed (none, zstd, lz4), channels chosen.
 
 use super::cloud_json::{decode_point_cloud_json, CloudError, DecodedCloud};
+use super::compression::add_decompressors;
 use super::error::LogError;
 use super::pointcloud2::{decode_pointcloud2, POINT_CLOUD2_NAME};
 use super::scene::{decode_scene_boxes, has_cubes};
 use super::types::{Scan, TrackBox, Tracklet};
 use super::writer::{OBJECT_FRAME, POINT_CLOUD_NAME, SCENE_UPDATE_NAME, TOPIC_GT_SHAPE};
-use super::compression::add_decompressors;
 use mcap::records::Record;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::McapError;
@@ -174,7 +174,7 @@ fn decode_cloud(kind: CloudKind, topic: &str, m: &RawMessage) -> Result<DecodedC
 /// Scans: `points_topic`, else the only point-cloud channel (a cloud in frame "object", the
 /// true shape, is not a candidate). Boxes: `boxes_topic`, else the only SceneUpdate channel
 /// with cubes; a box message belongs to the scan with the same log time. When the file has box
-/// channels (or `boxes_topic` is given), the first scan must have a box (of `track_id`, when
+/// channels (or `boxes_topic` is given), some scan must have a box (of `track_id`, when
 /// given); a file with no box channel at all reads with empty boxes (the caller then needs
 /// `--init`).
 pub fn read_tracklet(bytes: &[u8], opts: &ReadOptions) -> Result<Tracklet, LogError> {
@@ -333,8 +333,10 @@ pub fn read_tracklet(bytes: &[u8], opts: &ReadOptions) -> Result<Tracklet, LogEr
                 None => true,
             }));
         }
-        if let (Some(first), Some(first_boxes)) = (scans.first(), boxes.first()) {
-            if first_boxes.is_empty() {
+        // An object may enter the log after its first scan (KITTI): tracking starts at its
+        // first box. A box channel without a single box (of the track) is an error.
+        if let Some(first) = scans.first() {
+            if boxes.iter().all(|b| b.is_empty()) {
                 return Err(LogError::NoFirstBoxes {
                     topic: match &opts.track_id {
                         Some(t) => format!("{box_topic} (track id {t})"),
