@@ -451,7 +451,7 @@ fn check_output_budget(
     let limit = a.max_output_mb.saturating_mul(1 << 20);
     if estimate > limit {
         bail!(
-            "{}: {tracks} track(s) with up to {meshes} shape meshes could write about {} MB (before compression), over --max-output-mb {}; pass --adapt-frames N (shapes change, and are written, in the first N frames only), track fewer ids, or raise --max-output-mb",
+            "{}: {tracks} track(s) with up to {meshes} shape meshes would write about {} MB (before compression), over --max-output-mb {}; pass --adapt-frames N (shapes change, and are written, in the first N frames only), track fewer ids, or raise --max-output-mb",
             a.output.display(),
             estimate >> 20,
             a.max_output_mb
