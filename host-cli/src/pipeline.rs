@@ -275,10 +275,9 @@ pub fn track_span(t: &Tracklet, opts: &TrackOptions) -> Result<TrackSpan, TrackE
         .ok_or_else(|| TrackError::NoBoxOfTrack(id.clone()))?;
     let last = scans
         .enumerate()
-        .filter(|(_, bs)| of_id(bs).is_some())
-        .map(|(i, _)| i)
-        .last()
-        .unwrap_or(start);
+        .rev()
+        .find(|(_, bs)| of_id(bs).is_some())
+        .map_or(start, |(i, _)| i);
     check_box(&first).map_err(|why| TrackError::BadFirstBox(id.clone(), why))?;
     Ok(TrackSpan {
         track_id: id,
