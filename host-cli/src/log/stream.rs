@@ -28,6 +28,7 @@ use super::reader::{
     choose_scans, decode_scan, is_candidate, map_mcap, read_shape_and_boxes, scan_entries,
     whole_file, Catalog, ChannelInfo, Entry, Fetch, Loc, ReadOptions, ScanChoice,
 };
+use super::records;
 use super::types::{Scan, TrackBox, Tracklet};
 use mcap::records::{op, Record};
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
@@ -210,6 +211,9 @@ fn indexed_listing(src: &mut dyn Source) -> Result<Option<Listing>, LogError> {
     let walked = walk_records(
         &summary,
         |_, opcode, body| {
+            // The records our parser knows are checked by it first (the mcap crate sizes a
+            // string by its claimed length before reading it).
+            records::parse(opcode, body)?;
             match mcap::parse_record(opcode, body).map_err(map_mcap)? {
                 Record::Schema { header, .. } => {
                     schemas.insert(header.id, header.name);
@@ -394,48 +398,53 @@ struct Lister {
 
 impl Lister {
     /// One record (outside chunks or inside one), as the in-memory reader takes it.
-    fn record(
-        &mut self,
-        opcode: u8,
-        body: &[u8],
-        loc: Loc,
-        map: &dyn Fn(McapError) -> LogError,
-    ) -> Result<(), LogError> {
-        match mcap::parse_record(opcode, body).map_err(map)? {
-            Record::Schema { header, .. } => {
-                self.schemas.insert(header.id, header.name);
+    fn record(&mut self, opcode: u8, body: &[u8], loc: Loc) -> Result<(), LogError> {
+        // The in-memory reader's record parser (every length checked), so both readers
+        // refuse a damaged record alike.
+        match records::parse(opcode, body)? {
+            records::Record::Schema { id, name } => {
+                self.schemas.insert(id, name);
             }
-            Record::Channel(ch) => {
+            records::Record::Channel {
+                id,
+                schema_id,
+                topic,
+                message_encoding,
+            } => {
                 let info = ChannelInfo {
-                    topic: ch.topic,
-                    schema_name: self.schemas.get(&ch.schema_id).cloned().unwrap_or_default(),
-                    message_encoding: ch.message_encoding,
+                    topic,
+                    schema_name: self.schemas.get(&schema_id).cloned().unwrap_or_default(),
+                    message_encoding,
                 };
-                self.catalog.channels.insert(ch.id, info);
+                self.catalog.channels.insert(id, info);
             }
-            Record::Message { header, .. } => {
+            records::Record::Message {
+                channel_id,
+                log_time,
+                ..
+            } => {
                 // Messages of channels known to be of no use are not listed at all.
                 let useless = self
                     .catalog
                     .channels
-                    .get(&header.channel_id)
+                    .get(&channel_id)
                     .is_some_and(|ch| !is_candidate(ch));
                 if !useless {
                     self.catalog.entries.push(Entry {
-                        channel: header.channel_id,
-                        log_time: header.log_time,
+                        channel: channel_id,
+                        log_time,
                         loc,
                     });
                 }
             }
-            Record::Metadata(m) => {
+            records::Record::Metadata { name, metadata } => {
                 self.catalog
                     .metadata
-                    .entry(m.name)
+                    .entry(name)
                     .or_default()
-                    .extend(m.metadata);
+                    .extend(metadata);
             }
-            _ => {}
+            records::Record::Other => {}
         }
         Ok(())
     }
@@ -481,7 +490,7 @@ fn linear_listing(src: &mut dyn Source, complete: bool) -> Result<Listing, LogEr
                     walk_records(
                         &records,
                         |offset, opcode, body| {
-                            lister.record(opcode, body, Loc::Chunk { chunk, offset }, &map)
+                            lister.record(opcode, body, Loc::Chunk { chunk, offset })
                         },
                         map,
                     )?;
@@ -491,7 +500,7 @@ fn linear_listing(src: &mut dyn Source, complete: bool) -> Result<Listing, LogEr
                         offset: at,
                         len: data.len() as u64,
                     };
-                    lister.record(opcode, data, loc, &map)?;
+                    lister.record(opcode, data, loc)?;
                 }
             }
         }
