@@ -353,7 +353,10 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
             }
         }
         // Through layers 4, 3, 2: g_in[i] = relu'(a_in[i]) * sum_j w[i][j] g_out[j].
-        for (w, a_in) in self.w.iter().zip(act.iter().take(INNER)).rev() {
+        for layer in [2usize, 1, 0] {
+            let (Some(w), Some(a_in)) = (self.w.get(layer), act.get(layer)) else {
+                return;
+            };
             transposed_block(w, g, g2);
             for (gi, ai) in g2.iter_mut().zip(a_in.iter()) {
                 for (gp, &a) in gi.iter_mut().zip(ai.iter()) {
@@ -430,11 +433,9 @@ fn dense_block<const H: usize>(w: &[[f32; H]; H], b: &[f32; H], x: &Lanes<H>, y:
         }
     }
     // Outputs past the last whole tile (H not a multiple of TILE), same order.
-    let first = H - outs.len();
-    for ((j, yj), &bj) in (first..)
-        .zip(outs.into_remainder().iter_mut())
-        .zip(biases.remainder())
-    {
+    let rest = outs.into_remainder();
+    let first = H.wrapping_sub(rest.len());
+    for ((j, yj), &bj) in (first..).zip(rest.iter_mut()).zip(biases.remainder()) {
         let mut acc = [bj; BLOCK];
         for (row, hi) in w.iter().zip(h.iter()) {
             let wv = row.get(j).copied().unwrap_or(0.0);

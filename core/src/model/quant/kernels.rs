@@ -15,7 +15,7 @@ use crate::model::BLOCK;
 /// `w` is input-major (`w[i][j]`: input `i`, output `j`), so row `i` is read once per block
 /// and the inner loop is a widening multiply-add over `j`. Zero inputs (most of them after a
 /// ReLU) are skipped, which changes nothing in exact integer arithmetic.
-#[inline(always)]
+#[inline]
 pub fn matvec_block<const N: usize, const H: usize>(
     w: &[[i8; H]; N],
     bias: &[i32; H],
@@ -67,7 +67,7 @@ fn dot<const H: usize>(a: &[i8; H], b: &[i16; H]) -> i32 {
 
 /// `out[p][i] = sum_j w[i][j] * g[p][j]`: the transposed product of the backward pass, one
 /// dot product per (input, point) over a contiguous weight row.
-#[inline(always)]
+#[inline]
 pub fn dot_block<const N: usize, const H: usize>(
     w: &[[i8; H]; N],
     g: &[[i16; H]; BLOCK],
@@ -84,7 +84,7 @@ pub fn dot_block<const N: usize, const H: usize>(
 }
 
 /// `y[p][j] = clamp(requant(acc[p][j], req[j]), -qmax, qmax)` for the first `n` points.
-#[inline(always)]
+#[inline]
 pub fn requant_block<const H: usize>(
     acc: &[[i32; H]; BLOCK],
     req: &[Requant; H],
@@ -101,7 +101,7 @@ pub fn requant_block<const H: usize>(
 
 /// Like [`requant_block`], but zero where the forward pre-activation `mask[p][j]` was not
 /// positive (the ReLU's derivative), for the backward pass.
-#[inline(always)]
+#[inline]
 pub fn requant_masked_block<const H: usize>(
     acc: &[[i32; H]; BLOCK],
     req: &[Requant; H],
@@ -118,7 +118,7 @@ pub fn requant_masked_block<const H: usize>(
 }
 
 /// `x[p][j] = max(y[p][j], 0)`: the ReLU on quantised pre-activations.
-#[inline(always)]
+#[inline]
 pub fn relu_block<const H: usize>(y: &[[i16; H]; BLOCK], n: usize, x: &mut [[i16; H]; BLOCK]) {
     for (xp, yp) in x.iter_mut().zip(y.iter()).take(n) {
         for (xj, &yj) in xp.iter_mut().zip(yp.iter()) {

@@ -405,7 +405,8 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
             }
         }
         // Four code rows at a time: independent accumulator chains, so the adds pipeline.
-        for (k0, rows) in (0..).step_by(DZ_ROWS).zip(self.w1z.chunks(DZ_ROWS)) {
+        for (c, rows) in self.w1z.chunks(DZ_ROWS).enumerate() {
+            let k0 = c * DZ_ROWS;
             let mut acc = [[0.0f32; BLOCK]; DZ_ROWS];
             for (j, hj) in h.iter().enumerate() {
                 for (a, row) in acc.iter_mut().zip(rows.iter()) {
