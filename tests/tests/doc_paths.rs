@@ -129,7 +129,7 @@ fn the_scanner_finds_citations_and_links() {
         ["docs/tracking.md", "docs/a_b-c.png"]
     );
     assert_eq!(
-        md_links("[a](docs/x.md#part) [b](https://e.org) [c](../y.md) [d](#top)"),
-        ["docs/x.md", "../y.md"]
+        md_links("[a](docs/metrics.md#part) [b](https://e.org) [c](../y.md) [d](#top)"),
+        ["docs/metrics.md", "../y.md"]
     );
 }
