@@ -211,13 +211,19 @@ fn every_layout_of_a_log_reads_the_same() {
             base().chunk_size(Some(50_000)).emit_message_indexes(false),
             true,
         ),
+        // Nothing shows that the summary agrees with the data: read linearly.
         (
             "no CRCs",
             base()
                 .calculate_chunk_crcs(false)
                 .calculate_data_section_crc(false)
                 .calculate_summary_section_crc(false),
-            true,
+            false,
+        ),
+        (
+            "no summary CRC",
+            base().calculate_summary_section_crc(false),
+            false,
         ),
         ("messages outside chunks", base().use_chunks(false), false),
         ("no statistics", base().emit_statistics(false), false),

@@ -44,6 +44,59 @@ pub(crate) struct ChannelInfo {
     pub message_encoding: String,
 }
 
+/// Records schema `id`. A file may repeat a schema record (the summary repeats the data
+/// section's), but an id defined again as another schema is corruption: which of the two a
+/// channel means could not be told. The first definition is kept; the caller reports the
+/// error once the file is read.
+pub(crate) fn define_schema(
+    schemas: &mut BTreeMap<u16, String>,
+    id: u16,
+    name: String,
+) -> Result<(), LogError> {
+    match schemas.get(&id) {
+        Some(old) if *old != name => Err(LogError::Corrupted(format!(
+            "schema {id} is defined twice, as {old:?} and as {name:?}"
+        ))),
+        Some(_) => Ok(()),
+        None => {
+            schemas.insert(id, name);
+            Ok(())
+        }
+    }
+}
+
+/// Records channel `id` (its schema named as far as the schemas so far tell); defined again,
+/// it must be the same channel (`define_schema`).
+pub(crate) fn define_channel(
+    channels: &mut BTreeMap<u16, (u16, ChannelInfo)>,
+    schemas: &BTreeMap<u16, String>,
+    id: u16,
+    schema_id: u16,
+    topic: String,
+    message_encoding: String,
+) -> Result<(), LogError> {
+    if let Some((old_schema, old)) = channels.get(&id) {
+        if (
+            *old_schema,
+            old.topic.as_str(),
+            old.message_encoding.as_str(),
+        ) != (schema_id, topic.as_str(), message_encoding.as_str())
+        {
+            return Err(LogError::Corrupted(format!(
+                "channel {id} is defined twice, as {:?} (schema {old_schema}, {:?}) and as {topic:?} (schema {schema_id}, {message_encoding:?})",
+                old.topic, old.message_encoding
+            )));
+        }
+    }
+    let info = ChannelInfo {
+        topic,
+        schema_name: schemas.get(&schema_id).cloned().unwrap_or_default(),
+        message_encoding,
+    };
+    channels.insert(id, (schema_id, info));
+    Ok(())
+}
+
 #[derive(Debug)]
 struct RawMessage {
     channel_id: u16,
@@ -55,9 +108,14 @@ struct RawMessage {
 #[derive(Debug, Default)]
 struct Contents {
     schemas: BTreeMap<u16, String>,
-    channels: BTreeMap<u16, ChannelInfo>,
+    /// Channel id -> (schema id, channel).
+    channels: BTreeMap<u16, (u16, ChannelInfo)>,
     messages: Vec<RawMessage>,
     metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// The first schema or channel defined twice as two things (the first definition is kept).
+    /// Reported once the whole file is read, so that a CRC mismatch, the likelier cause, is
+    /// what a damaged summary reports.
+    conflict: Option<LogError>,
 }
 
 pub(crate) fn map_mcap(e: McapError) -> LogError {
@@ -90,7 +148,9 @@ impl Contents {
     fn record(&mut self, opcode: u8, data: &[u8]) -> Result<(), LogError> {
         match records::parse(opcode, data)? {
             Record::Schema { id, name } => {
-                self.schemas.insert(id, name);
+                if let Err(e) = define_schema(&mut self.schemas, id, name) {
+                    self.conflict.get_or_insert(e);
+                }
             }
             Record::Channel {
                 id,
@@ -98,12 +158,17 @@ impl Contents {
                 topic,
                 message_encoding,
             } => {
-                let info = ChannelInfo {
+                let defined = define_channel(
+                    &mut self.channels,
+                    &self.schemas,
+                    id,
+                    schema_id,
                     topic,
-                    schema_name: self.schemas.get(&schema_id).cloned().unwrap_or_default(),
                     message_encoding,
-                };
-                self.channels.insert(id, info);
+                );
+                if let Err(e) = defined {
+                    self.conflict.get_or_insert(e);
+                }
             }
             Record::Message {
                 channel_id,
@@ -126,7 +191,7 @@ impl Contents {
 /// No record may claim more than this many times the file's length: a zstd chunk may hold
 /// records larger than the file, but not by more than this (a claimed length beyond it is
 /// corruption, and would otherwise be allocated before anything checks it).
-const RECORD_LIMIT_FACTOR: usize = 64;
+pub(crate) const RECORD_LIMIT_FACTOR: usize = 64;
 
 /// Reads every record of an MCAP file, validating all CRCs the file carries. The `mcap` linear
 /// reader takes the file record by record; each chunk is decompressed and its records walked
@@ -136,7 +201,6 @@ fn read_contents(bytes: &[u8]) -> Result<Contents, LogError> {
     if bytes.get(..mcap::MAGIC.len()) != Some(mcap::MAGIC) {
         return Err(LogError::NotMcap);
     }
-    records::check_chunks(bytes)?;
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_emit_chunks(true)
@@ -145,6 +209,8 @@ fn read_contents(bytes: &[u8]) -> Result<Contents, LogError> {
             .with_record_length_limit(bytes.len().saturating_mul(RECORD_LIMIT_FACTOR)),
     );
     let mut pos = 0usize;
+    // File offset of the next top-level record (the reader has taken the magic).
+    let mut record_at = mcap::MAGIC.len();
     let mut c = Contents::default();
     // A file that ends with the magic has its full length: running out of bytes inside it
     // means a record's length is wrong (corruption), not that the file was cut short.
@@ -159,13 +225,21 @@ fn read_contents(bytes: &[u8]) -> Result<Contents, LogError> {
                 pos += n;
             }
             LinearReadEvent::Record { opcode, data } if opcode == op::CHUNK => {
+                records::check_chunk(data, record_at)?;
+                record_at += 9 + data.len();
                 let (records, crc) =
                     chunk_records_unchecked(data).map_err(|e| whole_file(e, complete))?;
                 walk_records(&records, |_, opcode, body| c.record(opcode, body), map)?;
                 check_chunk_crc(&records, crc)?;
             }
-            LinearReadEvent::Record { opcode, data } => c.record(opcode, data)?,
+            LinearReadEvent::Record { opcode, data } => {
+                record_at += 9 + data.len();
+                c.record(opcode, data)?
+            }
         }
+    }
+    if let Some(e) = c.conflict.take() {
+        return Err(e);
     }
     // Messages in log-time order (stable: file order breaks ties).
     c.messages.sort_by_key(|m| m.log_time);
@@ -530,7 +604,11 @@ pub fn read_tracklet(bytes: &[u8], opts: &ReadOptions) -> Result<Tracklet, LogEr
                 loc: Loc::Memory(i),
             })
             .collect(),
-        channels: contents.channels,
+        channels: contents
+            .channels
+            .into_iter()
+            .map(|(id, (_, ch))| (id, ch))
+            .collect(),
         metadata: contents.metadata,
     };
     let mut fetch = MemoryFetch(&contents.messages);
@@ -568,15 +646,7 @@ pub fn read_tracklet_file(
     path: impl AsRef<Path>,
     opts: &ReadOptions,
 ) -> Result<Tracklet, LogError> {
-    let path = path.as_ref();
-    // A device (/dev/zero), FIFO or folder would be read without end or not at all.
-    let meta = std::fs::metadata(path).map_err(|e| LogError::from(e).in_file(path))?;
-    if !meta.is_file() {
-        return Err(LogError::Io(
-            "is not a regular file (a directory, device, FIFO or socket)".into(),
-        )
-        .in_file(path));
-    }
-    let bytes = std::fs::read(path).map_err(|e| LogError::from(e).in_file(path))?;
-    read_tracklet(&bytes, opts).map_err(|e| e.in_file(path))
+    // The streaming reader, so that a file says the same thing (and refuses the same damage)
+    // whichever shell opens it: `track`, `batch`, `eval` or the Python bindings.
+    super::LogReader::open(path, opts)?.into_tracklet()
 }

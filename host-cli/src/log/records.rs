@@ -1,6 +1,7 @@
-//! The MCAP records the reader uses (Schema, Channel, Message, Metadata), parsed here with
-//! every length prefix checked against the record's own bytes, and a check of the chunk
-//! framing the `mcap` crate's linear reader relies on.
+//! The MCAP records the readers use (Schema, Channel, Message, Metadata, and the summary's
+//! Chunk Index, Message Index, Statistics and Metadata Index), parsed here with every length
+//! prefix checked against the record's own bytes, and a check of the chunk framing the `mcap`
+//! crate's linear reader relies on.
 //!
 //! The `mcap` crate's record parser sizes a string or map by its claimed length before reading
 //! it, so a 22-byte record claiming a 775 MB string made it allocate 775 MB; and its linear
@@ -79,6 +80,21 @@ impl<'a> Body<'a> {
         String::from_utf8(s.to_vec())
             .map_err(|_| LogError::Corrupted(format!("{} record: {field} is not UTF-8", self.what)))
     }
+    /// A `Map<u16, u64>` (a byte length, then 10-byte entries).
+    fn id_map(&mut self, field: &str) -> Result<BTreeMap<u16, u64>, LogError> {
+        let n = self.u32(field)? as usize;
+        let mut inner = Body {
+            b: self.take(n, field)?,
+            pos: 0,
+            what: self.what,
+        };
+        let mut m = BTreeMap::new();
+        while inner.pos < inner.b.len() {
+            let k = inner.u16(field)?;
+            m.insert(k, inner.u64(field)?);
+        }
+        Ok(m)
+    }
     fn map(&mut self, field: &str) -> Result<BTreeMap<String, String>, LogError> {
         let n = self.u32(field)? as usize;
         let mut inner = Body {
@@ -99,9 +115,122 @@ impl<'a> Body<'a> {
 const OP_SCHEMA: u8 = 0x03;
 const OP_CHANNEL: u8 = 0x04;
 const OP_MESSAGE: u8 = 0x05;
-const OP_CHUNK: u8 = 0x06;
-const OP_FOOTER: u8 = 0x02;
 const OP_METADATA: u8 = 0x0C;
+const OP_MESSAGE_INDEX: u8 = 0x07;
+const OP_CHUNK_INDEX: u8 = 0x08;
+const OP_STATISTICS: u8 = 0x0B;
+const OP_METADATA_INDEX: u8 = 0x0D;
+
+/// One index record of the summary section (or a chunk's message index); every other opcode
+/// is `Other`. Only the fields the streaming reader uses are kept.
+#[derive(Debug, PartialEq, Eq)]
+pub(crate) enum IndexRecord {
+    /// Where a chunk record is, and where its message index records are, by channel.
+    ChunkIndex {
+        chunk_start_offset: u64,
+        chunk_length: u64,
+        message_index_offsets: BTreeMap<u16, u64>,
+    },
+    /// The log times and chunk offsets of one channel's messages in one chunk.
+    MessageIndex {
+        channel_id: u16,
+        records: Vec<(u64, u64)>,
+    },
+    /// The file's counts.
+    Statistics {
+        channel_count: u32,
+        metadata_count: u32,
+        chunk_count: u32,
+        channel_message_counts: BTreeMap<u16, u64>,
+    },
+    /// Where a metadata record is.
+    MetadataIndex {
+        offset: u64,
+        length: u64,
+    },
+    Other,
+}
+
+/// Parses one index record body (the bytes after opcode and length).
+pub(crate) fn parse_index(opcode: u8, data: &[u8]) -> Result<IndexRecord, LogError> {
+    let what = match opcode {
+        OP_MESSAGE_INDEX => "message index",
+        OP_CHUNK_INDEX => "chunk index",
+        OP_STATISTICS => "statistics",
+        OP_METADATA_INDEX => "metadata index",
+        _ => return Ok(IndexRecord::Other),
+    };
+    let mut r = Body {
+        b: data,
+        pos: 0,
+        what,
+    };
+    Ok(match opcode {
+        OP_MESSAGE_INDEX => {
+            let channel_id = r.u16("channel id")?;
+            let n = r.u32("records")? as usize;
+            let b = r.take(n, "records")?;
+            if !n.is_multiple_of(16) {
+                return Err(LogError::Corrupted(format!(
+                    "message index record: its records take {n} bytes, not a multiple of 16"
+                )));
+            }
+            let records = b
+                .chunks_exact(16)
+                .map(|e| {
+                    let mut t = [0u8; 8];
+                    let mut o = [0u8; 8];
+                    t.copy_from_slice(&e[..8]);
+                    o.copy_from_slice(&e[8..]);
+                    (u64::from_le_bytes(t), u64::from_le_bytes(o))
+                })
+                .collect();
+            IndexRecord::MessageIndex {
+                channel_id,
+                records,
+            }
+        }
+        OP_CHUNK_INDEX => {
+            let _start_time = r.u64("message start time")?;
+            let _end_time = r.u64("message end time")?;
+            let chunk_start_offset = r.u64("chunk start offset")?;
+            let chunk_length = r.u64("chunk length")?;
+            let message_index_offsets = r.id_map("message index offsets")?;
+            let _index_length = r.u64("message index length")?;
+            r.string("compression")?;
+            let _compressed = r.u64("compressed size")?;
+            let _uncompressed = r.u64("uncompressed size")?;
+            IndexRecord::ChunkIndex {
+                chunk_start_offset,
+                chunk_length,
+                message_index_offsets,
+            }
+        }
+        OP_STATISTICS => {
+            let _messages = r.u64("message count")?;
+            let _schemas = r.u16("schema count")?;
+            let channel_count = r.u32("channel count")?;
+            let _attachments = r.u32("attachment count")?;
+            let metadata_count = r.u32("metadata count")?;
+            let chunk_count = r.u32("chunk count")?;
+            let _start_time = r.u64("message start time")?;
+            let _end_time = r.u64("message end time")?;
+            let channel_message_counts = r.id_map("channel message counts")?;
+            IndexRecord::Statistics {
+                channel_count,
+                metadata_count,
+                chunk_count,
+                channel_message_counts,
+            }
+        }
+        _ => {
+            let offset = r.u64("offset")?;
+            let length = r.u64("length")?;
+            r.string("name")?;
+            IndexRecord::MetadataIndex { offset, length }
+        }
+    })
+}
 
 /// Parses one record body (the bytes after opcode and length).
 pub(crate) fn parse(opcode: u8, data: &[u8]) -> Result<Record<'_>, LogError> {
@@ -157,40 +286,20 @@ pub(crate) fn parse(opcode: u8, data: &[u8]) -> Result<Record<'_>, LogError> {
     })
 }
 
-/// Checks that the records inside every uncompressed chunk end within the chunk, also in a
-/// chunk cut short by the end of the file (the linear reader streams such a chunk's records
-/// before it notices the file ends). Chunks with a malformed header, and records that run
-/// past the end of the file inside their chunk, are left to the linear reader (it reports
-/// them as corruption or truncation).
-pub(crate) fn check_chunks(bytes: &[u8]) -> Result<(), LogError> {
-    let mut pos = mcap::MAGIC.len();
-    while let (Some(&opcode), Some(len)) = (bytes.get(pos), u64_at(bytes, pos + 1)) {
-        if opcode == OP_FOOTER {
-            return Ok(());
-        }
-        let body = pos + 9;
-        let end = usize::try_from(len).ok().and_then(|l| body.checked_add(l));
-        if opcode == OP_CHUNK {
-            let avail = end.map_or(bytes.len(), |e| e.min(bytes.len()));
-            check_chunk(bytes.get(body..avail).unwrap_or(&[]), pos)?;
-        }
-        match end {
-            Some(e) if e <= bytes.len() => pos = e,
-            _ => return Ok(()),
-        }
-    }
-    Ok(())
-}
-
 fn u64_at(b: &[u8], at: usize) -> Option<u64> {
     Some(u64::from_le_bytes(
         b.get(at..at.checked_add(8)?)?.try_into().ok()?,
     ))
 }
 
-/// One chunk's body (as far as the file has it): start, end, uncompressed size, CRC,
-/// compression, records length, records.
-fn check_chunk(b: &[u8], at: usize) -> Result<(), LogError> {
+/// Checks that the records inside an uncompressed chunk end within the chunk (the `mcap`
+/// crate's walk of a chunk subtracts each record's length from what is left without a
+/// check). `b` is the chunk record's body, `at` its file offset (for the message). A chunk
+/// with a malformed header is left to the chunk reader, which reports it.
+///
+/// The body's fields: start, end, uncompressed size, CRC, compression, records length,
+/// records.
+pub(crate) fn check_chunk(b: &[u8], at: usize) -> Result<(), LogError> {
     let mut r = Body {
         b,
         pos: 0,
@@ -284,5 +393,143 @@ mod tests {
             other => panic!("{other:?}"),
         }
         assert!(matches!(parse(0x01, &[0xFF; 3]).unwrap(), Record::Other));
+    }
+
+    /// The summary section's records of a log our writer wrote: (opcode, body).
+    fn summary_records(bytes: &[u8]) -> Vec<(u8, Vec<u8>)> {
+        let footer = bytes.len() - 8 - 29;
+        assert_eq!(bytes[footer], 0x02, "the footer");
+        let start = u64_at(bytes, footer + 9).unwrap() as usize;
+        let mut out = Vec::new();
+        let mut pos = start;
+        while pos < footer {
+            let len = u64_at(bytes, pos + 1).unwrap() as usize;
+            out.push((bytes[pos], bytes[pos + 9..pos + 9 + len].to_vec()));
+            pos += 9 + len;
+        }
+        out
+    }
+
+    #[test]
+    fn index_records_parse_as_the_mcap_crate_parses_them() {
+        use crate::log::{write_tracklet_to_vec, Scan, Tracklet};
+        let t = Tracklet {
+            scans: (0..5u64)
+                .map(|k| Scan {
+                    time_ns: 100 + k,
+                    frame_id: "lidar".into(),
+                    points: vec![[k as f32, 1.0, 2.0]],
+                })
+                .collect(),
+            boxes: vec![Vec::new(); 5],
+            metadata: [("sdftrack".to_string(), [("k".into(), "v".into())].into())].into(),
+            ..Tracklet::default()
+        };
+        let bytes = write_tracklet_to_vec(&t).unwrap();
+        let mut seen = BTreeMap::new();
+        for (opcode, body) in summary_records(&bytes) {
+            let ours = parse_index(opcode, &body).unwrap();
+            let theirs = mcap::parse_record(opcode, &body).unwrap();
+            use mcap::records::Record as M;
+            match (&ours, theirs) {
+                (
+                    IndexRecord::ChunkIndex {
+                        chunk_start_offset,
+                        chunk_length,
+                        message_index_offsets,
+                    },
+                    M::ChunkIndex(ci),
+                ) => {
+                    assert_eq!(*chunk_start_offset, ci.chunk_start_offset);
+                    assert_eq!(*chunk_length, ci.chunk_length);
+                    assert_eq!(*message_index_offsets, ci.message_index_offsets);
+                    assert!(!message_index_offsets.is_empty());
+                    // Each message index record it points at parses alike too.
+                    for &at in message_index_offsets.values() {
+                        let at = at as usize;
+                        let len = u64_at(&bytes, at + 1).unwrap() as usize;
+                        let body = &bytes[at + 9..at + 9 + len];
+                        let M::MessageIndex(mi) = mcap::parse_record(bytes[at], body).unwrap()
+                        else {
+                            panic!("no message index at {at}")
+                        };
+                        let want: Vec<(u64, u64)> =
+                            mi.records.iter().map(|r| (r.log_time, r.offset)).collect();
+                        assert_eq!(
+                            parse_index(bytes[at], body).unwrap(),
+                            IndexRecord::MessageIndex {
+                                channel_id: mi.channel_id,
+                                records: want
+                            }
+                        );
+                        *seen.entry("message index".to_string()).or_insert(0) += 1;
+                    }
+                }
+                (
+                    IndexRecord::Statistics {
+                        channel_count,
+                        metadata_count,
+                        chunk_count,
+                        channel_message_counts,
+                    },
+                    M::Statistics(st),
+                ) => {
+                    assert_eq!(
+                        (*channel_count, *metadata_count, *chunk_count),
+                        (st.channel_count, st.metadata_count, st.chunk_count)
+                    );
+                    assert_eq!(*channel_message_counts, st.channel_message_counts);
+                }
+                (IndexRecord::MetadataIndex { offset, length }, M::MetadataIndex(mi)) => {
+                    assert_eq!((*offset, *length), (mi.offset, mi.length));
+                }
+                (IndexRecord::Other, _) => {}
+                (o, t) => panic!("opcode {opcode:#04x}: ours {o:?}, the crate's {t:?}"),
+            }
+            if ours != IndexRecord::Other {
+                *seen.entry(format!("{opcode:#04x}")).or_insert(0) += 1;
+            }
+        }
+        // Chunk index, statistics and metadata index all met, and message indexes.
+        for k in ["0x08", "0x0b", "0x0d", "message index"] {
+            assert!(seen.contains_key(k), "{k} not in the summary: {seen:?}");
+        }
+    }
+
+    #[test]
+    fn an_index_string_or_map_longer_than_its_record_is_refused() {
+        // A chunk index whose compression string claims 0x7FFF_FFFF bytes in a 70-byte record.
+        let mut ci = vec![0u8; 32];
+        ci.extend_from_slice(&0u32.to_le_bytes()); // no message index offsets
+        ci.extend_from_slice(&0u64.to_le_bytes());
+        ci.extend_from_slice(&0x7FFF_FFFFu32.to_le_bytes());
+        ci.extend_from_slice(&[0u8; 22]);
+        let e = parse_index(OP_CHUNK_INDEX, &ci).unwrap_err();
+        assert!(
+            e.to_string().contains(
+                "chunk index record: compression needs 2147483647 bytes at byte 48, but the record has 70"
+            ),
+            "{e}"
+        );
+        // Statistics whose channel message counts claim more bytes than follow.
+        let mut st = vec![0u8; 42];
+        st.extend_from_slice(&1000u32.to_le_bytes());
+        st.extend_from_slice(&[0u8; 10]);
+        let e = parse_index(OP_STATISTICS, &st).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("statistics record: channel message counts needs 1000 bytes"),
+            "{e}"
+        );
+        // A message index whose records are not whole (log time, offset) pairs.
+        let mut mi = vec![1u8, 0];
+        mi.extend_from_slice(&8u32.to_le_bytes());
+        mi.extend_from_slice(&[0u8; 8]);
+        let e = parse_index(OP_MESSAGE_INDEX, &mi).unwrap_err();
+        assert!(e.to_string().contains("not a multiple of 16"), "{e}");
+        assert_eq!(
+            parse_index(OP_MESSAGE, &[0xFF; 3]).unwrap(),
+            IndexRecord::Other
+        );
     }
 }

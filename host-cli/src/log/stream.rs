@@ -9,8 +9,8 @@
 //!   pass over the file (hashing only). The summary is used only when it is whole: its counts
 //!   (chunks, channels, metadata, messages per channel) match what its indexes list, so no
 //!   message outside a chunk and no channel is missed.
-//! - **Linear**: any other file (no summary, no chunk index, or a summary or data section that
-//!   fails those checks) is read once from start to end, one record (one chunk) at a time, by
+//! - **Linear**: any other file (no summary, no chunk index, no CRCs, or a summary or data
+//!   section that fails those checks) is read once from start to end, one record (one chunk) at a time, by
 //!   the same `mcap` linear reader as [`read_tracklet`](super::read_tracklet) with the same
 //!   CRC checks, so a damaged file is reported as the in-memory reader reports it.
 //!
@@ -25,12 +25,13 @@ use super::chunk::{
 };
 use super::error::LogError;
 use super::reader::{
-    choose_scans, decode_scan, is_candidate, map_mcap, read_shape_and_boxes, scan_entries,
-    whole_file, Catalog, ChannelInfo, Entry, Fetch, Loc, ReadOptions, ScanChoice,
+    choose_scans, decode_scan, define_channel, define_schema, is_candidate, map_mcap,
+    read_shape_and_boxes, scan_entries, whole_file, Catalog, ChannelInfo, Entry, Fetch, Loc,
+    ReadOptions, ScanChoice, RECORD_LIMIT_FACTOR,
 };
-use super::records;
+use super::records::{self, IndexRecord};
 use super::types::{Scan, TrackBox, Tracklet};
-use mcap::records::{op, Record};
+use mcap::records::op;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::McapError;
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
@@ -193,14 +194,17 @@ fn indexed_listing(src: &mut dyn Source) -> Result<Option<Listing>, LogError> {
     if summary_start < MAGIC_LEN + DATA_END_RECORD || summary_start > footer_at {
         return Ok(None);
     }
+    // An index is trusted only when CRCs vouch for it and for the data it points into: without
+    // them a summary that contradicts the data could not be told until a scan is reached.
+    if summary_crc == 0 {
+        return Ok(None);
+    }
     let summary = read_vec(src, summary_start, footer_at - summary_start)?;
-    if summary_crc != 0 {
-        let mut h = crc32fast::Hasher::new();
-        h.update(&summary);
-        h.update(tail.get(..25).unwrap_or(&[]));
-        if h.finalize() != summary_crc {
-            return Ok(None);
-        }
+    let mut h = crc32fast::Hasher::new();
+    h.update(&summary);
+    h.update(tail.get(..25).unwrap_or(&[]));
+    if h.finalize() != summary_crc {
+        return Ok(None);
     }
 
     let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
@@ -211,45 +215,69 @@ fn indexed_listing(src: &mut dyn Source) -> Result<Option<Listing>, LogError> {
     let walked = walk_records(
         &summary,
         |_, opcode, body| {
-            // The records our parser knows are checked by it first (the mcap crate sizes a
-            // string by its claimed length before reading it).
-            records::parse(opcode, body)?;
-            match mcap::parse_record(opcode, body).map_err(map_mcap)? {
-                Record::Schema { header, .. } => {
-                    schemas.insert(header.id, header.name);
+            // Every record is parsed by our checked parsers (each length prefix bounded by
+            // the record), never sized by what it claims.
+            match records::parse(opcode, body)? {
+                records::Record::Schema { id, name } => define_schema(&mut schemas, id, name)?,
+                records::Record::Channel {
+                    id,
+                    schema_id,
+                    topic,
+                    message_encoding,
+                } => channel_records.push((id, schema_id, topic, message_encoding)),
+                _ => {}
+            }
+            match records::parse_index(opcode, body)? {
+                ci @ IndexRecord::ChunkIndex { .. } => chunk_indexes.push(ci),
+                st @ IndexRecord::Statistics { .. } => statistics = Some(st),
+                IndexRecord::MetadataIndex { offset, length } => {
+                    metadata_indexes.push((offset, length))
                 }
-                Record::Channel(ch) => channel_records.push(ch),
-                Record::ChunkIndex(ci) => chunk_indexes.push(ci),
-                Record::Statistics(s) => statistics = Some(s),
-                Record::MetadataIndex(m) => metadata_indexes.push(m),
                 _ => {}
             }
             Ok(())
         },
         map_mcap,
     );
-    let Some(stats) = statistics.filter(|_| walked.is_ok()) else {
+    let Some(IndexRecord::Statistics {
+        channel_count,
+        metadata_count,
+        chunk_count,
+        channel_message_counts,
+    }) = statistics.filter(|_| walked.is_ok())
+    else {
         return Ok(None);
     };
     if chunk_indexes.is_empty()
-        || stats.chunk_count as usize != chunk_indexes.len()
-        || stats.channel_count as usize != channel_records.len()
-        || stats.metadata_count as usize != metadata_indexes.len()
+        || chunk_count as usize != chunk_indexes.len()
+        || channel_count as usize != channel_records.len()
+        || metadata_count as usize != metadata_indexes.len()
         || channel_records
             .iter()
-            .any(|ch| ch.schema_id != 0 && !schemas.contains_key(&ch.schema_id))
+            .any(|&(_, schema_id, ..)| schema_id != 0 && !schemas.contains_key(&schema_id))
     {
         return Ok(None);
     }
     let channels: BTreeMap<u16, ChannelInfo> = channel_records
         .into_iter()
-        .map(|ch| {
+        .map(|(id, schema_id, topic, message_encoding)| {
             let info = ChannelInfo {
-                topic: ch.topic,
-                schema_name: schemas.get(&ch.schema_id).cloned().unwrap_or_default(),
-                message_encoding: ch.message_encoding,
+                topic,
+                schema_name: schemas.get(&schema_id).cloned().unwrap_or_default(),
+                message_encoding,
             };
-            (ch.id, info)
+            (id, info)
+        })
+        .collect();
+    let chunk_indexes: Vec<(u64, u64, BTreeMap<u16, u64>)> = chunk_indexes
+        .into_iter()
+        .filter_map(|ci| match ci {
+            IndexRecord::ChunkIndex {
+                chunk_start_offset,
+                chunk_length,
+                message_index_offsets,
+            } => Some((chunk_start_offset, chunk_length, message_index_offsets)),
+            _ => None,
         })
         .collect();
 
@@ -260,7 +288,7 @@ fn indexed_listing(src: &mut dyn Source) -> Result<Option<Listing>, LogError> {
         return Ok(None);
     }
     let data_crc = le_u32(&de, 9);
-    if data_crc != 0 && crc_of(src, data_end)? != data_crc {
+    if data_crc == 0 || crc_of(src, data_end)? != data_crc {
         return Ok(None);
     }
     let inside = |offset: u64, len: u64| {
@@ -268,14 +296,11 @@ fn indexed_listing(src: &mut dyn Source) -> Result<Option<Listing>, LogError> {
     };
 
     let mut chunks = Vec::with_capacity(chunk_indexes.len());
-    for ci in &chunk_indexes {
-        if ci.chunk_length < 9 || !inside(ci.chunk_start_offset, ci.chunk_length) {
+    for &(offset, len, _) in &chunk_indexes {
+        if len < 9 || !inside(offset, len) {
             return Ok(None);
         }
-        chunks.push(ChunkRef {
-            offset: ci.chunk_start_offset,
-            len: ci.chunk_length,
-        });
+        chunks.push(ChunkRef { offset, len });
     }
 
     let candidates: BTreeSet<u16> = channels
@@ -284,8 +309,8 @@ fn indexed_listing(src: &mut dyn Source) -> Result<Option<Listing>, LogError> {
         .map(|(&id, _)| id)
         .collect();
     let mut entries = Vec::new();
-    for (k, (ci, c)) in chunk_indexes.iter().zip(&chunks).enumerate() {
-        if ci.message_index_offsets.is_empty() {
+    for (k, ((_, _, message_index_offsets), c)) in chunk_indexes.iter().zip(&chunks).enumerate() {
+        if message_index_offsets.is_empty() {
             // A chunk without message index records: its messages are listed from its records.
             let rec = read_vec(src, c.offset, c.len)?;
             let body = match (record_header(&rec), rec.get(9..)) {
@@ -313,7 +338,7 @@ fn indexed_listing(src: &mut dyn Source) -> Result<Option<Listing>, LogError> {
             )?;
             continue;
         }
-        for (&channel, &at) in &ci.message_index_offsets {
+        for (&channel, &at) in message_index_offsets {
             if !candidates.contains(&channel) {
                 continue;
             }
@@ -328,19 +353,23 @@ fn indexed_listing(src: &mut dyn Source) -> Result<Option<Listing>, LogError> {
                 return Ok(None);
             }
             let body = read_vec(src, at + 9, len)?;
-            let Ok(Record::MessageIndex(mi)) = mcap::parse_record(op::MESSAGE_INDEX, &body) else {
+            let Ok(IndexRecord::MessageIndex {
+                channel_id,
+                records,
+            }) = records::parse_index(op::MESSAGE_INDEX, &body)
+            else {
                 return Ok(None);
             };
-            if mi.channel_id != channel {
+            if channel_id != channel {
                 return Ok(None);
             }
-            for r in mi.records {
-                let Ok(offset) = usize::try_from(r.offset) else {
+            for (log_time, offset) in records {
+                let Ok(offset) = usize::try_from(offset) else {
                     return Ok(None);
                 };
                 entries.push(Entry {
                     channel,
-                    log_time: r.log_time,
+                    log_time,
                     loc: Loc::Chunk { chunk: k, offset },
                 });
             }
@@ -352,33 +381,29 @@ fn indexed_listing(src: &mut dyn Source) -> Result<Option<Listing>, LogError> {
         *listed.entry(e.channel).or_default() += 1;
     }
     for &channel in &candidates {
-        let stated = stats
-            .channel_message_counts
-            .get(&channel)
-            .copied()
-            .unwrap_or(0);
+        let stated = channel_message_counts.get(&channel).copied().unwrap_or(0);
         if listed.get(&channel).copied().unwrap_or(0) != stated {
             return Ok(None);
         }
     }
 
     let mut metadata: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
-    metadata_indexes.sort_by_key(|m| m.offset);
-    for m in &metadata_indexes {
-        if m.length < 9 || !inside(m.offset, m.length) {
+    metadata_indexes.sort_unstable();
+    for &(offset, length) in &metadata_indexes {
+        if length < 9 || !inside(offset, length) {
             return Ok(None);
         }
-        let rec = read_vec(src, m.offset, m.length)?;
+        let rec = read_vec(src, offset, length)?;
         let parsed = match (record_header(&rec), rec.get(9..)) {
-            (Some((op::METADATA, len)), Some(body)) if len == m.length - 9 => {
-                mcap::parse_record(op::METADATA, body).ok()
+            (Some((op::METADATA, len)), Some(body)) if len == length - 9 => {
+                records::parse(op::METADATA, body).ok()
             }
             _ => None,
         };
-        let Some(Record::Metadata(md)) = parsed else {
+        let Some(records::Record::Metadata { name, metadata: md }) = parsed else {
             return Ok(None);
         };
-        metadata.entry(md.name).or_default().extend(md.metadata);
+        metadata.entry(name).or_default().extend(md);
     }
 
     let catalog = Catalog {
@@ -393,7 +418,11 @@ fn indexed_listing(src: &mut dyn Source) -> Result<Option<Listing>, LogError> {
 #[derive(Default)]
 struct Lister {
     schemas: BTreeMap<u16, String>,
+    /// Channel id -> (schema id, channel).
+    channels: BTreeMap<u16, (u16, ChannelInfo)>,
     catalog: Catalog,
+    /// As the in-memory reader: reported once the file is read.
+    conflict: Option<LogError>,
 }
 
 impl Lister {
@@ -403,7 +432,9 @@ impl Lister {
         // refuse a damaged record alike.
         match records::parse(opcode, body)? {
             records::Record::Schema { id, name } => {
-                self.schemas.insert(id, name);
+                if let Err(e) = define_schema(&mut self.schemas, id, name) {
+                    self.conflict.get_or_insert(e);
+                }
             }
             records::Record::Channel {
                 id,
@@ -411,12 +442,17 @@ impl Lister {
                 topic,
                 message_encoding,
             } => {
-                let info = ChannelInfo {
+                let defined = define_channel(
+                    &mut self.channels,
+                    &self.schemas,
+                    id,
+                    schema_id,
                     topic,
-                    schema_name: self.schemas.get(&schema_id).cloned().unwrap_or_default(),
                     message_encoding,
-                };
-                self.catalog.channels.insert(id, info);
+                );
+                if let Err(e) = defined {
+                    self.conflict.get_or_insert(e);
+                }
             }
             records::Record::Message {
                 channel_id,
@@ -424,11 +460,12 @@ impl Lister {
                 ..
             } => {
                 // Messages of channels known to be of no use are not listed at all.
-                let useless = self
-                    .catalog
-                    .channels
-                    .get(&channel_id)
-                    .is_some_and(|ch| !is_candidate(ch));
+                // (A channel whose schema was not yet defined when the channel was may still
+                // become one: a later copy of the channel record names it.)
+                let useless = self.channels.get(&channel_id).is_some_and(|(sid, ch)| {
+                    let settled = *sid == 0 || self.schemas.get(sid) == Some(&ch.schema_name);
+                    settled && !is_candidate(ch)
+                });
                 if !useless {
                     self.catalog.entries.push(Entry {
                         channel: channel_id,
@@ -454,13 +491,18 @@ impl Lister {
 /// at a time and dropped), with the in-memory reader's CRC checks and error messages.
 fn linear_listing(src: &mut dyn Source, complete: bool) -> Result<Listing, LogError> {
     let map = move |e: McapError| whole_file(map_mcap(e), complete);
+    let size = src.size();
+    // The in-memory reader's limit: a record claiming more is refused before it is sized.
+    let limit = usize::try_from(size)
+        .unwrap_or(usize::MAX)
+        .saturating_mul(RECORD_LIMIT_FACTOR);
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_emit_chunks(true)
             .with_validate_data_section_crc(true)
-            .with_validate_summary_section_crc(true),
+            .with_validate_summary_section_crc(true)
+            .with_record_length_limit(limit),
     );
-    let size = src.size();
     let mut read_pos = 0u64;
     // File offset of the next top-level record (the reader has taken the magic).
     let mut pos = MAGIC_LEN;
@@ -483,8 +525,9 @@ fn linear_listing(src: &mut dyn Source, complete: bool) -> Result<Listing, LogEr
                         offset: at,
                         len: 9 + data.len() as u64,
                     });
-                    // As the in-memory reader: the records are taken as they come and the
-                    // CRC is checked at the chunk's end.
+                    // As the in-memory reader: the chunk's framing is checked first, the
+                    // records are taken as they come and the CRC is checked at the end.
+                    records::check_chunk(data, usize::try_from(at).unwrap_or(usize::MAX))?;
                     let (records, crc) =
                         chunk_records_unchecked(data).map_err(|e| whole_file(e, complete))?;
                     walk_records(
@@ -505,7 +548,16 @@ fn linear_listing(src: &mut dyn Source, complete: bool) -> Result<Listing, LogEr
             }
         }
     }
-    Ok(finish_listing(lister.catalog, chunks, false))
+    if let Some(e) = lister.conflict {
+        return Err(e);
+    }
+    let mut catalog = lister.catalog;
+    catalog.channels = lister
+        .channels
+        .into_iter()
+        .map(|(id, (_, ch))| (id, ch))
+        .collect();
+    Ok(finish_listing(catalog, chunks, false))
 }
 
 /// The file and its decompressed chunks, fetched on demand.

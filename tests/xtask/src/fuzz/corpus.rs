@@ -44,7 +44,7 @@ pub struct Corpus {
 impl Corpus {
     pub fn of(&self, kind: Kind) -> &BTreeMap<String, Vec<u8>> {
         match kind {
-            Kind::Mcap => &self.mcap,
+            Kind::Mcap | Kind::McapStream => &self.mcap,
             Kind::CloudJson => &self.cloud_json,
             Kind::Pc2 => &self.pc2,
             Kind::Scene => &self.scene,
@@ -54,7 +54,7 @@ impl Corpus {
     }
     fn of_mut(&mut self, kind: Kind) -> &mut BTreeMap<String, Vec<u8>> {
         match kind {
-            Kind::Mcap => &mut self.mcap,
+            Kind::Mcap | Kind::McapStream => &mut self.mcap,
             Kind::CloudJson => &mut self.cloud_json,
             Kind::Pc2 => &mut self.pc2,
             Kind::Scene => &mut self.scene,

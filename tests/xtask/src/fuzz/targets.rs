@@ -3,14 +3,16 @@
 //!
 //! The point-cloud and box decoders are reached through the public reader: the input is one
 //! message, written into an otherwise sound log with [`LogWriter`] and read back with
-//! [`read_tracklet`], exactly as a user's file would be.
+//! [`read_tracklet`], exactly as a user's file would be. Whole files also go through the
+//! streaming [`LogReader`] (the reader `track` uses), which must refuse or accept them as the
+//! in-memory reader does and read the same scans.
 
 use super::mcap_bytes;
 use super::mutate::{self, Rng};
 use arbitrary::{Arbitrary, Unstructured};
 use sdftrack::core::model::SdfDecoder;
 use sdftrack::log::{
-    read_tracklet, LogError, LogWriter, ReadOptions, Tracklet, POINT_CLOUD_NAME,
+    read_tracklet, LogError, LogReader, LogWriter, ReadOptions, Tracklet, POINT_CLOUD_NAME,
     POINT_CLOUD_SCHEMA, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, TOPIC_GT_BOXES, TOPIC_POINTS,
 };
 use serde_json::{json, Value};
@@ -19,6 +21,7 @@ use serde_json::{json, Value};
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
     Mcap,
+    McapStream,
     CloudJson,
     Pc2,
     Scene,
@@ -34,11 +37,16 @@ pub struct Target {
     pub kind: Kind,
 }
 
-pub const TARGETS: [Target; 6] = [
+pub const TARGETS: [Target; 7] = [
     Target {
         name: "mcap",
         about: "whole MCAP files through sdftrack::log::read_tracklet",
         kind: Kind::Mcap,
+    },
+    Target {
+        name: "mcap-stream",
+        about: "whole MCAP files through the streaming sdftrack::log::LogReader (summary, indexes, chunks on demand), checked against read_tracklet",
+        kind: Kind::McapStream,
     },
     Target {
         name: "pointcloud-json",
@@ -134,6 +142,34 @@ fn check_read(r: Result<Tracklet, LogError>) -> Result<bool, String> {
     }
 }
 
+/// The two readers agree: both accept (with the same scan times and boxes) or both refuse.
+/// Where the streaming reader lists messages from a sound summary it may read a file whose
+/// data section the in-memory reader's linear pass refuses, so only its acceptance of what
+/// the in-memory reader accepts, and the scans then, are required.
+fn same_reading(
+    streamed: &Result<Tracklet, LogError>,
+    whole: &Result<Tracklet, LogError>,
+) -> Result<(), String> {
+    match (streamed, whole) {
+        (Ok(a), Ok(b)) => {
+            let times = |t: &Tracklet| t.scans.iter().map(|s| s.time_ns).collect::<Vec<_>>();
+            if times(a) != times(b) || a.boxes != b.boxes {
+                return Err(format!(
+                    "the readers disagree: streamed {} scans, in memory {}",
+                    a.scans.len(),
+                    b.scans.len()
+                ));
+            }
+            Ok(())
+        }
+        (Err(e), Ok(b)) => Err(format!(
+            "the streaming reader refuses what the in-memory reader reads ({} scans): {e}",
+            b.scans.len()
+        )),
+        _ => Ok(()),
+    }
+}
+
 fn wrap(f: impl FnOnce(&mut LogWriter) -> Result<(), LogError>) -> Result<Vec<u8>, String> {
     let mut w = LogWriter::in_memory().map_err(|e| format!("harness: {e}"))?;
     f(&mut w).map_err(|e| format!("harness: writing the log failed: {e}"))?;
@@ -186,6 +222,14 @@ impl Target {
                     ))?;
                 }
                 Ok(accepted)
+            }
+            Kind::McapStream => {
+                let opts = ReadOptions::default();
+                let streamed =
+                    LogReader::from_bytes(input, &opts).and_then(LogReader::into_tracklet);
+                let whole = read_tracklet(input, &opts);
+                same_reading(&streamed, &whole)?;
+                check_read(streamed)
             }
             Kind::CloudJson => {
                 let log = wrap(|w| {
@@ -285,12 +329,12 @@ impl Target {
                     Some(m) => b = m,
                     None => mutate::bytes(&mut b, r, other),
                 },
-                Kind::Mcap if r.chance(1, 4) => mcap_record_tweak(&mut b, r),
+                Kind::Mcap | Kind::McapStream if r.chance(1, 4) => mcap_record_tweak(&mut b, r),
                 _ => mutate::bytes(&mut b, r, other),
             }
         }
         match self.kind {
-            Kind::Mcap if r.chance(1, 2) => mcap_bytes::zero_crcs(&mut b),
+            Kind::Mcap | Kind::McapStream if r.chance(1, 2) => mcap_bytes::zero_crcs(&mut b),
             Kind::ModelF32 | Kind::ModelInt8 if r.chance(9, 10) => mutate::fix_model_crc(&mut b),
             _ => {}
         }
@@ -304,7 +348,9 @@ impl Target {
         pool: &[Vec<u8>],
     ) -> arbitrary::Result<Vec<u8>> {
         Ok(match self.kind {
-            Kind::Mcap => mcap_bytes::build(&mcap_bytes::Plan::arbitrary(u)?, pool),
+            Kind::Mcap | Kind::McapStream => {
+                mcap_bytes::build(&mcap_bytes::Plan::arbitrary(u)?, pool)
+            }
             Kind::CloudJson => CloudPlan::arbitrary(u)?.build(),
             Kind::Pc2 => Pc2Plan::arbitrary(u)?.build(),
             Kind::Scene => ScenePlan::arbitrary(u)?.build(),
@@ -780,12 +826,25 @@ mod tests {
     }
 
     #[test]
+    fn the_streaming_target_fails_when_the_readers_disagree() {
+        let t = tracklet();
+        let refused = Err(LogError::NotMcap);
+        assert!(same_reading(&refused, &Ok(t.clone())).is_err());
+        assert!(same_reading(&Ok(t.clone()), &refused).is_ok());
+        let mut fewer = t.clone();
+        fewer.scans.pop();
+        fewer.boxes.pop();
+        assert!(same_reading(&Ok(fewer), &Ok(t.clone())).is_err());
+        assert!(same_reading(&Ok(t.clone()), &Ok(t)).is_ok());
+    }
+
+    #[test]
     fn every_target_runs_its_seeds_clean() {
         let log = write_tracklet_to_vec(&tracklet()).unwrap();
         let msgs = mcap_bytes::messages(&log);
         for t in &TARGETS {
             let input = match t.kind {
-                Kind::Mcap => log.clone(),
+                Kind::Mcap | Kind::McapStream => log.clone(),
                 Kind::CloudJson => msgs[0].1.clone(),
                 Kind::Scene => msgs[1].1.clone(),
                 Kind::Pc2 => sdftrack::log::encode_pointcloud2(
