@@ -1,13 +1,21 @@
-//! Compressed chunks: zstd (through ruzstd, the pure-Rust path the wasm build uses) reads the
-//! same as uncompressed; other compressions give a clear error.
+//! Compressed chunks: zstd (through ruzstd) and lz4 (through lz4_flex), the pure-Rust paths
+//! the wasm build uses, read the same as uncompressed; other compressions give a clear error.
+//! The writer's own zstd and lz4 chunks (the `mcap` crate's encoders) read back too.
 //!
-//! The writer emits uncompressed chunks; `recompress` rewrites each chunk record of such a
-//! file with a given compression (and drops the indexes and summary, which point at the old
-//! offsets), producing a valid MCAP like a recorder with compression would.
+//! `recompress` rewrites each chunk record of an uncompressed file with a given compression
+//! (and drops the indexes and summary, which point at the old offsets), producing a valid MCAP
+//! like another recorder with compression would.
 
 use sdftrack::log::{
-    read_tracklet, read_tracklet_file, write_tracklet_to_vec, LogError, ReadOptions, Scan, Tracklet,
+    read_tracklet, read_tracklet_file, write_tracklet_to_vec_with, Compression, LogError,
+    LogReader, ReadOptions, Scan, Tracklet,
 };
+use std::io::Write;
+
+/// An uncompressed log of `t` (the input of `recompress`).
+fn write_tracklet_to_vec(t: &Tracklet) -> Result<Vec<u8>, LogError> {
+    write_tracklet_to_vec_with(t, Compression::None)
+}
 
 mod common;
 use common::{recompress, u64_at, zstd, zstd_multi_frame};
@@ -82,13 +90,99 @@ fn corrupt_zstd_chunk_is_an_error() {
     );
 }
 
+/// An lz4 frame as other writers make them: linked 64 KiB blocks, checksums, content size.
+fn lz4_linked(records: &[u8]) -> Vec<u8> {
+    use lz4_flex::frame::{BlockMode, BlockSize, FrameEncoder, FrameInfo};
+    let mut info = FrameInfo::new();
+    info.block_size = BlockSize::Max64KB;
+    info.block_mode = BlockMode::Linked;
+    info.block_checksums = true;
+    info.content_checksum = true;
+    info.content_size = Some(records.len() as u64);
+    let mut e = FrameEncoder::with_frame_info(info, Vec::new());
+    e.write_all(records).unwrap();
+    e.finish().unwrap()
+}
+
+/// Independent 4 MiB blocks, no checksums.
+fn lz4_independent(records: &[u8]) -> Vec<u8> {
+    use lz4_flex::frame::{BlockMode, BlockSize, FrameEncoder, FrameInfo};
+    let mut info = FrameInfo::new();
+    info.block_size = BlockSize::Max4MB;
+    info.block_mode = BlockMode::Independent;
+    let mut e = FrameEncoder::with_frame_info(info, Vec::new());
+    e.write_all(records).unwrap();
+    e.finish().unwrap()
+}
+
 #[test]
-fn lz4_is_unsupported_with_a_clear_error() {
-    let plain = write_tracklet_to_vec(&big_tracklet()).unwrap();
-    let packed = recompress(&plain, "lz4", |r| r.to_vec());
+fn lz4_chunks_read_like_uncompressed() {
+    let t = big_tracklet();
+    let plain = write_tracklet_to_vec(&t).unwrap();
+    for f in [lz4_linked, lz4_independent] {
+        let packed = recompress(&plain, "lz4", f);
+        assert!(packed.windows(3).any(|w| w == b"lz4"));
+        assert_eq!(read_tracklet(&packed, &ReadOptions::default()).unwrap(), t);
+        // The streaming reader (linear: the rewrite has no index) decompresses the same way.
+        let r = LogReader::from_bytes(&packed, &ReadOptions::default()).unwrap();
+        assert!(!r.is_indexed());
+        assert_eq!(r.into_tracklet().unwrap(), t);
+    }
+}
+
+#[test]
+fn corrupt_lz4_chunk_is_an_error() {
+    let t = big_tracklet();
+    let mut packed = recompress(&write_tracklet_to_vec(&t).unwrap(), "lz4", lz4_linked);
+    let at = packed.windows(3).position(|w| w == b"lz4").unwrap() + 3 + 8 + 2000;
+    for b in &mut packed[at..at + 64] {
+        *b ^= 0xA5;
+    }
     let err = read_tracklet(&packed, &ReadOptions::default()).unwrap_err();
-    assert_eq!(err, LogError::UnsupportedCompression("lz4".into()));
-    assert!(err.to_string().contains("lz4"));
+    assert!(
+        matches!(err, LogError::CrcMismatch(_) | LogError::Mcap(_)),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_writers_own_compressions_read_back_and_name_themselves_in_the_chunks() {
+    let t = big_tracklet();
+    let plain = write_tracklet_to_vec(&t).unwrap();
+    for c in [Compression::Zstd, Compression::Lz4, Compression::None] {
+        let bytes = write_tracklet_to_vec_with(&t, c).unwrap();
+        assert_eq!(
+            read_tracklet(&bytes, &ReadOptions::default()).unwrap(),
+            t,
+            "{c}"
+        );
+        // The streaming reader, from the index, one chunk at a time.
+        let r = LogReader::from_bytes(&bytes, &ReadOptions::default()).unwrap();
+        assert!(r.is_indexed(), "{c}");
+        assert_eq!(r.into_tracklet().unwrap(), t, "{c}");
+        if c != Compression::None {
+            assert!(bytes.len() < plain.len(), "{c}: {} bytes", bytes.len());
+            assert!(bytes
+                .windows(c.name().len())
+                .any(|w| w == c.name().as_bytes()));
+        }
+        // The same bytes every time (single-threaded compression).
+        assert_eq!(bytes, write_tracklet_to_vec_with(&t, c).unwrap(), "{c}");
+    }
+    // zstd is the default.
+    assert_eq!(
+        sdftrack::log::write_tracklet_to_vec(&t).unwrap(),
+        write_tracklet_to_vec_with(&t, Compression::Zstd).unwrap()
+    );
+}
+
+#[test]
+fn other_compressions_are_unsupported_with_a_clear_error() {
+    let plain = write_tracklet_to_vec(&big_tracklet()).unwrap();
+    let packed = recompress(&plain, "bz2", |r| r.to_vec());
+    let err = read_tracklet(&packed, &ReadOptions::default()).unwrap_err();
+    assert_eq!(err, LogError::UnsupportedCompression("bz2".into()));
+    assert!(err.to_string().contains("bz2"));
 }
 
 #[test]

@@ -3,6 +3,7 @@
 //! ([`walk_records`]) or one message taken out ([`message_at`]).
 
 use super::error::LogError;
+use super::lz4::Lz4Decompressor;
 use super::reader::map_mcap;
 use super::zstd::RuzstdDecompressor;
 use mcap::records::op;
@@ -15,7 +16,7 @@ const GROW: usize = 1 << 20;
 
 /// The records of a chunk, decompressed: `compression` as the chunk names it, `data` its
 /// compressed records, `uncompressed_size` the length they must decompress to. Uncompressed
-/// ("") and zstd (pure Rust, so the wasm build reads it too) are supported; any other name is
+/// (""), zstd and lz4 (pure Rust, so the wasm build reads them too) are supported; any other name is
 /// [`LogError::UnsupportedCompression`].
 pub(crate) fn decompress_chunk(
     compression: &str,
@@ -32,35 +33,44 @@ pub(crate) fn decompress_chunk(
             }
             Ok(data.to_vec())
         }
-        "zstd" => {
-            let want = usize::try_from(uncompressed_size).map_err(|_| {
-                LogError::Mcap(format!(
-                    "zstd chunk of {uncompressed_size} bytes is too large"
-                ))
-            })?;
-            let mut d = RuzstdDecompressor::new();
-            let mut out = Vec::new();
-            let mut consumed = 0usize;
-            while out.len() < want {
-                let start = out.len();
-                out.resize(start + (want - start).min(GROW), 0);
-                let src = data.get(consumed..).unwrap_or(&[]);
-                let dst = out.get_mut(start..).unwrap_or(&mut []);
-                let r = d.decompress(src, dst).map_err(map_mcap)?;
-                consumed += r.consumed;
-                out.truncate(start + r.wrote);
-                if r.consumed == 0 && r.wrote == 0 {
-                    return Err(LogError::Mcap(format!(
-                        "zstd: the chunk's data ends after {} of its {want} uncompressed bytes",
-                        out.len()
-                    )));
-                }
-            }
-            // Bytes after the stated size are padding, as the linear reader treats them.
-            Ok(out)
-        }
+        "zstd" => stream_out(RuzstdDecompressor::new(), "zstd", data, uncompressed_size),
+        "lz4" => stream_out(Lz4Decompressor::new(), "lz4", data, uncompressed_size),
         other => Err(LogError::UnsupportedCompression(other.to_string())),
     }
+}
+
+/// `data` through the decompressor `d` (of the compression called `name`) into
+/// `uncompressed_size` bytes, the output grown [`GROW`] bytes at a time.
+fn stream_out(
+    mut d: impl Decompressor,
+    name: &str,
+    data: &[u8],
+    uncompressed_size: u64,
+) -> Result<Vec<u8>, LogError> {
+    let want = usize::try_from(uncompressed_size).map_err(|_| {
+        LogError::Mcap(format!(
+            "{name} chunk of {uncompressed_size} bytes is too large"
+        ))
+    })?;
+    let mut out = Vec::new();
+    let mut consumed = 0usize;
+    while out.len() < want {
+        let start = out.len();
+        out.resize(start + (want - start).min(GROW), 0);
+        let src = data.get(consumed..).unwrap_or(&[]);
+        let dst = out.get_mut(start..).unwrap_or(&mut []);
+        let r = d.decompress(src, dst).map_err(map_mcap)?;
+        consumed += r.consumed;
+        out.truncate(start + r.wrote);
+        if r.consumed == 0 && r.wrote == 0 {
+            return Err(LogError::Mcap(format!(
+                "{name}: the chunk's data ends after {} of its {want} uncompressed bytes",
+                out.len()
+            )));
+        }
+    }
+    // Bytes after the stated size are padding, as the linear reader treats them.
+    Ok(out)
 }
 
 /// The records of the chunk whose record body is `body`, decompressed and checked against the
@@ -191,8 +201,8 @@ mod tests {
             Err(LogError::Mcap(_))
         ));
         assert_eq!(
-            decompress_chunk("lz4", b"abc", 3),
-            Err(LogError::UnsupportedCompression("lz4".into()))
+            decompress_chunk("brotli", b"abc", 3),
+            Err(LogError::UnsupportedCompression("brotli".into()))
         );
         let data: Vec<u8> = (0..300_000u32).map(|i| (i % 251) as u8).collect();
         let packed = ruzstd::encoding::compress_to_vec(

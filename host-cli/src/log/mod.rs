@@ -5,17 +5,21 @@
 //! - Writing: [`LogWriter`] (a file, renamed into place by `finish`, or memory) with
 //!   `point_cloud`, `boxes`, `triangle_mesh`, `pointcloud2`, `metadata`, `raw_message`;
 //!   [`write_tracklet_file`] / [`write_tracklet_to_vec`] for a whole [`Tracklet`]. Files are
-//!   chunked (uncompressed) with indexes, statistics and CRCs.
-//! - Reading: [`read_tracklet`] over bytes (CRCs checked, zstd chunks through `ruzstd`),
-//!   [`read_tracklet_file`] over a path, both with every message in memory; [`LogReader`] over
-//!   a file (or bytes) one scan at a time, from the summary's chunk index, so memory stays
-//!   flat in the log's length (the CLI's `track`). [`ReadOptions`] picks topics and the track.
+//!   chunked (zstd by default, lz4 or none: [`Compression`]) with indexes, statistics and
+//!   CRCs.
+//! - Reading: [`read_tracklet`] over bytes (CRCs checked, zstd and lz4 chunks in pure Rust:
+//!   `zstd.rs`, `lz4.rs`, through the one `chunk::decompress_chunk`), [`read_tracklet_file`]
+//!   over a path, both with every message in memory; [`LogReader`] over a file (or bytes) one
+//!   scan at a time, from the summary's chunk index, so memory stays flat in the log's length
+//!   (the CLI's `track`). [`ReadOptions`] picks topics and the track.
 //! - Temporary output files: [`TempFiles`], removed by the binary's signal handler.
 //! - Errors: [`LogError`], one line each; file-level functions prefix the path.
 
 mod chunk;
 mod cloud_json;
+mod compression;
 mod error;
+mod lz4;
 mod packed;
 mod pointcloud2;
 mod reader;
@@ -27,6 +31,7 @@ mod types;
 mod writer;
 mod zstd;
 
+pub use compression::Compression;
 pub use error::LogError;
 pub use packed::Numeric;
 pub use pointcloud2::{
@@ -39,7 +44,8 @@ pub use temp::{TempFiles, TempFilesGuard};
 pub use types::{Scan, TrackBox, Tracklet};
 pub use writer::{
     boxes_json, indexed_mesh_json, point_cloud_json, timestamp_json, triangle_mesh_json,
-    write_tracklet_file, write_tracklet_to_vec, yaw_quaternion, LogWriter, GT_BOX_COLOR,
-    OBJECT_FRAME, POINT_CLOUD_NAME, POINT_CLOUD_SCHEMA, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA,
-    TOPIC_GT_BOXES, TOPIC_GT_SHAPE, TOPIC_POINTS,
+    write_tracklet_file, write_tracklet_file_with, write_tracklet_to_vec,
+    write_tracklet_to_vec_with, yaw_quaternion, LogWriter, GT_BOX_COLOR, OBJECT_FRAME,
+    POINT_CLOUD_NAME, POINT_CLOUD_SCHEMA, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, TOPIC_GT_BOXES,
+    TOPIC_GT_SHAPE, TOPIC_POINTS,
 };

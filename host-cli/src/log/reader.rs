@@ -1,5 +1,5 @@
 //! `read_tracklet`: a whole MCAP file (bytes, no file system, so the wasm build uses it) into
-//! a [`Tracklet`]: CRCs checked, chunks decompressed (none, zstd), channels chosen.
+//! a [`Tracklet`]: CRCs checked, chunks decompressed (none, zstd, lz4), channels chosen.
 //!
 //! The channel choice (which channel holds the scans, the boxes, the true shape) works on a
 //! [`Catalog`] of messages and a [`Fetch`] of their bytes, so the in-memory reader here and the

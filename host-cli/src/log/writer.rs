@@ -7,6 +7,7 @@
 //! too. [`LogWriter::to_file`] writes into a file the caller opened and commits itself (several
 //! outputs renamed into place together).
 
+use super::compression::Compression;
 use super::error::LogError;
 use super::pointcloud2::{POINT_CLOUD2_NAME, POINT_CLOUD2_SCHEMA};
 use super::temp::TempFiles;
@@ -82,8 +83,8 @@ struct ChannelSlot {
 /// Distinguishes temporary files of several writers in one process (no pid or clock on wasm).
 static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
-/// Writes an MCAP log: chunked (uncompressed), with message and chunk indexes, statistics and
-/// CRCs, so validating readers (Foxglove, Python `mcap`) accept it.
+/// Writes an MCAP log: chunked (zstd by default, see [`Compression`]), with message and chunk
+/// indexes, statistics and CRCs, so validating readers (Foxglove, Python `mcap`) accept it.
 pub struct LogWriter {
     writer: Option<mcap::Writer<Sink>>,
     /// (final path, temporary path) for file output that `finish` renames into place.
@@ -91,6 +92,7 @@ pub struct LogWriter {
     /// The path errors name (the final path of file output).
     label: Option<PathBuf>,
     channels: BTreeMap<String, ChannelSlot>,
+    compression: Compression,
 }
 
 impl std::fmt::Debug for LogWriter {
@@ -99,6 +101,7 @@ impl std::fmt::Debug for LogWriter {
             .field("target", &self.target)
             .field("label", &self.label)
             .field("channels", &self.channels)
+            .field("compression", &self.compression)
             .finish()
     }
 }
@@ -127,10 +130,14 @@ pub(crate) fn check_replaceable(path: &Path) -> Result<(), LogError> {
     }
 }
 
-fn options() -> mcap::WriteOptions {
-    mcap::WriteOptions::new()
-        .compression(None)
-        .library(concat!("sdftrack ", env!("CARGO_PKG_VERSION")))
+fn options(compression: Compression) -> Result<mcap::WriteOptions, LogError> {
+    let o = mcap::WriteOptions::new()
+        .compression(compression.to_mcap()?)
+        .library(concat!("sdftrack ", env!("CARGO_PKG_VERSION")));
+    // One thread: the same bytes on every machine, and no core taken from the tracker.
+    #[cfg(feature = "compress")]
+    let o = o.compression_threads(0);
+    Ok(o)
 }
 
 /// `{sec, nsec}` of a log time in nanoseconds.
@@ -297,13 +304,22 @@ pub fn indexed_mesh_json(
 
 impl LogWriter {
     /// Starts a log that [`finish`](Self::finish) renames to `path`; until then the bytes go
-    /// to a temporary sibling file.
+    /// to a temporary sibling file. Chunks get the default [`Compression`].
     pub fn create(path: impl AsRef<Path>) -> Result<LogWriter, LogError> {
-        let path = path.as_ref();
-        Self::create_inner(path).map_err(|e| e.in_file(path))
+        Self::create_with(path, Compression::default())
     }
 
-    fn create_inner(path: &Path) -> Result<LogWriter, LogError> {
+    /// [`create`](Self::create) with chunks compressed as `compression`.
+    pub fn create_with(
+        path: impl AsRef<Path>,
+        compression: Compression,
+    ) -> Result<LogWriter, LogError> {
+        let path = path.as_ref();
+        Self::create_inner(path, compression).map_err(|e| e.in_file(path))
+    }
+
+    fn create_inner(path: &Path, compression: Compression) -> Result<LogWriter, LogError> {
+        let opts = options(compression)?;
         let name = path
             .file_name()
             .ok_or_else(|| LogError::Io("the output path has no file name".into()))?
@@ -331,11 +347,11 @@ impl LogWriter {
             target: Some((path.to_path_buf(), temp)),
             label: Some(path.to_path_buf()),
             channels: BTreeMap::new(),
+            compression,
         };
         // On error `w` drops here and removes the temporary file.
         w.writer = Some(
-            options()
-                .create(Sink::File(BufWriter::new(file)))
+            opts.create(Sink::File(BufWriter::new(file)))
                 .map_err(mcap_err)?,
         );
         Ok(w)
@@ -344,32 +360,55 @@ impl LogWriter {
     /// Starts a log written straight into `file`, an empty file the caller opened (e.g. its
     /// own temporary file, committed together with other outputs). [`finish`](Self::finish)
     /// completes and syncs it but renames nothing; errors name `path`, the file's final name.
+    /// Chunks get the default [`Compression`].
     pub fn to_file(file: File, path: impl AsRef<Path>) -> Result<LogWriter, LogError> {
+        Self::to_file_with(file, path, Compression::default())
+    }
+
+    /// [`to_file`](Self::to_file) with chunks compressed as `compression`.
+    pub fn to_file_with(
+        file: File,
+        path: impl AsRef<Path>,
+        compression: Compression,
+    ) -> Result<LogWriter, LogError> {
         let path = path.as_ref();
+        let opts = options(compression).map_err(|e| e.in_file(path))?;
         Ok(LogWriter {
             writer: Some(
-                options()
-                    .create(Sink::File(BufWriter::new(file)))
+                opts.create(Sink::File(BufWriter::new(file)))
                     .map_err(|e| mcap_err(e).in_file(path))?,
             ),
             target: None,
             label: Some(path.to_path_buf()),
             channels: BTreeMap::new(),
+            compression,
         })
     }
 
     /// Starts a log in memory; [`finish_to_vec`](Self::finish_to_vec) returns its bytes.
+    /// Chunks get the default [`Compression`].
     pub fn in_memory() -> Result<LogWriter, LogError> {
+        Self::in_memory_with(Compression::default())
+    }
+
+    /// [`in_memory`](Self::in_memory) with chunks compressed as `compression`.
+    pub fn in_memory_with(compression: Compression) -> Result<LogWriter, LogError> {
         Ok(LogWriter {
             writer: Some(
-                options()
+                options(compression)?
                     .create(Sink::Memory(Cursor::new(Vec::new())))
                     .map_err(mcap_err)?,
             ),
             target: None,
             label: None,
             channels: BTreeMap::new(),
+            compression,
         })
+    }
+
+    /// How this log's chunks are compressed.
+    pub fn compression(&self) -> Compression {
+        self.compression
     }
 
     /// `e` prefixed with the output's path (file output).
@@ -705,17 +744,34 @@ impl Drop for LogWriter {
     }
 }
 
-/// Writes `t` to `path` as a complete tracklet log (atomically; see [`LogWriter`]).
+/// Writes `t` to `path` as a complete tracklet log (atomically; see [`LogWriter`]), with the
+/// default [`Compression`].
 pub fn write_tracklet_file(path: impl AsRef<Path>, t: &Tracklet) -> Result<(), LogError> {
-    let path = path.as_ref();
-    let mut w = LogWriter::create(path)?;
+    write_tracklet_file_with(path, t, Compression::default())
+}
+
+/// [`write_tracklet_file`] with chunks compressed as `compression`.
+pub fn write_tracklet_file_with(
+    path: impl AsRef<Path>,
+    t: &Tracklet,
+    compression: Compression,
+) -> Result<(), LogError> {
+    let mut w = LogWriter::create_with(path, compression)?;
     w.tracklet(t)?;
     w.finish()
 }
 
-/// Encodes `t` as a complete tracklet log in memory.
+/// Encodes `t` as a complete tracklet log in memory, with the default [`Compression`].
 pub fn write_tracklet_to_vec(t: &Tracklet) -> Result<Vec<u8>, LogError> {
-    let mut w = LogWriter::in_memory()?;
+    write_tracklet_to_vec_with(t, Compression::default())
+}
+
+/// [`write_tracklet_to_vec`] with chunks compressed as `compression`.
+pub fn write_tracklet_to_vec_with(
+    t: &Tracklet,
+    compression: Compression,
+) -> Result<Vec<u8>, LogError> {
+    let mut w = LogWriter::in_memory_with(compression)?;
     w.tracklet(t)?;
     w.finish_to_vec()
 }
