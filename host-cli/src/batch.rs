@@ -877,6 +877,8 @@ pub fn parse_result(v: &Value, path: &Path) -> Result<LoadedResult, String> {
         run: TrackRun {
             track_id: s("track_id")?,
             first_box,
+            // The scan of the first frame (0 unless the track entered the log later).
+            first_scan: v["frames"][0]["frame"].as_u64().unwrap_or(0) as usize,
             frames,
             history: Vec::new(),
             model_scale: f32_of(&v["model_scale"], "model_scale")?,

@@ -695,6 +695,7 @@ pub fn track_icp_with(
     Ok(TrackRun {
         track_id,
         first_box: first,
+        first_scan: 0,
         frames,
         history: model,
         model_scale: first.model_scale(),

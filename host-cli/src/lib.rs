@@ -7,6 +7,8 @@ pub use sdftrack_core as core;
 pub mod accel;
 #[cfg(feature = "cli")]
 pub mod family;
+#[cfg(feature = "cli")]
+pub mod kitti;
 pub mod log;
 pub mod model_io;
 #[cfg(feature = "cli")]
@@ -32,6 +34,8 @@ pub mod quantize;
 pub mod shape;
 #[cfg(feature = "cli")]
 pub mod shape_eval;
+#[cfg(feature = "cli")]
+pub mod shape_log;
 #[cfg(feature = "cli")]
 pub mod sim;
 #[cfg(feature = "cli")]

@@ -45,6 +45,8 @@ pub enum TrackError {
     NoFirstBox,
     /// The requested track id has no box in the first scan.
     UnknownTrack(String),
+    /// The requested track id has no box in any scan.
+    NoBoxOfTrack(String),
     /// The first box cannot start a tracker: (track id, what is wrong).
     BadFirstBox(String, String),
 }
@@ -58,6 +60,7 @@ impl fmt::Display for TrackError {
                 "no box for the first scan: give one with --init x,y,z,yaw,l,w,h"
             ),
             Self::UnknownTrack(id) => write!(f, "track id {id:?} has no box in the first scan"),
+            Self::NoBoxOfTrack(id) => write!(f, "track id {id:?} has no box in any scan"),
             Self::BadFirstBox(id, why) => {
                 write!(f, "the first box of track {id:?} cannot be tracked: {why}")
             }
@@ -137,7 +140,10 @@ pub struct TrackRun {
     pub track_id: String,
     /// The first box.
     pub first_box: BoundingBox,
-    /// Per-frame results, frame 0 (the given box) included.
+    /// The scan of `frames[0]`: the first with a box of the track (0 for `--init`).
+    pub first_scan: usize,
+    /// Per-frame results, frame 0 (the given box) included; `frames[j]` is scan
+    /// `first_scan + j`.
     pub frames: Vec<TrackedFrame>,
     /// The history's points at the end (object frame, metres).
     pub history: Vec<[f32; 3]>,
@@ -148,6 +154,11 @@ pub struct TrackRun {
 }
 
 impl TrackRun {
+    /// This run's frame of scan `scan`, if it tracked that scan.
+    pub fn frame_of_scan(&self, scan: usize) -> Option<&TrackedFrame> {
+        self.frames.get(scan.checked_sub(self.first_scan)?)
+    }
+
     /// The final shape code.
     pub fn final_code(&self) -> &[f32] {
         self.frames.last().map_or(&[], |f| f.code.as_slice())
@@ -247,7 +258,98 @@ pub fn first_box_of(
     Ok((pick.track_id.clone(), pick.bbox))
 }
 
-/// Tracks one object through the tracklet with `model` and the default capacities.
+/// Where a track starts and ends in a log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackSpan {
+    /// The tracked id.
+    pub track_id: String,
+    /// Its first box.
+    pub first_box: BoundingBox,
+    /// The scans tracked: from its first box to its last (all scans from 0 for `--init`).
+    pub scans: std::ops::Range<usize>,
+}
+
+/// Picks the track id, its first box and the scans to track: the object's span in the log,
+/// from the first scan with its box to the last (a KITTI object enters and leaves the
+/// sequence). Without a track id: "target" when the first scan with boxes has it, else that
+/// scan's first box. With `init`, every scan from the first.
+pub fn track_span(t: &Tracklet, opts: &TrackOptions) -> Result<TrackSpan, TrackError> {
+    track_span_of(t.scans.len(), &t.boxes, opts)
+}
+
+/// [`track_span`] for a log of `scans` scans whose boxes per scan are `boxes` (the streaming
+/// reader's view: its boxes are read at once, the scans one at a time).
+pub fn track_span_of(
+    scans: usize,
+    boxes: &[Vec<TrackBox>],
+    opts: &TrackOptions,
+) -> Result<TrackSpan, TrackError> {
+    if scans == 0 {
+        return Err(TrackError::NoScans);
+    }
+    if let Some(b) = opts.init {
+        let id = opts.track_id.clone().unwrap_or_else(|| "init".into());
+        check_box(&b).map_err(|why| TrackError::BadFirstBox(id.clone(), why))?;
+        return Ok(TrackSpan {
+            track_id: id,
+            first_box: b,
+            scans: 0..scans,
+        });
+    }
+    let per_scan = boxes.iter().take(scans);
+    let id = match &opts.track_id {
+        Some(id) => id.clone(),
+        None => {
+            let first = per_scan
+                .clone()
+                .find(|b| !b.is_empty())
+                .ok_or(TrackError::NoFirstBox)?;
+            first
+                .iter()
+                .find(|b| b.track_id == "target")
+                .or_else(|| first.first())
+                .ok_or(TrackError::NoFirstBox)?
+                .track_id
+                .clone()
+        }
+    };
+    let of_id = |bs: &Vec<TrackBox>| bs.iter().find(|b| b.track_id == id).map(|b| b.bbox);
+    let (start, first) = per_scan
+        .clone()
+        .enumerate()
+        .find_map(|(i, bs)| of_id(bs).map(|b| (i, b)))
+        .ok_or_else(|| TrackError::NoBoxOfTrack(id.clone()))?;
+    let last = per_scan
+        .enumerate()
+        .rev()
+        .find(|(_, bs)| of_id(bs).is_some())
+        .map_or(start, |(i, _)| i);
+    check_box(&first).map_err(|why| TrackError::BadFirstBox(id.clone(), why))?;
+    Ok(TrackSpan {
+        track_id: id,
+        first_box: first,
+        scans: start..last + 1,
+    })
+}
+
+/// Every track id with a box in the log, in order of first appearance (`--all-tracks`).
+pub fn all_track_ids(t: &Tracklet) -> Vec<String> {
+    all_track_ids_of(&t.boxes)
+}
+
+/// [`all_track_ids`] of a log whose boxes per scan are `boxes`.
+pub fn all_track_ids_of(boxes: &[Vec<TrackBox>]) -> Vec<String> {
+    let mut ids: Vec<String> = Vec::new();
+    for b in boxes.iter().flatten() {
+        if !ids.contains(&b.track_id) {
+            ids.push(b.track_id.clone());
+        }
+    }
+    ids
+}
+
+/// Tracks one object through the tracklet with `model` and the default capacities, over its
+/// [`track_span`] (every scan when the object has a box in each, as in the suites).
 pub fn track<D: HostDecoder>(
     model: &D,
     t: &Tracklet,
@@ -271,11 +373,19 @@ pub fn track_with<D: HostDecoder, const P: usize, const N: usize, const S: usize
     t: &Tracklet,
     opts: &TrackOptions,
 ) -> Result<TrackRun, TrackError> {
-    let (track_id, first) = first_box(t, opts)?;
+    let span = track_span(t, opts)?;
     // The host's widest vector unit (the same bits as the baseline kernels).
     let wide = model.wide_at(opts.kernels);
-    let mut stepper = TrackStepper::<D::Wide<'_>, P, N, S>::new(&wide, track_id, first, opts);
-    let frames = t.scans.iter().map(|scan| stepper.step(scan)).collect();
+    let mut stepper =
+        TrackStepper::<D::Wide<'_>, P, N, S>::new(&wide, span.track_id, span.first_box, opts)
+            .from_scan(span.scans.start);
+    let frames = t
+        .scans
+        .get(span.scans.clone())
+        .unwrap_or(&[])
+        .iter()
+        .map(|scan| stepper.step(scan))
+        .collect();
     Ok(stepper.into_run(frames))
 }
 
@@ -288,6 +398,7 @@ pub struct TrackStepper<'m, D: SdfDecoder<64>, const P: usize, const N: usize, c
     track_id: String,
     first: BoundingBox,
     keep_points: bool,
+    first_scan: usize,
     frames: usize,
     seconds: f64,
 }
@@ -317,9 +428,22 @@ impl<'m, D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize>
             track_id,
             first,
             keep_points: opts.keep_points,
+            first_scan: 0,
             frames: 0,
             seconds: 0.0,
         }
+    }
+
+    /// The same stepper, for a track whose first frame is scan `first_scan` of the log (its
+    /// [`TrackSpan`]'s start; the run records it).
+    pub fn from_scan(mut self, first_scan: usize) -> Self {
+        self.first_scan = first_scan;
+        self
+    }
+
+    /// The scan of the track's first frame.
+    pub fn first_scan(&self) -> usize {
+        self.first_scan
     }
 
     /// Tracks the next scan (the first one starts the tracker).
@@ -376,6 +500,7 @@ impl<'m, D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize>
         TrackRun {
             track_id: self.track_id,
             first_box: self.first,
+            first_scan: self.first_scan,
             frames,
             history: self.tracker.history().points().collect(),
             model_scale: self.tracker.model_scale(),
@@ -459,6 +584,7 @@ mod tests {
         TrackRun {
             track_id: "target".into(),
             first_box: car(0.0, 4.0),
+            first_scan: 0,
             frames,
             history: Vec::new(),
             model_scale: 1.0,

@@ -8,10 +8,11 @@
 use crate::pipeline::{TrackRun, TrackedFrame};
 use serde_json::{json, Value};
 
-/// One JSON object per frame and track. A frame with non-finite results is flagged: health
-/// "NonFinite", `non_finite` lists what, and those values are left out (JSON has no NaN).
+/// One JSON object per frame and track: frame `i` of the run, "frame" its scan index
+/// (`first_scan + i`). A frame with non-finite results is flagged: health "NonFinite",
+/// `non_finite` lists what, and those values are left out (JSON has no NaN).
 pub fn frame_json(r: &TrackRun, i: usize) -> Value {
-    frame_record(&r.track_id, i, &r.frames[i])
+    frame_record(&r.track_id, r.first_scan + i, &r.frames[i])
 }
 
 /// The JSON object of frame `frame` of track `track_id` (see [`frame_json`]).

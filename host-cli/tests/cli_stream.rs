@@ -82,7 +82,26 @@ fn same_both_ways(dir: &Path, input: &str, extra: &[&str]) -> String {
     let (wm, wmeta) = messages(&dir.join("w.mcap"));
     assert_eq!(sm.len(), wm.len(), "{extra:?}");
     assert!(sm == wm, "the output messages differ ({extra:?})");
-    assert_eq!(smeta, wmeta);
+    // The metadata agree but for the command line each records.
+    let without_command = |meta: Metadata, flag: &str| -> Metadata {
+        meta.into_iter()
+            .map(|(name, kv)| {
+                let kv = kv
+                    .into_iter()
+                    .filter(|(k, v)| {
+                        let command = name == "sdftrack" && k == "command";
+                        assert!(!command || v.contains(flag), "{v}");
+                        !command
+                    })
+                    .collect();
+                (name, kv)
+            })
+            .collect()
+    };
+    assert_eq!(
+        without_command(smeta, "s.mcap"),
+        without_command(wmeta, "--whole-log")
+    );
     log
 }
 

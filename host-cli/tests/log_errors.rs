@@ -243,19 +243,16 @@ fn unsupported_field_type() {
 
 #[test]
 fn missing_first_boxes() {
+    // An object that enters after the first scan reads, and is tracked from its first box.
     let mut t = tracklet(3);
     t.boxes[0].clear();
     let bytes = write_tracklet_to_vec(&t).unwrap();
-    let err = read(&bytes).unwrap_err();
-    assert_eq!(
-        err,
-        LogError::NoFirstBoxes {
-            topic: "/gt/boxes".into(),
-            log_time: 10
-        }
-    );
-    assert!(err.to_string().contains("first scan"));
-    // A track id that the first scan lacks.
+    let back = read(&bytes).unwrap();
+    assert!(back.boxes[0].is_empty() && !back.boxes[1].is_empty());
+    let span = sdftrack::pipeline::track_span(&back, &sdftrack::pipeline::TrackOptions::default())
+        .unwrap();
+    assert_eq!(span.scans, 1..3);
+    // A track id that no scan has.
     let bytes = write_tracklet_to_vec(&tracklet(2)).unwrap();
     let opts = ReadOptions {
         track_id: Some("zz".into()),

@@ -6,16 +6,21 @@
 use sdftrack::core::geometry::{BoundingBox, Pose};
 use sdftrack::core::rng::SplitMix64;
 use sdftrack::log::{
-    boxes_json, point_cloud_json, read_tracklet, read_tracklet_file, write_tracklet_to_vec,
-    LogError, LogReader, LogWriter, ReadOptions, Scan, TrackBox, Tracklet, GT_BOX_COLOR,
-    OBJECT_FRAME, POINT_CLOUD_NAME, POINT_CLOUD_SCHEMA, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA,
-    TOPIC_GT_BOXES, TOPIC_GT_SHAPE, TOPIC_POINTS,
+    boxes_json, point_cloud_json, read_tracklet, read_tracklet_file, write_tracklet_to_vec_with,
+    Compression, LogError, LogReader, LogWriter, ReadOptions, Scan, TrackBox, Tracklet,
+    GT_BOX_COLOR, OBJECT_FRAME, POINT_CLOUD_NAME, POINT_CLOUD_SCHEMA, SCENE_UPDATE_NAME,
+    SCENE_UPDATE_SCHEMA, TOPIC_GT_BOXES, TOPIC_GT_SHAPE, TOPIC_POINTS,
 };
 use std::collections::BTreeMap;
 use std::mem::discriminant;
 
 mod common;
 use common::{recompress, zstd};
+
+/// An uncompressed log of `t`: the input of `recompress`, and bytes a test can damage.
+fn write_tracklet_to_vec(t: &Tracklet) -> Result<Vec<u8>, LogError> {
+    write_tracklet_to_vec_with(t, Compression::None)
+}
 
 /// `n` scans of `points` random points, two tracks boxed in every scan, a true shape and
 /// metadata; times strictly increasing unless `times` is given.
@@ -198,6 +203,14 @@ fn our_logs_are_read_from_the_index_as_the_in_memory_reader_reads_them() {
     let rest = r.into_tracklet().unwrap();
     assert_eq!(rest.scans, t.scans[3..]);
     assert_eq!(rest.boxes, t.boxes[3..]);
+    // Our zstd (the default) and lz4 chunks, from the index too.
+    for c in [Compression::Zstd, Compression::Lz4] {
+        let packed = write_tracklet_to_vec_with(&t, c).unwrap();
+        assert!(packed.len() < bytes.len() / 2, "{c}: {}", packed.len());
+        let (back, indexed) = both(&packed, &ReadOptions::default());
+        assert_eq!(back.unwrap(), t, "{c}");
+        assert_eq!(indexed, Some(true), "{c}");
+    }
 }
 
 #[test]
@@ -236,6 +249,20 @@ fn every_layout_of_a_log_reads_the_same() {
     }
     // zstd chunks, no summary (as a compressing recorder writes them).
     let packed = recompress(&write_tracklet_to_vec(&t).unwrap(), "zstd", zstd);
+    let (back, used_index) = both(&packed, &ReadOptions::default());
+    assert_eq!((back.unwrap(), used_index), (t.clone(), Some(false)));
+    // lz4 frames of linked blocks with checksums, as other writers make them.
+    let packed = recompress(&write_tracklet_to_vec(&t).unwrap(), "lz4", |r| {
+        use lz4_flex::frame::{BlockMode, FrameEncoder, FrameInfo};
+        use std::io::Write;
+        let mut info = FrameInfo::new();
+        info.block_mode = BlockMode::Linked;
+        info.block_checksums = true;
+        info.content_checksum = true;
+        let mut e = FrameEncoder::with_frame_info(info, Vec::new());
+        e.write_all(r).unwrap();
+        e.finish().unwrap()
+    });
     let (back, used_index) = both(&packed, &ReadOptions::default());
     assert_eq!((back.unwrap(), used_index), (t, Some(false)));
 }

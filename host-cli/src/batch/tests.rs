@@ -116,6 +116,7 @@ fn a_result_file_reads_back_to_the_same_bits() {
     let code: Vec<f32> = (0..64).map(|i| (i as f32 * 0.37).sin() / 3.0).collect();
     let xs = [1.0f32 / 3.0, 12.345_679, f32::NAN, -0.1];
     let run = TrackRun {
+        first_scan: 0,
         track_id: "car".into(),
         first_box: BoundingBox::new(Pose::new(1.0 / 3.0, 2.0, 0.7, 0.1), 4.1, 1.7, 1.4),
         frames: xs.iter().map(|&x| frame(x, code.clone())).collect(),
@@ -186,6 +187,7 @@ fn status_tells_a_finished_entry_from_another_entrys_or_settings_file() {
     let settings = Settings::default();
     assert_eq!(status(&entry, out, &settings, 1), Status::Pending);
     let run = TrackRun {
+        first_scan: 0,
         track_id: "target".into(),
         first_box: BoundingBox::new(Pose::default(), 4.0, 2.0, 1.5),
         frames: vec![frame(0.0, vec![0.0; 64])],

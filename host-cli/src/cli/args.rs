@@ -27,6 +27,9 @@ pub enum Command {
     Train(TrainArgs),
     /// Track an object through an MCAP log and write the results as MCAP (and JSON).
     Track(TrackArgs),
+    /// Convert a dataset into an MCAP tracklet log (`import kitti`).
+    #[command(subcommand)]
+    Import(ImportCommand),
     /// Score every configuration of the paper's tables on a suite.
     Eval(EvalArgs),
     /// Export a shape of the model as a mesh (PLY/OBJ), or a contact sheet of shapes.
@@ -39,6 +42,48 @@ pub enum Command {
     Bench(BenchArgs),
     /// Track every tracklet of a manifest (or one shard of it) into a folder, resumably.
     Batch(BatchArgs),
+}
+
+/// Chunk compression of the logs a command writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum CompressionArg {
+    /// zstd (the default; every MCAP reader takes it).
+    Zstd,
+    /// lz4 (faster to write and read, larger).
+    Lz4,
+    /// Uncompressed chunks.
+    None,
+}
+
+impl CompressionArg {
+    /// The log module's setting.
+    pub fn get(self) -> sdftrack::log::Compression {
+        use sdftrack::log::Compression;
+        match self {
+            CompressionArg::Zstd => Compression::Zstd,
+            CompressionArg::Lz4 => Compression::Lz4,
+            CompressionArg::None => Compression::None,
+        }
+    }
+}
+
+/// Which ROS 2 distribution's message layouts `--ros2` writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Ros2DistroArg {
+    /// Jazzy, Iron, Kilted, Rolling.
+    Jazzy,
+    /// Humble (and older).
+    Humble,
+}
+
+impl Ros2DistroArg {
+    /// The log module's setting.
+    pub fn get(self) -> sdftrack::log::Ros2Distro {
+        match self {
+            Ros2DistroArg::Jazzy => sdftrack::log::Ros2Distro::Jazzy,
+            Ros2DistroArg::Humble => sdftrack::log::Ros2Distro::Humble,
+        }
+    }
 }
 
 /// Which solver preset.
@@ -107,6 +152,9 @@ pub struct DemoArgs {
     /// Frames to simulate.
     #[arg(long, default_value_t = 60)]
     pub frames: usize,
+    /// Chunk compression of demo.mcap.
+    #[arg(long, value_enum, default_value_t = CompressionArg::Zstd)]
+    pub compression: CompressionArg,
 }
 
 /// The benchmark suites.
@@ -153,6 +201,9 @@ pub struct SimulateArgs {
     /// Beam pattern of the background scans: estimated from each scan, or a named sensor.
     #[arg(long, value_enum, default_value_t = SensorName::Auto)]
     pub sensor: SensorName,
+    /// Chunk compression of the tracklet logs.
+    #[arg(long, value_enum, default_value_t = CompressionArg::Zstd)]
+    pub compression: CompressionArg,
 }
 
 /// The beam pattern of real background scans.
@@ -204,10 +255,11 @@ pub struct TrackArgs {
     /// Per-frame results as JSON lines into this file ("-" for stdout).
     #[arg(long)]
     pub json: Option<PathBuf>,
-    /// Track this id (default: "target", else the first box of the first scan).
+    /// Track this id, from its first box to its last (default: "target", else the first box
+    /// of the first scan with boxes).
     #[arg(long)]
     pub track_id: Option<String>,
-    /// Track every id that has a box in the first scan.
+    /// Track every id that has a box in the log, each from its first box to its last.
     #[arg(long, conflicts_with_all = ["track_id", "init"])]
     pub all_tracks: bool,
     /// First box by hand: x,y,z,yaw,l,w,h (metres, radians).
@@ -222,8 +274,8 @@ pub struct TrackArgs {
     /// Copy the input scans and ground-truth boxes into the output.
     #[arg(long)]
     pub copy_inputs: bool,
-    /// Refuse to start when the output log would be larger than this (MB, estimated before
-    /// tracking; each track's shape mesh, written whenever its code changes, dominates).
+    /// Refuse to start when the output log would be larger than this (MB, uncompressed,
+    /// estimated before tracking; each track's shape meshes dominate).
     #[arg(long, default_value_t = 8192)]
     pub max_output_mb: u64,
     /// Read the whole log into memory before tracking, each id tracked in turn (the reference
@@ -231,6 +283,21 @@ pub struct TrackArgs {
     /// chunk index; both give the same results.
     #[arg(long)]
     pub whole_log: bool,
+    /// Chunk compression of the output log.
+    #[arg(long, value_enum, default_value_t = CompressionArg::Zstd)]
+    pub compression: CompressionArg,
+    /// Write a new shape mesh when the surface has moved more than this since the last one
+    /// (model units: the box's longest side is 0.88; 0 = whenever the code changes). The
+    /// first and last frames of a track always get one.
+    #[arg(long, default_value_t = sdftrack::shape_log::DEFAULT_MESH_THRESHOLD, value_parser = parse_threshold)]
+    pub mesh_threshold: f32,
+    /// Also write ROS 2 messages for RViz2: `/sdftrack/markers`
+    /// (visualization_msgs/msg/MarkerArray: boxes and shapes) and `/tf` (each object's frame).
+    #[arg(long)]
+    pub ros2: bool,
+    /// The ROS 2 distribution whose Marker layout `--ros2` writes.
+    #[arg(long, value_enum, default_value_t = Ros2DistroArg::Jazzy, requires = "ros2")]
+    pub ros2_distro: Ros2DistroArg,
     #[command(flatten)]
     pub tracker: TrackerArgs,
 }
@@ -261,6 +328,36 @@ pub struct BatchArgs {
     pub boxes_topic: Option<String>,
     #[command(flatten)]
     pub tracker: TrackerArgs,
+}
+
+/// `sdftrack import`.
+#[derive(Debug, Subcommand)]
+pub enum ImportCommand {
+    /// One sequence of the KITTI tracking benchmark: scans and every labelled box.
+    Kitti(KittiArgs),
+}
+
+/// `sdftrack import kitti`.
+#[derive(Debug, Args)]
+pub struct KittiArgs {
+    /// The KITTI tracking folder: holds velodyne/, label_02/, calib/ (and oxts/), or a
+    /// training/ folder that does.
+    pub root: PathBuf,
+    /// The sequence, e.g. 0019 (or 19).
+    #[arg(long)]
+    pub seq: String,
+    /// Output MCAP log.
+    #[arg(long, short)]
+    pub output: PathBuf,
+    /// Only these classes (comma separated, e.g. Car,Van; default all but DontCare).
+    #[arg(long, value_delimiter = ',')]
+    pub classes: Vec<String>,
+    /// Keep every scan in its own Velodyne frame even when oxts/SEQ.txt gives ego poses.
+    #[arg(long)]
+    pub sensor_frame: bool,
+    /// Chunk compression of the log.
+    #[arg(long, value_enum, default_value_t = CompressionArg::Zstd)]
+    pub compression: CompressionArg,
 }
 
 /// `sdftrack eval`.
@@ -399,6 +496,13 @@ pub struct BenchArgs {
     /// A model file instead of the shipped one.
     #[arg(long)]
     pub model: Option<PathBuf>,
+}
+
+fn parse_threshold(s: &str) -> Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        _ => Err("expected a number >= 0 (model units)".into()),
+    }
 }
 
 fn parse_resolution(s: &str) -> Result<usize, String> {

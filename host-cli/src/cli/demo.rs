@@ -3,11 +3,12 @@
 use super::args::DemoArgs;
 use super::output::Staged;
 use super::shape_cmds::load_model;
-use super::track_cmd::write_output;
+use super::track_cmd::{write_output, OutputOptions, Provenance};
 use anyhow::Context;
 use sdftrack::log::LogWriter;
 use sdftrack::pipeline::{ground_truth, track, TrackOptions};
 use sdftrack::plot::{bev_scan, colors};
+use sdftrack::shape_log::DEFAULT_MESH_THRESHOLD;
 use sdftrack::sim::{simulate, suite, SuiteKind};
 use sdftrack_core::metrics::TrackingMetrics;
 use sdftrack_core::track::TrackerConfig;
@@ -60,14 +61,38 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     let png = a.out.join("demo.png");
     // Both files or neither, never over a link or special file.
     let staged = Staged::prepare(&[], &[("--out", &mcap), ("--out", &png)])?;
+    let out = OutputOptions {
+        copy_inputs: true,
+        compression: a.compression.get(),
+        ros2: None,
+        mesh_threshold: DEFAULT_MESH_THRESHOLD,
+    };
+    let prov = Provenance {
+        input: format!(
+            "simulated demo tracklet (seed {}, {} frames)",
+            a.seed, spec.frames
+        ),
+        input_file: None,
+        model: "shipped f32 model".into(),
+        model_crc32: crc,
+        settings: [
+            ("seed", a.seed.to_string()),
+            ("frames", spec.frames.to_string()),
+            ("preset", "fast".to_string()),
+            ("compression", out.compression.name().to_string()),
+            ("mesh_threshold", DEFAULT_MESH_THRESHOLD.to_string()),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect(),
+    };
     write_output(
-        LogWriter::to_file(staged.file(0)?, &mcap)?,
-        true,
-        "simulated demo tracklet",
+        LogWriter::to_file_with(staged.file(0)?, &mcap, out.compression)?,
+        &out,
         &log,
         std::slice::from_ref(&run),
         &*model,
-        crc,
+        &prov,
         &config,
     )?;
     let last = log.scans.len() - 1;

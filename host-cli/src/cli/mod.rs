@@ -4,6 +4,7 @@ mod args;
 mod batch_cmd;
 mod demo;
 mod eval_cmd;
+mod import_cmd;
 mod progress;
 mod shape_cmds;
 mod simulate;
@@ -31,6 +32,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Simulate(a) => simulate::run(a),
         Command::Train(a) => train_cmd::run(a),
         Command::Track(a) => track_cmd::run(a),
+        Command::Import(args::ImportCommand::Kitti(a)) => import_cmd::kitti(a),
         Command::Eval(a) => eval_cmd::run(a),
         Command::Mesh(a) => shape_cmds::mesh(a),
         Command::ShapeEval(a) => shape_cmds::shape_eval(a),

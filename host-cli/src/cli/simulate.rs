@@ -33,6 +33,7 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
             pattern,
             ..LidarConfig::default()
         },
+        compression: a.compression.get(),
     };
     let start = std::time::Instant::now();
     let pb = bar(0, "simulating");
@@ -80,7 +81,7 @@ fn run_real(a: SimulateArgs) -> anyhow::Result<()> {
     );
     let start = std::time::Instant::now();
     let pb = bar(specs.len() as u64, "simulating");
-    let index = run_simulate_real(&a.out, &specs, a.seed, |done, _| {
+    let index = run_simulate_real(&a.out, &specs, a.seed, a.compression.get(), |done, _| {
         pb.set_position(done as u64);
     })?;
     pb.finish_and_clear();
@@ -101,10 +102,16 @@ fn run_real(a: SimulateArgs) -> anyhow::Result<()> {
 fn run_v2(a: SimulateArgs) -> anyhow::Result<()> {
     let start = std::time::Instant::now();
     let pb = bar(0, "simulating suite v2");
-    let (index, notes) = sdftrack::sim::run_simulate_v2(&a.out, a.seed, &a.scans, |done, total| {
-        pb.set_length(total as u64);
-        pb.set_position(done as u64);
-    })
+    let (index, notes) = sdftrack::sim::run_simulate_v2(
+        &a.out,
+        a.seed,
+        &a.scans,
+        a.compression.get(),
+        |done, total| {
+            pb.set_length(total as u64);
+            pb.set_position(done as u64);
+        },
+    )
     .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
     for n in notes {

@@ -35,7 +35,8 @@ pub enum LogError {
         /// The type as the message states it.
         ty: String,
     },
-    /// The first scan has no box, so there is nothing to start tracking from.
+    /// No scan has a box (of the requested track), so there is nothing to start tracking
+    /// from.
     NoFirstBoxes {
         /// The box topic searched ("" when there is no box channel).
         topic: String,
@@ -136,7 +137,7 @@ impl LogError {
                 } else {
                     write!(
                         f,
-                        "no boxes for the first scan (log time {log_time}) on {topic}"
+                        "no boxes on {topic} for the first scan (log time {log_time}) or any later one"
                     )
                 }
             }

@@ -24,6 +24,7 @@ mod packed;
 mod pointcloud2;
 mod reader;
 mod records;
+mod ros2;
 mod scene;
 mod stream;
 mod temp;
@@ -38,14 +39,19 @@ pub use pointcloud2::{
     encode_pointcloud2, Pc2Field, Pc2Layout, POINT_CLOUD2_NAME, POINT_CLOUD2_SCHEMA,
 };
 pub use reader::{first_box, read_tracklet, read_tracklet_file, ReadOptions};
+pub use ros2::{
+    encode_marker_array, encode_tf_message, marker_array_schema, tf_message_schema, Marker,
+    MarkerKind, Ros2Distro, Transform, MARKER_ARRAY_NAME, TF_MESSAGE_NAME,
+};
 pub use scene::quaternion_yaw;
 pub use stream::LogReader;
 pub use temp::{TempFiles, TempFilesGuard};
 pub use types::{Scan, TrackBox, Tracklet};
 pub use writer::{
-    boxes_json, indexed_mesh_json, point_cloud_json, timestamp_json, triangle_mesh_json,
-    write_tracklet_file, write_tracklet_file_with, write_tracklet_to_vec,
-    write_tracklet_to_vec_with, yaw_quaternion, LogWriter, GT_BOX_COLOR, OBJECT_FRAME,
-    POINT_CLOUD_NAME, POINT_CLOUD_SCHEMA, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, TOPIC_GT_BOXES,
-    TOPIC_GT_SHAPE, TOPIC_POINTS,
+    boxes_json, frame_transform_json, indexed_mesh_json, labelled_boxes_json, point_cloud_json,
+    timestamp_json, triangle_mesh_json, write_tracklet_file, write_tracklet_file_with,
+    write_tracklet_to_vec, write_tracklet_to_vec_with, yaw_quaternion, LogWriter,
+    FRAME_TRANSFORM_NAME, FRAME_TRANSFORM_SCHEMA, GT_BOX_COLOR, OBJECT_FRAME, POINT_CLOUD_NAME,
+    POINT_CLOUD_SCHEMA, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, TOPIC_GT_BOXES, TOPIC_GT_SHAPE,
+    TOPIC_POINTS,
 };

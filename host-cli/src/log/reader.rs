@@ -390,7 +390,7 @@ pub(crate) type ShapeAndBoxes = (Option<Vec<[f32; 3]>>, Vec<Vec<TrackBox>>);
 /// The true shape: an object-frame cloud other than the scans, /gt/shape preferred. Boxes:
 /// `boxes_topic`, else the only SceneUpdate channel with cubes; a box message belongs to the
 /// scan with the same log time (the first scan wins if two share a time). When the file has
-/// box channels (or `boxes_topic` is given), the first scan must have a box (of `track_id`,
+/// box channels (or `boxes_topic` is given), some scan must have a box (of `track_id`,
 /// when given); a file with no box channel at all reads with empty boxes.
 pub(crate) fn read_shape_and_boxes(
     c: &Catalog,
@@ -492,8 +492,10 @@ pub(crate) fn read_shape_and_boxes(
                 }));
             }
         }
-        if let (Some(&first), Some(first_boxes)) = (scan_times.first(), boxes.first()) {
-            if first_boxes.is_empty() {
+        // An object may enter the log after its first scan (KITTI): tracking starts at its
+        // first box. A box channel without a single box (of the track) is an error.
+        if let Some(&first) = scan_times.first() {
+            if boxes.iter().all(|b| b.is_empty()) {
                 return Err(LogError::NoFirstBoxes {
                     topic: match &opts.track_id {
                         Some(t) => format!("{box_topic} (track id {t})"),
@@ -514,7 +516,7 @@ pub(crate) fn read_shape_and_boxes(
 /// Scans: `points_topic`, else the only point-cloud channel (a cloud in frame "object", the
 /// true shape, is not a candidate). Boxes: `boxes_topic`, else the only SceneUpdate channel
 /// with cubes; a box message belongs to the scan with the same log time. When the file has box
-/// channels (or `boxes_topic` is given), the first scan must have a box (of `track_id`, when
+/// channels (or `boxes_topic` is given), some scan must have a box (of `track_id`, when
 /// given); a file with no box channel at all reads with empty boxes (the caller then needs
 /// `--init`).
 pub fn read_tracklet(bytes: &[u8], opts: &ReadOptions) -> Result<Tracklet, LogError> {

@@ -10,6 +10,10 @@
 use super::compression::Compression;
 use super::error::LogError;
 use super::pointcloud2::{POINT_CLOUD2_NAME, POINT_CLOUD2_SCHEMA};
+use super::ros2::{
+    encode_marker_array, encode_tf_message, marker_array_schema, tf_message_schema, Marker,
+    Ros2Distro, Transform, MARKER_ARRAY_NAME, TF_MESSAGE_NAME,
+};
 use super::temp::TempFiles;
 use super::types::{Scan, TrackBox, Tracklet};
 use base64::Engine;
@@ -25,6 +29,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 pub const POINT_CLOUD_SCHEMA: &str = include_str!("schemas/PointCloud.json");
 /// `foxglove.SceneUpdate` JSON schema (byte-identical copy of the Foxglove file).
 pub const SCENE_UPDATE_SCHEMA: &str = include_str!("schemas/SceneUpdate.json");
+/// `foxglove.FrameTransform` JSON schema (byte-identical copy of the Foxglove file).
+pub const FRAME_TRANSFORM_SCHEMA: &str = include_str!("schemas/FrameTransform.json");
+/// Schema name of Foxglove frame transforms.
+pub const FRAME_TRANSFORM_NAME: &str = "foxglove.FrameTransform";
 /// Schema name of Foxglove point clouds.
 pub const POINT_CLOUD_NAME: &str = "foxglove.PointCloud";
 /// Schema name of Foxglove scene updates.
@@ -214,10 +222,31 @@ pub fn point_cloud_json(time_ns: u64, frame_id: &str, points: &[[f32; 3]]) -> Va
 
 /// The JSON of a `foxglove.SceneUpdate` with one cube entity per box.
 pub fn boxes_json(time_ns: u64, frame_id: &str, boxes: &[TrackBox], color: [f32; 4]) -> Value {
+    labelled_boxes_json(time_ns, frame_id, boxes, &[], &[], color)
+}
+
+/// [`boxes_json`] with key/value `metadata` per box (same index; missing = none) and the
+/// entities of `deleted` ids removed (a track that ended).
+pub fn labelled_boxes_json(
+    time_ns: u64,
+    frame_id: &str,
+    boxes: &[TrackBox],
+    metadata: &[Vec<(String, String)>],
+    deleted: &[String],
+    color: [f32; 4],
+) -> Value {
     let entities: Vec<Value> = boxes
         .iter()
-        .map(|b| {
+        .enumerate()
+        .map(|(i, b)| {
             let mut e = entity_json(time_ns, frame_id, &b.track_id);
+            if let Some(kv) = metadata.get(i).filter(|kv| !kv.is_empty()) {
+                let list: Vec<Value> = kv
+                    .iter()
+                    .map(|(k, v)| json!({ "key": k, "value": v }))
+                    .collect();
+                e.insert("metadata".into(), Value::Array(list));
+            }
             e.insert(
                 "cubes".into(),
                 json!([{
@@ -229,7 +258,24 @@ pub fn boxes_json(time_ns: u64, frame_id: &str, boxes: &[TrackBox], color: [f32;
             Value::Object(e)
         })
         .collect();
-    json!({ "deletions": [], "entities": entities })
+    // type 0: the entity with this id.
+    let deletions: Vec<Value> = deleted
+        .iter()
+        .map(|id| json!({ "timestamp": timestamp_json(time_ns), "type": 0, "id": id }))
+        .collect();
+    json!({ "deletions": deletions, "entities": entities })
+}
+
+/// The JSON of a `foxglove.FrameTransform`: `child`'s origin and yaw (`pose`) in `parent`.
+pub fn frame_transform_json(time_ns: u64, parent: &str, child: &str, pose: &Pose) -> Value {
+    let q = yaw_quaternion(pose.yaw);
+    json!({
+        "timestamp": timestamp_json(time_ns),
+        "parent_frame_id": parent,
+        "child_frame_id": child,
+        "translation": { "x": pose.x, "y": pose.y, "z": pose.z },
+        "rotation": { "x": q[0], "y": q[1], "z": q[2], "w": q[3] },
+    })
 }
 
 /// The JSON of a `foxglove.SceneUpdate` with one entity holding one triangle list.
@@ -268,6 +314,10 @@ fn mesh_coordinate(v: f32) -> f64 {
 /// The JSON of a `foxglove.SceneUpdate` with one entity holding one indexed triangle list:
 /// each vertex once in `points`, three `indices` per triangle. Several times smaller than
 /// [`triangle_mesh_json`], where every triangle repeats its corners.
+///
+/// `frame_locked`: the entity follows `frame_id` as that frame moves (a mesh in an object's
+/// own frame, written once and carried along by the frame's transforms).
+#[allow(clippy::too_many_arguments)]
 pub fn indexed_mesh_json(
     time_ns: u64,
     frame_id: &str,
@@ -276,6 +326,7 @@ pub fn indexed_mesh_json(
     vertices: &[[f32; 3]],
     triangles: &[[u32; 3]],
     color: [f32; 4],
+    frame_locked: bool,
 ) -> Value {
     let points: Vec<Value> = vertices
         .iter()
@@ -289,6 +340,7 @@ pub fn indexed_mesh_json(
         .collect();
     let indices: Vec<u32> = triangles.iter().flatten().copied().collect();
     let mut e = entity_json(time_ns, frame_id, entity_id);
+    e.insert("frame_locked".into(), json!(frame_locked));
     e.insert(
         "triangles".into(),
         json!([{
@@ -572,7 +624,7 @@ impl LogWriter {
 
     /// Writes a `foxglove.SceneUpdate` with one indexed `TriangleListPrimitive` (see
     /// [`indexed_mesh_json`]): object-frame `vertices`, `triangles` indexing them, placed by
-    /// `pose`. Fails on an index outside `vertices`.
+    /// `pose`, following `frame_id` when `frame_locked`. Fails on an index outside `vertices`.
     #[allow(clippy::too_many_arguments)]
     pub fn indexed_mesh(
         &mut self,
@@ -584,6 +636,7 @@ impl LogWriter {
         vertices: &[[f32; 3]],
         triangles: &[[u32; 3]],
         color: [f32; 4],
+        frame_locked: bool,
     ) -> Result<(), LogError> {
         if let Some(t) = triangles
             .iter()
@@ -600,9 +653,92 @@ impl LogWriter {
             return Err(self.located(e));
         }
         let v = indexed_mesh_json(
-            time_ns, frame_id, entity_id, &pose, vertices, triangles, color,
+            time_ns,
+            frame_id,
+            entity_id,
+            &pose,
+            vertices,
+            triangles,
+            color,
+            frame_locked,
         );
         self.json_message(topic, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, time_ns, &v)
+    }
+
+    /// Writes a `foxglove.SceneUpdate` of boxes with per-box key/value metadata and the
+    /// entities of `deleted` ids removed (see [`labelled_boxes_json`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn labelled_boxes(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        frame_id: &str,
+        boxes: &[TrackBox],
+        metadata: &[Vec<(String, String)>],
+        deleted: &[String],
+        color: [f32; 4],
+    ) -> Result<(), LogError> {
+        let v = labelled_boxes_json(time_ns, frame_id, boxes, metadata, deleted, color);
+        self.json_message(topic, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, time_ns, &v)
+    }
+
+    /// Writes a `foxglove.FrameTransform`: `child`'s origin and yaw in `parent`.
+    pub fn frame_transform(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        parent: &str,
+        child: &str,
+        pose: &Pose,
+    ) -> Result<(), LogError> {
+        let v = frame_transform_json(time_ns, parent, child, pose);
+        self.json_message(
+            topic,
+            FRAME_TRANSFORM_NAME,
+            FRAME_TRANSFORM_SCHEMA,
+            time_ns,
+            &v,
+        )
+    }
+
+    /// Writes a CDR `visualization_msgs/msg/MarkerArray` in `distro`'s layout.
+    pub fn marker_array(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        markers: &[Marker<'_>],
+        distro: Ros2Distro,
+    ) -> Result<(), LogError> {
+        let data = encode_marker_array(time_ns, markers, distro);
+        let schema = marker_array_schema(distro);
+        self.raw_message(
+            topic,
+            MARKER_ARRAY_NAME,
+            "ros2msg",
+            schema.as_bytes(),
+            "cdr",
+            time_ns,
+            &data,
+        )
+    }
+
+    /// Writes a CDR `tf2_msgs/msg/TFMessage`.
+    pub fn tf_message(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        transforms: &[Transform<'_>],
+    ) -> Result<(), LogError> {
+        let data = encode_tf_message(time_ns, transforms);
+        self.raw_message(
+            topic,
+            TF_MESSAGE_NAME,
+            "ros2msg",
+            tf_message_schema().as_bytes(),
+            "cdr",
+            time_ns,
+            &data,
+        )
     }
 
     /// Writes a CDR `sensor_msgs/msg/PointCloud2` (e.g. from [`encode_pointcloud2`]) on a

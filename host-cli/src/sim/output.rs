@@ -3,7 +3,7 @@
 use super::lidar::LidarConfig;
 use super::suite::{simulate_frames, simulate_full, split_by_points, suite};
 use super::suite::{SuiteKind, DIFFICULTY_FRAMES, SIM_METADATA};
-use crate::log::{write_tracklet_file, LogError};
+use crate::log::{write_tracklet_file_with, Compression, LogError};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::fmt;
@@ -15,6 +15,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 pub struct SimOptions {
     /// The LiDAR every tracklet of the suite uses.
     pub lidar: LidarConfig,
+    /// Chunk compression of the tracklet logs.
+    pub compression: Compression,
 }
 
 /// Why a suite could not be written.
@@ -165,7 +167,8 @@ pub fn run_simulate(
                 .insert("difficulty".to_string(), d.name().to_string());
             let file = tracklet_file_name(spec.index);
             let path = out_dir.join(&file);
-            let res = write_tracklet_file(&path, &sim.tracklet).map_err(SimError::Log);
+            let res = write_tracklet_file_with(&path, &sim.tracklet, options.compression)
+                .map_err(SimError::Log);
             let n = done.fetch_add(1, Ordering::SeqCst) + 1;
             progress(n, total);
             res.map_err(|e| (path, e))?;

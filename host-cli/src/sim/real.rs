@@ -22,7 +22,7 @@ use super::suite::{
 };
 use super::target::TargetVehicle;
 use super::trajectory::{Maneuver, Path};
-use crate::log::{write_tracklet_file, LogError, Scan, TrackBox, Tracklet};
+use crate::log::{write_tracklet_file_with, Compression, LogError, Scan, TrackBox, Tracklet};
 use rayon::prelude::*;
 use sdftrack_core::geometry::{wrap_angle, BoundingBox, Pose};
 use sdftrack_core::rng::SplitMix64;
@@ -740,6 +740,7 @@ pub fn run_simulate_real(
     out_dir: &FsPath,
     specs: &[RealSpec],
     seed: u64,
+    compression: Compression,
     progress: impl Fn(usize, usize) + Sync,
 ) -> Result<SuiteIndex, RealError> {
     let created_dir = !out_dir.exists();
@@ -784,8 +785,8 @@ pub fn run_simulate_real(
             meta.insert("difficulty".to_string(), d.name().to_string());
             let class = meta.get("class").cloned().unwrap_or_default();
             let file = tracklet_file_name(spec.index);
-            let res =
-                write_tracklet_file(out_dir.join(&file), &sim.tracklet).map_err(RealError::Log);
+            let res = write_tracklet_file_with(out_dir.join(&file), &sim.tracklet, compression)
+                .map_err(RealError::Log);
             progress(done.fetch_add(1, Ordering::SeqCst) + 1, total);
             res?;
             Ok(SuiteEntry {

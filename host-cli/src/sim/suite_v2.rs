@@ -19,7 +19,7 @@ use super::suite::{
     simulate_frames, split_by_points, suite, SimTracklet, SuiteKind, TargetSource, TrackletSpec,
     DIFFICULTY_FRAMES, SIM_METADATA,
 };
-use crate::log::write_tracklet_file;
+use crate::log::{write_tracklet_file_with, Compression};
 use rayon::prelude::*;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -159,6 +159,7 @@ pub fn run_simulate_v2(
     out_dir: &Path,
     seed: u64,
     scans_dir: &Path,
+    compression: Compression,
     progress: impl Fn(usize, usize) + Sync,
 ) -> Result<(SuiteIndex, Vec<String>), String> {
     let (backgrounds, notes) = load_scan_list(scans_dir)?;
@@ -212,7 +213,7 @@ pub fn run_simulate_v2(
                 let get = |k: &str| meta.get(k).cloned().unwrap_or_default();
                 let (class, source) = (get("class"), get("shape_source"));
                 let file = tracklet_file_name(i);
-                write_tracklet_file(out_dir.join(&file), &sim.tracklet)
+                write_tracklet_file_with(out_dir.join(&file), &sim.tracklet, compression)
                     .map_err(|e| format!("{}: {e}", out_dir.join(&file).display()))?;
                 progress(done.fetch_add(1, Ordering::SeqCst) + 1, total);
                 Ok(SuiteEntry {
