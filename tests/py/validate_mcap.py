@@ -1,15 +1,20 @@
 #!/usr/bin/env python3
 """Independent check of MCAP files written by sdftrack.
 
-Usage: python3 tests/py/validate_mcap.py [--schemas DIR] FILE...
+Usage: python3 tests/py/validate_mcap.py [--schemas DIR] [--compression NAME] FILE...
 
-For each file, with the PyPI packages `mcap` and `jsonschema`:
+For each file, with the PyPI packages `mcap`, `jsonschema` and `mcap-ros2-support` (the
+latter two only when the files need them; lz4 and zstd chunks need `lz4` and `zstandard`):
   * reads it through the summary (make_reader(f, validate_crcs=True), iter_messages), which
     checks every chunk CRC, and again linearly (StreamReader, validate_crcs=True), which also
     checks the data-section CRC; both must see the same messages;
   * decodes every JSON message and validates it against its channel's schema as stored in the
     file and, when a schema directory is in use, against the file of that name there
-    (foxglove.PointCloud -> DIR/PointCloud.json).
+    (foxglove.PointCloud -> DIR/PointCloud.json);
+  * decodes every CDR message against its `ros2msg` schema with `mcap-ros2-support` and checks
+    what sdftrack writes: MarkerArray markers (CUBE with a positive size, TRIANGLE_LIST in a
+    locked frame with whole triangles, DELETE), TFMessage transforms (unit quaternions);
+  * with --compression, requires every chunk to use it ("none" = uncompressed).
 The schema directory defaults to ../shared/schemas/foxglove relative to the repository root,
 when it exists. Prints "FILE: N messages on K channels valid" per file; exits 1 on any failure.
 """
@@ -50,20 +55,74 @@ def first_error(validator, instance):
     return f"{path}: {best.message}"
 
 
-def validate_file(path, schema_dir):
+def check_ros2(where, schema, message):
+    """Decodes a CDR message against its schema; checks the messages sdftrack writes."""
+    try:
+        from mcap_ros2.decoder import DecoderFactory
+    except ImportError as e:
+        raise Invalid(f"{where}: CDR message, but no mcap-ros2-support to decode it ({e})")
+    decoder = DecoderFactory().decoder_for("cdr", schema)
+    if decoder is None:
+        raise Invalid(f"{where}: no CDR decoder for schema {schema.name}")
+    try:
+        msg = decoder(message.data)
+    except Exception as e:
+        raise Invalid(f"{where}: CDR does not decode as {schema.name}: {type(e).__name__}: {e}")
+    if schema.name == "visualization_msgs/msg/MarkerArray":
+        if not msg.markers:
+            raise Invalid(f"{where}: empty MarkerArray")
+        for m in msg.markers:
+            at = f"{where}: marker {m.ns}/{m.id}"
+            if m.action == 2:
+                continue
+            if m.action != 0:
+                raise Invalid(f"{at}: action {m.action}")
+            q = m.pose.orientation
+            if abs(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w - 1.0) > 1e-6:
+                raise Invalid(f"{at}: orientation is not a unit quaternion")
+            if m.type == 1:
+                if not (m.scale.x > 0 and m.scale.y > 0 and m.scale.z > 0):
+                    raise Invalid(f"{at}: cube of size {m.scale}")
+            elif m.type == 11:
+                if not m.points or len(m.points) % 3 != 0:
+                    raise Invalid(f"{at}: {len(m.points)} triangle corners")
+                if not m.frame_locked:
+                    raise Invalid(f"{at}: a shape in an object frame must be frame_locked")
+            else:
+                raise Invalid(f"{at}: type {m.type}, sdftrack writes CUBE (1) and TRIANGLE_LIST (11)")
+            if m.header.stamp.sec * 10**9 + m.header.stamp.nanosec != message.log_time:
+                raise Invalid(f"{at}: stamp differs from the log time")
+    elif schema.name == "tf2_msgs/msg/TFMessage":
+        for t in msg.transforms:
+            q = t.transform.rotation
+            if abs(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w - 1.0) > 1e-6:
+                raise Invalid(f"{where}: transform {t.child_frame_id} has no unit quaternion")
+    return schema.name
+
+
+def validate_file(path, schema_dir, compression=None):
     stored = {}  # schema id -> validator from the file
     external = {}  # schema name -> validator from schema_dir
     channels = set()
     count = 0
     non_json = 0
+    cdr = {}
     seen = []
     with open(path, "rb") as f:
         reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        used = sorted({c.compression or "none" for c in summary.chunk_indexes}) if summary else []
+        if compression is not None and used != [compression]:
+            raise Invalid(f"chunks are {used or 'absent'}, expected {compression}")
         for schema, channel, message in reader.iter_messages():
             count += 1
             channels.add(channel.id)
             seen.append((channel.id, message.log_time, message.sequence))
             where = f"{channel.topic} at log time {message.log_time}"
+            if channel.message_encoding == "cdr" and schema is not None and schema.encoding == "ros2msg":
+                name = check_ros2(where, schema, message)
+                cdr[name] = cdr.get(name, 0) + 1
+                continue
             if channel.message_encoding != "json":
                 non_json += 1
                 continue
@@ -103,13 +162,17 @@ def validate_file(path, schema_dir):
         raise Invalid(
             f"the summary-indexed read saw {len(seen)} messages, the linear read {len(linear)}"
         )
-    extra = f", {non_json} not JSON (not schema-checked)" if non_json else ""
-    return f"{count} messages on {len(channels)} channels valid ({metadata} metadata records{extra})"
+    extra = f", {non_json} neither JSON nor CDR (not checked)" if non_json else ""
+    if cdr:
+        extra += ", CDR decoded: " + ", ".join(f"{n} {k}" for k, n in sorted(cdr.items()))
+    chunks = "/".join(used) or "no"
+    return f"{count} messages on {len(channels)} channels valid, {chunks} chunks ({metadata} metadata records{extra})"
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--schemas", metavar="DIR", help="directory of Foxglove JSON schemas")
+    ap.add_argument("--compression", metavar="NAME", help="require every chunk to use it (none, zstd, lz4)")
     ap.add_argument("files", nargs="+", metavar="FILE")
     args = ap.parse_args()
     schema_dir = args.schemas
@@ -125,7 +188,7 @@ def main():
     failed = False
     for path in args.files:
         try:
-            print(f"{path}: {validate_file(path, schema_dir)}")
+            print(f"{path}: {validate_file(path, schema_dir, args.compression)}")
         except Invalid as e:
             failed = True
             print(f"{path}: INVALID: {e}")

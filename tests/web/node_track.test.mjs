@@ -144,3 +144,31 @@ test('bad input comes back as a message', async () => {
   assert.equal(t.step().index, 0);
   assert.equal(t.ex.sdftrack_free(12345), -1);
 });
+
+// Logs compressed by another writer: the demo rewritten by the Python `mcap` writer with lz4
+// (linked blocks) and zstd chunks must read, and track, exactly as the original does.
+test('lz4 and zstd logs from the Python mcap writer track like the original', async () => {
+  const original = await wasmRun('fast', 'f32', 12);
+  const dir = mkdtempSync(join(tmpdir(), 'sdftrack-py-'));
+  try {
+    for (const compression of ['lz4', 'zstd']) {
+      const out = join(dir, `demo-${compression}.mcap`);
+      const r = spawnSync(
+        'python3',
+        [join(root, 'tests/py/rewrite_mcap.py'), demoPath, out, '--compression', compression],
+        { encoding: 'utf8' },
+      );
+      assert.equal(r.status, 0, `rewrite_mcap.py failed (pip install mcap lz4 zstandard):\n${r.stderr}`);
+      const bytes = readFileSync(out);
+      assert.ok(bytes.includes(Buffer.from(compression)), `${compression} chunks`);
+      const t = await Sdftrack.load(wasmModule);
+      t.configure('fast', 'f32');
+      assert.equal(t.open(bytes), original.t.info().frames);
+      for (let i = 0; i < 12; i++) {
+        assert.equal(hex(t.step().poseBits), hex(original.frames[i].poseBits), `${compression}: frame ${i}`);
+      }
+    }
+  } finally {
+    rmSync(dir, { recursive: true, force: true });
+  }
+});
