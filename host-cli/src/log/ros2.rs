@@ -387,13 +387,14 @@ mod tests {
         assert_eq!(u32_at(&b, 16), 6, "\"world\" and its NUL");
         assert_eq!(&b[20..26], b"world\0");
         // "sdftrack/7": length at 28 (aligned from 26), 11 bytes to 43; the first f64 is
-        // aligned to 8 from the encapsulation's end: offset 48 (44 past the header).
+        // aligned to 8 counted from the encapsulation's end: offset 44 (40 past the header).
         assert_eq!(u32_at(&b, 28), 11);
         assert_eq!(&b[32..43], b"sdftrack/7\0");
-        assert_eq!(f64::from_le_bytes(b[48..56].try_into().unwrap()), 1.0);
+        assert_eq!(&b[43..44], &[0], "padding");
+        assert_eq!(f64::from_le_bytes(b[44..52].try_into().unwrap()), 1.0);
         let w = f64::from_le_bytes(b[b.len() - 8..].try_into().unwrap());
         assert_eq!(w, 1.0, "identity rotation's w last");
-        assert_eq!(b.len(), 48 + 7 * 8);
+        assert_eq!(b.len(), 44 + 7 * 8);
     }
 
     #[test]
