@@ -44,7 +44,10 @@ fn one_line(e: &LogError) {
 
 #[test]
 fn flipped_byte_is_a_crc_mismatch() {
-    let good = write_tracklet_to_vec(&tracklet(3)).unwrap();
+    // Uncompressed chunks, so the message bytes are there to flip.
+    let good =
+        sdftrack::log::write_tracklet_to_vec_with(&tracklet(3), sdftrack::log::Compression::None)
+            .unwrap();
     assert!(read(&good).is_ok());
     // Flip one base64 character inside a point cloud's data to another valid one, so only the
     // CRC can tell.
