@@ -324,7 +324,8 @@ fn validate(root: &Path, compression: Option<&str>, files: &[&PathBuf]) -> anyho
 
 /// Tracks `input` (with `extra` flags) and returns the JSON lines.
 fn track_json(root: &Path, input: &Path, json: &Path, extra: &[&str]) -> anyhow::Result<String> {
-    let out = json.with_extension("mcap");
+    let stem = json.file_stem().and_then(|s| s.to_str()).unwrap_or("out");
+    let out = json.with_file_name(format!("{stem}-tracked.mcap"));
     let mut args = vec!["track", s(input), "-o", s(&out), "--json", s(json)];
     args.extend_from_slice(extra);
     sdftrack(root, &args)?;
