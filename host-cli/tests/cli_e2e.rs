@@ -73,7 +73,57 @@ fn simulate_track_and_eval_the_mini_suite() {
             .all(|b| b.len() == 1 && b[0].track_id == "target"),
         "one tracked box per scan"
     );
-    assert!(out.metadata.contains_key("sdftrack"));
+    // The metadata names the input (size, CRC-32 of the whole file), the model and settings.
+    let meta = &out.metadata["sdftrack"];
+    let input = std::fs::read(&logs[0]).unwrap();
+    assert_eq!(meta["input"], "t000.mcap");
+    assert_eq!(meta["input_bytes"], input.len().to_string());
+    assert_eq!(
+        meta["input_crc32"],
+        format!("{:08x}", crc32fast::hash(&input))
+    );
+    assert_eq!(meta["model"], "shipped f32 model");
+    assert_eq!(meta["setting.compression"], "zstd");
+    assert!(meta["settings"].starts_with("TrackerConfig"));
+    assert!(meta["command"].contains("frames.json"));
+    // zstd chunks by default.
+    let bytes = std::fs::read(d.join("out.mcap")).unwrap();
+    assert!(bytes.windows(4).any(|w| w == b"zstd"));
+    // The shape: in the object's own frame, following it, meshed at the first and last frames
+    // and when it moved in between (not every frame); the object frame moves every frame.
+    let mut shapes = Vec::new();
+    let mut transforms = 0;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        match m.channel.topic.as_str() {
+            "/sdftrack/shape" => {
+                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                let e = &v["entities"][0];
+                assert_eq!(e["frame_id"], "sdftrack/target");
+                assert_eq!(e["frame_locked"], true);
+                assert!(!e["triangles"][0]["indices"].as_array().unwrap().is_empty());
+                shapes.push(m.log_time);
+            }
+            "/sdftrack/transforms" => {
+                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                assert_eq!(v["child_frame_id"], "sdftrack/target");
+                transforms += 1;
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(transforms, frames.len());
+    let times: Vec<u64> = frames
+        .iter()
+        .map(|f| f["time_ns"].as_u64().unwrap())
+        .collect();
+    assert!(
+        shapes.len() >= 2 && shapes.len() < frames.len(),
+        "{} shapes",
+        shapes.len()
+    );
+    assert_eq!(shapes.first(), times.first());
+    assert_eq!(shapes.last(), times.last());
 
     // eval: the JSON report has every group of every requested row.
     let report = ok(&sdftrack(
