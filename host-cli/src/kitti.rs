@@ -744,7 +744,8 @@ mod tests {
             assert!((b.pose.z + 0.95).abs() < 1e-5, "{}", b.pose.z);
             let want = -(ry + std::f64::consts::FRAC_PI_2);
             let d = (f64::from(b.pose.yaw) - want).rem_euclid(2.0 * std::f64::consts::PI);
-            assert!(d < 1e-5 || d > 2.0 * std::f64::consts::PI - 1e-5, "ry {ry}");
+            let tau = 2.0 * std::f64::consts::PI;
+            assert!(!(1e-5..=tau - 1e-5).contains(&d), "ry {ry}");
             assert_eq!((b.l, b.w, b.h), (4.2, 1.8, 1.5));
         }
     }

@@ -49,6 +49,7 @@ fn mul(m: &M3, p: [f64; 3]) -> [f64; 3] {
 }
 
 /// Solves m x = b by Gaussian elimination with partial pivoting.
+#[allow(clippy::needless_range_loop)]
 fn solve(m: &M3, b: [f64; 3]) -> [f64; 3] {
     let mut a = [[0.0; 4]; 3];
     for i in 0..3 {

@@ -476,7 +476,7 @@ fn check_boxes_match(imported: &Tracklet, truth: &Tracklet) -> anyhow::Result<()
             let close = (got.pose.x - e.pose.x).abs() < 1e-4
                 && (got.pose.y - e.pose.y).abs() < 1e-4
                 && (got.pose.z - e.pose.z).abs() < 1e-4
-                && (dyaw < 1e-4 || dyaw > std::f32::consts::TAU - 1e-4)
+                && !(1e-4..=std::f32::consts::TAU - 1e-4).contains(&dyaw)
                 && (got.l, got.w, got.h) == (e.l, e.w, e.h);
             if !close {
                 bail!("scan {k}, box {id}: imported {got:?}, simulated {e:?}");
