@@ -206,7 +206,8 @@ fn our_logs_are_read_from_the_index_as_the_in_memory_reader_reads_them() {
     // Our zstd (the default) and lz4 chunks, from the index too.
     for c in [Compression::Zstd, Compression::Lz4] {
         let packed = write_tracklet_to_vec_with(&t, c).unwrap();
-        assert!(packed.len() < bytes.len() / 2, "{c}: {}", packed.len());
+        // Random coordinates: base64 text compresses, the bits in it barely.
+        assert!(packed.len() < bytes.len(), "{c}: {}", packed.len());
         let (back, indexed) = both(&packed, &ReadOptions::default());
         assert_eq!(back.unwrap(), t, "{c}");
         assert_eq!(indexed, Some(true), "{c}");
