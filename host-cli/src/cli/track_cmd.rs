@@ -445,7 +445,7 @@ impl Progress {
 fn run_streaming<D>(
     a: &TrackArgs,
     staged: &Staged,
-    mut reader: LogReader<'static>,
+    reader: LogReader<'static>,
     model: &D,
     prov: &Provenance,
     oo: &OutputOptions,
@@ -480,18 +480,39 @@ where
     let mut read_seconds = 0.0;
     let mut write_seconds = 0.0;
     let mut loop_seconds = 0.0;
-    let clock = Instant::now();
-    let Some(first) = reader.next_scan() else {
-        bail!("{}: the log has no point-cloud scans", a.input.display());
-    };
-    let mut scan = first?;
-    read_seconds += clock.elapsed().as_secs_f64();
+    // What the outputs need of the reader besides the scans (small: read at its opening).
+    let boxes = reader.boxes().to_vec();
+    let surface = reader.true_surface().map(<[_]>::to_vec);
+    let metadata = reader.metadata().clone();
     let writer = LogWriter::to_file_with(staged.file(0)?, staged.target(0), oo.compression)?;
     let mut tallies = vec![FrameTally::default(); steppers.len()];
     let counts = std::thread::scope(|scope| -> anyhow::Result<Vec<usize>> {
+        // The next scans are read and decoded on a thread of their own while the trackers
+        // run, two at most ahead (memory stays flat); it stops at the first error, which
+        // comes in its place in the order, or when this side stops taking them.
+        let (scan_tx, scans) = mpsc::sync_channel::<Result<Scan, sdftrack::log::LogError>>(2);
+        scope.spawn(move || {
+            let mut reader = reader;
+            while let Some(s) = reader.next_scan() {
+                let failed = s.is_err();
+                if scan_tx.send(s).is_err() || failed {
+                    break;
+                }
+            }
+        });
+        let mut next_scan = || {
+            let clock = Instant::now();
+            let s = scans.recv().ok();
+            read_seconds += clock.elapsed().as_secs_f64();
+            s
+        };
+        let Some(first) = next_scan() else {
+            bail!("{}: the log has no point-cloud scans", a.input.display());
+        };
+        let mut scan = first?;
         let mut out = OutputLog::begin(scope, writer, model, &scan.frame_id, &spans, *oo);
         if oo.copy_inputs {
-            out.true_surface(scan.time_ns, reader.true_surface())?;
+            out.true_surface(scan.time_ns, surface.as_deref())?;
         }
         let pb = bar(total as u64, "tracking");
         let mut progress = Progress::new(total);
@@ -509,7 +530,7 @@ where
             };
             loop_seconds += clock.elapsed().as_secs_f64();
             let clock = Instant::now();
-            let gt = reader.boxes().get(i).map_or(&[][..], Vec::as_slice);
+            let gt = boxes.get(i).map_or(&[][..], Vec::as_slice);
             let refs: Vec<Option<&TrackedFrame>> = frames.iter().map(Option::as_ref).collect();
             out.scan(i, &scan, gt, &refs)?;
             if let Some(spools) = &mut spools {
@@ -529,17 +550,20 @@ where
             i += 1;
             pb.inc(1);
             progress.frame_done(i);
-            let clock = Instant::now();
-            let next = reader.next_scan();
-            read_seconds += clock.elapsed().as_secs_f64();
-            match next {
+            match next_scan() {
                 Some(next) => scan = next?,
                 None => break,
             }
         }
         pb.finish_and_clear();
+        if i < total {
+            bail!(
+                "{}: the reader stopped after {i} of {total} scans",
+                a.input.display()
+            );
+        }
         let clock = Instant::now();
-        let counts = out.finish(oo.copy_inputs.then(|| reader.metadata()), prov, &config)?;
+        let counts = out.finish(oo.copy_inputs.then_some(&metadata), prov, &config)?;
         write_seconds += clock.elapsed().as_secs_f64();
         Ok(counts)
     })?;

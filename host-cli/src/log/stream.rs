@@ -52,8 +52,8 @@ const CACHE_CHUNKS: usize = 4;
 /// ... and at most this many bytes of them (always at least one chunk).
 const CACHE_BYTES: usize = 64 << 20;
 
-/// Random access to the bytes of a log.
-trait Source {
+/// Random access to the bytes of a log (`Send`: `track` reads scans on a thread of its own).
+trait Source: Send {
     fn size(&self) -> u64;
     fn read_at(&mut self, offset: u64, buf: &mut [u8]) -> std::io::Result<()>;
 }
