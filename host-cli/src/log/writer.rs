@@ -7,8 +7,13 @@
 //! too. [`LogWriter::to_file`] writes into a file the caller opened and commits itself (several
 //! outputs renamed into place together).
 
+use super::compression::Compression;
 use super::error::LogError;
 use super::pointcloud2::{POINT_CLOUD2_NAME, POINT_CLOUD2_SCHEMA};
+use super::ros2::{
+    encode_marker_array, encode_tf_message, marker_array_schema, tf_message_schema, Marker,
+    Ros2Distro, Transform, MARKER_ARRAY_NAME, TF_MESSAGE_NAME,
+};
 use super::temp::TempFiles;
 use super::types::{Scan, TrackBox, Tracklet};
 use base64::Engine;
@@ -24,6 +29,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 pub const POINT_CLOUD_SCHEMA: &str = include_str!("schemas/PointCloud.json");
 /// `foxglove.SceneUpdate` JSON schema (byte-identical copy of the Foxglove file).
 pub const SCENE_UPDATE_SCHEMA: &str = include_str!("schemas/SceneUpdate.json");
+/// `foxglove.FrameTransform` JSON schema (byte-identical copy of the Foxglove file).
+pub const FRAME_TRANSFORM_SCHEMA: &str = include_str!("schemas/FrameTransform.json");
+/// Schema name of Foxglove frame transforms.
+pub const FRAME_TRANSFORM_NAME: &str = "foxglove.FrameTransform";
 /// Schema name of Foxglove point clouds.
 pub const POINT_CLOUD_NAME: &str = "foxglove.PointCloud";
 /// Schema name of Foxglove scene updates.
@@ -82,8 +91,8 @@ struct ChannelSlot {
 /// Distinguishes temporary files of several writers in one process (no pid or clock on wasm).
 static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
-/// Writes an MCAP log: chunked (uncompressed), with message and chunk indexes, statistics and
-/// CRCs, so validating readers (Foxglove, Python `mcap`) accept it.
+/// Writes an MCAP log: chunked (zstd by default, see [`Compression`]), with message and chunk
+/// indexes, statistics and CRCs, so validating readers (Foxglove, Python `mcap`) accept it.
 pub struct LogWriter {
     writer: Option<mcap::Writer<Sink>>,
     /// (final path, temporary path) for file output that `finish` renames into place.
@@ -91,6 +100,7 @@ pub struct LogWriter {
     /// The path errors name (the final path of file output).
     label: Option<PathBuf>,
     channels: BTreeMap<String, ChannelSlot>,
+    compression: Compression,
 }
 
 impl std::fmt::Debug for LogWriter {
@@ -99,6 +109,7 @@ impl std::fmt::Debug for LogWriter {
             .field("target", &self.target)
             .field("label", &self.label)
             .field("channels", &self.channels)
+            .field("compression", &self.compression)
             .finish()
     }
 }
@@ -127,10 +138,14 @@ pub(crate) fn check_replaceable(path: &Path) -> Result<(), LogError> {
     }
 }
 
-fn options() -> mcap::WriteOptions {
-    mcap::WriteOptions::new()
-        .compression(None)
-        .library(concat!("sdftrack ", env!("CARGO_PKG_VERSION")))
+fn options(compression: Compression) -> Result<mcap::WriteOptions, LogError> {
+    let o = mcap::WriteOptions::new()
+        .compression(compression.to_mcap()?)
+        .library(concat!("sdftrack ", env!("CARGO_PKG_VERSION")));
+    // One thread: the same bytes on every machine, and no core taken from the tracker.
+    #[cfg(feature = "compress")]
+    let o = o.compression_threads(0);
+    Ok(o)
 }
 
 /// `{sec, nsec}` of a log time in nanoseconds.
@@ -207,10 +222,31 @@ pub fn point_cloud_json(time_ns: u64, frame_id: &str, points: &[[f32; 3]]) -> Va
 
 /// The JSON of a `foxglove.SceneUpdate` with one cube entity per box.
 pub fn boxes_json(time_ns: u64, frame_id: &str, boxes: &[TrackBox], color: [f32; 4]) -> Value {
+    labelled_boxes_json(time_ns, frame_id, boxes, &[], &[], color)
+}
+
+/// [`boxes_json`] with key/value `metadata` per box (same index; missing = none) and the
+/// entities of `deleted` ids removed (a track that ended).
+pub fn labelled_boxes_json(
+    time_ns: u64,
+    frame_id: &str,
+    boxes: &[TrackBox],
+    metadata: &[Vec<(String, String)>],
+    deleted: &[String],
+    color: [f32; 4],
+) -> Value {
     let entities: Vec<Value> = boxes
         .iter()
-        .map(|b| {
+        .enumerate()
+        .map(|(i, b)| {
             let mut e = entity_json(time_ns, frame_id, &b.track_id);
+            if let Some(kv) = metadata.get(i).filter(|kv| !kv.is_empty()) {
+                let list: Vec<Value> = kv
+                    .iter()
+                    .map(|(k, v)| json!({ "key": k, "value": v }))
+                    .collect();
+                e.insert("metadata".into(), Value::Array(list));
+            }
             e.insert(
                 "cubes".into(),
                 json!([{
@@ -222,7 +258,24 @@ pub fn boxes_json(time_ns: u64, frame_id: &str, boxes: &[TrackBox], color: [f32;
             Value::Object(e)
         })
         .collect();
-    json!({ "deletions": [], "entities": entities })
+    // type 0: the entity with this id.
+    let deletions: Vec<Value> = deleted
+        .iter()
+        .map(|id| json!({ "timestamp": timestamp_json(time_ns), "type": 0, "id": id }))
+        .collect();
+    json!({ "deletions": deletions, "entities": entities })
+}
+
+/// The JSON of a `foxglove.FrameTransform`: `child`'s origin and yaw (`pose`) in `parent`.
+pub fn frame_transform_json(time_ns: u64, parent: &str, child: &str, pose: &Pose) -> Value {
+    let q = yaw_quaternion(pose.yaw);
+    json!({
+        "timestamp": timestamp_json(time_ns),
+        "parent_frame_id": parent,
+        "child_frame_id": child,
+        "translation": { "x": pose.x, "y": pose.y, "z": pose.z },
+        "rotation": { "x": q[0], "y": q[1], "z": q[2], "w": q[3] },
+    })
 }
 
 /// The JSON of a `foxglove.SceneUpdate` with one entity holding one triangle list.
@@ -261,6 +314,10 @@ fn mesh_coordinate(v: f32) -> f64 {
 /// The JSON of a `foxglove.SceneUpdate` with one entity holding one indexed triangle list:
 /// each vertex once in `points`, three `indices` per triangle. Several times smaller than
 /// [`triangle_mesh_json`], where every triangle repeats its corners.
+///
+/// `frame_locked`: the entity follows `frame_id` as that frame moves (a mesh in an object's
+/// own frame, written once and carried along by the frame's transforms).
+#[allow(clippy::too_many_arguments)]
 pub fn indexed_mesh_json(
     time_ns: u64,
     frame_id: &str,
@@ -269,6 +326,7 @@ pub fn indexed_mesh_json(
     vertices: &[[f32; 3]],
     triangles: &[[u32; 3]],
     color: [f32; 4],
+    frame_locked: bool,
 ) -> Value {
     let points: Vec<Value> = vertices
         .iter()
@@ -282,6 +340,7 @@ pub fn indexed_mesh_json(
         .collect();
     let indices: Vec<u32> = triangles.iter().flatten().copied().collect();
     let mut e = entity_json(time_ns, frame_id, entity_id);
+    e.insert("frame_locked".into(), json!(frame_locked));
     e.insert(
         "triangles".into(),
         json!([{
@@ -297,13 +356,22 @@ pub fn indexed_mesh_json(
 
 impl LogWriter {
     /// Starts a log that [`finish`](Self::finish) renames to `path`; until then the bytes go
-    /// to a temporary sibling file.
+    /// to a temporary sibling file. Chunks get the default [`Compression`].
     pub fn create(path: impl AsRef<Path>) -> Result<LogWriter, LogError> {
-        let path = path.as_ref();
-        Self::create_inner(path).map_err(|e| e.in_file(path))
+        Self::create_with(path, Compression::default())
     }
 
-    fn create_inner(path: &Path) -> Result<LogWriter, LogError> {
+    /// [`create`](Self::create) with chunks compressed as `compression`.
+    pub fn create_with(
+        path: impl AsRef<Path>,
+        compression: Compression,
+    ) -> Result<LogWriter, LogError> {
+        let path = path.as_ref();
+        Self::create_inner(path, compression).map_err(|e| e.in_file(path))
+    }
+
+    fn create_inner(path: &Path, compression: Compression) -> Result<LogWriter, LogError> {
+        let opts = options(compression)?;
         let name = path
             .file_name()
             .ok_or_else(|| LogError::Io("the output path has no file name".into()))?
@@ -331,11 +399,11 @@ impl LogWriter {
             target: Some((path.to_path_buf(), temp)),
             label: Some(path.to_path_buf()),
             channels: BTreeMap::new(),
+            compression,
         };
         // On error `w` drops here and removes the temporary file.
         w.writer = Some(
-            options()
-                .create(Sink::File(BufWriter::new(file)))
+            opts.create(Sink::File(BufWriter::new(file)))
                 .map_err(mcap_err)?,
         );
         Ok(w)
@@ -344,32 +412,55 @@ impl LogWriter {
     /// Starts a log written straight into `file`, an empty file the caller opened (e.g. its
     /// own temporary file, committed together with other outputs). [`finish`](Self::finish)
     /// completes and syncs it but renames nothing; errors name `path`, the file's final name.
+    /// Chunks get the default [`Compression`].
     pub fn to_file(file: File, path: impl AsRef<Path>) -> Result<LogWriter, LogError> {
+        Self::to_file_with(file, path, Compression::default())
+    }
+
+    /// [`to_file`](Self::to_file) with chunks compressed as `compression`.
+    pub fn to_file_with(
+        file: File,
+        path: impl AsRef<Path>,
+        compression: Compression,
+    ) -> Result<LogWriter, LogError> {
         let path = path.as_ref();
+        let opts = options(compression).map_err(|e| e.in_file(path))?;
         Ok(LogWriter {
             writer: Some(
-                options()
-                    .create(Sink::File(BufWriter::new(file)))
+                opts.create(Sink::File(BufWriter::new(file)))
                     .map_err(|e| mcap_err(e).in_file(path))?,
             ),
             target: None,
             label: Some(path.to_path_buf()),
             channels: BTreeMap::new(),
+            compression,
         })
     }
 
     /// Starts a log in memory; [`finish_to_vec`](Self::finish_to_vec) returns its bytes.
+    /// Chunks get the default [`Compression`].
     pub fn in_memory() -> Result<LogWriter, LogError> {
+        Self::in_memory_with(Compression::default())
+    }
+
+    /// [`in_memory`](Self::in_memory) with chunks compressed as `compression`.
+    pub fn in_memory_with(compression: Compression) -> Result<LogWriter, LogError> {
         Ok(LogWriter {
             writer: Some(
-                options()
+                options(compression)?
                     .create(Sink::Memory(Cursor::new(Vec::new())))
                     .map_err(mcap_err)?,
             ),
             target: None,
             label: None,
             channels: BTreeMap::new(),
+            compression,
         })
+    }
+
+    /// How this log's chunks are compressed.
+    pub fn compression(&self) -> Compression {
+        self.compression
     }
 
     /// `e` prefixed with the output's path (file output).
@@ -533,7 +624,7 @@ impl LogWriter {
 
     /// Writes a `foxglove.SceneUpdate` with one indexed `TriangleListPrimitive` (see
     /// [`indexed_mesh_json`]): object-frame `vertices`, `triangles` indexing them, placed by
-    /// `pose`. Fails on an index outside `vertices`.
+    /// `pose`, following `frame_id` when `frame_locked`. Fails on an index outside `vertices`.
     #[allow(clippy::too_many_arguments)]
     pub fn indexed_mesh(
         &mut self,
@@ -545,6 +636,7 @@ impl LogWriter {
         vertices: &[[f32; 3]],
         triangles: &[[u32; 3]],
         color: [f32; 4],
+        frame_locked: bool,
     ) -> Result<(), LogError> {
         if let Some(t) = triangles
             .iter()
@@ -561,9 +653,92 @@ impl LogWriter {
             return Err(self.located(e));
         }
         let v = indexed_mesh_json(
-            time_ns, frame_id, entity_id, &pose, vertices, triangles, color,
+            time_ns,
+            frame_id,
+            entity_id,
+            &pose,
+            vertices,
+            triangles,
+            color,
+            frame_locked,
         );
         self.json_message(topic, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, time_ns, &v)
+    }
+
+    /// Writes a `foxglove.SceneUpdate` of boxes with per-box key/value metadata and the
+    /// entities of `deleted` ids removed (see [`labelled_boxes_json`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn labelled_boxes(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        frame_id: &str,
+        boxes: &[TrackBox],
+        metadata: &[Vec<(String, String)>],
+        deleted: &[String],
+        color: [f32; 4],
+    ) -> Result<(), LogError> {
+        let v = labelled_boxes_json(time_ns, frame_id, boxes, metadata, deleted, color);
+        self.json_message(topic, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, time_ns, &v)
+    }
+
+    /// Writes a `foxglove.FrameTransform`: `child`'s origin and yaw in `parent`.
+    pub fn frame_transform(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        parent: &str,
+        child: &str,
+        pose: &Pose,
+    ) -> Result<(), LogError> {
+        let v = frame_transform_json(time_ns, parent, child, pose);
+        self.json_message(
+            topic,
+            FRAME_TRANSFORM_NAME,
+            FRAME_TRANSFORM_SCHEMA,
+            time_ns,
+            &v,
+        )
+    }
+
+    /// Writes a CDR `visualization_msgs/msg/MarkerArray` in `distro`'s layout.
+    pub fn marker_array(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        markers: &[Marker<'_>],
+        distro: Ros2Distro,
+    ) -> Result<(), LogError> {
+        let data = encode_marker_array(time_ns, markers, distro);
+        let schema = marker_array_schema(distro);
+        self.raw_message(
+            topic,
+            MARKER_ARRAY_NAME,
+            "ros2msg",
+            schema.as_bytes(),
+            "cdr",
+            time_ns,
+            &data,
+        )
+    }
+
+    /// Writes a CDR `tf2_msgs/msg/TFMessage`.
+    pub fn tf_message(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        transforms: &[Transform<'_>],
+    ) -> Result<(), LogError> {
+        let data = encode_tf_message(time_ns, transforms);
+        self.raw_message(
+            topic,
+            TF_MESSAGE_NAME,
+            "ros2msg",
+            tf_message_schema().as_bytes(),
+            "cdr",
+            time_ns,
+            &data,
+        )
     }
 
     /// Writes a CDR `sensor_msgs/msg/PointCloud2` (e.g. from [`encode_pointcloud2`]) on a
@@ -705,17 +880,34 @@ impl Drop for LogWriter {
     }
 }
 
-/// Writes `t` to `path` as a complete tracklet log (atomically; see [`LogWriter`]).
+/// Writes `t` to `path` as a complete tracklet log (atomically; see [`LogWriter`]), with the
+/// default [`Compression`].
 pub fn write_tracklet_file(path: impl AsRef<Path>, t: &Tracklet) -> Result<(), LogError> {
-    let path = path.as_ref();
-    let mut w = LogWriter::create(path)?;
+    write_tracklet_file_with(path, t, Compression::default())
+}
+
+/// [`write_tracklet_file`] with chunks compressed as `compression`.
+pub fn write_tracklet_file_with(
+    path: impl AsRef<Path>,
+    t: &Tracklet,
+    compression: Compression,
+) -> Result<(), LogError> {
+    let mut w = LogWriter::create_with(path, compression)?;
     w.tracklet(t)?;
     w.finish()
 }
 
-/// Encodes `t` as a complete tracklet log in memory.
+/// Encodes `t` as a complete tracklet log in memory, with the default [`Compression`].
 pub fn write_tracklet_to_vec(t: &Tracklet) -> Result<Vec<u8>, LogError> {
-    let mut w = LogWriter::in_memory()?;
+    write_tracklet_to_vec_with(t, Compression::default())
+}
+
+/// [`write_tracklet_to_vec`] with chunks compressed as `compression`.
+pub fn write_tracklet_to_vec_with(
+    t: &Tracklet,
+    compression: Compression,
+) -> Result<Vec<u8>, LogError> {
+    let mut w = LogWriter::in_memory_with(compression)?;
     w.tracklet(t)?;
     w.finish_to_vec()
 }
