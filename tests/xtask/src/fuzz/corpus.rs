@@ -10,8 +10,9 @@ use super::mcap_bytes;
 use super::targets::Kind;
 use anyhow::{bail, ensure, Context, Result};
 use sdftrack::log::{
-    encode_pointcloud2, write_tracklet_to_vec, LogWriter, Numeric, Pc2Field, Pc2Layout, Scan,
-    Tracklet, POINT_CLOUD2_NAME, POINT_CLOUD_NAME, SCENE_UPDATE_NAME, TOPIC_GT_BOXES, TOPIC_POINTS,
+    encode_pointcloud2, write_tracklet_to_vec_with, Compression, LogWriter, Numeric, Pc2Field,
+    Pc2Layout, Scan, Tracklet, POINT_CLOUD2_NAME, POINT_CLOUD_NAME, SCENE_UPDATE_NAME,
+    TOPIC_GT_BOXES, TOPIC_POINTS,
 };
 use sdftrack::sim::{simulate_frames, suite, SuiteKind};
 use std::collections::BTreeMap;
@@ -190,6 +191,7 @@ fn track_output(dir: &Path, input: &[u8]) -> Result<Vec<u8>> {
         .arg(&inp)
         .arg("-o")
         .arg(&out)
+        .args(["--compression", "none"])
         .output()
         .context("running sdftrack track for the corpus")?;
     if !run.status.success() {
@@ -216,8 +218,11 @@ pub fn generate(dir: &Path, committed: &Path) -> Result<Corpus> {
 
     // Logs.
     let t = small_tracklet();
-    let tracklet = write_tracklet_to_vec(&t).map_err(err)?;
-    let mut w = LogWriter::in_memory().map_err(err)?;
+    // Uncompressed chunks, so that mutations reach the records; the zstd and lz4 copies
+    // exercise the decompressors.
+    let tracklet = write_tracklet_to_vec_with(&t, Compression::None).map_err(err)?;
+    let lz4 = write_tracklet_to_vec_with(&t, Compression::Lz4).map_err(err)?;
+    let mut w = LogWriter::in_memory_with(Compression::None).map_err(err)?;
     for (k, (scan, boxes)) in t.scans.iter().zip(&t.boxes).enumerate() {
         let (_, layout) = &layouts()[k % layouts().len()];
         let cdr =
@@ -239,6 +244,7 @@ pub fn generate(dir: &Path, committed: &Path) -> Result<Corpus> {
     for (name, bytes) in [
         ("tracklet", &tracklet),
         ("tracklet-zstd", &zstd),
+        ("tracklet-lz4", &lz4),
         ("pointcloud2", &pc2_log),
         ("track-output", &tracked),
     ] {

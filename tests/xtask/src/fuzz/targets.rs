@@ -171,7 +171,8 @@ fn same_reading(
 }
 
 fn wrap(f: impl FnOnce(&mut LogWriter) -> Result<(), LogError>) -> Result<Vec<u8>, String> {
-    let mut w = LogWriter::in_memory().map_err(|e| format!("harness: {e}"))?;
+    let mut w = LogWriter::in_memory_with(sdftrack::log::Compression::None)
+        .map_err(|e| format!("harness: {e}"))?;
     f(&mut w).map_err(|e| format!("harness: writing the log failed: {e}"))?;
     w.finish_to_vec()
         .map_err(|e| format!("harness: finishing the log failed: {e}"))
@@ -764,7 +765,7 @@ impl ModelPlan {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use sdftrack::log::{write_tracklet_to_vec, Scan, TrackBox};
+    use sdftrack::log::{write_tracklet_to_vec_with, Compression, Scan, TrackBox};
 
     fn tracklet() -> Tracklet {
         Tracklet {
@@ -805,7 +806,7 @@ mod tests {
 
     #[test]
     fn zeroed_crcs_still_read_and_zstd_reads_the_same() {
-        let bytes = write_tracklet_to_vec(&tracklet()).unwrap();
+        let bytes = write_tracklet_to_vec_with(&tracklet(), Compression::None).unwrap();
         let want = read_tracklet(&bytes, &ReadOptions::default()).unwrap();
         let mut zeroed = bytes.clone();
         mcap_bytes::zero_crcs(&mut zeroed);
@@ -840,7 +841,7 @@ mod tests {
 
     #[test]
     fn every_target_runs_its_seeds_clean() {
-        let log = write_tracklet_to_vec(&tracklet()).unwrap();
+        let log = write_tracklet_to_vec_with(&tracklet(), Compression::None).unwrap();
         let msgs = mcap_bytes::messages(&log);
         for t in &TARGETS {
             let input = match t.kind {
