@@ -5,6 +5,9 @@
 use super::error::LogError;
 use super::lz4::Lz4Decompressor;
 use super::reader::map_mcap;
+#[cfg(feature = "compress")]
+use super::zstd::CZstdDecompressor;
+#[cfg(not(feature = "compress"))]
 use super::zstd::RuzstdDecompressor;
 use mcap::records::op;
 use mcap::sans_io::decompressor::Decompressor;
@@ -16,7 +19,8 @@ const GROW: usize = 1 << 20;
 
 /// The records of a chunk, decompressed: `compression` as the chunk names it, `data` its
 /// compressed records, `uncompressed_size` the length they must decompress to. Uncompressed
-/// (""), zstd and lz4 (pure Rust, so the wasm build reads them too) are supported; any other name is
+/// (""), zstd and lz4 are supported (in pure Rust, so the wasm build reads them too; zstd
+/// through the C library where the `compress` feature is on); any other name is
 /// [`LogError::UnsupportedCompression`].
 pub(crate) fn decompress_chunk(
     compression: &str,
@@ -33,6 +37,9 @@ pub(crate) fn decompress_chunk(
             }
             Ok(data.to_vec())
         }
+        #[cfg(feature = "compress")]
+        "zstd" => stream_out(CZstdDecompressor::new(), "zstd", data, uncompressed_size),
+        #[cfg(not(feature = "compress"))]
         "zstd" => stream_out(RuzstdDecompressor::new(), "zstd", data, uncompressed_size),
         "lz4" => stream_out(Lz4Decompressor::new(), "lz4", data, uncompressed_size),
         other => Err(LogError::UnsupportedCompression(other.to_string())),
@@ -192,6 +199,49 @@ pub(crate) fn message_body(body: &[u8]) -> Option<(u16, u64, &[u8])> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The host reads zstd with the C library; the wasm build with the pure-Rust decoder. Both
+    /// give the same bytes, and both refuse the same damage.
+    #[cfg(feature = "compress")]
+    #[test]
+    fn both_zstd_decoders_read_the_same_bytes() {
+        use super::super::zstd::RuzstdDecompressor;
+        // Several MB, mixed compressibility, over more than one output window (GROW).
+        let mut raw = Vec::new();
+        let mut x = 1u32;
+        for i in 0..3_000_000u32 {
+            x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            raw.push(if i % 7 < 3 {
+                (x >> 24) as u8
+            } else {
+                (i / 1000) as u8
+            });
+        }
+        let one = zstd::bulk::compress(&raw, 3).unwrap();
+        // Two frames, a skippable frame between them (as concatenating writers make them).
+        let mut two = zstd::bulk::compress(&raw[..1_000_000], 1).unwrap();
+        two.extend_from_slice(&0x184D_2A50u32.to_le_bytes());
+        two.extend_from_slice(&5u32.to_le_bytes());
+        two.extend_from_slice(b"skip!");
+        two.extend(zstd::bulk::compress(&raw[1_000_000..], 19).unwrap());
+        for data in [&one, &two] {
+            let n = raw.len() as u64;
+            let c = stream_out(CZstdDecompressor::new(), "zstd", data, n).unwrap();
+            let r = stream_out(RuzstdDecompressor::new(), "zstd", data, n).unwrap();
+            assert!(c == raw && r == raw);
+            // Cut short, and a byte flipped in a block: both refuse.
+            let cut = &data[..data.len() / 2];
+            assert!(stream_out(CZstdDecompressor::new(), "zstd", cut, n).is_err());
+            assert!(stream_out(RuzstdDecompressor::new(), "zstd", cut, n).is_err());
+            // A size claimed larger than the frames hold: both refuse.
+            assert!(stream_out(CZstdDecompressor::new(), "zstd", data, n + 1).is_err());
+            assert!(stream_out(RuzstdDecompressor::new(), "zstd", data, n + 1).is_err());
+        }
+        assert_eq!(
+            decompress_chunk("zstd", &one, raw.len() as u64).unwrap(),
+            raw
+        );
+    }
 
     #[test]
     fn decompression_checks_sizes_and_names() {

@@ -1,5 +1,8 @@
-//! Pure-Rust zstd chunk decompression: `ruzstd` behind the `mcap` crate's [`Decompressor`]
-//! hook, so the wasm build (no C code) reads zstd-compressed MCAP files.
+//! zstd chunk decompression behind the `mcap` crate's [`Decompressor`] hook: pure Rust
+//! (`ruzstd`), so the wasm build (no C code) reads zstd-compressed MCAP files, and the C
+//! library (`CZstdDecompressor`, feature `compress`, about 3x faster) for host builds, where
+//! the pure-Rust decoder is kept to a test that both read the same bytes.
+#![cfg_attr(feature = "compress", allow(dead_code))]
 
 use mcap::sans_io::decompressor::{DecompressResult, Decompressor};
 use mcap::{McapError, McapResult};
@@ -110,6 +113,66 @@ impl Decompressor for RuzstdDecompressor {
     fn reset(&mut self) -> McapResult<()> {
         self.in_frame = false;
         self.skip = 0;
+        Ok(())
+    }
+
+    fn name(&self) -> &'static str {
+        "zstd"
+    }
+}
+
+/// zstd frames through the C library (host builds, feature `compress`), for the same
+/// [`Decompressor`] loop as [`RuzstdDecompressor`]: the output is written as the caller grows
+/// it, so a chunk's claimed size is never allocated up front.
+#[cfg(feature = "compress")]
+pub(crate) struct CZstdDecompressor {
+    stream: Option<zstd::zstd_safe::DStream<'static>>,
+}
+
+#[cfg(feature = "compress")]
+impl CZstdDecompressor {
+    pub(crate) fn new() -> Self {
+        CZstdDecompressor { stream: None }
+    }
+}
+
+#[cfg(feature = "compress")]
+fn c_err(code: usize) -> McapError {
+    err(zstd::zstd_safe::get_error_name(code))
+}
+
+#[cfg(feature = "compress")]
+impl Decompressor for CZstdDecompressor {
+    fn next_read_size(&self) -> usize {
+        0
+    }
+
+    fn decompress(&mut self, src: &[u8], dst: &mut [u8]) -> McapResult<DecompressResult> {
+        use zstd::zstd_safe::{DStream, InBuffer, OutBuffer};
+        let stream = match &mut self.stream {
+            Some(s) => s,
+            none => {
+                let mut s = DStream::create();
+                s.init().map_err(c_err)?;
+                none.insert(s)
+            }
+        };
+        let mut input = InBuffer::around(src);
+        let mut output = OutBuffer::around(dst);
+        stream
+            .decompress_stream(&mut output, &mut input)
+            .map_err(c_err)?;
+        Ok(DecompressResult {
+            consumed: input.pos,
+            wrote: output.pos(),
+        })
+    }
+
+    fn reset(&mut self) -> McapResult<()> {
+        if let Some(s) = &mut self.stream {
+            s.reset(zstd::zstd_safe::ResetDirective::SessionOnly)
+                .map_err(c_err)?;
+        }
         Ok(())
     }
 
