@@ -270,7 +270,16 @@ fn threads_that_cannot_start_are_a_clean_error() {
         ],
         d,
     );
-    refused(&o, &["--threads 1000", "cannot start the worker threads"]);
+    // Refused before any thread starts (a thread stopped by the limit after its stack was
+    // mapped would abort inside the standard library).
+    refused(
+        &o,
+        &[
+            "--threads 1000",
+            "cannot start the worker threads",
+            "no room for 1000 thread stacks",
+        ],
+    );
     assert!(!d.join("m.ply").exists());
     // Within the limits the same command works.
     ok(&sdftrack(

@@ -20,11 +20,7 @@ use sdftrack::output;
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     output::install_signal_cleanup()?;
     if let Some(t) = cli.threads {
-        // No pool exists yet, so this fails only when the threads cannot be started (too many
-        // for the system's limits); rayon would otherwise panic at its first parallel loop.
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(t.max(1))
-            .build_global()
+        start_workers(t.max(1))
             .map_err(|e| anyhow::anyhow!("--threads {t}: cannot start the worker threads: {e}"))?;
     }
     match cli.command {
@@ -40,4 +36,36 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(a) => eval_cmd::bench(a),
         Command::Batch(a) => batch_cmd::run(a),
     }
+}
+
+/// Stack of each worker thread (std's default, named so that the check below matches it).
+const WORKER_STACK: usize = 2 << 20;
+/// Address space a started thread takes besides its stack (its signal stack, guard pages,
+/// thread-local data), with room to spare.
+const WORKER_OVERHEAD: usize = 256 << 10;
+
+/// Starts the global pool of `n` worker threads. No pool exists yet, so this fails only when
+/// the threads cannot be started; rayon would otherwise panic at its first parallel loop.
+///
+/// The address space the threads' stacks need is reserved (and given back untouched) first:
+/// when a memory limit stops a thread after its stack was mapped (its signal stack cannot
+/// be), the standard library aborts the process, so a count far beyond the limit is refused
+/// before any thread starts. A limit that leaves room for the stacks but hardly more (what
+/// the threads then allocate, e.g. the allocator's per-thread arenas) can still end in that
+/// abort; no check short of starting the threads can tell.
+fn start_workers(n: usize) -> anyhow::Result<()> {
+    let need = n
+        .checked_mul(WORKER_STACK + WORKER_OVERHEAD)
+        .ok_or_else(|| anyhow::anyhow!("{n} thread stacks do not fit in memory"))?;
+    Vec::<u8>::new().try_reserve_exact(need).map_err(|_| {
+        anyhow::anyhow!(
+            "the memory limit leaves no room for {n} thread stacks ({} MiB)",
+            need >> 20
+        )
+    })?;
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .stack_size(WORKER_STACK)
+        .build_global()?;
+    Ok(())
 }
