@@ -46,8 +46,7 @@ pub(crate) struct ChannelInfo {
 
 /// Records schema `id`. A file may repeat a schema record (the summary repeats the data
 /// section's), but an id defined again as another schema is corruption: which of the two a
-/// channel means could not be told. The first definition is kept; the caller reports the
-/// error once the file is read.
+/// channel means could not be told.
 pub(crate) fn define_schema(
     schemas: &mut BTreeMap<u16, String>,
     id: u16,
@@ -65,36 +64,78 @@ pub(crate) fn define_schema(
     }
 }
 
-/// Records channel `id` (its schema named as far as the schemas so far tell); defined again,
-/// it must be the same channel (`define_schema`).
-pub(crate) fn define_channel(
-    channels: &mut BTreeMap<u16, (u16, ChannelInfo)>,
-    schemas: &BTreeMap<u16, String>,
-    id: u16,
-    schema_id: u16,
-    topic: String,
-    message_encoding: String,
-) -> Result<(), LogError> {
-    if let Some((old_schema, old)) = channels.get(&id) {
-        if (
-            *old_schema,
-            old.topic.as_str(),
-            old.message_encoding.as_str(),
-        ) != (schema_id, topic.as_str(), message_encoding.as_str())
-        {
-            return Err(LogError::Corrupted(format!(
-                "channel {id} is defined twice, as {:?} (schema {old_schema}, {:?}) and as {topic:?} (schema {schema_id}, {message_encoding:?})",
-                old.topic, old.message_encoding
-            )));
+/// The schemas and channels a file's records define, as both readers collect them.
+#[derive(Debug, Default)]
+pub(crate) struct Definitions {
+    schemas: BTreeMap<u16, String>,
+    /// Channel id -> (schema id, channel).
+    channels: BTreeMap<u16, (u16, ChannelInfo)>,
+    /// The first schema or channel defined twice as two things (the first definition is
+    /// kept). Reported by [`finish`](Self::finish) once the whole file is read, so that a CRC
+    /// mismatch, the likelier cause, is what a damaged summary reports.
+    conflict: Option<LogError>,
+}
+
+impl Definitions {
+    /// A schema record.
+    pub(crate) fn schema(&mut self, id: u16, name: String) {
+        if let Err(e) = define_schema(&mut self.schemas, id, name) {
+            self.conflict.get_or_insert(e);
         }
     }
-    let info = ChannelInfo {
-        topic,
-        schema_name: schemas.get(&schema_id).cloned().unwrap_or_default(),
-        message_encoding,
-    };
-    channels.insert(id, (schema_id, info));
-    Ok(())
+
+    /// A channel record: its schema is named as far as the schemas so far tell; defined
+    /// again, it must be the same channel.
+    pub(crate) fn channel(
+        &mut self,
+        id: u16,
+        schema_id: u16,
+        topic: String,
+        message_encoding: String,
+    ) {
+        if let Some((old_schema, old)) = self.channels.get(&id) {
+            if (
+                *old_schema,
+                old.topic.as_str(),
+                old.message_encoding.as_str(),
+            ) != (schema_id, topic.as_str(), message_encoding.as_str())
+            {
+                self.conflict.get_or_insert(LogError::Corrupted(format!(
+                    "channel {id} is defined twice, as {:?} (schema {old_schema}, {:?}) and as {topic:?} (schema {schema_id}, {message_encoding:?})",
+                    old.topic, old.message_encoding
+                )));
+                return;
+            }
+        }
+        let info = ChannelInfo {
+            topic,
+            schema_name: self.schemas.get(&schema_id).cloned().unwrap_or_default(),
+            message_encoding,
+        };
+        self.channels.insert(id, (schema_id, info));
+    }
+
+    /// Whether channel `id` is known to be of no use for a tracklet: defined, its schema
+    /// settled (none, or defined before the channel was), and not a candidate. A channel
+    /// whose schema came later may still become one (a later copy of its record names it).
+    pub(crate) fn is_useless(&self, id: u16) -> bool {
+        self.channels.get(&id).is_some_and(|(sid, ch)| {
+            let settled = *sid == 0 || self.schemas.get(sid) == Some(&ch.schema_name);
+            settled && !is_candidate(ch)
+        })
+    }
+
+    /// The channels, or the first conflict.
+    pub(crate) fn finish(self) -> Result<BTreeMap<u16, ChannelInfo>, LogError> {
+        match self.conflict {
+            Some(e) => Err(e),
+            None => Ok(self
+                .channels
+                .into_iter()
+                .map(|(id, (_, ch))| (id, ch))
+                .collect()),
+        }
+    }
 }
 
 #[derive(Debug)]
@@ -107,15 +148,9 @@ struct RawMessage {
 /// Everything the container holds that a tracklet needs.
 #[derive(Debug, Default)]
 struct Contents {
-    schemas: BTreeMap<u16, String>,
-    /// Channel id -> (schema id, channel).
-    channels: BTreeMap<u16, (u16, ChannelInfo)>,
+    defs: Definitions,
     messages: Vec<RawMessage>,
     metadata: BTreeMap<String, BTreeMap<String, String>>,
-    /// The first schema or channel defined twice as two things (the first definition is kept).
-    /// Reported once the whole file is read, so that a CRC mismatch, the likelier cause, is
-    /// what a damaged summary reports.
-    conflict: Option<LogError>,
 }
 
 pub(crate) fn map_mcap(e: McapError) -> LogError {
@@ -147,29 +182,13 @@ impl Contents {
     /// One record, from a chunk or outside chunks.
     fn record(&mut self, opcode: u8, data: &[u8]) -> Result<(), LogError> {
         match records::parse(opcode, data)? {
-            Record::Schema { id, name } => {
-                if let Err(e) = define_schema(&mut self.schemas, id, name) {
-                    self.conflict.get_or_insert(e);
-                }
-            }
+            Record::Schema { id, name } => self.defs.schema(id, name),
             Record::Channel {
                 id,
                 schema_id,
                 topic,
                 message_encoding,
-            } => {
-                let defined = define_channel(
-                    &mut self.channels,
-                    &self.schemas,
-                    id,
-                    schema_id,
-                    topic,
-                    message_encoding,
-                );
-                if let Err(e) = defined {
-                    self.conflict.get_or_insert(e);
-                }
-            }
+            } => self.defs.channel(id, schema_id, topic, message_encoding),
             Record::Message {
                 channel_id,
                 log_time,
@@ -237,9 +256,6 @@ fn read_contents(bytes: &[u8]) -> Result<Contents, LogError> {
                 c.record(opcode, data)?
             }
         }
-    }
-    if let Some(e) = c.conflict.take() {
-        return Err(e);
     }
     // Messages in log-time order (stable: file order breaks ties).
     c.messages.sort_by_key(|m| m.log_time);
@@ -594,10 +610,13 @@ pub(crate) fn read_shape_and_boxes(
 /// given); a file with no box channel at all reads with empty boxes (the caller then needs
 /// `--init`).
 pub fn read_tracklet(bytes: &[u8], opts: &ReadOptions) -> Result<Tracklet, LogError> {
-    let contents = read_contents(bytes)?;
+    let Contents {
+        defs,
+        messages,
+        metadata,
+    } = read_contents(bytes)?;
     let catalog = Catalog {
-        entries: contents
-            .messages
+        entries: messages
             .iter()
             .enumerate()
             .map(|(i, m)| Entry {
@@ -606,14 +625,10 @@ pub fn read_tracklet(bytes: &[u8], opts: &ReadOptions) -> Result<Tracklet, LogEr
                 loc: Loc::Memory(i),
             })
             .collect(),
-        channels: contents
-            .channels
-            .into_iter()
-            .map(|(id, (_, ch))| (id, ch))
-            .collect(),
-        metadata: contents.metadata,
+        channels: defs.finish()?,
+        metadata,
     };
-    let mut fetch = MemoryFetch(&contents.messages);
+    let mut fetch = MemoryFetch(&messages);
     let choice = choose_scans(&catalog, &mut fetch, opts)?;
     let mut scans = Vec::new();
     for e in scan_entries(&catalog, &choice) {

@@ -25,9 +25,9 @@ use super::chunk::{
 };
 use super::error::LogError;
 use super::reader::{
-    choose_scans, decode_scan, define_channel, define_schema, is_candidate, map_mcap,
-    read_shape_and_boxes, scan_entries, whole_file, Catalog, ChannelInfo, Entry, Fetch, Loc,
-    ReadOptions, ScanChoice, RECORD_LIMIT_FACTOR,
+    choose_scans, decode_scan, define_schema, is_candidate, map_mcap, read_shape_and_boxes,
+    scan_entries, whole_file, Catalog, ChannelInfo, Definitions, Entry, Fetch, Loc, ReadOptions,
+    ScanChoice, RECORD_LIMIT_FACTOR,
 };
 use super::records::{self, IndexRecord};
 use super::types::{Scan, TrackBox, Tracklet};
@@ -417,12 +417,8 @@ fn indexed_listing(src: &mut dyn Source) -> Result<Option<Listing>, LogError> {
 /// What the linear pass has found so far.
 #[derive(Default)]
 struct Lister {
-    schemas: BTreeMap<u16, String>,
-    /// Channel id -> (schema id, channel).
-    channels: BTreeMap<u16, (u16, ChannelInfo)>,
+    defs: Definitions,
     catalog: Catalog,
-    /// As the in-memory reader: reported once the file is read.
-    conflict: Option<LogError>,
 }
 
 impl Lister {
@@ -431,42 +427,20 @@ impl Lister {
         // The in-memory reader's record parser (every length checked), so both readers
         // refuse a damaged record alike.
         match records::parse(opcode, body)? {
-            records::Record::Schema { id, name } => {
-                if let Err(e) = define_schema(&mut self.schemas, id, name) {
-                    self.conflict.get_or_insert(e);
-                }
-            }
+            records::Record::Schema { id, name } => self.defs.schema(id, name),
             records::Record::Channel {
                 id,
                 schema_id,
                 topic,
                 message_encoding,
-            } => {
-                let defined = define_channel(
-                    &mut self.channels,
-                    &self.schemas,
-                    id,
-                    schema_id,
-                    topic,
-                    message_encoding,
-                );
-                if let Err(e) = defined {
-                    self.conflict.get_or_insert(e);
-                }
-            }
+            } => self.defs.channel(id, schema_id, topic, message_encoding),
             records::Record::Message {
                 channel_id,
                 log_time,
                 ..
             } => {
                 // Messages of channels known to be of no use are not listed at all.
-                // (A channel whose schema was not yet defined when the channel was may still
-                // become one: a later copy of the channel record names it.)
-                let useless = self.channels.get(&channel_id).is_some_and(|(sid, ch)| {
-                    let settled = *sid == 0 || self.schemas.get(sid) == Some(&ch.schema_name);
-                    settled && !is_candidate(ch)
-                });
-                if !useless {
+                if !self.defs.is_useless(channel_id) {
                     self.catalog.entries.push(Entry {
                         channel: channel_id,
                         log_time,
@@ -548,15 +522,8 @@ fn linear_listing(src: &mut dyn Source, complete: bool) -> Result<Listing, LogEr
             }
         }
     }
-    if let Some(e) = lister.conflict {
-        return Err(e);
-    }
     let mut catalog = lister.catalog;
-    catalog.channels = lister
-        .channels
-        .into_iter()
-        .map(|(id, (_, ch))| (id, ch))
-        .collect();
+    catalog.channels = lister.defs.finish()?;
     Ok(finish_listing(catalog, chunks, false))
 }
 
