@@ -265,13 +265,15 @@ pub struct TrackSpan {
     pub track_id: String,
     /// Its first box.
     pub first_box: BoundingBox,
-    /// The scans tracked: from its first box to its last (all scans from 0 for `--init`).
+    /// The scans tracked: from its first box to its last, or to the end of the log when it has
+    /// only the one box (all scans from 0 for `--init`).
     pub scans: std::ops::Range<usize>,
 }
 
 /// Picks the track id, its first box and the scans to track: the object's span in the log,
 /// from the first scan with its box to the last (a KITTI object enters and leaves the
-/// sequence). Without a track id: "target" when the first scan with boxes has it, else that
+/// sequence), or to the end of the log when its first box is its only one (the usual
+/// single-object start: a box on the first frame, the rest to be tracked). Without a track id: "target" when the first scan with boxes has it, else that
 /// scan's first box. With `init`, every scan from the first.
 pub fn track_span(t: &Tracklet, opts: &TrackOptions) -> Result<TrackSpan, TrackError> {
     track_span_of(t.scans.len(), &t.boxes, opts)
@@ -325,10 +327,11 @@ pub fn track_span_of(
         .find(|(_, bs)| of_id(bs).is_some())
         .map_or(start, |(i, _)| i);
     check_box(&first).map_err(|why| TrackError::BadFirstBox(id.clone(), why))?;
+    let end = if last == start { scans } else { last + 1 };
     Ok(TrackSpan {
         track_id: id,
         first_box: first,
-        scans: start..last + 1,
+        scans: start..end,
     })
 }
 
@@ -535,6 +538,41 @@ mod tests {
             }]],
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn a_track_spans_its_boxes_or_runs_to_the_end_from_a_single_box() {
+        let b = |id: &str, x: f32| TrackBox {
+            track_id: id.into(),
+            bbox: car(x, 4.0),
+        };
+        // Scan k's boxes: "a" on scans 2..=5, "b" on scan 1 only.
+        let boxes: Vec<Vec<TrackBox>> = (0..9)
+            .map(|k| {
+                let mut v = Vec::new();
+                if (2..=5).contains(&k) {
+                    v.push(b("a", k as f32));
+                }
+                if k == 1 {
+                    v.push(b("b", 3.0));
+                }
+                v
+            })
+            .collect();
+        let span = |id: &str| {
+            let opts = TrackOptions {
+                track_id: Some(id.into()),
+                ..TrackOptions::default()
+            };
+            track_span_of(9, &boxes, &opts).unwrap().scans
+        };
+        // A labelled object enters and leaves: its first box to its last.
+        assert_eq!(span("a"), 2..6);
+        // One box only (a first-frame start): tracked to the end of the log.
+        assert_eq!(span("b"), 1..9);
+        // Without an id: the first scan with boxes names the object ("b" here).
+        let first = track_span_of(9, &boxes, &TrackOptions::default()).unwrap();
+        assert_eq!((first.track_id.as_str(), first.scans), ("b", 1..9));
     }
 
     #[test]
