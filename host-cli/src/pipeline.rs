@@ -265,15 +265,16 @@ pub struct TrackSpan {
     pub track_id: String,
     /// Its first box.
     pub first_box: BoundingBox,
-    /// The scans tracked: from its first box to its last, or to the end of the log when it has
-    /// only the one box (all scans from 0 for `--init`).
+    /// The scans tracked: from its first box to its last, or to the end of the log when all the
+    /// log's boxes are on one scan (all scans from 0 for `--init`).
     pub scans: std::ops::Range<usize>,
 }
 
 /// Picks the track id, its first box and the scans to track: the object's span in the log,
 /// from the first scan with its box to the last (a KITTI object enters and leaves the
-/// sequence), or to the end of the log when its first box is its only one (the usual
-/// single-object start: a box on the first frame, the rest to be tracked). Without a track id: "target" when the first scan with boxes has it, else that
+/// sequence). A log whose boxes are all on one scan is a start, not labels (the usual
+/// single-object case: boxes on the first frame, the rest to be tracked): its objects are
+/// tracked to the end of the log. Without a track id: "target" when the first scan with boxes has it, else that
 /// scan's first box. With `init`, every scan from the first.
 pub fn track_span(t: &Tracklet, opts: &TrackOptions) -> Result<TrackSpan, TrackError> {
     track_span_of(t.scans.len(), &t.boxes, opts)
@@ -327,7 +328,8 @@ pub fn track_span_of(
         .find(|(_, bs)| of_id(bs).is_some())
         .map_or(start, |(i, _)| i);
     check_box(&first).map_err(|why| TrackError::BadFirstBox(id.clone(), why))?;
-    let end = if last == start { scans } else { last + 1 };
+    let labelled = boxes.iter().take(scans).filter(|b| !b.is_empty()).count() > 1;
+    let end = if labelled { last + 1 } else { scans };
     Ok(TrackSpan {
         track_id: id,
         first_box: first,
@@ -541,7 +543,7 @@ mod tests {
     }
 
     #[test]
-    fn a_track_spans_its_boxes_or_runs_to_the_end_from_a_single_box() {
+    fn a_track_spans_its_labels_or_runs_to_the_end_from_a_start() {
         let b = |id: &str, x: f32| TrackBox {
             track_id: id.into(),
             bbox: car(x, 4.0),
@@ -566,13 +568,30 @@ mod tests {
             };
             track_span_of(9, &boxes, &opts).unwrap().scans
         };
-        // A labelled object enters and leaves: its first box to its last.
+        // Labels on several scans: each object from its first box to its last, also one seen
+        // on a single scan only.
         assert_eq!(span("a"), 2..6);
-        // One box only (a first-frame start): tracked to the end of the log.
-        assert_eq!(span("b"), 1..9);
+        assert_eq!(span("b"), 1..2);
         // Without an id: the first scan with boxes names the object ("b" here).
         let first = track_span_of(9, &boxes, &TrackOptions::default()).unwrap();
-        assert_eq!((first.track_id.as_str(), first.scans), ("b", 1..9));
+        assert_eq!((first.track_id.as_str(), first.scans), ("b", 1..2));
+        // Boxes on one scan only (a start, not labels): tracked to the end of the log.
+        let start: Vec<Vec<TrackBox>> = (0..9)
+            .map(|k| {
+                if k == 1 {
+                    vec![b("a", 1.0), b("b", 3.0)]
+                } else {
+                    Vec::new()
+                }
+            })
+            .collect();
+        for id in ["a", "b"] {
+            let opts = TrackOptions {
+                track_id: Some(id.into()),
+                ..TrackOptions::default()
+            };
+            assert_eq!(track_span_of(9, &start, &opts).unwrap().scans, 1..9, "{id}");
+        }
     }
 
     #[test]

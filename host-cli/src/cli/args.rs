@@ -255,8 +255,9 @@ pub struct TrackArgs {
     /// Per-frame results as JSON lines into this file ("-" for stdout).
     #[arg(long)]
     pub json: Option<PathBuf>,
-    /// Track this id, from its first box to its last, or to the end of the log when it has
-    /// one box only (default: "target", else the first box of the first scan with boxes).
+    /// Track this id, from its first box to its last (to the end of the log when all its boxes
+    /// are on one scan: a start, not labels; default: "target", else the first box of the
+    /// first scan with boxes).
     #[arg(long)]
     pub track_id: Option<String>,
     /// Track every id that has a box in the log, each over its own span (as --track-id).
