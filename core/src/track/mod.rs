@@ -19,11 +19,13 @@
 
 mod config;
 pub mod ground;
+pub mod paper;
 mod register;
 mod solve;
 
 pub use config::{Solver, TrackerConfig};
 use ground::{GroundGrid, GroundPlane};
+pub use paper::PaperTracker;
 
 use crate::geometry::{BoundingBox, Pose};
 use crate::model::{SdfDecoder, BLOCK};

@@ -8,8 +8,8 @@ use crate::rng::SplitMix64;
 use std::vec::Vec;
 
 /// `f(p, z)` = rounded box with half extents `BASE + z` (model frame), radius 0.03.
-struct BoxDecoder {
-    mean: [f32; 3],
+pub(super) struct BoxDecoder {
+    pub(super) mean: [f32; 3],
 }
 
 const BASE: [f32; 3] = [0.44, 0.2, 0.16];
@@ -72,7 +72,7 @@ impl SdfDecoder<3> for BoxDecoder {
 type T<'m> = Tracker<'m, BoxDecoder, 3, 512, 4096, 8192>;
 
 /// The true object: 4.4 x 2.0 x 1.6 m at model scale 0.2, with a code offset `z`.
-fn surface_points(z: [f32; 3], n: usize, rng: &mut SplitMix64) -> Vec<[f32; 3]> {
+pub(super) fn surface_points(z: [f32; 3], n: usize, rng: &mut SplitMix64) -> Vec<[f32; 3]> {
     // Project random points onto the rounded box; keep the top and sides (no bottom).
     let mut out = Vec::new();
     while out.len() < n {
@@ -94,7 +94,7 @@ fn surface_points(z: [f32; 3], n: usize, rng: &mut SplitMix64) -> Vec<[f32; 3]> 
     out
 }
 
-fn scan(truth: Pose, obj: &[[f32; 3]]) -> Vec<[f32; 3]> {
+pub(super) fn scan(truth: Pose, obj: &[[f32; 3]]) -> Vec<[f32; 3]> {
     obj.iter().map(|p| truth.to_world(*p)).collect()
 }
 
@@ -103,7 +103,7 @@ fn true_pose(t: usize) -> Pose {
 }
 
 /// `speed` m per frame along a gentle left turn.
-fn pose_at_speed(t: usize, speed: f32) -> Pose {
+pub(super) fn pose_at_speed(t: usize, speed: f32) -> Pose {
     let yaw = 0.3 + 0.02 * t as f32;
     let mut x = 10.0f32;
     let mut y = 5.0f32;
@@ -115,7 +115,7 @@ fn pose_at_speed(t: usize, speed: f32) -> Pose {
     Pose::new(x, y, -0.9, yaw)
 }
 
-fn first_box() -> BoundingBox {
+pub(super) fn first_box() -> BoundingBox {
     BoundingBox::new(true_pose(0), 4.4, 2.0, 1.6)
 }
 
