@@ -174,6 +174,126 @@ fn nearest(pts: &[[f32; 3]], p: &[f32; 3]) -> Option<(usize, f32)> {
     best
 }
 
+/// Grid cell (m) of the nearest-neighbour search: about a car's 1.5 x crop in 30 cells.
+const NN_CELL: f32 = 0.25;
+/// Hash slots of the grid (a power of two).
+const NN_SLOTS: usize = 4096;
+/// Rings searched before falling back to every point (a query far from the set).
+const NN_RINGS: i32 = 6;
+
+/// Exact nearest neighbours in a set of at most [`DRAW`] points: a hashed uniform grid,
+/// searched ring by ring, that returns what [`nearest`] returns (the lowest index among the
+/// nearest), only faster.
+struct NnGrid {
+    /// First entry of each slot in `order` (`start[s]..start[s + 1]`, the last one to `n`).
+    start: [u32; NN_SLOTS],
+    order: [u16; DRAW],
+    slot_of: [u16; DRAW],
+    n: usize,
+}
+
+fn cell_of(v: f32) -> i32 {
+    // Saturating: far-off coordinates land in the outermost cells, which only costs time.
+    libm::floorf(v / NN_CELL) as i32
+}
+
+fn slot(c: [i32; 3]) -> usize {
+    let h = (c[0] as u32).wrapping_mul(73_856_093)
+        ^ (c[1] as u32).wrapping_mul(19_349_663)
+        ^ (c[2] as u32).wrapping_mul(83_492_791);
+    h as usize & (NN_SLOTS - 1)
+}
+
+impl NnGrid {
+    const fn new() -> Self {
+        Self {
+            start: [0; NN_SLOTS],
+            order: [0; DRAW],
+            slot_of: [0; DRAW],
+            n: 0,
+        }
+    }
+
+    /// Indexes `pts` (at most [`DRAW`] of them are used).
+    fn build(&mut self, pts: &[[f32; 3]]) {
+        self.n = pts.len().min(DRAW);
+        for s in self.start.iter_mut() {
+            *s = 0;
+        }
+        for (so, p) in self.slot_of.iter_mut().zip(pts.iter()) {
+            let s = slot([cell_of(p[0]), cell_of(p[1]), cell_of(p[2])]);
+            *so = s as u16;
+            if let Some(c) = self.start.get_mut(s) {
+                *c += 1;
+            }
+        }
+        // Counts to starts (exclusive prefix sums), then fill each slot in index order.
+        let mut acc = 0u32;
+        for s in self.start.iter_mut() {
+            let c = *s;
+            *s = acc;
+            acc += c;
+        }
+        let mut fill = [0u16; NN_SLOTS];
+        for (i, &so) in self.slot_of.iter().enumerate().take(self.n) {
+            let s = usize::from(so);
+            let (Some(&st), Some(f)) = (self.start.get(s), fill.get_mut(s)) else {
+                continue;
+            };
+            if let Some(o) = self.order.get_mut(st as usize + usize::from(*f)) {
+                *o = i as u16;
+            }
+            *f += 1;
+        }
+    }
+
+    fn bucket(&self, s: usize) -> &[u16] {
+        let lo = self.start.get(s).copied().unwrap_or(0) as usize;
+        let hi = self.start.get(s + 1).map_or(self.n, |&v| v as usize);
+        self.order.get(lo..hi).unwrap_or(&[])
+    }
+
+    /// The nearest of `pts` (the set given to [`Self::build`]) to `p`.
+    fn nearest(&self, pts: &[[f32; 3]], p: &[f32; 3]) -> Option<(usize, f32)> {
+        let c = [cell_of(p[0]), cell_of(p[1]), cell_of(p[2])];
+        let mut best: Option<(usize, f32)> = None;
+        let visit = |s: usize, best: &mut Option<(usize, f32)>| {
+            for &i in self.bucket(s) {
+                let i = usize::from(i);
+                let Some(q) = pts.get(i) else { continue };
+                let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+                let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                if best.is_none_or(|(bi, b)| d2 < b || (d2 == b && i < bi)) {
+                    *best = Some((i, d2));
+                }
+            }
+        };
+        for r in 0..=NN_RINGS {
+            for dx in -r..=r {
+                for dy in -r..=r {
+                    for dz in -r..=r {
+                        if dx.abs() != r && dy.abs() != r && dz.abs() != r {
+                            continue;
+                        }
+                        let cell = [
+                            c[0].saturating_add(dx),
+                            c[1].saturating_add(dy),
+                            c[2].saturating_add(dz),
+                        ];
+                        visit(slot(cell), &mut best);
+                    }
+                }
+            }
+            // Every point beyond ring r is farther than r cells (a margin for rounding).
+            let reach = r as f32 * NN_CELL;
+            if best.is_some_and(|(_, b)| b * (1.0 + 1e-4) < reach * reach) {
+                return best;
+            }
+        }
+        nearest(pts, p)
+    }
+}
+
 /// `pose` moved by `m = (x, y, z, yaw)` given in its own frame.
 fn moved(pose: Pose, m: [f32; 4]) -> Pose {
     let (s, c) = (libm::sinf(pose.yaw), libm::cosf(pose.yaw));
@@ -229,6 +349,11 @@ pub struct PaperTracker<'m, D: SdfDecoder<L>, const L: usize> {
     moved: Cloud<DRAW>,
     /// d(loss)/d(moved point).
     dq: [[f32; 3]; DRAW],
+    /// Nearest-neighbour grids over the draws and the moved points.
+    g_init: NnGrid,
+    g_agg: NnGrid,
+    g_prev: NnGrid,
+    g_moved: NnGrid,
     reg_dst: Cloud<REG_CAP>,
     scratch: D::Scratch,
 }
@@ -275,6 +400,10 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
             d_cur: Cloud::new(),
             moved: Cloud::new(),
             dq: [[0.0; 3]; DRAW],
+            g_init: NnGrid::new(),
+            g_agg: NnGrid::new(),
+            g_prev: NnGrid::new(),
+            g_moved: NnGrid::new(),
             reg_dst: Cloud::new(),
             scratch: D::new_scratch(),
         }
@@ -516,6 +645,9 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
                 DRAW,
                 &mut self.d_cur,
             );
+            self.g_init.build(self.d_init.points());
+            self.g_agg.build(self.d_agg.points());
+            self.g_prev.build(self.d_prev.points());
             let (tr, r, last, iters) = self.solve_pose();
             // 5. The box moves by the inverse of the points' motion.
             let (s, c) = (libm::sinf(-r), libm::cosf(-r));
@@ -733,11 +865,16 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
         let exist = n >= MIN_SET && self.prev.n >= MIN_SET;
         // Chamfer, as the public code: only with a non-empty `agg`.
         if exist && self.cfg.use_chamfer && self.d_agg.n > 0 {
+            self.g_moved.build(self.moved.points());
+            let q = self.moved.points();
+            let gq = &self.g_moved;
             let mut cd = 0.0f32;
             if self.d_prev.n > 0 {
                 cd += chamfer(
                     self.d_prev.points(),
-                    self.moved.points(),
+                    &self.g_prev,
+                    q,
+                    gq,
                     &mut self.dq,
                     true,
                 );
@@ -745,17 +882,14 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
             if self.d_init.n > 0 {
                 cd += chamfer(
                     self.d_init.points(),
-                    self.moved.points(),
+                    &self.g_init,
+                    q,
+                    gq,
                     &mut self.dq,
                     true,
                 );
             }
-            cd += chamfer(
-                self.d_agg.points(),
-                self.moved.points(),
-                &mut self.dq,
-                false,
-            );
+            cd += chamfer(self.d_agg.points(), &self.g_agg, q, gq, &mut self.dq, false);
             e.chamfer = cd;
             e.loss += cd * CD_WEIGHT;
             for g in self.dq.iter_mut() {
@@ -879,13 +1013,20 @@ fn sign(x: f32) -> f32 {
 /// One Chamfer term between a fixed set `a` and the moved points `q`, smooth-L1 per
 /// coordinate, means over all coordinates: both directions (`double`) or only from `q` to
 /// `a`. Adds `d(term)/d(q)` to `dq`; returns the term.
-fn chamfer(a: &[[f32; 3]], q: &[[f32; 3]], dq: &mut [[f32; 3]], double: bool) -> f32 {
+fn chamfer(
+    a: &[[f32; 3]],
+    grid_a: &NnGrid,
+    q: &[[f32; 3]],
+    grid_q: &NnGrid,
+    dq: &mut [[f32; 3]],
+    double: bool,
+) -> f32 {
     let mut total = 0.0f32;
     if double && !a.is_empty() && !q.is_empty() {
         let inv = 1.0 / (3 * a.len()) as f32;
         let mut sum = 0.0f32;
         for p in a {
-            let Some((j, _)) = nearest(q, p) else {
+            let Some((j, _)) = grid_q.nearest(q, p) else {
                 continue;
             };
             let (Some(y), Some(d)) = (q.get(j), dq.get_mut(j)) else {
@@ -903,7 +1044,7 @@ fn chamfer(a: &[[f32; 3]], q: &[[f32; 3]], dq: &mut [[f32; 3]], double: bool) ->
         let inv = 1.0 / (3 * q.len()) as f32;
         let mut sum = 0.0f32;
         for (y, d) in q.iter().zip(dq.iter_mut()) {
-            let Some((i, _)) = nearest(a, y) else {
+            let Some((i, _)) = grid_a.nearest(a, y) else {
                 continue;
             };
             let Some(p) = a.get(i) else { continue };
@@ -1038,7 +1179,11 @@ mod tests {
         for double in [true, false] {
             for q in [&q, &q_near] {
                 let mut dq = std::vec![[0.0f32; 3]; q.len()];
-                chamfer(&a, q, &mut dq, double);
+                let mut ga = std::boxed::Box::new(NnGrid::new());
+                let mut gq = std::boxed::Box::new(NnGrid::new());
+                ga.build(&a);
+                gq.build(q);
+                chamfer(&a, &ga, q, &gq, &mut dq, double);
                 for j in 0..q.len() {
                     for k in 0..3 {
                         let h = 1e-3f32;
@@ -1047,8 +1192,10 @@ mod tests {
                         qp[j][k] += h;
                         qm[j][k] -= h;
                         let mut scratch = std::vec![[0.0f32; 3]; q.len()];
-                        let lp = chamfer(&a, &qp, &mut scratch, double);
-                        let lm = chamfer(&a, &qm, &mut scratch, double);
+                        gq.build(&qp);
+                        let lp = chamfer(&a, &ga, &qp, &gq, &mut scratch, double);
+                        gq.build(&qm);
+                        let lm = chamfer(&a, &ga, &qm, &gq, &mut scratch, double);
                         let fd = (lp - lm) / (2.0 * h);
                         assert!(
                             (fd - dq[j][k]).abs() < 1e-4,
@@ -1058,6 +1205,43 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// The grid's nearest neighbour is brute force's, index of ties included, near the set
+    /// and far from it.
+    #[test]
+    fn grid_search_equals_brute_force() {
+        let mut rng = SplitMix64::new(5);
+        let mut pts: Vec<[f32; 3]> = (0..1500)
+            .map(|_| {
+                [
+                    rng.uniform(-3.0, 3.0),
+                    rng.uniform(-1.5, 1.5),
+                    rng.uniform(-1.0, 1.0),
+                ]
+            })
+            .collect();
+        // Duplicates (ties) and a dense clump.
+        for i in 0..50 {
+            let p = pts[i];
+            pts.push(p);
+            pts.push([0.5 + 0.001 * i as f32, 0.2, 0.1]);
+        }
+        let mut grid = std::boxed::Box::new(NnGrid::new());
+        grid.build(&pts);
+        for k in 0..3000 {
+            let spread = if k % 10 == 0 { 40.0 } else { 3.5 };
+            let q = if k % 7 == 0 {
+                pts[k % pts.len()]
+            } else {
+                [
+                    rng.uniform(-spread, spread),
+                    rng.uniform(-spread, spread),
+                    rng.uniform(-2.0, 2.0),
+                ]
+            };
+            assert_eq!(grid.nearest(&pts, &q), nearest(&pts, &q), "query {q:?}");
         }
     }
 
