@@ -5,7 +5,7 @@ use crate::accel::{HostDecoder, Level};
 use crate::log::{Scan, TrackBox, Tracklet};
 use sdftrack_core::geometry::BoundingBox;
 use sdftrack_core::model::SdfDecoder;
-use sdftrack_core::track::{FrameResult, Health, PaperTracker, Solver, Tracker, TrackerConfig};
+use sdftrack_core::track::{Engine, FrameResult, Health, TrackerConfig};
 use std::fmt;
 
 /// What to track and how.
@@ -399,73 +399,13 @@ pub fn track_with<D: HostDecoder, const P: usize, const N: usize, const S: usize
 /// one pass of the scans. Frame 0 starts the tracker from the first box, each later scan
 /// steps it; the frames are the same bits as [`track_with`]'s.
 pub struct TrackStepper<'m, D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize> {
-    tracker: Engine<'m, D, P, N, S>,
+    tracker: Box<Engine<'m, D, 64, P, N, S>>,
     track_id: String,
     first: BoundingBox,
     keep_points: bool,
     first_scan: usize,
     frames: usize,
     seconds: f64,
-}
-
-/// The tracker a preset runs: sdftrack's own, or the paper's loop (`Solver::Paper`,
-/// `docs/paper-preset.md`).
-enum Engine<'m, D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize> {
-    Own(Box<Tracker<'m, D, 64, P, N, S>>),
-    Paper(Box<PaperTracker<'m, D, 64>>),
-}
-
-impl<'m, D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize> Engine<'m, D, P, N, S> {
-    fn new(model: &'m D, config: TrackerConfig) -> Self {
-        match config.solver {
-            Solver::Fast => Self::Own(Box::new(Tracker::new(model, config))),
-            Solver::Paper => Self::Paper(Box::new(PaperTracker::new(model, config))),
-        }
-    }
-
-    fn init(&mut self, first: &BoundingBox, points: &[[f32; 3]]) -> FrameResult {
-        match self {
-            Self::Own(t) => t.init(first, points),
-            Self::Paper(t) => t.init(first, points),
-        }
-    }
-
-    fn step(&mut self, points: &[[f32; 3]]) -> FrameResult {
-        match self {
-            Self::Own(t) => t.step(points, None),
-            Self::Paper(t) => t.step(points),
-        }
-    }
-
-    fn object_points(&self) -> &[[f32; 3]] {
-        match self {
-            Self::Own(t) => t.object_points(),
-            Self::Paper(t) => t.object_points(),
-        }
-    }
-
-    fn code(&self) -> &[f32; 64] {
-        match self {
-            Self::Own(t) => t.code(),
-            Self::Paper(t) => t.code(),
-        }
-    }
-
-    fn model_scale(&self) -> f32 {
-        match self {
-            Self::Own(t) => t.model_scale(),
-            Self::Paper(t) => t.model_scale(),
-        }
-    }
-
-    /// The points the shape was adapted to (object frame): the history's voxels, or the
-    /// paper's aggregated points.
-    fn history(&self) -> Vec<[f32; 3]> {
-        match self {
-            Self::Own(t) => t.history().points().collect(),
-            Self::Paper(t) => t.aggregated().to_vec(),
-        }
-    }
 }
 
 /// A [`TrackStepper`] with the default capacities (those of [`track`]).
@@ -489,7 +429,7 @@ impl<'m, D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize>
     /// (`first` as [`first_box`] or [`first_box_of`] picked it).
     pub fn new(model: &'m D, track_id: String, first: BoundingBox, opts: &TrackOptions) -> Self {
         TrackStepper {
-            tracker: Engine::new(model, opts.config),
+            tracker: Box::new(Engine::new(model, opts.config)),
             track_id,
             first,
             keep_points: opts.keep_points,
@@ -517,7 +457,7 @@ impl<'m, D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize>
         let result = if self.frames == 0 {
             self.tracker.init(&self.first, &scan.points)
         } else {
-            self.tracker.step(&scan.points)
+            self.tracker.step(&scan.points, None)
         };
         let frame = TrackedFrame {
             time_ns: scan.time_ns,
@@ -567,7 +507,11 @@ impl<'m, D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize>
             first_box: self.first,
             first_scan: self.first_scan,
             frames,
-            history: self.tracker.history(),
+            history: {
+                let mut h = Vec::new();
+                self.tracker.for_each_history_point(|p| h.push(p));
+                h
+            },
             model_scale: self.tracker.model_scale(),
             seconds: self.seconds,
         }

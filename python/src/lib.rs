@@ -23,7 +23,7 @@ use sdftrack::shape_eval::decoder_mesh;
 use sdftrack_core::geometry::{model_scale, BoundingBox, Pose};
 use sdftrack_core::metrics::{self, Accuracy, Robustness, SuccessPrecision, TrackingMetrics};
 use sdftrack_core::model::{DefaultMlp, DefaultQMlp, SdfDecoder, DEFAULT_LATENT};
-use sdftrack_core::track::{DefaultTracker, FrameResult as CoreResult, TrackerConfig};
+use sdftrack_core::track::{DefaultEngine, FrameResult as CoreResult, TrackerConfig};
 use std::path::PathBuf;
 use std::sync::Mutex;
 
@@ -420,8 +420,8 @@ impl FrameResult {
 /// The core's tracker with the default capacities (512 points a frame, 4096 history voxels),
 /// on the f32 or the int8 decoder.
 enum Inner {
-    F32(Box<DefaultTracker<'static, DefaultMlp>>),
-    Int8(Box<DefaultTracker<'static, DefaultQMlp>>),
+    F32(Box<DefaultEngine<'static, DefaultMlp>>),
+    Int8(Box<DefaultEngine<'static, DefaultQMlp>>),
 }
 
 macro_rules! with_tracker {
@@ -495,8 +495,8 @@ impl Tracker {
         .config();
         let m = model_arg(model)?;
         let inner = match m.model {
-            AnyModel::F32(f) => Inner::F32(Box::new(DefaultTracker::new(&**f, config))),
-            AnyModel::Int8(q) => Inner::Int8(Box::new(DefaultTracker::new(&**q, config))),
+            AnyModel::F32(f) => Inner::F32(Box::new(DefaultEngine::new(&**f, config))),
+            AnyModel::Int8(q) => Inner::Int8(Box::new(DefaultEngine::new(&**q, config))),
         };
         Ok(Self {
             inner,
@@ -588,7 +588,11 @@ impl Tracker {
     /// The history's points (object frame, metres), N x 3 float32.
     #[getter]
     fn history<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let pts: Vec<[f32; 3]> = with_tracker!(&self.inner, t => t.history().points().collect());
+        let pts: Vec<[f32; 3]> = with_tracker!(&self.inner, t => {
+            let mut h = Vec::new();
+            t.for_each_history_point(|p| h.push(p));
+            h
+        });
         points_array(py, &pts)
     }
     /// Frames tracked since init (0 right after init).

@@ -13,7 +13,7 @@ use sdftrack::pipeline::{first_box, ground_truth, TrackOptions};
 use sdftrack_core::geometry::BoundingBox;
 use sdftrack_core::metrics::TrackingMetrics;
 use sdftrack_core::model::{DefaultMlp, DefaultQMlp};
-use sdftrack_core::track::{DefaultTracker, FrameResult, Health, TrackerConfig};
+use sdftrack_core::track::{DefaultEngine, FrameResult, Health, TrackerConfig};
 
 /// The tracker's presets, by the export's code: 0 fast, 1 paper.
 pub fn preset(code: u32) -> Option<(TrackerConfig, &'static str)> {
@@ -75,13 +75,10 @@ pub mod field {
 
 /// The tracker over the decoder chosen.
 enum AnyTracker {
-    F32(
-        &'static DefaultMlp,
-        Box<DefaultTracker<'static, DefaultMlp>>,
-    ),
+    F32(&'static DefaultMlp, Box<DefaultEngine<'static, DefaultMlp>>),
     Int8(
         &'static DefaultQMlp,
-        Box<DefaultTracker<'static, DefaultQMlp>>,
+        Box<DefaultEngine<'static, DefaultQMlp>>,
     ),
 }
 
@@ -121,11 +118,11 @@ fn new_tracker(
                 .f32
                 .as_deref()
                 .ok_or("this model is an int8 blob: only the int8 decoder is available")?;
-            AnyTracker::F32(m, Box::new(DefaultTracker::new(m, config)))
+            AnyTracker::F32(m, Box::new(DefaultEngine::new(m, config)))
         }
         Precision::Int8 => {
             let m = &*models.int8;
-            AnyTracker::Int8(m, Box::new(DefaultTracker::new(m, config)))
+            AnyTracker::Int8(m, Box::new(DefaultEngine::new(m, config)))
         }
     })
 }

@@ -18,12 +18,14 @@
 //! here panics or allocates, and the same inputs give the same bits on every target.
 
 mod config;
+mod engine;
 pub mod ground;
 pub mod paper;
 mod register;
 mod solve;
 
 pub use config::{Solver, TrackerConfig};
+pub use engine::{DefaultEngine, Engine};
 use ground::{GroundGrid, GroundPlane};
 pub use paper::PaperTracker;
 

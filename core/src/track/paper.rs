@@ -10,7 +10,7 @@
 //! compares the poses.
 //!
 //! # Memory
-//! A [`PaperTracker`] is about 620 KB (the sets below, fixed capacities): a host-sized
+//! A [`PaperTracker`] is about 490 KB (the sets below, fixed capacities): a host-sized
 //! tracker, to be kept in a `Box`. Random draws come from one seeded stream, so a run is
 //! reproducible bit for bit.
 
@@ -25,9 +25,9 @@ pub const SEED: u64 = 0x5EED_7A9E_0000_0001;
 /// Points of a set that enter a loss (the public code's 2000).
 pub const DRAW: usize = 2000;
 /// Points kept of the first frame (`init`) and of the previous frame (`prev`).
-pub const FRAME_CAP: usize = 8192;
+pub const FRAME_CAP: usize = 4096;
 /// Points kept of the aggregated frames (`agg`).
-pub const AGG_CAP: usize = 16384;
+pub const AGG_CAP: usize = 8192;
 /// Points per side of the frame-1 registration.
 pub const REG_CAP: usize = 1000;
 

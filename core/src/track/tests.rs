@@ -313,9 +313,17 @@ fn static_memory_budget() {
     use crate::model::DefaultMlp;
     let default = core::mem::size_of::<DefaultTracker<'_, DefaultMlp>>();
     let embedded = core::mem::size_of::<EmbeddedTracker<'_, DefaultMlp>>();
-    std::println!("DefaultTracker: {default} bytes, EmbeddedTracker: {embedded} bytes");
+    let paper = core::mem::size_of::<PaperTracker<'_, DefaultMlp, 64>>();
+    let engine = core::mem::size_of::<DefaultEngine<'_, DefaultMlp>>();
+    std::println!(
+        "DefaultTracker: {default} bytes, EmbeddedTracker: {embedded} bytes, \
+         PaperTracker: {paper} bytes, DefaultEngine: {engine} bytes"
+    );
     assert!(default <= 256 * 1024, "{default}");
     assert!(embedded <= 64 * 1024, "{embedded}");
+    // The paper's sets; the engine is the larger of its two trackers.
+    assert!(paper <= 512 * 1024, "{paper}");
+    assert!(engine <= paper + 64, "{engine}");
 }
 
 // --- Real-scan mechanisms on constructed scenes -------------------------------------------
