@@ -174,8 +174,10 @@ fn nearest(pts: &[[f32; 3]], p: &[f32; 3]) -> Option<(usize, f32)> {
     best
 }
 
-/// Grid cell (m) of the nearest-neighbour search: about a car's 1.5 x crop in 30 cells.
-const NN_CELL: f32 = 0.25;
+/// Grid cell (m) of the nearest-neighbour search. Large rather than small: while the solve
+/// catches up with a moving target the pairs are metres apart, and 0.5 m ran a near car's
+/// frames 1.5x faster than 0.25 m (0.1 m: 3x slower).
+const NN_CELL: f32 = 0.5;
 /// Hash slots of the grid (a power of two).
 const NN_SLOTS: usize = 4096;
 /// Rings searched before falling back to every point (a query far from the set).
@@ -256,6 +258,11 @@ impl NnGrid {
     /// The nearest of `pts` (the set given to [`Self::build`]) to `p`.
     fn nearest(&self, pts: &[[f32; 3]], p: &[f32; 3]) -> Option<(usize, f32)> {
         let c = [cell_of(p[0]), cell_of(p[1]), cell_of(p[2])];
+        // Distance from `p` to the nearest face of its own cell.
+        let face = p.iter().zip(c.iter()).fold(f32::INFINITY, |m, (&v, &ci)| {
+            let lo = v - ci as f32 * NN_CELL;
+            m.min(lo).min(NN_CELL - lo)
+        });
         let mut best: Option<(usize, f32)> = None;
         let visit = |s: usize, best: &mut Option<(usize, f32)>| {
             for &i in self.bucket(s) {
@@ -284,9 +291,10 @@ impl NnGrid {
                     }
                 }
             }
-            // Every point beyond ring r is farther than r cells (a margin for rounding).
-            let reach = r as f32 * NN_CELL;
-            if best.is_some_and(|(_, b)| b * (1.0 + 1e-4) < reach * reach) {
+            // Every point outside the searched cube of cells lies beyond its nearest face;
+            // 0.1 mm of margin covers the rounding of these distances.
+            let reach = face + r as f32 * NN_CELL - 1e-4;
+            if best.is_some_and(|(_, b)| reach > 0.0 && b < reach * reach) {
                 return best;
             }
         }
