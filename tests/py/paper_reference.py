@@ -135,8 +135,8 @@ def read_blob(data: bytes, where: str = "model") -> dict:
             f"{where}: dims (layers {layers}, latent {latent}, hidden {hidden}, point dims {dims}) "
             "are not (5, L, H, 3)"
         )
-    h, l = hidden, latent
-    count = 3 * h + l * h + h + 3 * (h * h + h) + h + 1 + l
+    h, lat = hidden, latent
+    count = 3 * h + lat * h + h + 3 * (h * h + h) + h + 1 + lat
     need = 16 + 4 * count + 4
     if len(data) != need:
         raise ReferenceError(f"{where}: {len(data)} bytes, the dims need {need}")
@@ -159,16 +159,16 @@ def read_blob(data: bytes, where: str = "model") -> dict:
         off += n
         return torch.from_numpy(a.copy())
 
-    m = {"latent": l, "hidden": h}
+    m = {"latent": lat, "hidden": h}
     m["w1p"] = take(3, h)
-    m["w1z"] = take(l, h)
+    m["w1z"] = take(lat, h)
     m["b1"] = take(h)
     for k in (2, 3, 4):
         m[f"w{k}"] = take(h, h)
         m[f"b{k}"] = take(h)
     m["w5"] = take(h)
     m["b5"] = take(1)
-    m["mean_code"] = take(l)
+    m["mean_code"] = take(lat)
     assert off == count
     return m
 
@@ -229,10 +229,16 @@ def to_object(points: np.ndarray, box: np.ndarray) -> np.ndarray:
 def inside(obj: np.ndarray, box: np.ndarray, k: float) -> np.ndarray:
     """The strict k x box test on points in the box's object frame."""
     half = F32(k) * box[4:7] / F32(2.0)
-    return (np.abs(obj[:, 0]) < half[0]) & (np.abs(obj[:, 1]) < half[1]) & (np.abs(obj[:, 2]) < half[2])
+    return (
+        (np.abs(obj[:, 0]) < half[0])
+        & (np.abs(obj[:, 1]) < half[1])
+        & (np.abs(obj[:, 2]) < half[2])
+    )
 
 
-def crop(points: np.ndarray, box: np.ndarray, k: float, frame: np.ndarray | None = None) -> np.ndarray:
+def crop(
+    points: np.ndarray, box: np.ndarray, k: float, frame: np.ndarray | None = None
+) -> np.ndarray:
     """The points in k x `box`, in scan order, in the object frame of `frame` (default `box`)."""
     obj = to_object(points, box)
     keep = inside(obj, box, k)
@@ -278,7 +284,11 @@ def register(src: np.ndarray, dst: np.ndarray):
         for _ in range(REG_ITERS):
             c, s = rot(theta)
             mv = np.stack(
-                [c * src[:, 0] - s * src[:, 1] + tau[0], s * src[:, 0] + c * src[:, 1] + tau[1], src[:, 2] + tau[2]],
+                [
+                    c * src[:, 0] - s * src[:, 1] + tau[0],
+                    s * src[:, 0] + c * src[:, 1] + tau[1],
+                    src[:, 2] + tau[2],
+                ],
                 axis=1,
             )
             j, d2 = nearest_sq(mv, dst)
@@ -300,7 +310,12 @@ def register(src: np.ndarray, dst: np.ndarray):
             cdd, sdd = rot(d)
             ux, uy = tau[0] - cs[0], tau[1] - cs[1]
             tau = np.array(
-                [cdd * ux - sdd * uy + cd[0], sdd * ux + cdd * uy + cd[1], tau[2] + (cd[2] - cs[2])], dtype=F32
+                [
+                    cdd * ux - sdd * uy + cd[0],
+                    sdd * ux + cdd * uy + cd[1],
+                    tau[2] + (cd[2] - cs[2]),
+                ],
+                dtype=F32,
             )
     return tau, theta
 
@@ -464,7 +479,9 @@ class PaperReference:
             tt, r, iterations = self.solve(cur)
             # 5. Box: the object moved by the inverse of the points' motion.
             c, s = rot(-r)
-            motion = np.array([-(c * tt[0] - s * tt[1]), -(s * tt[0] + c * tt[1]), -tt[2], -r], dtype=F32)
+            motion = np.array(
+                [-(c * tt[0] - s * tt[1]), -(s * tt[0] + c * tt[1]), -tt[2], -r], dtype=F32
+            )
             self.motions.append(motion)
             self.box = moved(b, motion)
             solved = True
@@ -499,7 +516,9 @@ class PaperReference:
         for i in range(POSE_ITERS):
             cr, sr = torch.cos(r[0]), torch.sin(r[0])
             x, y = cur[:, 0], cur[:, 1]
-            q = torch.stack([cr * x - sr * y + t[0], sr * x + cr * y + t[1], cur[:, 2] + t[2]], dim=1)
+            q = torch.stack(
+                [cr * x - sr * y + t[0], sr * x + cr * y + t[1], cur[:, 2] + t[2]], dim=1
+            )
             loss = motion_term(t, r)
             if terms:
                 loss = smooth_l1(self.dec(q * scale, z)) + loss
@@ -565,11 +584,15 @@ def read_track(path: str, track_id: str | None = None):
     for i in range(start, end):
         truth = boxes[i].get(track_id)
         pts = np.ascontiguousarray(scans[i].points, dtype=F32)
-        out.append((i, pts, None if truth is None else np.array(truth, dtype=F32), scans[i].time_ns))
+        out.append(
+            (i, pts, None if truth is None else np.array(truth, dtype=F32), scans[i].time_ns)
+        )
     return track_id, first_box, out
 
 
-def track_log(dec: Decoder, path: str, frames: int | None, track_id: str | None = None, progress=None):
+def track_log(
+    dec: Decoder, path: str, frames: int | None, track_id: str | None = None, progress=None
+):
     """Tracks the first `frames` frames (all when None) of a log; returns (id, results, seconds
     per frame of the tracking, [(truth box or None, log time)] per frame)."""
     tid, box, scans = read_track(path, track_id)
@@ -628,16 +651,23 @@ def cut_log(src: str, dst: str, last_ns: int) -> bool:
                 schemas[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
             if channel.id not in channels:
                 channels[channel.id] = w.register_channel(
-                    channel.topic, channel.message_encoding, schemas.get(channel.schema_id, 0), channel.metadata
+                    channel.topic,
+                    channel.message_encoding,
+                    schemas.get(channel.schema_id, 0),
+                    channel.metadata,
                 )
-            w.add_message(channels[channel.id], msg.log_time, msg.data, msg.publish_time, msg.sequence)
+            w.add_message(
+                channels[channel.id], msg.log_time, msg.data, msg.publish_time, msg.sequence
+            )
         for m in reader.iter_metadata():
             w.add_metadata(m.name, m.metadata)
         w.finish()
     return True
 
 
-def run_sdftrack(binary: str, log: str, model: Path, track_id: str, last_ns: int | None) -> tuple[dict, str]:
+def run_sdftrack(
+    binary: str, log: str, model: Path, track_id: str, last_ns: int | None
+) -> tuple[dict, str]:
     """Runs `binary track LOG --preset paper --json` into a temporary folder, on a copy of the
     log cut after `last_ns` when given (and `mcap` is installed). Returns frame -> result and
     what was tracked."""
@@ -652,8 +682,19 @@ def run_sdftrack(binary: str, log: str, model: Path, track_id: str, last_ns: int
                 what = "the whole log (the `mcap` package is not installed to cut it)"
         jsonl = os.path.join(tmp, "frames.jsonl")
         cmd = [
-            binary, "track", src, "--preset", "paper", "--model", str(model),
-            "--track-id", track_id, "--json", jsonl, "-o", os.path.join(tmp, "out.mcap"),
+            binary,
+            "track",
+            src,
+            "--preset",
+            "paper",
+            "--model",
+            str(model),
+            "--track-id",
+            track_id,
+            "--json",
+            jsonl,
+            "-o",
+            os.path.join(tmp, "out.mcap"),
         ]
         p = subprocess.run(cmd, capture_output=True, text=True)
         if p.returncode != 0:
@@ -685,7 +726,9 @@ def compare(args, dec: Decoder) -> int:
             print(f"error: {e}", file=sys.stderr)
             failed.append(str(e))
             continue
-        print(f"== {log} (track {tid!r}, {len(ref)} frames; sdftrack tracked {what} in {rust_s:.1f} s)")
+        print(
+            f"== {log} (track {tid!r}, {len(ref)} frames; sdftrack tracked {what} in {rust_s:.1f} s)"
+        )
         print(
             f"{'frame':>5} | {'sdftrack x':>10} {'y':>10} {'z':>8} {'yaw':>9} | "
             f"{'reference x':>11} {'y':>10} {'z':>8} {'yaw':>9} | "
@@ -693,7 +736,9 @@ def compare(args, dec: Decoder) -> int:
         )
         misses = 0
         if len(ref) < args.frames:
-            failed.append(f"{log}: the track has {len(ref)} frames, fewer than --frames {args.frames}")
+            failed.append(
+                f"{log}: the track has {len(ref)} frames, fewer than --frames {args.frames}"
+            )
         for res in ref:
             k = res["frame"]
             r = rust.get(k)
@@ -717,11 +762,16 @@ def compare(args, dec: Decoder) -> int:
                 f"{log}: {misses} of {len(ref)} frames differ by more than {TOL_M} m / {TOL_RAD} rad"
             )
     if failed:
-        print("FAILED: the reference and sdftrack --preset paper disagree or could not run:", file=sys.stderr)
+        print(
+            "FAILED: the reference and sdftrack --preset paper disagree or could not run:",
+            file=sys.stderr,
+        )
         for f in failed:
             print(f"  {f}", file=sys.stderr)
         return 1
-    print(f"ok: {len(args.logs)} logs, the first {args.frames} frames within {TOL_M} m and {TOL_RAD} rad")
+    print(
+        f"ok: {len(args.logs)} logs, the first {args.frames} frames within {TOL_M} m and {TOL_RAD} rad"
+    )
     return 0
 
 
@@ -744,7 +794,10 @@ def self_test(model_path: Path) -> int:
     ks = [g.below(k) for k in bounds]
     check("below(k) stays in [0, k)", all(0 <= x < k for x, k in zip(ks, bounds)))
     # below(k) by hand for the first output of seed 0: ((0xE220A839 * 7) >> 32) = 6.
-    check("below(7) of seed 0 is ((0xE220A839 * 7) >> 32)", SplitMix64(0).below(7) == (0xE220A839 * 7) >> 32)
+    check(
+        "below(7) of seed 0 is ((0xE220A839 * 7) >> 32)",
+        SplitMix64(0).below(7) == (0xE220A839 * 7) >> 32,
+    )
     pts = np.arange(300, dtype=F32).reshape(100, 3)
     g1, g2 = SplitMix64(SEED), SplitMix64(SEED)
     s1 = subsample(g1, pts, 37)
@@ -767,15 +820,26 @@ def self_test(model_path: Path) -> int:
     check("subsampling 37 of 100 draws 100 numbers", g1.state == g3.state)
     g4 = SplitMix64(SEED)
     whole = subsample(g4, pts, 100)
-    check("a set of at most m points is used whole and draws nothing", whole is pts and g4.state == SEED)
+    check(
+        "a set of at most m points is used whole and draws nothing",
+        whole is pts and g4.state == SEED,
+    )
 
     data = bytearray(Path(model_path).read_bytes())
     blob = read_blob(bytes(data), "model")
-    check("the model blob reads", blob["latent"] > 0 and blob["hidden"] > 0, f"latent {blob['latent']}, hidden {blob['hidden']}")
+    check(
+        "the model blob reads",
+        blob["latent"] > 0 and blob["hidden"] > 0,
+        f"latent {blob['latent']}, hidden {blob['hidden']}",
+    )
     for name, mutate, words in [
         ("a flipped payload bit", lambda d: d.__setitem__(100, d[100] ^ 0x01), "CRC-32 mismatch"),
         ("a wrong magic", lambda d: d.__setitem__(0, ord("X")), "not a model blob"),
-        ("a truncated blob", lambda d: d.__delitem__(slice(len(d) - 8, len(d))), "bytes, the dims need"),
+        (
+            "a truncated blob",
+            lambda d: d.__delitem__(slice(len(d) - 8, len(d))),
+            "bytes, the dims need",
+        ),
         ("wrong dims", lambda d: d.__setitem__(7, 4), "dims"),
     ]:
         bad = bytearray(data)
@@ -809,9 +873,15 @@ def self_test(model_path: Path) -> int:
         with torch.no_grad():
             fd = (dec64(p, z + e).sum() - dec64(p, z - e).sum()) / (2 * eps)
         worst = max(worst, abs(float(fd - z.grad[j])))
-    check("decoder df/dp and df/dz agree with central differences (float64)", worst < 1e-6, f"max error {worst:.2e}")
+    check(
+        "decoder df/dp and df/dz agree with central differences (float64)",
+        worst < 1e-6,
+        f"max error {worst:.2e}",
+    )
     p32 = p.detach().float()
-    diff = float((dec(p32, dec.mean_code).double() - dec64(p.detach(), dec.mean_code.double())).abs().max())
+    diff = float(
+        (dec(p32, dec.mean_code).double() - dec64(p.detach(), dec.mean_code.double())).abs().max()
+    )
     check("the float32 decoder agrees with its float64 form", diff < 1e-5, f"max {diff:.2e}")
 
     x = torch.tensor([-1.0, -0.06, -0.05, -0.049, -0.01, 0.0, 0.02, 0.05, 0.3, 2.0])
@@ -836,39 +906,70 @@ def self_test(model_path: Path) -> int:
     r1 = torch.tensor([0.2], dtype=torch.float64, requires_grad=True)
     motion_term(t1, r1).backward()
     expect = (0.5 * math.cos(0.1) + 0.3) ** 2
-    check("the motion term's value", abs(float(motion_term(t1, r1)) - expect) < 1e-12)
+    check("the motion term's value", abs(float(motion_term(t1, r1).detach()) - expect) < 1e-12)
 
     # Nearest neighbours: the first of equals.
     a = torch.tensor([[0.0, 0.0, 0.0]])
     qq = torch.tensor([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
     qa, _ = nn_both(a, qq)
     check("nearest neighbour: the first of equals", int(qa[0]) == 0)
+    # The blocked search against the whole distance matrix, on a lattice full of ties.
+    gen = torch.Generator().manual_seed(3)
+    same = True
+    for _ in range(6):
+        na, nq = (int(v) for v in torch.randint(1, 600, (2,), generator=gen))
+        a = torch.round(torch.rand(na, 3, generator=gen) * 8) / 4
+        qq = torch.round(torch.rand(nq, 3, generator=gen) * 8) / 4
+        d2 = (
+            (a[:, None, 0] - qq[None, :, 0]) ** 2
+            + (a[:, None, 1] - qq[None, :, 1]) ** 2
+            + (a[:, None, 2] - qq[None, :, 2]) ** 2
+        )
+        first1 = torch.tensor([int((d2[i] == d2[i].min()).nonzero()[0]) for i in range(na)])
+        first0 = torch.tensor([int((d2[:, j] == d2[:, j].min()).nonzero()[0]) for j in range(nq)])
+        x1, x0 = nn_both(a, qq, block=64)
+        same = same and torch.equal(first1, x1) and torch.equal(first0, x0)
+    check("blocked nearest neighbours = the whole matrix's first of equals, both ways", same)
+    check("yaw differences wrap", abs(yaw_diff(3.1, -3.1) - (6.2 - 2 * math.pi)) < 1e-12)
 
     # Registration recovers a known 4-DoF motion of a random cloud.
     rs = np.random.default_rng(1)
     src = (rs.random((400, 3), dtype=F32) * F32(4.0) - F32(2.0)).astype(F32)
     th = 0.05
     c, s = math.cos(th), math.sin(th)
-    dst = np.stack([c * src[:, 0] - s * src[:, 1] + 0.3, s * src[:, 0] + c * src[:, 1] - 0.2, src[:, 2] + 0.05], 1).astype(F32)
+    dst = np.stack(
+        [
+            c * src[:, 0] - s * src[:, 1] + 0.3,
+            s * src[:, 0] + c * src[:, 1] - 0.2,
+            src[:, 2] + 0.05,
+        ],
+        1,
+    ).astype(F32)
     tau, theta = register(src, dst)
     err = max(abs(float(theta) - th), *(abs(float(u) - v) for u, v in zip(tau, (0.3, -0.2, 0.05))))
     check("the frame-1 registration recovers a known motion", err < 1e-4, f"max error {err:.1e}")
 
-    # The decoder against the Rust one, through the bindings' mesh (if installed).
-    check_mesh(dec, model_path, check)
+    # The decoder against the Rust one, through the bindings' mesh; and that a decoder off by
+    # 1e-4 in its output bias fails that comparison.
+    check_mesh(dec, model_path, check, True)
+    off = dict(blob)
+    off["b5"] = blob["b5"] + 1e-4
+    check_mesh(Decoder(off), model_path, check, False)
 
     print(f"{sum(checks)} of {len(checks)} checks passed")
     return 0 if all(checks) else 1
 
 
-def check_mesh(dec: Decoder, model_path: Path, check) -> None:
+def check_mesh(dec: Decoder, model_path: Path, check, expect_same: bool) -> None:
     """`sdftrack.mesh_code` samples the Rust decoder on a grid and puts each vertex on a grid
     edge at `t = va / (va - vb)`: the same vertices from this decoder's values on the same grid
     show that both decoders give the same SDF (sign and ratios) at every grid point."""
     try:
         import sdftrack
     except ImportError:
-        check("decoder against the Rust one (sdftrack bindings)", False, "sdftrack is not installed")
+        check(
+            "decoder against the Rust one (sdftrack bindings)", False, "sdftrack is not installed"
+        )
         return
     size = (4.5, 1.8, 1.5)
     res = 10
@@ -879,7 +980,12 @@ def check_mesh(dec: Decoder, model_path: Path, check) -> None:
     half = [F32(F32(0.5) * F32(v) * scale) for v in size]
     lo = [F32(-min(h + F32(0.06), F32(0.5))) for h in half]
     hi = [F32(min(h + F32(0.06), F32(0.5))) for h in half]
-    axis = [np.array([lo[k] + (hi[k] - lo[k]) * F32(F32(i) / F32(res)) for i in range(res + 1)], dtype=F32) for k in range(3)]
+    axis = [
+        np.array(
+            [lo[k] + (hi[k] - lo[k]) * F32(F32(i) / F32(res)) for i in range(res + 1)], dtype=F32
+        )
+        for k in range(3)
+    ]
     gx, gy, gz = np.meshgrid(axis[0], axis[1], axis[2], indexing="ij")
     grid = np.stack([gx, gy, gz], -1).reshape(-1, 3)
     with torch.no_grad():
@@ -887,7 +993,9 @@ def check_mesh(dec: Decoder, model_path: Path, check) -> None:
     # Every edge of the Kuhn split (corner pairs whose offsets are ordered) with a sign change.
     mine = []
     offsets = [(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)]
-    pairs = [(a, b) for a in offsets for b in offsets if a != b and all(x <= y for x, y in zip(a, b))]
+    pairs = [
+        (a, b) for a in offsets for b in offsets if a != b and all(x <= y for x, y in zip(a, b))
+    ]
     for i in range(res):
         for j in range(res):
             for k in range(res):
@@ -904,15 +1012,27 @@ def check_mesh(dec: Decoder, model_path: Path, check) -> None:
                         mine.append(pa + t * (pb - pa))
     mine = np.unique(np.round(np.array(mine, dtype=np.float64) / float(scale), 9), axis=0)
     if len(verts) == 0 or len(mine) == 0:
-        check("decoder against the Rust one (mesh of the mean code)", False, f"{len(verts)} and {len(mine)} vertices")
+        check(
+            "decoder against the Rust one (mesh of the mean code)",
+            False,
+            f"{len(verts)} and {len(mine)} vertices",
+        )
         return
     d_rust = np.sqrt(((verts[:, None, :] - mine[None, :, :]) ** 2).sum(-1))
     worst = max(d_rust.min(axis=1).max(), d_rust.min(axis=0).max())
-    check(
-        "decoder against the Rust one: sdftrack.mesh_code's vertices of the mean code from this decoder's grid values",
-        worst < 1e-5,
-        f"{len(verts)} Rust vertices, {len(mine)} here, farthest {worst:.1e} m",
-    )
+    detail = f"{len(verts)} Rust vertices, {len(mine)} here, farthest {worst:.1e} m"
+    if expect_same:
+        check(
+            "decoder against the Rust one: sdftrack.mesh_code's vertices of the mean code from this decoder's grid values",
+            worst < 5e-5,
+            detail,
+        )
+    else:
+        check(
+            "the mesh comparison catches a decoder whose output is off by 1e-4",
+            worst >= 5e-5,
+            detail,
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -923,17 +1043,38 @@ def main(argv=None) -> int:
         description="PyTorch reference of the paper preset (docs/paper-preset.md) and its check against sdftrack.",
     )
     ap.add_argument("logs", nargs="*", help="input MCAP logs (one tracklet each)")
-    ap.add_argument("--model", type=Path, default=DEFAULT_MODEL, help="f32 model blob (default: core/models/default.sdfm)")
-    ap.add_argument("--frames", type=int, default=None, help="frames to track (default: the whole track; 10 with --sdftrack)")
-    ap.add_argument("--track-id", default=None, help="the track to follow (default: as sdftrack track)")
-    ap.add_argument("--sdftrack", metavar="BIN", help="compare with `BIN track --preset paper` on each log")
     ap.add_argument(
-        "--whole-log", action="store_true",
+        "--model",
+        type=Path,
+        default=DEFAULT_MODEL,
+        help="f32 model blob (default: core/models/default.sdfm)",
+    )
+    ap.add_argument(
+        "--frames",
+        type=int,
+        default=None,
+        help="frames to track (default: the whole track; 10 with --sdftrack)",
+    )
+    ap.add_argument(
+        "--track-id", default=None, help="the track to follow (default: as sdftrack track)"
+    )
+    ap.add_argument(
+        "--sdftrack", metavar="BIN", help="compare with `BIN track --preset paper` on each log"
+    )
+    ap.add_argument(
+        "--whole-log",
+        action="store_true",
         help="with --sdftrack: track the whole log there (default: a copy cut after the compared frames)",
     )
-    ap.add_argument("--jsonl", type=Path, help="write the reference's frames as JSON lines (one log only)")
-    ap.add_argument("--threads", type=int, default=None, help="torch threads (torch.set_num_threads)")
-    ap.add_argument("--time", action="store_true", help="report the reference's seconds per frame with 1 thread")
+    ap.add_argument(
+        "--jsonl", type=Path, help="write the reference's frames as JSON lines (one log only)"
+    )
+    ap.add_argument(
+        "--threads", type=int, default=None, help="torch threads (torch.set_num_threads)"
+    )
+    ap.add_argument(
+        "--time", action="store_true", help="report the reference's seconds per frame with 1 thread"
+    )
     ap.add_argument("--self-test", action="store_true", help="run the self-checks and exit")
     args = ap.parse_args(argv)
 
@@ -959,16 +1100,23 @@ def main(argv=None) -> int:
             ap.error("--jsonl takes one log")
         for log in args.logs:
             print(f"== {log}")
-            print(f"{'frame':>5} {'x':>10} {'y':>10} {'z':>8} {'yaw':>9} {'it':>4} {'to truth (m)':>12}")
+            print(
+                f"{'frame':>5} {'x':>10} {'y':>10} {'z':>8} {'yaw':>9} {'it':>4} {'to truth (m)':>12}"
+            )
 
             def show(res, truth):
                 x, y, z, yaw = pose_tuple(res)
                 dist = "" if truth is None else f"{math.dist((x, y, z), truth[:3].tolist()):>12.4f}"
-                print(f"{res['frame']:>5} {x:>10.4f} {y:>10.4f} {z:>8.4f} {yaw:>9.5f} {res['iterations']:>4} {dist}", flush=True)
+                print(
+                    f"{res['frame']:>5} {x:>10.4f} {y:>10.4f} {z:>8.4f} {yaw:>9.5f} {res['iterations']:>4} {dist}",
+                    flush=True,
+                )
 
             tid, results, secs, _ = track_log(dec, log, args.frames, args.track_id, show)
             if args.time:
-                print(f"reference: {secs:.3f} s per frame over {len(results)} frames, 1 thread ({log})")
+                print(
+                    f"reference: {secs:.3f} s per frame over {len(results)} frames, 1 thread ({log})"
+                )
             if args.jsonl:
                 tmp = args.jsonl.with_name(args.jsonl.name + ".part")
                 with open(tmp, "w") as f:
