@@ -51,8 +51,8 @@ MASK64 = (1 << 64) - 1
 # The constants of docs/paper-preset.md.
 SEED = 0x5EED_7A9E_0000_0001
 MODEL_SIDE = F32(0.88)  # the first box's largest side maps to 0.88 model units
-INIT_MAX = 8192  # `init` and `prev` keep at most this many points
-AGG_MAX = 16384  # `agg` holds at most this many points
+INIT_MAX = 4096  # `init` and `prev` keep at most this many points
+AGG_MAX = 8192  # `agg` holds at most this many points (a reservoir once full)
 FIT_POINTS = 2000  # the code fit's and the pose solve's seeded draws
 REG_POINTS = 1000  # the frame-1 registration's sets
 REG_GATES = (2.0, 1.0, 0.5, 0.25)
@@ -420,6 +420,7 @@ class PaperReference:
         init = subsample(self.rng, init, INIT_MAX)
         self.init_pts = init
         self.agg = init.copy()
+        self.agg_seen = len(self.agg)  # points ever offered to `agg`
         self.prev = subsample(self.rng, crop(points, self.box0, 1.5), INIT_MAX)
         self.reg_src = crop(points, self.box0, 3.0)
         if len(init) < 10:
@@ -487,10 +488,17 @@ class PaperReference:
             solved = True
         # 6. Sets for later frames.
         if solved and (t - 1) % AGG_EVERY == 0:
-            room = AGG_MAX - len(self.agg)
-            if room > 0:
-                new = subsample(rng, crop(points, self.box, 1.0), room)
-                self.agg = np.concatenate([self.agg, new]).astype(F32)
+            new = crop(points, self.box, 1.0)
+            room = max(AGG_MAX - len(self.agg), 0)
+            self.agg = np.concatenate([self.agg, new[:room]]).astype(F32)
+            self.agg_seen += min(room, len(new))
+            # Once full, a reservoir: the k-th point offered (0-based) takes slot below(k + 1)
+            # when that slot exists.
+            for o in new[room:]:
+                j = rng.below(self.agg_seen + 1)
+                if j < AGG_MAX:
+                    self.agg[j] = o
+                self.agg_seen += 1
         self.prev = subsample(rng, crop(points, self.box, 1.5), INIT_MAX)
         return self.result(iterations)
 

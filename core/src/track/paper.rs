@@ -543,9 +543,9 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
             self.d_agg.points()
         };
         let n = pts.len();
-        let inv_n = if n > 0 { 1.0 / n as f32 } else { 0.0 };
         let mut grad = [0.0f32; L];
-        let mut sdf_sum = 0.0f32;
+        let mut sdf_sum = 0.0f64;
+        let mut grad64 = [0.0f64; L];
         let mut mdl = [[0.0f32; 3]; BLOCK];
         let mut out = [SdfGrad {
             sdf: 0.0,
@@ -564,28 +564,32 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
                     .eval_grad(&self.prepared, mp, op, Some(dp), &mut self.scratch);
             }
             for (g, j) in out.iter().zip(dz.iter()).take(m) {
-                sdf_sum += libm::fabsf(g.sdf);
-                let sign = sign(g.sdf) * inv_n;
-                for (gk, &jk) in grad.iter_mut().zip(j.iter()) {
-                    *gk += sign * jk;
+                sdf_sum += f64::from(libm::fabsf(g.sdf));
+                let sign = f64::from(sign(g.sdf));
+                for (gk, &jk) in grad64.iter_mut().zip(j.iter()) {
+                    *gk += sign * f64::from(jk);
                 }
             }
         }
-        let mut loss = sdf_sum * inv_n;
+        let mean = |sum: f64, n: usize| if n > 0 { (sum / n as f64) as f32 } else { 0.0 };
+        let mut loss = mean(sdf_sum, n);
+        for (gk, &g) in grad.iter_mut().zip(grad64.iter()) {
+            *gk = mean(g, n);
+        }
         if self.cfg.use_regulariser && L > 0 {
             let inv_l = 1.0 / L as f32;
-            let (mut abs_sum, mut anc_sum) = (0.0f32, 0.0f32);
+            let (mut abs_sum, mut anc_sum) = (0.0f64, 0.0f64);
             for ((gk, &z), &z0) in grad.iter_mut().zip(self.code.iter()).zip(self.code0.iter()) {
-                abs_sum += libm::fabsf(z);
+                abs_sum += f64::from(libm::fabsf(z));
                 *gk += CODE_ZERO_REG * inv_l * sign(z);
                 if !first {
-                    anc_sum += libm::fabsf(z - z0);
+                    anc_sum += f64::from(libm::fabsf(z - z0));
                     *gk += CODE_INIT_REG * inv_l * sign(z - z0);
                 }
             }
-            loss += abs_sum * inv_l * CODE_ZERO_REG;
+            loss += mean(abs_sum, L) * CODE_ZERO_REG;
             if !first {
-                loss += anc_sum * inv_l * CODE_INIT_REG;
+                loss += mean(anc_sum, L) * CODE_INIT_REG;
             }
         }
         (loss, grad)
@@ -906,7 +910,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
         }
         if exist && self.cfg.use_shape_loss && n > 0 {
             let inv_n = 1.0 / n as f32;
-            let mut sum = 0.0f32;
+            let mut sum = 0.0f64;
             let mut mdl = [[0.0f32; 3]; BLOCK];
             let mut out = [SdfGrad {
                 sdf: 0.0,
@@ -929,24 +933,26 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
                 }
                 for (g, d) in out.iter().zip(dq.iter_mut()).take(m) {
                     let (l, dl, _) = smooth_l1(g.sdf, BETA);
-                    sum += l;
+                    sum += f64::from(l);
                     let w = dl * inv_n * scale;
                     for (dk, &gk) in d.iter_mut().zip(g.dp.iter()) {
                         *dk += w * gk;
                     }
                 }
             }
-            e.shape = sum * inv_n;
+            e.shape = (sum / n as f64) as f32;
             e.loss += e.shape;
         }
         // The points' gradients to (t, r): dq/dt = I, dq/dr = R'(r) p.
         let (s, c) = (libm::sinf(r), libm::cosf(r));
+        let mut g = [0.0f64; 4];
         for (p, d) in self.d_cur.points().iter().zip(self.dq.iter()) {
-            e.grad[0] += d[0];
-            e.grad[1] += d[1];
-            e.grad[2] += d[2];
-            e.grad[3] += d[0] * (-s * p[0] - c * p[1]) + d[1] * (c * p[0] - s * p[1]);
+            g[0] += f64::from(d[0]);
+            g[1] += f64::from(d[1]);
+            g[2] += f64::from(d[2]);
+            g[3] += f64::from(d[0] * (-s * p[0] - c * p[1]) + d[1] * (c * p[0] - s * p[1]));
         }
+        e.grad = g.map(|v| v as f32);
         // Motion consistency: (|t_xy| cos(r / 2) + t_x)^2.
         let v = libm::sqrtf(t[0] * t[0] + t[1] * t[1]);
         let (sh, ch) = (libm::sinf(r / 2.0), libm::cosf(r / 2.0));
@@ -1032,7 +1038,7 @@ fn chamfer(
     let mut total = 0.0f32;
     if double && !a.is_empty() && !q.is_empty() {
         let inv = 1.0 / (3 * a.len()) as f32;
-        let mut sum = 0.0f32;
+        let mut sum = 0.0f64;
         for p in a {
             let Some((j, _)) = grid_q.nearest(q, p) else {
                 continue;
@@ -1042,15 +1048,15 @@ fn chamfer(
             };
             for ((dk, &yk), &pk) in d.iter_mut().zip(y.iter()).zip(p.iter()) {
                 let (l, dl, _) = smooth_l1(yk - pk, BETA);
-                sum += l;
+                sum += f64::from(l);
                 *dk += dl * inv;
             }
         }
-        total += sum * inv;
+        total += (sum / (3 * a.len()) as f64) as f32;
     }
     if !a.is_empty() && !q.is_empty() {
         let inv = 1.0 / (3 * q.len()) as f32;
-        let mut sum = 0.0f32;
+        let mut sum = 0.0f64;
         for (y, d) in q.iter().zip(dq.iter_mut()) {
             let Some((i, _)) = grid_a.nearest(a, y) else {
                 continue;
@@ -1058,11 +1064,11 @@ fn chamfer(
             let Some(p) = a.get(i) else { continue };
             for ((dk, &yk), &pk) in d.iter_mut().zip(y.iter()).zip(p.iter()) {
                 let (l, dl, _) = smooth_l1(pk - yk, BETA);
-                sum += l;
+                sum += f64::from(l);
                 *dk -= dl * inv;
             }
         }
-        total += sum * inv;
+        total += (sum / (3 * q.len()) as f64) as f32;
     }
     total
 }
