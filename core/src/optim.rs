@@ -177,29 +177,6 @@ fn dot8(term: impl Fn(usize) -> f32, n: usize) -> f32 {
     res
 }
 
-/// The public code's pose learning-rate schedule: `lr` halved at each milestone.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StepSchedule {
-    /// Initial learning rate.
-    pub lr: f32,
-    /// Iterations at which the rate is multiplied by `factor`.
-    pub milestones: [u16; 2],
-    /// Multiplier at each milestone.
-    pub factor: f32,
-}
-
-impl StepSchedule {
-    /// The learning rate at iteration `it`.
-    pub fn at(&self, it: u16) -> f32 {
-        let passed = self.milestones.iter().filter(|&&m| it >= m).count();
-        let mut lr = self.lr;
-        for _ in 0..passed {
-            lr *= self.factor;
-        }
-        lr
-    }
-}
-
 /// Smooth-L1 (Huber with the `1 / delta` scaling of PyTorch): `0.5 r^2 / delta` for
 /// `|r| < delta`, else `|r| - 0.5 delta`. Returns (loss, d loss / d r, IRLS weight), where the
 /// IRLS weight `w` makes `w r^2 / 2` match the loss's curvature-free majoriser
@@ -303,15 +280,7 @@ mod tests {
     }
 
     #[test]
-    fn schedule_and_huber() {
-        let s = StepSchedule {
-            lr: 0.1,
-            milestones: [100, 200],
-            factor: 0.5,
-        };
-        assert_eq!(s.at(0), 0.1);
-        assert_eq!(s.at(150), 0.05);
-        assert_eq!(s.at(250), 0.025);
+    fn huber() {
         let (l, g, w) = smooth_l1(0.01, 0.05);
         assert!((l - 0.001).abs() < 1e-9 && (g - 0.2).abs() < 1e-6 && (w - 20.0).abs() < 1e-4);
         let (l, g, _) = smooth_l1(-0.2, 0.05);

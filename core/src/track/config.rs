@@ -1,11 +1,14 @@
 //! Every weight, count and switch of the tracker, with the two presets.
 
-/// Which optimiser solves the pose and the code.
+/// Which tracker a preset runs ([`Engine`](super::Engine) picks it).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Solver {
-    /// Levenberg-Marquardt with IRLS weights, a handful of iterations (sdftrack's default).
+    /// sdftrack's [`Tracker`](super::Tracker): Levenberg-Marquardt with IRLS weights, a
+    /// handful of iterations, and the real-scan mechanisms.
     Fast,
-    /// Plain SGD with the public code's schedule (the paper's form).
+    /// The paper's loop as its public code runs it ([`PaperTracker`](super::PaperTracker),
+    /// `docs/paper-preset.md`): SGD with the published schedule. It reads only the ablation
+    /// switches of this config.
     Paper,
 }
 
@@ -142,14 +145,6 @@ pub struct TrackerConfig {
     pub init_code_iters: u16,
     /// Fast: initial damping.
     pub lm_damping: f32,
-    /// Paper: SGD iterations on the pose.
-    pub sgd_pose_iters: u16,
-    /// Paper: pose learning rate (halved at 1/3 and 2/3 of the iterations).
-    pub sgd_pose_lr: f32,
-    /// Paper: SGD iterations on the code (each frame and the first-frame fit).
-    pub sgd_code_iters: u16,
-    /// Paper: code learning rate.
-    pub sgd_code_lr: f32,
 }
 
 impl TrackerConfig {
@@ -201,10 +196,6 @@ impl TrackerConfig {
             code_iters: 1,
             init_code_iters: 6,
             lm_damping: 1e-3,
-            sgd_pose_iters: 300,
-            sgd_pose_lr: 0.1,
-            sgd_code_iters: 20,
-            sgd_code_lr: 1e-3,
         }
     }
 
@@ -223,13 +214,13 @@ impl TrackerConfig {
         c
     }
 
-    /// The paper and its public code: SGD, lr 0.1, 300 pose iterations with the step
-    /// schedule, code SGD lr 1e-3 for 20 iterations, lambda 10, gamma 0.1, delta 0.05.
+    /// The paper's loop ([`PaperTracker`](super::PaperTracker)): every number of it is the
+    /// public code's; of the fields here it reads only the ablation switches
+    /// (`use_shape_loss`, `use_chamfer`, `use_regulariser`, `adapt_frames`, `init_code`,
+    /// `motion_model`).
     pub const fn paper() -> Self {
         let mut c = Self::fast_v1();
         c.solver = Solver::Paper;
-        c.code_reg = 10.0;
-        c.sdf_outlier = f32::INFINITY;
         c
     }
 }

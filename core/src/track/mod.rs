@@ -440,14 +440,8 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         predicted: Pose,
         detection: Option<&BoundingBox>,
     ) -> (Pose, u16, f32, Option<f32>) {
-        let (pose, mut iters, chamfer, loss) = match self.cfg.solver {
-            Solver::Fast => self.solve_pose_lm(start, detection),
-            Solver::Paper => {
-                let (p, i, c) = self.solve_pose_sgd(start, detection);
-                (p, i, c, f32::INFINITY)
-            }
-        };
-        if !(self.cfg.multi_start && self.cfg.solver == Solver::Fast) {
+        let (pose, mut iters, chamfer, loss) = self.solve_pose_lm(start, detection);
+        if !self.cfg.multi_start {
             return (pose, iters, chamfer, None);
         }
         let sdf = self.update_residuals(&Frame::new(pose, self.scale));

@@ -10,7 +10,7 @@
 use super::{Frame, Tracker};
 use crate::geometry::{wrap_angle, BoundingBox, Pose};
 use crate::model::{SdfDecoder, SdfGrad, BLOCK};
-use crate::optim::{smooth_l1, NormalEquations, StepSchedule};
+use crate::optim::{smooth_l1, NormalEquations};
 
 /// Damping never falls below this, nor rises above its inverse.
 const MIN_DAMPING: f32 = 1e-7;
@@ -21,6 +21,9 @@ const DIAG_EPS: f32 = 1e-9;
 pub(crate) struct PoseLinearisation {
     pub loss: f32,
     pub chamfer: f32,
+    /// The gradient, from the same Jacobian rows as `ne`: the finite-difference test checks
+    /// it, and so the system the solver uses.
+    #[cfg_attr(not(test), allow(dead_code))]
     pub grad: [f32; 4],
     pub ne: NormalEquations<4>,
 }
@@ -65,6 +68,7 @@ const CODE_L1_DELTA: f32 = 0.01;
 impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: usize>
     Tracker<'_, D, L, P, N, S>
 {
+    #[cfg(test)]
     pub(crate) fn linearise_pose(
         &mut self,
         pose: Pose,
@@ -345,29 +349,6 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         (best, iters, lin.chamfer, lin.loss)
     }
 
-    /// SGD on the pose with the public code's step schedule.
-    pub(super) fn solve_pose_sgd(
-        &mut self,
-        start: Pose,
-        detection: Option<&BoundingBox>,
-    ) -> (Pose, u16, f32) {
-        let iters = self.cfg.sgd_pose_iters;
-        let sched = StepSchedule {
-            lr: self.cfg.sgd_pose_lr,
-            milestones: [iters / 3, 2 * iters / 3],
-            factor: 0.5,
-        };
-        let mut pose = start;
-        let mut chamfer = 0.0;
-        for it in 0..iters {
-            let lin = self.linearise_pose(pose, detection);
-            chamfer = lin.chamfer;
-            let lr = sched.at(it);
-            pose = pose.offset(lin.grad.map(|g| -lr * g));
-        }
-        (pose, iters, chamfer)
-    }
-
     /// The `i`-th of `count` code-fit points, in the model frame.
     fn code_point(&self, src: CodePoints, frame: &Frame, i: usize, count: usize) -> [f32; 3] {
         match src {
@@ -518,46 +499,32 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
     fn solve_code(&mut self, src: CodePoints, lm_iters: u16) {
         let frame = Frame::new(self.pose, self.scale);
         let mut ne = NormalEquations::<L>::new();
-        match self.cfg.solver {
-            super::Solver::Fast => {
-                let mut loss = self.code_loss(src, &frame, &self.code, &self.prepared);
-                let mut mu = self.cfg.lm_damping;
-                let mut stale = true;
-                for _ in 0..lm_iters {
-                    if stale {
-                        self.linearise_code(src, &frame, &mut ne, true);
-                        stale = false;
-                    }
-                    let Some(step) = ne.solve_damped(mu, DIAG_EPS) else {
-                        mu = (mu * 10.0).min(1.0 / MIN_DAMPING);
-                        continue;
-                    };
-                    let mut trial = self.code;
-                    for (t, &s) in trial.iter_mut().zip(step.iter()) {
-                        *t += s;
-                    }
-                    let prep = self.model.prepare(&trial);
-                    let cand = self.code_loss(src, &frame, &trial, &prep);
-                    if cand < loss {
-                        self.code = trial;
-                        self.prepared = prep;
-                        loss = cand;
-                        stale = true;
-                        mu = (mu * 0.3).max(MIN_DAMPING);
-                    } else {
-                        mu = (mu * 10.0).min(1.0 / MIN_DAMPING);
-                    }
-                }
+        let mut loss = self.code_loss(src, &frame, &self.code, &self.prepared);
+        let mut mu = self.cfg.lm_damping;
+        let mut stale = true;
+        for _ in 0..lm_iters {
+            if stale {
+                self.linearise_code(src, &frame, &mut ne, true);
+                stale = false;
             }
-            super::Solver::Paper => {
-                let lr = self.cfg.sgd_code_lr;
-                for _ in 0..self.cfg.sgd_code_iters {
-                    self.linearise_code(src, &frame, &mut ne, false);
-                    for (z, &b) in self.code.iter_mut().zip(ne.b.iter()) {
-                        *z += lr * b;
-                    }
-                    self.prepared = self.model.prepare(&self.code);
-                }
+            let Some(step) = ne.solve_damped(mu, DIAG_EPS) else {
+                mu = (mu * 10.0).min(1.0 / MIN_DAMPING);
+                continue;
+            };
+            let mut trial = self.code;
+            for (t, &s) in trial.iter_mut().zip(step.iter()) {
+                *t += s;
+            }
+            let prep = self.model.prepare(&trial);
+            let cand = self.code_loss(src, &frame, &trial, &prep);
+            if cand < loss {
+                self.code = trial;
+                self.prepared = prep;
+                loss = cand;
+                stale = true;
+                mu = (mu * 0.3).max(MIN_DAMPING);
+            } else {
+                mu = (mu * 10.0).min(1.0 / MIN_DAMPING);
             }
         }
     }

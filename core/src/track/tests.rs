@@ -147,22 +147,6 @@ fn fast_recovers_known_motion() {
 }
 
 #[test]
-fn paper_preset_tracks_too() {
-    let dec = BoxDecoder { mean: [0.0; 3] };
-    let mut rng = SplitMix64::new(2);
-    let obj = surface_points([0.0; 3], 300, &mut rng);
-    // The paper's SGD moves slowly (mean losses, lr 0.1): a 3 m/s target.
-    let mut tr = T::new(&dec, TrackerConfig::paper());
-    tr.init(&first_box(), &scan(pose_at_speed(0, 0.3), &obj));
-    for t in 1..6 {
-        let truth = pose_at_speed(t, 0.3);
-        let r = tr.step(&scan(truth, &obj), None);
-        let dpos = libm::sqrtf((r.pose.x - truth.x).powi(2) + (r.pose.y - truth.y).powi(2));
-        assert!(dpos < 0.05, "frame {t}: {dpos} m");
-    }
-}
-
-#[test]
 fn pose_gradient_matches_finite_differences() {
     for frame_chamfer in [false, true] {
         pose_gradient_case(frame_chamfer);
