@@ -115,10 +115,11 @@ impl HostDecoder for DefaultQMlp {
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::*;
+    use sdftrack_core::model::WIDE_TILE;
 
     #[target_feature(enable = "avx2")]
     pub(super) fn forward(m: &DefaultMlp, cb: &CodeBias<128>, p: &[[f32; 3]], out: &mut [f32]) {
-        m.forward_inline(cb, p, out);
+        m.forward_inline::<WIDE_TILE>(cb, p, out);
     }
 
     #[target_feature(enable = "avx2")]
@@ -130,7 +131,7 @@ mod avx2 {
         dz: Option<&mut [[f32; 64]]>,
         scratch: &mut Scratch<128>,
     ) {
-        m.backward_inline(cb, p, out, dz, scratch);
+        m.backward_inline::<WIDE_TILE>(cb, p, out, dz, scratch);
     }
 
     #[target_feature(enable = "avx2")]

@@ -288,6 +288,8 @@ pub struct TrackletScore {
     pub frames: usize,
     /// Tracking wall time (s).
     pub seconds: f64,
+    /// Pose iterations summed over the scored frames.
+    pub iterations: u64,
 }
 
 /// Tracks `t` with `model` (the embedded capacities when `cfg` says so) and scores the run;
@@ -333,10 +335,12 @@ where
     let gt = ground_truth(t, &run.track_id);
     let mut ious = Vec::new();
     let mut dists = Vec::new();
+    let mut iterations = 0u64;
     for (f, g) in run.frames.iter().zip(gt.iter()).skip(1) {
         if let Some(g) = g {
             ious.push(sdftrack_core::metrics::iou_3d(g, &f.result.bbox));
             dists.push(sdftrack_core::metrics::center_distance(g, &f.result.bbox));
+            iterations += u64::from(f.result.iterations);
         }
     }
     let shape = match shape {
@@ -350,6 +354,7 @@ where
         shape,
         frames: run.frames.len(),
         seconds: run.seconds,
+        iterations,
     }
 }
 
@@ -378,12 +383,15 @@ pub struct GroupScores {
     pub recall_points: f64,
     /// Frames per second per object on one core (tracking loop only).
     pub fps: f64,
+    /// Mean pose iterations per scored frame.
+    pub iterations: f64,
 }
 
 /// Pools scores (in the given order).
 pub fn pool<'a>(scores: impl IntoIterator<Item = &'a TrackletScore>) -> GroupScores {
     let mut m = TrackingMetrics::new();
     let (mut n, mut frames, mut tracked, mut secs) = (0usize, 0usize, 0usize, 0.0f64);
+    let mut iterations = 0u64;
     let (mut acd, mut rec, mut acdp, mut recp, mut ns) = (0.0, 0.0, 0.0, 0.0, 0usize);
     for s in scores {
         for (&i, &d) in s.ious.iter().zip(s.dists.iter()) {
@@ -394,6 +402,7 @@ pub fn pool<'a>(scores: impl IntoIterator<Item = &'a TrackletScore>) -> GroupSco
         frames += s.ious.len();
         tracked += s.frames;
         secs += s.seconds;
+        iterations += s.iterations;
         if let Some(sh) = &s.shape {
             acd += sh.acd_surface;
             rec += sh.recall_surface;
@@ -416,6 +425,11 @@ pub fn pool<'a>(scores: impl IntoIterator<Item = &'a TrackletScore>) -> GroupSco
         recall_points: div(recp),
         fps: if secs > 0.0 {
             tracked as f64 / secs
+        } else {
+            0.0
+        },
+        iterations: if frames > 0 {
+            iterations as f64 / frames as f64
         } else {
             0.0
         },

@@ -143,7 +143,14 @@ fn simulate_track_and_eval_the_mini_suite() {
     for row in ["full (fast)", "baseline (standard ICP)"] {
         for g in ["all", "easy", "medium", "hard"] {
             let s = &v["runs"][row][g];
-            for k in ["success", "precision", "accuracy", "robustness", "fps"] {
+            for k in [
+                "success",
+                "precision",
+                "accuracy",
+                "robustness",
+                "fps",
+                "iterations_per_frame",
+            ] {
                 let x = s[k].as_f64().unwrap_or(f64::NAN);
                 assert!(x.is_finite() && x >= 0.0, "{row} {g} {k} = {x}");
             }

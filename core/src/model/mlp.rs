@@ -190,7 +190,7 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
     /// `x` holds the block's layer-1 pre-activations on entry; with `keep = Some(act)` the
     /// pre-activations of all four hidden layers are stored for the backward pass.
     #[inline(always)]
-    fn forward_block(
+    fn forward_block<const T: usize>(
         &self,
         x: &mut Lanes<H>,
         n: usize,
@@ -202,7 +202,7 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
         }
         let mut y = [[0.0f32; BLOCK]; H];
         for ((w, b), slot) in self.w.iter().zip(self.b.iter()).zip(1usize..) {
-            dense_block(w, b, x, &mut y);
+            dense_block::<H, T>(w, b, x, &mut y);
             if let Some(act) = keep.as_deref_mut() {
                 if let Some(a) = act.get_mut(slot) {
                     *a = y;
@@ -226,18 +226,25 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
     /// `out[i] = f(points[i], z)` for `i < min(points.len(), out.len())`. The result for a point
     /// does not depend on the batch it came in.
     pub fn forward(&self, cb: &CodeBias<H>, points: &[[f32; 3]], out: &mut [f32]) {
-        self.forward_inline(cb, points, out);
+        self.forward_inline::<TILE>(cb, points, out);
     }
 
     /// [`Mlp::forward`], always inlined: a shell compiles it inside a function with wider
-    /// vector units enabled (`#[target_feature]`) to dispatch at run time. The same bits.
+    /// vector units enabled (`#[target_feature]`) to dispatch at run time, with `T` outputs
+    /// a tile ([`TILE`] on the baseline; [`WIDE_TILE`] fills 16 256-bit registers). The
+    /// same bits whatever `T`: each output's sum runs in the same order.
     #[inline(always)]
-    pub fn forward_inline(&self, cb: &CodeBias<H>, points: &[[f32; 3]], out: &mut [f32]) {
+    pub fn forward_inline<const T: usize>(
+        &self,
+        cb: &CodeBias<H>,
+        points: &[[f32; 3]],
+        out: &mut [f32],
+    ) {
         let mut x = [[0.0f32; BLOCK]; H];
         for (pts, outs) in points.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
             let n = pts.len().min(outs.len());
             self.layer1_block(cb, pts, &mut x);
-            self.forward_block(&mut x, n, None, outs);
+            self.forward_block::<T>(&mut x, n, None, outs);
         }
     }
 
@@ -260,12 +267,12 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
         dz: Option<&mut [[f32; L]]>,
         scratch: &mut Scratch<H>,
     ) {
-        self.backward_inline(cb, points, out, dz, scratch);
+        self.backward_inline::<TILE>(cb, points, out, dz, scratch);
     }
 
-    /// [`Mlp::backward`], always inlined (see [`Mlp::forward_inline`]).
+    /// [`Mlp::backward`], always inlined, `T` outputs a tile (see [`Mlp::forward_inline`]).
     #[inline(always)]
-    pub fn backward_inline(
+    pub fn backward_inline<const T: usize>(
         &self,
         cb: &CodeBias<H>,
         points: &[[f32; 3]],
@@ -288,8 +295,8 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
             };
             self.layer1_block(cb, pts, &mut x);
             let mut vals = [0.0f32; BLOCK];
-            self.forward_block(&mut x, n, Some(&mut scratch.act), &mut vals);
-            self.backward_block(scratch, n);
+            self.forward_block::<T>(&mut x, n, Some(&mut scratch.act), &mut vals);
+            self.backward_block::<T>(scratch, n);
             // scratch.g now holds df/d(layer-1 pre-activation), unit-major; df/dp = W1p g,
             // `j` ascending, the three axes interleaved (independent chains).
             let mut dp = [[0.0f32; BLOCK]; 3];
@@ -322,7 +329,7 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
                 };
             }
             if let Some(dzs) = dz.as_deref_mut().and_then(|d| d.get_mut(start..end)) {
-                self.code_grad_block(scratch, dzs);
+                self.code_grad_block::<T>(scratch, dzs);
             }
             start = end;
         }
@@ -330,9 +337,9 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
 
     /// df/dz = W1z g for the block's points: the transposed product over the code rows.
     #[inline(always)]
-    fn code_grad_block(&self, scratch: &Scratch<H>, dzs: &mut [[f32; L]]) {
+    fn code_grad_block<const T: usize>(&self, scratch: &Scratch<H>, dzs: &mut [[f32; L]]) {
         let mut dzt = [[0.0f32; BLOCK]; L];
-        transposed_block(&self.w1z, &scratch.g, &mut dzt);
+        transposed_block::<L, H, T>(&self.w1z, &scratch.g, &mut dzt);
         for (k, row) in dzt.iter().enumerate() {
             for (d, &a) in dzs.iter_mut().zip(row.iter()) {
                 if let Some(slot) = d.get_mut(k) {
@@ -344,7 +351,7 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
 
     /// Back-propagates from the output to layer 1's pre-activation, leaving it in `scratch.g`.
     #[inline(always)]
-    fn backward_block(&self, scratch: &mut Scratch<H>, n: usize) {
+    fn backward_block<const T: usize>(&self, scratch: &mut Scratch<H>, n: usize) {
         let Scratch { act, g, g2 } = scratch;
         // df/d(pre-activation of layer 4) = w5 * relu'(a4); lanes past the block are zero.
         for ((gj, &w5j), aj) in g.iter_mut().zip(self.w5.iter()).zip(act[3].iter()) {
@@ -357,7 +364,7 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
             let (Some(w), Some(a_in)) = (self.w.get(layer), act.get(layer)) else {
                 return;
             };
-            transposed_block(w, g, g2);
+            transposed_block::<H, H, T>(w, g, g2);
             for (gi, ai) in g2.iter_mut().zip(a_in.iter()) {
                 for (gp, &a) in gi.iter_mut().zip(ai.iter()) {
                     *gp = if a > 0.0 { *gp } else { 0.0 };
@@ -395,33 +402,41 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
 /// over the `BLOCK` lanes of one unit, contiguous, so it fills a vector register of any width.
 pub type Lanes<const H: usize> = [[f32; BLOCK]; H];
 
-/// Outputs computed together by [`dense_block`]: `TILE` rows of `BLOCK` lanes stay in
-/// registers while the weight rows stream past once.
-const TILE: usize = 4;
+/// Outputs (or rows of the transposed product) computed together by [`dense_block`] and
+/// [`transposed_block`] on the baseline: `TILE` rows of `BLOCK` lanes stay in registers while
+/// the weights stream past once, in independent accumulator chains so the adds pipeline.
+/// Four: with 128-bit vectors (two a row of lanes) the tile fills eight registers.
+pub const TILE: usize = 4;
 
-/// Rows of the transposed product computed together by [`transposed_block`] (independent
-/// accumulator chains, so the adds pipeline).
-const ROWS: usize = 4;
+/// The tile for 256-bit vectors (one a row of lanes): eight chains, enough to hide the add
+/// latency, in half of the sixteen registers (`cargo bench -p sdftrack-tests --bench
+/// decoder`: 1.3x the AVX2 backward of [`TILE`]; on SSE2 it spills and is slower).
+pub const WIDE_TILE: usize = 8;
 
 /// `y[j][p] = b[j] + sum_i relu(x[i][p]) w[i][j]` for every lane `p` of the block, `i`
-/// ascending: the same order as [`axpy`], register-tiled over `TILE` outputs.
+/// ascending: the same order as [`axpy`], register-tiled over `T` outputs.
 #[inline(always)]
-fn dense_block<const H: usize>(w: &[[f32; H]; H], b: &[f32; H], x: &Lanes<H>, y: &mut Lanes<H>) {
+fn dense_block<const H: usize, const T: usize>(
+    w: &[[f32; H]; H],
+    b: &[f32; H],
+    x: &Lanes<H>,
+    y: &mut Lanes<H>,
+) {
     let mut h = [[0.0f32; BLOCK]; H];
     for (hi, xi) in h.iter_mut().zip(x.iter()) {
         for (hv, &xv) in hi.iter_mut().zip(xi.iter()) {
             *hv = relu(xv);
         }
     }
-    let mut outs = y.chunks_exact_mut(TILE);
-    let mut biases = b.chunks_exact(TILE);
+    let mut outs = y.chunks_exact_mut(T);
+    let mut biases = b.chunks_exact(T);
     for (j0, (yt, bt)) in (&mut outs).zip(&mut biases).enumerate() {
-        let mut acc = [[0.0f32; BLOCK]; TILE];
+        let mut acc = [[0.0f32; BLOCK]; T];
         for (a, &bv) in acc.iter_mut().zip(bt.iter()) {
             *a = [bv; BLOCK];
         }
         for (row, hi) in w.iter().zip(h.iter()) {
-            let wt = tile(row, j0 * TILE);
+            let wt = tile::<H, T>(row, j0 * T);
             for (a, &wv) in acc.iter_mut().zip(wt.iter()) {
                 for (av, &hv) in a.iter_mut().zip(hi.iter()) {
                     *av += hv * wv;
@@ -432,7 +447,7 @@ fn dense_block<const H: usize>(w: &[[f32; H]; H], b: &[f32; H], x: &Lanes<H>, y:
             *dst = *a;
         }
     }
-    // Outputs past the last whole tile (H not a multiple of TILE), same order.
+    // Outputs past the last whole tile (H not a multiple of T), same order.
     let rest = outs.into_remainder();
     let first = H.wrapping_sub(rest.len());
     for ((j, yj), &bj) in (first..).zip(rest.iter_mut()).zip(biases.remainder()) {
@@ -447,17 +462,17 @@ fn dense_block<const H: usize>(w: &[[f32; H]; H], b: &[f32; H], x: &Lanes<H>, y:
     }
 }
 
-/// `g_in[i][p] = sum_j w[i][j] g[j][p]`, `j` ascending, `ROWS` rows at a time.
+/// `g_in[i][p] = sum_j w[i][j] g[j][p]`, `j` ascending, `T` rows at a time.
 #[inline(always)]
-fn transposed_block<const N: usize, const H: usize>(
+fn transposed_block<const N: usize, const H: usize, const T: usize>(
     w: &[[f32; H]; N],
     g: &Lanes<H>,
     g_in: &mut [[f32; BLOCK]; N],
 ) {
-    let mut rows = w.chunks_exact(ROWS);
-    let mut outs = g_in.chunks_exact_mut(ROWS);
+    let mut rows = w.chunks_exact(T);
+    let mut outs = g_in.chunks_exact_mut(T);
     for (wr, out) in (&mut rows).zip(&mut outs) {
-        let mut acc = [[0.0f32; BLOCK]; ROWS];
+        let mut acc = [[0.0f32; BLOCK]; T];
         for (j, gj) in g.iter().enumerate() {
             for (a, row) in acc.iter_mut().zip(wr.iter()) {
                 let wij = row.get(j).copied().unwrap_or(0.0);
@@ -486,9 +501,9 @@ fn transposed_block<const N: usize, const H: usize>(
 }
 
 #[inline(always)]
-fn tile<const H: usize>(row: &[f32; H], j0: usize) -> [f32; TILE] {
-    let mut t = [0.0f32; TILE];
-    if let Some(s) = row.get(j0..j0 + TILE) {
+fn tile<const H: usize, const T: usize>(row: &[f32; H], j0: usize) -> [f32; T] {
+    let mut t = [0.0f32; T];
+    if let Some(s) = row.get(j0..j0 + T) {
         t.copy_from_slice(s);
     }
     t

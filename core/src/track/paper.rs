@@ -175,8 +175,10 @@ fn nearest(pts: &[[f32; 3]], p: &[f32; 3]) -> Option<(usize, f32)> {
 }
 
 /// Grid cell (m) of the nearest-neighbour search. Large rather than small: while the solve
-/// catches up with a moving target the pairs are metres apart, and 0.5 m ran a near car's
-/// frames 1.5x faster than 0.25 m (0.1 m: 3x slower).
+/// catches up with a moving target the pairs are metres apart, and cells beyond the best
+/// pair so far are skipped, so a large cell costs little. Measured on the mini suite's first
+/// two tracklets (whole runs, one thread): 0.3 m 1.1-1.4x slower than 0.5 m, 0.75 m within
+/// 4% of it.
 const NN_CELL: f32 = 0.5;
 /// Hash slots of the grid (a power of two).
 const NN_SLOTS: usize = 4096;
@@ -258,11 +260,29 @@ impl NnGrid {
     /// The nearest of `pts` (the set given to [`Self::build`]) to `p`.
     fn nearest(&self, pts: &[[f32; 3]], p: &[f32; 3]) -> Option<(usize, f32)> {
         let c = [cell_of(p[0]), cell_of(p[1]), cell_of(p[2])];
-        // Distance from `p` to the nearest face of its own cell.
-        let face = p.iter().zip(c.iter()).fold(f32::INFINITY, |m, (&v, &ci)| {
-            let lo = v - ci as f32 * NN_CELL;
-            m.min(lo).min(NN_CELL - lo)
-        });
+        // Distances from `p` to the low and high faces of its own cell, per axis.
+        let mut lo = [0.0f32; 3];
+        let mut hi = [0.0f32; 3];
+        for (((l, h), &v), &ci) in lo.iter_mut().zip(hi.iter_mut()).zip(p.iter()).zip(c.iter()) {
+            *l = v - ci as f32 * NN_CELL;
+            *h = NN_CELL - *l;
+        }
+        let face = lo
+            .iter()
+            .chain(hi.iter())
+            .fold(f32::INFINITY, |m, &v| m.min(v));
+        // Distance along one axis from `p` to the cell `d` cells away.
+        let gap = |k: usize, d: i32| -> f32 {
+            let (l, h) = (
+                lo.get(k).copied().unwrap_or(0.0),
+                hi.get(k).copied().unwrap_or(0.0),
+            );
+            match d.signum() {
+                -1 => l + (-d - 1) as f32 * NN_CELL,
+                1 => h + (d - 1) as f32 * NN_CELL,
+                _ => 0.0,
+            }
+        };
         let mut best: Option<(usize, f32)> = None;
         let visit = |s: usize, best: &mut Option<(usize, f32)>| {
             for &i in self.bucket(s) {
@@ -277,9 +297,18 @@ impl NnGrid {
         };
         for r in 0..=NN_RINGS {
             for dx in -r..=r {
+                let gx = gap(0, dx);
                 for dy in -r..=r {
+                    let gy = gap(1, dy);
                     for dz in -r..=r {
                         if dx.abs() != r && dy.abs() != r && dz.abs() != r {
+                            continue;
+                        }
+                        // A cell whose nearest corner lies beyond the best so far holds no
+                        // nearer point (0.1 mm of margin covers the rounding, as below).
+                        let gz = gap(2, dz);
+                        let reach = libm::sqrtf(gx * gx + gy * gy + gz * gz) - 1e-4;
+                        if best.is_some_and(|(_, b)| reach > 0.0 && reach * reach > b) {
                             continue;
                         }
                         let cell = [
@@ -291,8 +320,7 @@ impl NnGrid {
                     }
                 }
             }
-            // Every point outside the searched cube of cells lies beyond its nearest face;
-            // 0.1 mm of margin covers the rounding of these distances.
+            // Every point outside the searched cube of cells lies beyond its nearest face.
             let reach = face + r as f32 * NN_CELL - 1e-4;
             if best.is_some_and(|(_, b)| reach > 0.0 && b < reach * reach) {
                 return best;
@@ -1242,6 +1270,15 @@ mod tests {
             pts.push(p);
             pts.push([0.5 + 0.001 * i as f32, 0.2, 0.1]);
         }
+        // Exact ties across cell faces (dyadic offsets, so both distances round alike).
+        let faces: Vec<[f32; 3]> = (0..20)
+            .map(|i| [1.0, -1.0 + 0.125 * i as f32, 0.25 * (i % 4) as f32])
+            .collect();
+        for f in &faces {
+            pts.push([f[0] + 0.0078125, f[1], f[2]]);
+            pts.push([f[0] - 0.0078125, f[1], f[2]]);
+            pts.push([f[0], f[1] + 0.0078125, f[2] + 0.5]);
+        }
         let mut grid = std::boxed::Box::new(NnGrid::new());
         grid.build(&pts);
         for k in 0..3000 {
@@ -1256,6 +1293,9 @@ mod tests {
                 ]
             };
             assert_eq!(grid.nearest(&pts, &q), nearest(&pts, &q), "query {q:?}");
+        }
+        for q in &faces {
+            assert_eq!(grid.nearest(&pts, q), nearest(&pts, q), "query {q:?}");
         }
     }
 

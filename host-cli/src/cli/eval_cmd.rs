@@ -417,7 +417,7 @@ fn markdown(rows: &[Row], infos: &[TrackletInfo]) -> String {
     let count = |d: &str| infos.iter().filter(|i| i.difficulty == d).count();
     let mut s = String::new();
     let _ = writeln!(s, "# sdftrack evaluation\n\n{n} tracklets: {} easy, {} medium, {} hard (LiDAR_SOT split by mean object points in the first 10 frames).\n", count("easy"), count("medium"), count("hard"));
-    let _ = writeln!(s, "## Success / Precision\n\n| configuration | All | Easy | Medium | Hard | frames/s |\n|---|---|---|---|---|---|");
+    let _ = writeln!(s, "## Success / Precision\n\n| configuration | All | Easy | Medium | Hard | frames/s | iterations/frame |\n|---|---|---|---|---|---|---|");
     for r in rows {
         let g = |k: &str| {
             format!(
@@ -428,14 +428,15 @@ fn markdown(rows: &[Row], infos: &[TrackletInfo]) -> String {
         };
         let _ = writeln!(
             s,
-            "| {}{} | {} | {} | {} | {} | {} |",
+            "| {}{} | {} | {} | {} | {} | {} | {} |",
             r.name,
             subset_note(r, n),
             g("all"),
             g("easy"),
             g("medium"),
             g("hard"),
-            f1(r.groups["all"].fps)
+            f1(r.groups["all"].fps),
+            f1(r.groups["all"].iterations)
         );
     }
     let count_in = |g: &str| infos.iter().filter(|i| in_group(g, i)).count();
@@ -558,6 +559,7 @@ fn group_json(g: &GroupScores) -> Value {
         "tracklets": g.tracklets, "frames": g.frames,
         "success": g.success, "precision": g.precision, "accuracy": g.accuracy, "robustness": g.robustness,
         "acd": g.acd, "recall": g.recall, "acd_points": g.acd_points, "recall_points": g.recall_points, "fps": g.fps,
+        "iterations_per_frame": g.iterations,
     })
 }
 
