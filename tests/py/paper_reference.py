@@ -537,7 +537,7 @@ class PaperReference:
             loss.backward()
             opt.step()
             sched.step()
-            last = i
+            last = i + 1
             cur_loss = loss.detach()
             if i > 0 and (
                 torch.abs(cur_loss - prev_loss) < prev_loss * 1e-3 or cur_loss > prev_loss * 1.2

@@ -848,7 +848,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
         moved(fb.pose, [tau[0], tau[1], tau[2], theta])
     }
 
-    /// The pose SGD from zero; returns `(t, r)`, the last evaluation and the last iteration.
+    /// The pose SGD from zero; returns `(t, r)`, the last evaluation and the iterations run.
     fn solve_pose(&mut self) -> ([f32; 3], f32, PoseEval, u16) {
         let (mut t, mut r) = ([0.0f32; 3], 0.0f32);
         let mut lr = POSE_LR;
@@ -856,7 +856,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
         let mut last = PoseEval::default();
         let mut iters = 0u16;
         for i in 0..POSE_ITERS {
-            iters = i;
+            iters = i + 1;
             last = self.pose_loss(&t, r);
             let alpha = lr as f32;
             for (tk, &g) in t.iter_mut().zip(last.grad.iter()) {
