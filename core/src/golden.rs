@@ -8,12 +8,10 @@
 //! The int8 case ([`run_int8`]) runs the quantised decoder on the same codes and points. Its
 //! model is quantised from the golden f32 model by the core's own routine
 //! ([`crate::model::quant::QMlp::quantize_into`], int16 activations) with ranges calibrated
-//! on [`CALIB_CODES`] x [`CALIB_POINTS`] seeded inputs ([`CALIB_SEED`]) times
-//! [`CALIB_HEADROOM`], so every target
-//! builds the same int8 model from the seeds alone ([`golden_qmodel`]) and any difference
+//! on seeded inputs ([`CALIBRATION`]), so every target builds the same int8 model from the seeds alone ([`golden_qmodel`]) and any difference
 //! in the outputs is a difference in the quantisation or the integer kernels.
 
-use crate::model::quant::{ActBits, QScratch, Ranges, WeightScales};
+use crate::model::quant::{QScratch, SeededCalibration};
 use crate::model::{DefaultMlp, DefaultQMlp, Scratch, SdfDecoder, SdfGrad, DEFAULT_LATENT};
 use crate::rng::SplitMix64;
 
@@ -72,34 +70,19 @@ pub fn run_f32(mlp: &DefaultMlp, scratch: &mut Scratch<128>, emit: impl FnMut(u3
     run_case(mlp, scratch, emit);
 }
 
-/// Seed of the int8 golden model's calibration inputs.
-pub const CALIB_SEED: u64 = 0x0C41_1B8A;
-/// Calibration codes (the mean code, then seeded ones).
-pub const CALIB_CODES: usize = 8;
-/// Calibration points per code.
-pub const CALIB_POINTS: usize = 64;
-
-/// Headroom of the int8 golden model's activation and gradient ranges over calibration.
-pub const CALIB_HEADROOM: f32 = 4.0;
+/// The int8 golden model's calibration set.
+pub const CALIBRATION: SeededCalibration = SeededCalibration {
+    seed: 0x0C41_1B8A,
+    codes: 8,
+    points: 64,
+    code_sigma: 0.3,
+    extent: 0.6,
+    headroom: 4.0,
+};
 
 /// Quantises the golden f32 model `mlp` (which must hold [`golden_model`]) into `q`.
 pub fn golden_qmodel(mlp: &DefaultMlp, q: &mut DefaultQMlp) {
-    let scales = WeightScales::of(mlp);
-    let mut rng = SplitMix64::new(CALIB_SEED);
-    let mut ranges = Ranges::default();
-    for c in 0..CALIB_CODES {
-        let mut z = mlp.mean_code;
-        if c > 0 {
-            z.iter_mut().for_each(|v| *v += 0.3 * rng.normal());
-        }
-        let cb = mlp.code_bias(&z);
-        for _ in 0..CALIB_POINTS {
-            let mut p = [0.0f32; 3];
-            p.iter_mut().for_each(|v| *v = rng.uniform(-0.6, 0.6));
-            ranges = ranges.max(Ranges::of_point(mlp, &scales, &cb, &p));
-        }
-    }
-    q.quantize_into(mlp, &ranges.with_headroom(CALIB_HEADROOM), ActBits::Int16);
+    CALIBRATION.quantize(mlp, q);
 }
 
 /// Runs the int8 golden case on `q` (which must hold [`golden_qmodel`]): the same codes and

@@ -59,7 +59,8 @@ impl Level {
 #[derive(Debug, Clone, Copy)]
 pub struct Wide<'a, M> {
     model: &'a M,
-    level: Level,
+    /// Present when the AVX2 compilation runs.
+    avx2: Option<Avx2>,
 }
 
 impl<'a, M> Wide<'a, M> {
@@ -70,22 +71,21 @@ impl<'a, M> Wide<'a, M> {
 
     /// `model` at `level`; a level the CPU lacks falls back to the baseline.
     pub fn at(model: &'a M, level: Level) -> Self {
-        let level = if level == Level::Avx2 && Level::best() != Level::Avx2 {
-            Level::Baseline
-        } else {
-            level
-        };
-        Self { model, level }
+        let avx2 = (level == Level::Avx2 && Level::best() == Level::Avx2).then_some(Avx2(()));
+        Self { model, avx2 }
     }
 
     /// The level that runs.
     pub fn level(&self) -> Level {
-        self.level
+        match self.avx2 {
+            Some(_) => Level::Avx2,
+            None => Level::Baseline,
+        }
     }
 }
 
 /// A decoder the host can run at its widest level (the f32 and int8 models).
-pub trait HostDecoder: SdfDecoder<64> + Sync {
+pub trait HostDecoder: WideKernels {
     /// This decoder wrapped for the host's widest level.
     type Wide<'a>: SdfDecoder<64, Prepared = Self::Prepared, Scratch = Self::Scratch> + Sync
     where
@@ -98,23 +98,66 @@ pub trait HostDecoder: SdfDecoder<64> + Sync {
     }
 }
 
-impl HostDecoder for DefaultMlp {
-    type Wide<'a> = Wide<'a, DefaultMlp>;
-    fn wide_at(&self, level: Level) -> Wide<'_, DefaultMlp> {
+impl<M: WideKernels> HostDecoder for M {
+    type Wide<'a>
+        = Wide<'a, M>
+    where
+        M: 'a;
+    fn wide_at(&self, level: Level) -> Wide<'_, M> {
         Wide::at(self, level)
     }
 }
 
-impl HostDecoder for DefaultQMlp {
-    type Wide<'a> = Wide<'a, DefaultQMlp>;
-    fn wide_at(&self, level: Level) -> Wide<'_, DefaultQMlp> {
-        Wide::at(self, level)
-    }
+/// Implements [`WideKernels`] for a model by naming its two kernels in `mod avx2` (on other
+/// architectures no [`Avx2`] is ever made, and the baseline runs).
+macro_rules! wide_kernels {
+    ($model:ty, $prepared:ty, $scratch:ty, $forward:ident, $backward:ident) => {
+        impl WideKernels for $model {
+            fn eval_avx2(&self, _cpu: Avx2, code: &$prepared, p: &[[f32; 3]], out: &mut [f32]) {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: an `Avx2` exists only where the CPU reported AVX2 (`Wide::at`).
+                #[allow(unsafe_code)]
+                unsafe {
+                    avx2::$forward(self, code, p, out)
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                self.eval(code, p, out)
+            }
+            fn eval_grad_avx2(
+                &self,
+                _cpu: Avx2,
+                code: &$prepared,
+                p: &[[f32; 3]],
+                out: &mut [SdfGrad],
+                dz: Option<&mut [[f32; 64]]>,
+                scratch: &mut $scratch,
+            ) {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: as in `eval_avx2`.
+                #[allow(unsafe_code)]
+                unsafe {
+                    avx2::$backward(self, code, p, out, dz, scratch)
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                self.eval_grad(code, p, out, dz, scratch)
+            }
+        }
+    };
 }
+
+wide_kernels!(DefaultMlp, CodeBias<128>, Scratch<128>, forward, backward);
+wide_kernels!(
+    DefaultQMlp,
+    QCodeBias<128>,
+    QScratch<128>,
+    q_forward,
+    q_backward
+);
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::*;
+    use sdftrack_core::model::quant::DEFAULT_DZ_PATH;
     use sdftrack_core::model::WIDE_TILE;
 
     #[target_feature(enable = "avx2")]
@@ -148,99 +191,63 @@ mod avx2 {
         dz: Option<&mut [[f32; 64]]>,
         scratch: &mut QScratch<128>,
     ) {
-        m.backward_inline(cb, p, out, dz, scratch);
+        m.backward_inline(cb, p, out, dz, scratch, DEFAULT_DZ_PATH);
     }
 }
 
-impl SdfDecoder<64> for Wide<'_, DefaultMlp> {
-    type Prepared = CodeBias<128>;
-    type Scratch = Scratch<128>;
+/// Proof that the CPU has AVX2: made only where the CPU reported it ([`Wide::at`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Avx2(());
 
-    fn new_scratch() -> Scratch<128> {
-        Scratch::new()
-    }
-    fn prepare(&self, z: &[f32; 64]) -> CodeBias<128> {
-        self.model.code_bias(z)
-    }
-    fn eval(&self, code: &CodeBias<128>, points: &[[f32; 3]], out: &mut [f32]) {
-        #[cfg(target_arch = "x86_64")]
-        if self.level == Level::Avx2 {
-            // SAFETY: `level` is `Avx2` only when the CPU reported AVX2 (`Wide::at`).
-            #[allow(unsafe_code)]
-            unsafe {
-                avx2::forward(self.model, code, points, out)
-            };
-            return;
-        }
-        self.model.forward(code, points, out);
-    }
-    fn eval_grad(
+/// A model whose batched calls the host can run compiled for AVX2.
+pub trait WideKernels: SdfDecoder<64> + Sync {
+    /// [`SdfDecoder::eval`] with AVX2 enabled.
+    fn eval_avx2(&self, cpu: Avx2, code: &Self::Prepared, points: &[[f32; 3]], out: &mut [f32]);
+    /// [`SdfDecoder::eval_grad`] with AVX2 enabled.
+    fn eval_grad_avx2(
         &self,
-        code: &CodeBias<128>,
+        cpu: Avx2,
+        code: &Self::Prepared,
         points: &[[f32; 3]],
         out: &mut [SdfGrad],
         dz: Option<&mut [[f32; 64]]>,
-        scratch: &mut Scratch<128>,
-    ) {
-        #[cfg(target_arch = "x86_64")]
-        if self.level == Level::Avx2 {
-            // SAFETY: as in `eval`.
-            #[allow(unsafe_code)]
-            unsafe {
-                avx2::backward(self.model, code, points, out, dz, scratch)
-            };
-            return;
-        }
-        self.model.backward(code, points, out, dz, scratch);
-    }
-    fn mean_code(&self) -> [f32; 64] {
-        self.model.mean_code
-    }
+        scratch: &mut Self::Scratch,
+    );
 }
 
-impl SdfDecoder<64> for Wide<'_, DefaultQMlp> {
-    type Prepared = QCodeBias<128>;
-    type Scratch = QScratch<128>;
+impl<M: WideKernels> SdfDecoder<64> for Wide<'_, M> {
+    type Prepared = M::Prepared;
+    type Scratch = M::Scratch;
 
-    fn new_scratch() -> QScratch<128> {
-        <DefaultQMlp as SdfDecoder<64>>::new_scratch()
+    fn new_scratch() -> M::Scratch {
+        M::new_scratch()
     }
-    fn prepare(&self, z: &[f32; 64]) -> QCodeBias<128> {
+    fn prepare(&self, z: &[f32; 64]) -> M::Prepared {
         self.model.prepare(z)
     }
-    fn eval(&self, code: &QCodeBias<128>, points: &[[f32; 3]], out: &mut [f32]) {
-        #[cfg(target_arch = "x86_64")]
-        if self.level == Level::Avx2 {
-            // SAFETY: as for the f32 model.
-            #[allow(unsafe_code)]
-            unsafe {
-                avx2::q_forward(self.model, code, points, out)
-            };
-            return;
+    fn eval(&self, code: &M::Prepared, points: &[[f32; 3]], out: &mut [f32]) {
+        match self.avx2 {
+            Some(cpu) => self.model.eval_avx2(cpu, code, points, out),
+            None => self.model.eval(code, points, out),
         }
-        self.model.eval(code, points, out);
     }
     fn eval_grad(
         &self,
-        code: &QCodeBias<128>,
+        code: &M::Prepared,
         points: &[[f32; 3]],
         out: &mut [SdfGrad],
         dz: Option<&mut [[f32; 64]]>,
-        scratch: &mut QScratch<128>,
+        scratch: &mut M::Scratch,
     ) {
-        #[cfg(target_arch = "x86_64")]
-        if self.level == Level::Avx2 {
-            // SAFETY: as for the f32 model.
-            #[allow(unsafe_code)]
-            unsafe {
-                avx2::q_backward(self.model, code, points, out, dz, scratch)
-            };
-            return;
+        match self.avx2 {
+            Some(cpu) => self
+                .model
+                .eval_grad_avx2(cpu, code, points, out, dz, scratch),
+            None => self.model.eval_grad(code, points, out, dz, scratch),
         }
-        self.model.eval_grad(code, points, out, dz, scratch);
     }
     fn mean_code(&self) -> [f32; 64] {
-        SdfDecoder::mean_code(self.model)
+        self.model.mean_code()
     }
 }
 

@@ -4,7 +4,9 @@
 use crate::eval::ShapeSource;
 use crate::log::Tracklet;
 use crate::pipeline::{ground_truth, TrackRun};
-use crate::shape::{acd, marching_cubes, marching_cubes_grid, recall, voxel_downsample, Mesh};
+use crate::shape::{
+    acd, marching_cubes, marching_cubes_grid, recall, sample_grid, voxel_downsample, Mesh,
+};
 use crate::sim::{TargetSource, TargetVehicle};
 use rayon::prelude::*;
 use sdftrack_core::model::{DefaultMlp, SdfDecoder, DEFAULT_LATENT};
@@ -62,22 +64,9 @@ where
     // Before the grid is allocated: a huge resolution would abort or overflow.
     crate::shape::check_resolution(resolution)?;
     let (lo, hi) = mesh_box(half);
-    let n = resolution;
-    let s = n + 1;
-    let coord = |k: usize, i: usize| lo[k] + (hi[k] - lo[k]) * (i as f32 / n as f32);
     let cb = model.prepare(code);
-    let mut values = vec![0.0f32; s * s * s];
-    values
-        .par_chunks_mut(s * s)
-        .enumerate()
-        .for_each(|(kz, slice)| {
-            let z = coord(2, kz);
-            let pts: Vec<[f32; 3]> = (0..s * s)
-                .map(|g| [coord(0, g % s), coord(1, g / s), z])
-                .collect();
-            model.eval(&cb, &pts, slice);
-        });
-    marching_cubes_grid(&values, lo, hi, n)
+    let values = sample_grid(lo, hi, resolution, |pts, out| model.eval(&cb, pts, out));
+    marching_cubes_grid(&values, lo, hi, resolution)
 }
 
 /// The decoder mesh of a tracked object, in metres in the object frame.
@@ -167,19 +156,8 @@ impl GridField {
     /// Samples `f(., code)` on an `n`-cell grid over [-0.5, 0.5]^3 (model frame).
     pub fn of_decoder(model: &DefaultMlp, code: &[f32; DEFAULT_LATENT], n: usize) -> Self {
         let (lo, hi) = ([-0.5f32; 3], [0.5f32; 3]);
-        let s = n + 1;
-        let coord = |i: usize| -0.5 + i as f32 / n as f32;
         let cb = model.code_bias(code);
-        let mut values = vec![0.0f32; s * s * s];
-        values
-            .par_chunks_mut(s * s)
-            .enumerate()
-            .for_each(|(kz, slice)| {
-                let pts: Vec<[f32; 3]> = (0..s * s)
-                    .map(|g| [coord(g % s), coord(g / s), coord(kz)])
-                    .collect();
-                model.forward(&cb, &pts, slice);
-            });
+        let values = sample_grid(lo, hi, n, |pts, out| model.eval(&cb, pts, out));
         Self { lo, hi, n, values }
     }
 

@@ -4,6 +4,7 @@
 //! invocation, the settings and the numbers of the committed model.
 #![cfg(feature = "cli")]
 
+use sdftrack::core::model::SdfDecoder;
 use sdftrack::core::rng::SplitMix64;
 use sdftrack::family::Vehicle;
 use sdftrack::train::{fit_code, mean_abs_sdf, train, FitOptions, Progress, TrainOptions};

@@ -2,9 +2,8 @@
 //! from it in the module) or a model blob the user gives.
 
 use sdftrack_core::crc32::crc32;
-use sdftrack_core::model::quant::{ActBits, Ranges, WeightScales, FORMAT_INT8};
+use sdftrack_core::model::quant::{SeededCalibration, FORMAT_INT8};
 use sdftrack_core::model::{BlobHeader, DefaultMlp, DefaultQMlp, FORMAT_F32};
-use sdftrack_core::rng::SplitMix64;
 use std::sync::OnceLock;
 
 /// The default model, embedded at build time (`core/models/default.sdfm`).
@@ -13,19 +12,18 @@ pub static EMBEDDED: &[u8] = include_bytes!("../../core/models/default.sdfm");
 /// The default model's int8 form, made by `sdftrack quantize` (GPTQ rounding; see
 /// `core/models/README.md`), embedded as it is.
 pub static EMBEDDED_INT8: &[u8] = include_bytes!("../../core/models/default_int8.sdfm");
-/// Seed of the int8 calibration inputs (for an f32 blob the user gives).
-pub const CALIB_SEED: u64 = 0x5EB_0C41;
-/// Calibration codes: the mean code, then seeded perturbations of it.
-pub const CALIB_CODES: usize = 16;
-/// Calibration points per code, uniform in the model cube.
-pub const CALIB_POINTS: usize = 128;
-/// Spread of the calibration codes around the mean code.
-pub const CALIB_CODE_SIGMA: f32 = 0.3;
-/// Half-width of the calibration cube (model units; the object's half-extent is 0.44, the
-/// tracker's crop reaches 1.5 times that).
-pub const CALIB_EXTENT: f32 = 0.7;
-/// Headroom of the activation and gradient ranges over calibration (as core's golden int8 model).
-pub const CALIB_HEADROOM: f32 = 4.0;
+/// The calibration of an f32 blob the user gives: the mean code and 15 seeded codes 0.3
+/// around it, 128 points each in a cube of half-width 0.7 (model units; the object's
+/// half-extent is 0.44, the tracker's crop reaches 1.5 times that), ranges with 4x headroom
+/// (as core's golden int8 model).
+pub const CALIBRATION: SeededCalibration = SeededCalibration {
+    seed: 0x5EB_0C41,
+    codes: 16,
+    points: 128,
+    code_sigma: 0.3,
+    extent: 0.7,
+    headroom: 4.0,
+};
 
 /// Which number format to track with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -76,24 +74,7 @@ pub struct Models {
 /// for another model. Deterministic, so the native reference of the tests builds the same
 /// int8 model.
 pub fn quantize(mlp: &DefaultMlp, q: &mut DefaultQMlp) {
-    let scales = WeightScales::of(mlp);
-    let mut rng = SplitMix64::new(CALIB_SEED);
-    let mut ranges = Ranges::default();
-    for c in 0..CALIB_CODES {
-        let mut z = mlp.mean_code;
-        if c > 0 {
-            z.iter_mut()
-                .for_each(|v| *v += CALIB_CODE_SIGMA * rng.normal());
-        }
-        let cb = mlp.code_bias(&z);
-        for _ in 0..CALIB_POINTS {
-            let mut p = [0.0f32; 3];
-            p.iter_mut()
-                .for_each(|v| *v = rng.uniform(-CALIB_EXTENT, CALIB_EXTENT));
-            ranges = ranges.max(Ranges::of_point(mlp, &scales, &cb, &p));
-        }
-    }
-    q.quantize_into(mlp, &ranges.with_headroom(CALIB_HEADROOM), ActBits::Int16);
+    CALIBRATION.quantize(mlp, q);
 }
 
 /// Parses a model blob (f32 or int8 format).
@@ -149,6 +130,7 @@ pub fn embedded() -> Result<&'static Models, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use sdftrack_core::model::SdfDecoder;
 
     #[test]
     fn embedded_model_loads_in_both_forms() {

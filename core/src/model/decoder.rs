@@ -1,6 +1,6 @@
 //! The one interface the tracker uses, so it runs on the f32 or the quantised model alike.
 
-use super::mlp::{CodeBias, Mlp, Scratch, SdfGrad};
+use super::mlp::{CodeBias, Mlp, Scratch, SdfGrad, TILE};
 
 /// A signed-distance decoder `f(p, z)` with latent size `L`, points in the model frame.
 ///
@@ -29,6 +29,13 @@ pub trait SdfDecoder<const L: usize> {
     );
     /// The mean of the trained codes (the starting code).
     fn mean_code(&self) -> [f32; L];
+
+    /// The SDF value at one point.
+    fn sdf(&self, code: &Self::Prepared, p: [f32; 3]) -> f32 {
+        let mut out = [0.0f32; 1];
+        self.eval(code, &[p], &mut out);
+        out[0]
+    }
 }
 
 impl<const L: usize, const H: usize> SdfDecoder<L> for Mlp<L, H> {
@@ -42,7 +49,7 @@ impl<const L: usize, const H: usize> SdfDecoder<L> for Mlp<L, H> {
         self.code_bias(z)
     }
     fn eval(&self, code: &CodeBias<H>, points: &[[f32; 3]], out: &mut [f32]) {
-        self.forward(code, points, out);
+        self.forward_inline::<TILE>(code, points, out);
     }
     fn eval_grad(
         &self,
@@ -52,7 +59,7 @@ impl<const L: usize, const H: usize> SdfDecoder<L> for Mlp<L, H> {
         dz: Option<&mut [[f32; L]]>,
         scratch: &mut Scratch<H>,
     ) {
-        self.backward(code, points, out, dz, scratch);
+        self.backward_inline::<TILE>(code, points, out, dz, scratch);
     }
     fn mean_code(&self) -> [f32; L] {
         self.mean_code

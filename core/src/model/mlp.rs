@@ -221,18 +221,14 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
         }
     }
 
-    /// SDF values for a batch of points sharing one code.
+    /// SDF values for a batch of points sharing one code, `T` outputs a tile: `out[i] =
+    /// f(points[i], z)` for `i < min(points.len(), out.len())`. The result for a point does
+    /// not depend on the batch it came in.
     ///
-    /// `out[i] = f(points[i], z)` for `i < min(points.len(), out.len())`. The result for a point
-    /// does not depend on the batch it came in.
-    pub fn forward(&self, cb: &CodeBias<H>, points: &[[f32; 3]], out: &mut [f32]) {
-        self.forward_inline::<TILE>(cb, points, out);
-    }
-
-    /// [`Mlp::forward`], always inlined: a shell compiles it inside a function with wider
-    /// vector units enabled (`#[target_feature]`) to dispatch at run time, with `T` outputs
-    /// a tile ([`TILE`] on the baseline; [`WIDE_TILE`] fills 16 256-bit registers). The
-    /// same bits whatever `T`: each output's sum runs in the same order.
+    /// Always inlined: a shell compiles it inside a function with wider vector units enabled
+    /// (`#[target_feature]`) to dispatch at run time, with [`WIDE_TILE`] (16 256-bit
+    /// registers) for `T`; [`SdfDecoder::eval`] runs it with [`TILE`]. The same bits
+    /// whatever `T`: each output's sum runs in the same order.
     #[inline(always)]
     pub fn forward_inline<const T: usize>(
         &self,
@@ -248,29 +244,11 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
         }
     }
 
-    /// f(p, z) for one point.
-    pub fn sdf(&self, cb: &CodeBias<H>, p: [f32; 3]) -> f32 {
-        let mut out = [0.0f32; 1];
-        self.forward(cb, &[p], &mut out);
-        out[0]
-    }
-
-    /// Values and gradients for a batch of points sharing one code.
+    /// Values and gradients for a batch of points sharing one code, `T` outputs a tile (see
+    /// [`Mlp::forward_inline`]).
     ///
     /// For each `i < n` (the shortest of the slices given): `out[i]` gets `f` and `df/dp`;
     /// with `dz = Some(..)`, `dz[i]` gets `df/dz` (`L` values) from the same pass.
-    pub fn backward(
-        &self,
-        cb: &CodeBias<H>,
-        points: &[[f32; 3]],
-        out: &mut [SdfGrad],
-        dz: Option<&mut [[f32; L]]>,
-        scratch: &mut Scratch<H>,
-    ) {
-        self.backward_inline::<TILE>(cb, points, out, dz, scratch);
-    }
-
-    /// [`Mlp::backward`], always inlined, `T` outputs a tile (see [`Mlp::forward_inline`]).
     #[inline(always)]
     pub fn backward_inline<const T: usize>(
         &self,
@@ -389,10 +367,10 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
         match dz {
             Some(d) => {
                 let mut one = [[0.0f32; L]];
-                self.backward(cb, &[p], &mut out, Some(&mut one), scratch);
+                self.backward_inline::<TILE>(cb, &[p], &mut out, Some(&mut one), scratch);
                 *d = one[0];
             }
-            None => self.backward(cb, &[p], &mut out, None, scratch),
+            None => self.backward_inline::<TILE>(cb, &[p], &mut out, None, scratch),
         }
         out[0]
     }

@@ -203,9 +203,9 @@ fn results_do_not_depend_on_batch_size() {
         pts.len()
     ];
     let mut all_dz = vec![[0.0f32; 16]; pts.len()];
-    m.backward(&cb, &pts, &mut all, Some(&mut all_dz), &mut scratch);
+    m.eval_grad(&cb, &pts, &mut all, Some(&mut all_dz), &mut scratch);
     let mut fwd = vec![0.0f32; pts.len()];
-    m.forward(&cb, &pts, &mut fwd);
+    m.eval(&cb, &pts, &mut fwd);
     for (i, p) in pts.iter().enumerate() {
         let mut dz = [0.0f32; 16];
         let one = m.sdf_grad(&cb, *p, Some(&mut dz), &mut scratch);
@@ -218,7 +218,7 @@ fn results_do_not_depend_on_batch_size() {
     for chunk in [1, 3, 5, 8, 13] {
         let mut out = vec![0.0f32; pts.len()];
         for (c, o) in pts.chunks(chunk).zip(out.chunks_mut(chunk)) {
-            m.forward(&cb, c, o);
+            m.eval(&cb, c, o);
         }
         assert_eq!(
             out.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),

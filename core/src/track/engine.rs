@@ -3,7 +3,7 @@
 //! browser build and the Python bindings all hold an [`Engine`], so a preset means the same
 //! loop in each of them.
 
-use super::{FrameResult, PaperTracker, Solver, Tracker, TrackerConfig};
+use super::{FrameResult, ObjectState, PaperTracker, Solver, Tracker, TrackerConfig};
 use crate::geometry::{BoundingBox, Pose};
 use crate::model::SdfDecoder;
 
@@ -74,24 +74,29 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         both!(self, t => t.object_points())
     }
 
+    /// The object's pose, code, box size and model scale.
+    pub fn state(&self) -> &ObjectState<L> {
+        both!(self, t => t.state())
+    }
+
     /// The current shape code.
     pub fn code(&self) -> &[f32; L] {
-        both!(self, t => t.code())
+        &self.state().code
     }
 
     /// The current pose.
     pub fn pose(&self) -> Pose {
-        both!(self, t => t.pose())
+        self.state().pose
     }
 
     /// The box size (the first frame's).
     pub fn size(&self) -> [f32; 3] {
-        both!(self, t => t.size())
+        self.state().size
     }
 
     /// Object-to-model scale.
     pub fn model_scale(&self) -> f32 {
-        both!(self, t => t.model_scale())
+        self.state().scale
     }
 
     /// The settings.

@@ -122,6 +122,37 @@ pub struct FrameResult {
     pub health: Health,
 }
 
+/// What a tracker carries of its object from frame to frame: the pose, the shape code,
+/// and the box size and object-to-model scale fixed at the first frame.
+#[derive(Debug, Clone, Copy)]
+pub struct ObjectState<const L: usize> {
+    /// The current pose.
+    pub pose: Pose,
+    /// The current shape code.
+    pub code: [f32; L],
+    /// The box size fixed at the first frame (l, w, h).
+    pub size: [f32; 3],
+    /// Object-to-model scale.
+    pub scale: f32,
+}
+
+impl<const L: usize> ObjectState<L> {
+    /// Before the first frame: a unit box at the origin with `code`.
+    pub const fn new(code: [f32; L]) -> Self {
+        Self {
+            pose: Pose::new(0.0, 0.0, 0.0, 0.0),
+            code,
+            size: [1.0; 3],
+            scale: 1.0,
+        }
+    }
+
+    /// The box at the current pose.
+    pub fn bbox(&self) -> BoundingBox {
+        BoundingBox::new(self.pose, self.size[0], self.size[1], self.size[2])
+    }
+}
+
 /// The tracker of one object: decoder `D` with latent `L`, `P` points per frame, a history of
 /// `N` voxels in `S = 2 N` slots.
 pub struct Tracker<
@@ -134,9 +165,7 @@ pub struct Tracker<
 > {
     model: &'m D,
     cfg: TrackerConfig,
-    size: [f32; 3],
-    scale: f32,
-    pose: Pose,
+    state: ObjectState<L>,
     last_motion: [f32; 4],
     motion_sum: [f32; 4],
     /// Motions measured by a pose solve (the recovery's motion model averages these only).
@@ -146,7 +175,6 @@ pub struct Tracker<
     pose_solved: Pose,
     frame: u32,
     starved: u16,
-    code: [f32; L],
     /// The first frame's code, the anchor of the guarded regulariser.
     first_code: [f32; L],
     /// Running mean of the solved frames' SDF losses (the adaptation guard's reference).
@@ -171,7 +199,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("Tracker")
             .field("frame", &self.frame)
-            .field("pose", &self.pose)
+            .field("pose", &self.state.pose)
             .field("history", &self.history.len())
             .finish()
     }
@@ -239,9 +267,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         Self {
             model,
             cfg,
-            size: [1.0; 3],
-            scale: 1.0,
-            pose: Pose::default(),
+            state: ObjectState::new(code),
             last_motion: [0.0; 4],
             motion_sum: [0.0; 4],
             measured: 0,
@@ -249,7 +275,6 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             pose_solved: Pose::default(),
             frame: 0,
             starved: 0,
-            code,
             first_code: code,
             loss_mean: 0.0,
             ground_grid: GroundGrid::new(),
@@ -269,9 +294,9 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
     /// Starts the tracklet: frame 0 with its given box. Fits the initial code to the points in
     /// the box (Eq. 3) and seeds the history.
     pub fn init(&mut self, first_box: &BoundingBox, points: &[[f32; 3]]) -> FrameResult {
-        self.size = [first_box.l, first_box.w, first_box.h];
-        self.scale = first_box.model_scale();
-        self.pose = first_box.pose;
+        self.state.size = [first_box.l, first_box.w, first_box.h];
+        self.state.scale = first_box.model_scale();
+        self.state.pose = first_box.pose;
         self.last_motion = [0.0; 4];
         self.motion_sum = [0.0; 4];
         self.measured = 0;
@@ -284,8 +309,8 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         // Emptied in place (same voxel size: the config is fixed at `new`): assigning a new
         // 24 KB history would build it on the stack first, which a microcontroller pays for.
         self.history.clear();
-        self.code = self.model.mean_code();
-        self.prepared = self.model.prepare(&self.code);
+        self.state.code = self.model.mean_code();
+        self.prepared = self.model.prepare(&self.state.code);
         self.estimate_ground(points, first_box.pose, self.cfg.crop_scale);
         if let Some(g) = self.ground {
             let bottom = first_box.pose.z - 0.5 * first_box.h;
@@ -293,13 +318,13 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
                 .clamp(-MAX_GROUND_OFFSET, MAX_GROUND_OFFSET);
         }
         let (in_crop, invalid) = self.crop(points, first_box.pose, self.cfg.first_crop_scale);
-        let frame = Frame::new(self.pose, self.scale);
+        let frame = Frame::new(self.state.pose, self.state.scale);
         let mut shape_updated = false;
         if self.n_points >= usize::from(self.cfg.min_points) && self.cfg.init_code {
             self.fit_code_to_frame(&frame);
             shape_updated = true;
         }
-        self.first_code = self.code;
+        self.first_code = self.state.code;
         let sdf_loss = self.update_residuals(&frame);
         self.loss_mean = sdf_loss;
         self.add_to_history(&frame);
@@ -307,8 +332,8 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         self.first_set.fill(used, &frame);
         self.prev_set = self.first_set;
         FrameResult {
-            pose: self.pose,
-            bbox: self.bbox(),
+            pose: self.state.pose,
+            bbox: self.state.bbox(),
             points_used: self.n_points as u16,
             points_in_crop: in_crop,
             invalid_points: invalid,
@@ -352,7 +377,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         });
         let mut result = FrameResult {
             pose: predicted,
-            bbox: self.bbox(),
+            bbox: self.state.bbox(),
             points_used: n as u16,
             points_in_crop: in_crop,
             invalid_points: invalid,
@@ -387,14 +412,14 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             predicted
         };
         self.advance_motion(new_pose, solved);
-        self.pose = new_pose;
+        self.state.pose = new_pose;
         result.pose = new_pose;
-        result.bbox = self.bbox();
+        result.bbox = self.state.bbox();
         result.health = self.health_for(n);
         if solved {
-            let frame = Frame::new(self.pose, self.scale);
+            let frame = Frame::new(self.state.pose, self.state.scale);
             result.sdf_loss = match residuals_at {
-                Some((p, l)) if p == self.pose => l,
+                Some((p, l)) if p == self.state.pose => l,
                 _ => self.update_residuals(&frame),
             };
             let trusted = self.adaptation_trusted(n, Some(result.sdf_loss));
@@ -444,7 +469,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         if !self.cfg.multi_start {
             return (pose, iters, chamfer, None);
         }
-        let sdf = self.update_residuals(&Frame::new(pose, self.scale));
+        let sdf = self.update_residuals(&Frame::new(pose, self.state.scale));
         if sdf <= self.cfg.multi_start_loss {
             return (pose, iters, chamfer, Some(sdf));
         }
@@ -473,14 +498,14 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
     /// the scan shows it): where a target without usable points is assumed to be.
     fn coasted(&self) -> Pose {
         let d = self.motion();
-        self.on_ground(self.pose.offset([d[0], d[1], 0.0, 0.0]))
+        self.on_ground(self.state.pose.offset([d[0], d[1], 0.0, 0.0]))
     }
 
     /// `pose` with z set so the box bottom rests on the scan's ground (unchanged without one).
     fn on_ground(&self, pose: Pose) -> Pose {
         match self.ground {
             Some(g) if self.cfg.ground_from_scan => Pose {
-                z: g.height(pose.x, pose.y) + self.ground_offset + 0.5 * self.size[2],
+                z: g.height(pose.x, pose.y) + self.ground_offset + 0.5 * self.state.size[2],
                 ..pose
             },
             _ => pose,
@@ -495,12 +520,15 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         }
         let m = self.cfg.ground_margin;
         let half = [
-            0.5 * self.size[0] * scale + m,
-            0.5 * self.size[1] * scale + m,
+            0.5 * self.state.size[0] * scale + m,
+            0.5 * self.state.size[1] * scale + m,
         ];
         // The box's own cells, grown by a cell's width or two: they may hold the car.
-        let inner = [0.5 * self.size[0] + 0.5, 0.5 * self.size[1] + 0.5];
-        let z_ref = pose.z - 0.5 * self.size[2] - self.ground_offset;
+        let inner = [
+            0.5 * self.state.size[0] + 0.5,
+            0.5 * self.state.size[1] + 0.5,
+        ];
+        let z_ref = pose.z - 0.5 * self.state.size[2] - self.ground_offset;
         self.ground = self
             .ground_grid
             .fit(input, pose, half, inner, z_ref, GROUND_DEPTH);
@@ -550,13 +578,13 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
     /// and 0.5 * last motion. While coasting (recovery on) only the translation is applied.
     fn predict(&self) -> Pose {
         if !self.cfg.motion_model || self.frame <= 1 {
-            return self.pose;
+            return self.state.pose;
         }
         let d = self.motion();
         if self.cfg.recovery && self.starved > 0 {
-            return self.pose.offset([d[0], d[1], 0.0, 0.0]);
+            return self.state.pose.offset([d[0], d[1], 0.0, 0.0]);
         }
-        self.pose.offset(d)
+        self.state.pose.offset(d)
     }
 
     /// The motion model's step: 0.5 * mean motion + 0.5 * last motion, over the measured
@@ -603,10 +631,10 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             ]
         } else {
             [
-                new_pose.x - self.pose.x,
-                new_pose.y - self.pose.y,
-                new_pose.z - self.pose.z,
-                crate::geometry::wrap_angle(new_pose.yaw - self.pose.yaw),
+                new_pose.x - self.state.pose.x,
+                new_pose.y - self.state.pose.y,
+                new_pose.z - self.state.pose.z,
+                crate::geometry::wrap_angle(new_pose.yaw - self.state.pose.yaw),
             ]
         };
         self.last_motion = m;
@@ -624,11 +652,11 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
     fn crop(&mut self, input: &[[f32; 3]], pose: Pose, scale: f32) -> (u32, u32) {
         let frame = Frame::new(pose, 1.0);
         let half = [
-            0.5 * self.size[0] * scale,
-            0.5 * self.size[1] * scale,
-            0.5 * self.size[2] * scale,
+            0.5 * self.state.size[0] * scale,
+            0.5 * self.state.size[1] * scale,
+            0.5 * self.state.size[2] * scale,
         ];
-        let floor = -0.5 * self.size[2] + self.cfg.ground_clearance;
+        let floor = -0.5 * self.state.size[2] + self.cfg.ground_clearance;
         let remove_ground = self.cfg.remove_ground;
         let clearance = self.cfg.scan_ground_clearance;
         let plane = if self.cfg.ground_from_scan {
@@ -703,7 +731,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
 
     /// Adds the current frame's inlier points (object frame) to the history.
     fn add_to_history(&mut self, frame: &Frame) {
-        let gate = self.cfg.history_gate * self.scale;
+        let gate = self.cfg.history_gate * self.state.scale;
         for (p, &r) in self
             .points
             .iter()
@@ -716,28 +744,9 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         }
     }
 
-    fn bbox(&self) -> BoundingBox {
-        BoundingBox::new(self.pose, self.size[0], self.size[1], self.size[2])
-    }
-
-    /// The current pose.
-    pub fn pose(&self) -> Pose {
-        self.pose
-    }
-
-    /// The current shape code.
-    pub fn code(&self) -> &[f32; L] {
-        &self.code
-    }
-
-    /// The box size fixed at the first frame (l, w, h).
-    pub fn size(&self) -> [f32; 3] {
-        self.size
-    }
-
-    /// Object-to-model scale.
-    pub fn model_scale(&self) -> f32 {
-        self.scale
+    /// The object's pose, code, box size and model scale.
+    pub fn state(&self) -> &ObjectState<L> {
+        &self.state
     }
 
     /// The points used in the last frame (world frame).

@@ -14,7 +14,7 @@
 //! tracker, to be kept in a `Box`. Random draws come from one seeded stream, so a run is
 //! reproducible bit for bit.
 
-use super::{Frame, FrameResult, Health, TrackerConfig};
+use super::{Frame, FrameResult, Health, ObjectState, TrackerConfig};
 use crate::geometry::{wrap_angle, BoundingBox, Pose};
 use crate::model::{SdfDecoder, SdfGrad, BLOCK};
 use crate::optim::smooth_l1;
@@ -354,11 +354,8 @@ struct PoseEval {
 pub struct PaperTracker<'m, D: SdfDecoder<L>, const L: usize> {
     model: &'m D,
     cfg: TrackerConfig,
-    size: [f32; 3],
-    scale: f32,
-    pose: Pose,
+    state: ObjectState<L>,
     frame: u32,
-    code: [f32; L],
     code0: [f32; L],
     prepared: D::Prepared,
     rng: SplitMix64,
@@ -398,7 +395,7 @@ impl<D: SdfDecoder<L>, const L: usize> core::fmt::Debug for PaperTracker<'_, D, 
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("PaperTracker")
             .field("frame", &self.frame)
-            .field("pose", &self.pose)
+            .field("pose", &self.state.pose)
             .field("agg", &self.agg.n)
             .finish()
     }
@@ -413,11 +410,8 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
         Self {
             model,
             cfg,
-            size: [1.0; 3],
-            scale: 1.0,
-            pose: Pose::default(),
+            state: ObjectState::new(code),
             frame: 0,
-            code,
             code0: code,
             prepared: model.prepare(&code),
             rng: SplitMix64::new(SEED),
@@ -446,22 +440,22 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
     }
 
     fn frame_of(&self, pose: Pose) -> Frame {
-        Frame::new(pose, self.scale)
+        Frame::new(pose, self.state.scale)
     }
 
     /// Frame 0 with its given box: the first code is fitted to the points in the box.
     pub fn init(&mut self, first_box: &BoundingBox, points: &[[f32; 3]]) -> FrameResult {
-        self.size = [first_box.l, first_box.w, first_box.h];
-        self.scale = first_box.model_scale();
-        self.pose = first_box.pose;
+        self.state.size = [first_box.l, first_box.w, first_box.h];
+        self.state.scale = first_box.model_scale();
+        self.state.pose = first_box.pose;
         self.frame = 0;
         self.rng = SplitMix64::new(SEED);
         self.motion_sum = [0.0; 4];
         self.motion_last = [0.0; 4];
         self.motions = 0;
         self.unsolved = 0;
-        let f = self.frame_of(self.pose);
-        let size = self.size;
+        let f = self.frame_of(self.state.pose);
+        let size = self.state.size;
         let invalid = points.iter().filter(|p| !finite(p)).count() as u32;
         let n_init = count_in(points, &f, &size, 1.0);
         crop_into(
@@ -510,19 +504,19 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
         }
         let mut shape_updated = false;
         if self.init.n < MIN_SET {
-            self.code = [0.0; L];
+            self.state.code = [0.0; L];
         } else {
-            self.code = self.model.mean_code();
+            self.state.code = self.model.mean_code();
             if self.cfg.init_code {
                 self.fit_code(true);
                 shape_updated = true;
             }
         }
-        self.code0 = self.code;
-        self.prepared = self.model.prepare(&self.code);
+        self.code0 = self.state.code;
+        self.prepared = self.model.prepare(&self.state.code);
         FrameResult {
-            pose: self.pose,
-            bbox: self.bbox(),
+            pose: self.state.pose,
+            bbox: self.state.bbox(),
             points_used: self.init.n.min(usize::from(u16::MAX)) as u16,
             points_in_crop: n_init as u32,
             invalid_points: invalid,
@@ -552,10 +546,10 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
         let mut prev_loss = 0.0f32;
         for i in 0..CODE_ITERS {
             let (loss, grad) = self.code_loss_grad(first);
-            for (z, g) in self.code.iter_mut().zip(grad.iter()) {
+            for (z, g) in self.state.code.iter_mut().zip(grad.iter()) {
                 *z -= alpha * g;
             }
-            self.prepared = self.model.prepare(&self.code);
+            self.prepared = self.model.prepare(&self.state.code);
             if i != 0 && libm::fabsf(loss - prev_loss) < prev_loss * 1e-3 {
                 break;
             }
@@ -583,7 +577,11 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
         for chunk in pts.chunks(BLOCK) {
             let m = chunk.len();
             for (md, p) in mdl.iter_mut().zip(chunk.iter()) {
-                *md = [p[0] * self.scale, p[1] * self.scale, p[2] * self.scale];
+                *md = [
+                    p[0] * self.state.scale,
+                    p[1] * self.state.scale,
+                    p[2] * self.state.scale,
+                ];
             }
             if let (Some(mp), Some(op), Some(dp)) =
                 (mdl.get(..m), out.get_mut(..m), dz.get_mut(..m))
@@ -607,7 +605,11 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
         if self.cfg.use_regulariser && L > 0 {
             let inv_l = 1.0 / L as f32;
             let (mut abs_sum, mut anc_sum) = (0.0f64, 0.0f64);
-            for ((gk, &z), &z0) in grad.iter_mut().zip(self.code.iter()).zip(self.code0.iter()) {
+            for ((gk, &z), &z0) in grad
+                .iter_mut()
+                .zip(self.state.code.iter())
+                .zip(self.code0.iter())
+            {
                 abs_sum += f64::from(libm::fabsf(z));
                 *gk += CODE_ZERO_REG * inv_l * sign(z);
                 if !first {
@@ -627,9 +629,9 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
     pub fn step(&mut self, points: &[[f32; 3]]) -> FrameResult {
         self.frame = self.frame.saturating_add(1);
         let t = self.frame;
-        let b = self.pose;
+        let b = self.state.pose;
         let fb = self.frame_of(b);
-        let size = self.size;
+        let size = self.state.size;
         let invalid = points.iter().filter(|p| !finite(p)).count() as u32;
         // 1. The proposal.
         let q = if t == 1 {
@@ -702,7 +704,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
             }
             self.motion_last = motion;
             self.motions = self.motions.saturating_add(1);
-            self.pose = moved(b, motion);
+            self.state.pose = moved(b, motion);
             result.points_used = self.d_cur.n as u16;
             result.sdf_loss = last.shape;
             result.chamfer_loss = last.chamfer;
@@ -719,16 +721,16 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
                 self.unsolved.saturating_add(1)
             };
         } else {
-            self.pose = q;
+            self.state.pose = q;
             self.unsolved = self.unsolved.saturating_add(1);
         }
         if self.unsolved >= LOST_AFTER {
             result.health = Health::Lost;
         }
-        result.pose = self.pose;
-        result.bbox = self.bbox();
+        result.pose = self.state.pose;
+        result.bbox = self.state.bbox();
         // 6. The sets of later frames.
-        let fnew = self.frame_of(self.pose);
+        let fnew = self.frame_of(self.state.pose);
         if solved && (t - 1).is_multiple_of(AGG_EVERY) {
             // A reservoir over every aggregated point: once full, the k-th point (0-based)
             // replaces a random slot with probability AGG_CAP / (k + 1), so `agg` stays a
@@ -766,7 +768,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
 
     /// Frame 1's proposal: frame 0's points registered to frame 1's in 3 x B.
     fn register(&mut self, points: &[[f32; 3]], fb: &Frame) -> Pose {
-        let size = self.size;
+        let size = self.state.size;
         let n_dst = count_in(points, fb, &size, REG_CROP);
         if self.reg_src.n == 0 || n_dst <= MIN_SET {
             return fb.pose;
@@ -944,7 +946,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
                 sdf: 0.0,
                 dp: [0.0; 3],
             }; BLOCK];
-            let scale = self.scale;
+            let scale = self.state.scale;
             for (chunk, dq) in self
                 .moved
                 .points()
@@ -997,28 +999,9 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
         e
     }
 
-    fn bbox(&self) -> BoundingBox {
-        BoundingBox::new(self.pose, self.size[0], self.size[1], self.size[2])
-    }
-
-    /// The current pose.
-    pub fn pose(&self) -> Pose {
-        self.pose
-    }
-
-    /// The current shape code.
-    pub fn code(&self) -> &[f32; L] {
-        &self.code
-    }
-
-    /// The box size (first frame's).
-    pub fn size(&self) -> [f32; 3] {
-        self.size
-    }
-
-    /// Object-to-model scale.
-    pub fn model_scale(&self) -> f32 {
-        self.scale
+    /// The object's pose, code, box size and model scale.
+    pub fn state(&self) -> &ObjectState<L> {
+        &self.state
     }
 
     /// The last frame's points at the solved pose (object frame).
@@ -1143,15 +1126,15 @@ mod tests {
         let mut tr = tracker(&dec);
         tr.init(&first_box(), &scan(pose_at_speed(0, 0.3), &obj));
         let frame1 = scan(pose_at_speed(1, 0.3), &obj);
-        let fb = tr.frame_of(tr.pose);
-        let n = count_in(&frame1, &fb, &tr.size, CROP);
+        let fb = tr.frame_of(tr.state.pose);
+        let n = count_in(&frame1, &fb, &tr.state.size, CROP);
         let init = tr.init.clone();
         let agg = tr.agg.clone();
         let prev = tr.prev.clone();
         draw_into(&mut tr.rng, init.points(), DRAW, &mut tr.d_init);
         draw_into(&mut tr.rng, agg.points(), DRAW, &mut tr.d_agg);
         draw_into(&mut tr.rng, prev.points(), DRAW, &mut tr.d_prev);
-        let size = tr.size;
+        let size = tr.state.size;
         crop_into(
             &mut tr.rng,
             &frame1,
@@ -1310,21 +1293,21 @@ mod tests {
         let agg = tr.agg.clone();
         draw_into(&mut tr.rng, agg.points(), DRAW, &mut tr.d_agg);
         tr.code0 = [0.004, 0.002, -0.001];
-        tr.code = [0.011, -0.013, 0.006];
-        tr.prepared = dec.prepare(&tr.code);
+        tr.state.code = [0.011, -0.013, 0.006];
+        tr.prepared = dec.prepare(&tr.state.code);
         let (_, g) = tr.code_loss_grad(false);
         for k in 0..3 {
             let h = 1e-4f32;
-            let base = tr.code;
+            let base = tr.state.code;
             let mut at = |d: f32| {
                 let mut z = base;
                 z[k] += d;
-                tr.code = z;
+                tr.state.code = z;
                 tr.prepared = dec.prepare(&z);
                 tr.code_loss_grad(false).0
             };
             let fd = (at(h) - at(-h)) / (2.0 * h);
-            tr.code = base;
+            tr.state.code = base;
             assert!(
                 (fd - g[k]).abs() <= 0.01 * g[k].abs() + 1e-3,
                 "code component {k}: analytic {}, numeric {fd}",

@@ -87,7 +87,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         chamfer: bool,
         outlier: f32,
     ) -> PoseLinearisation {
-        let frame = Frame::new(pose, self.scale);
+        let frame = Frame::new(pose, self.state.scale);
         let cfg = self.cfg;
         let n = self.n_points;
         let mut ne = NormalEquations::<4>::new();
@@ -97,7 +97,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         let (mut sdf_loss, mut chamfer_loss, mut matched) = (0.0f32, 0.0f32, 0u32);
         let inv_n = if n > 0 { 1.0 / n as f32 } else { 0.0 };
         let use_chamfer = chamfer && !self.history.is_empty();
-        let cut = outlier * self.scale;
+        let cut = outlier * self.state.scale;
         let cut_loss = smooth_l1(cut, cfg.sdf_delta).0;
         let mut obj = [[0.0f32; 3]; BLOCK];
         let mut mdl = [[0.0f32; 3]; BLOCK];
@@ -125,8 +125,10 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
                     sdf_loss += cut_loss * inv_n;
                 } else if cfg.use_shape_loss {
                     let (l, dl, w) = smooth_l1(g.sdf, cfg.sdf_delta);
-                    let j = [0, 1, 2, 3]
-                        .map(|c| a.get(c).map_or(0.0, |col| self.scale * dot3(&g.dp, col)));
+                    let j = [0, 1, 2, 3].map(|c| {
+                        a.get(c)
+                            .map_or(0.0, |col| self.state.scale * dot3(&g.dp, col))
+                    });
                     ne.add(&j, g.sdf, w * inv_n);
                     for (gr, &jc) in grad.iter_mut().zip(j.iter()) {
                         *gr += dl * inv_n * jc;
@@ -205,10 +207,10 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             .filter(|_| cfg.ground_from_scan && cfg.ground_weight > 0.0)
         {
             // The box bottom rests on the ground at the first frame's offset.
-            let bottom = pose.z - 0.5 * self.size[2] - self.ground_offset;
-            let r = (bottom - g.height(pose.x, pose.y)) * self.scale;
+            let bottom = pose.z - 0.5 * self.state.size[2] - self.ground_offset;
+            let r = (bottom - g.height(pose.x, pose.y)) * self.state.scale;
             let (l, dl, w) = smooth_l1(r, cfg.sdf_delta);
-            let j = [-g.gx, -g.gy, 1.0, 0.0].map(|v| v * self.scale);
+            let j = [-g.gx, -g.gy, 1.0, 0.0].map(|v| v * self.state.scale);
             ne.add(&j, r, w * cfg.ground_weight);
             for (gr, &jc) in grad.iter_mut().zip(j.iter()) {
                 *gr += cfg.ground_weight * dl * jc;
@@ -469,7 +471,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             let anchor = self.anchor_weight();
             let inv_l = 1.0 / L as f32;
             for k in 0..L {
-                let v = self.code.get(k).copied().unwrap_or(0.0);
+                let v = self.state.code.get(k).copied().unwrap_or(0.0);
                 let v0 = self.first_code.get(k).copied().unwrap_or(0.0);
                 let mut j = [0.0f32; L];
                 if let Some(e) = j.get_mut(k) {
@@ -487,9 +489,9 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         } else if self.cfg.use_regulariser && L > 0 {
             let w = 2.0 * self.cfg.code_reg / L as f32;
             if want_system {
-                ne.add_prior(&self.code, w);
+                ne.add_prior(&self.state.code, w);
             } else {
-                for (b, &zk) in ne.b.iter_mut().zip(self.code.iter()) {
+                for (b, &zk) in ne.b.iter_mut().zip(self.state.code.iter()) {
                     *b -= w * zk;
                 }
             }
@@ -497,9 +499,9 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
     }
 
     fn solve_code(&mut self, src: CodePoints, lm_iters: u16) {
-        let frame = Frame::new(self.pose, self.scale);
+        let frame = Frame::new(self.state.pose, self.state.scale);
         let mut ne = NormalEquations::<L>::new();
-        let mut loss = self.code_loss(src, &frame, &self.code, &self.prepared);
+        let mut loss = self.code_loss(src, &frame, &self.state.code, &self.prepared);
         let mut mu = self.cfg.lm_damping;
         let mut stale = true;
         for _ in 0..lm_iters {
@@ -511,14 +513,14 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
                 mu = (mu * 10.0).min(1.0 / MIN_DAMPING);
                 continue;
             };
-            let mut trial = self.code;
+            let mut trial = self.state.code;
             for (t, &s) in trial.iter_mut().zip(step.iter()) {
                 *t += s;
             }
             let prep = self.model.prepare(&trial);
             let cand = self.code_loss(src, &frame, &trial, &prep);
             if cand < loss {
-                self.code = trial;
+                self.state.code = trial;
                 self.prepared = prep;
                 loss = cand;
                 stale = true;

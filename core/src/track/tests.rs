@@ -203,16 +203,21 @@ fn shape_adaptation_lowers_history_residual() {
         &BoundingBox::new(true_pose(0), 4.4, 2.3, 1.4),
         &scan(true_pose(0), &obj),
     );
-    let frame = Frame::new(tr.pose(), tr.model_scale());
+    let frame = Frame::new(tr.state().pose, tr.state().scale);
     let before = tr.code_loss(CodePoints::History, &frame, &[0.0; 3], &[0.0; 3]);
     tr.adapt_code();
-    let after = tr.code_loss(CodePoints::History, &frame, tr.code(), tr.code());
+    let after = tr.code_loss(
+        CodePoints::History,
+        &frame,
+        &tr.state().code,
+        &tr.state().code,
+    );
     assert!(after < 0.5 * before, "history loss {before} -> {after}");
-    for (z, t) in tr.code().iter().zip(truth_code.iter()) {
+    for (z, t) in tr.state().code.iter().zip(truth_code.iter()) {
         assert!(
             (z - t).abs() < 0.01,
             "code {:?} vs {truth_code:?}",
-            tr.code()
+            &tr.state().code
         );
     }
 }
@@ -239,12 +244,12 @@ fn empty_tiny_nan_and_oversized_frames() {
     // Two good frames give a motion estimate.
     tr.step(&scan(true_pose(1), &obj), None);
     let p2 = tr.step(&scan(true_pose(2), &obj), None).pose;
-    let code = *tr.code();
+    let code = tr.state().code;
     // Empty: the prediction is kept and the shape is not touched.
     let r = tr.step(&[], None);
     assert_eq!(r.health, Health::NoPoints);
     assert!(!r.shape_updated);
-    assert_eq!(*tr.code(), code);
+    assert_eq!(tr.state().code, code);
     assert!(
         (r.pose.x - p2.x - (p2.x - true_pose(1).x)).abs() < 0.1,
         "constant-velocity coast"
@@ -267,7 +272,7 @@ fn empty_tiny_nan_and_oversized_frames() {
         tr.step(&all_nan, None);
     }
     assert_eq!(tr.step(&all_nan, None).health, Health::Lost);
-    assert!(tr.pose().x.is_finite() && tr.pose().yaw.is_finite());
+    assert!(tr.state().pose.x.is_finite() && tr.state().pose.yaw.is_finite());
 }
 
 #[test]
@@ -531,8 +536,8 @@ fn guarded_adaptation_holds_the_anchor() {
         let r = tr.step(&scan(road_pose(0, 0.0), &obj), None);
         assert!(r.shape_updated, "good frames adapt");
     }
-    let code = *tr.code();
+    let code = tr.state().code;
     let r = tr.step(&scan(road_pose(0, 0.0), &wrong), None);
     assert!(!r.shape_updated, "loss {}", r.sdf_loss);
-    assert_eq!(*tr.code(), code);
+    assert_eq!(tr.state().code, code);
 }

@@ -162,7 +162,7 @@ fn a_tracklet_tracked_on_avx2_gives_the_baseline_poses() {
             [b.pose.x, b.pose.y, b.pose.z, b.pose.yaw, b.l, b.w, b.h].map(f32::to_bits)
         };
         assert_eq!(bits(&r.bbox), bits(&f.result.bbox), "frame {i}");
-        let code: Vec<u32> = tracker.code().iter().map(|v| v.to_bits()).collect();
+        let code: Vec<u32> = tracker.state().code.iter().map(|v| v.to_bits()).collect();
         let want: Vec<u32> = f.code.iter().map(|v| v.to_bits()).collect();
         assert_eq!(code, want, "frame {i}: code");
     }

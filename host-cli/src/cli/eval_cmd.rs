@@ -401,6 +401,24 @@ fn f2(v: f64) -> String {
     fixed(v, 2)
 }
 
+/// `a / b`, one decimal each (Success / Precision, Accuracy / Robustness).
+fn slash(a: f64, b: f64) -> String {
+    format!("{} / {}", f1(a), f1(b))
+}
+
+/// One table line a configuration: its name (and the subset it ran on), then its cells.
+fn config_rows(s: &mut String, rows: &[Row], n: usize, cells: impl Fn(&Row) -> Vec<String>) {
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "| {}{} | {} |",
+            r.name,
+            subset_note(r, n),
+            cells(r).join(" | ")
+        );
+    }
+}
+
 /// The distance bins of a row: 10 m bins by the tracklet's mean distance.
 fn distance_bins(r: &Row, infos: &[TrackletInfo]) -> Vec<(u32, GroupScores)> {
     let mut bins: BTreeMap<u32, Vec<&TrackletScore>> = BTreeMap::new();
@@ -418,27 +436,17 @@ fn markdown(rows: &[Row], infos: &[TrackletInfo]) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# sdftrack evaluation\n\n{n} tracklets: {} easy, {} medium, {} hard (LiDAR_SOT split by mean object points in the first 10 frames).\n", count("easy"), count("medium"), count("hard"));
     let _ = writeln!(s, "## Success / Precision\n\n| configuration | All | Easy | Medium | Hard | frames/s | iterations/frame |\n|---|---|---|---|---|---|---|");
-    for r in rows {
-        let g = |k: &str| {
-            format!(
-                "{} / {}",
-                f1(r.groups[k].success),
-                f1(r.groups[k].precision)
-            )
-        };
-        let _ = writeln!(
-            s,
-            "| {}{} | {} | {} | {} | {} | {} | {} |",
-            r.name,
-            subset_note(r, n),
+    config_rows(&mut s, rows, n, |r| {
+        let g = |k: &str| slash(r.groups[k].success, r.groups[k].precision);
+        vec![
             g("all"),
             g("easy"),
             g("medium"),
             g("hard"),
             f1(r.groups["all"].fps),
-            f1(r.groups["all"].iterations)
-        );
-    }
+            f1(r.groups["all"].iterations),
+        ]
+    });
     let count_in = |g: &str| infos.iter().filter(|i| in_group(g, i)).count();
     let _ = writeln!(
         s,
@@ -449,57 +457,28 @@ fn markdown(rows: &[Row], infos: &[TrackletInfo]) -> String {
         count_in("family"),
         count_in("outside")
     );
-    for r in rows {
+    config_rows(&mut s, rows, n, |r| {
         let g = |k: &str| match r.groups.get(k) {
-            Some(v) if v.tracklets > 0 => format!("{} / {}", f1(v.success), f1(v.precision)),
+            Some(v) if v.tracklets > 0 => slash(v.success, v.precision),
             _ => "-".to_string(),
         };
-        let _ = writeln!(
-            s,
-            "| {}{} | {} | {} | {} | {} | {} |",
-            r.name,
-            subset_note(r, n),
-            g("synthetic"),
-            g("real"),
-            g("real hard"),
-            g("family"),
-            g("outside")
-        );
-    }
+        ["synthetic", "real", "real hard", "family", "outside"]
+            .map(g)
+            .to_vec()
+    });
     let _ = writeln!(s, "\n## Accuracy / Robustness\n\n| configuration | All | Easy | Medium | Hard |\n|---|---|---|---|---|");
-    for r in rows {
-        let g = |k: &str| {
-            format!(
-                "{} / {}",
-                f1(r.groups[k].accuracy),
-                f1(r.groups[k].robustness)
-            )
-        };
-        let _ = writeln!(
-            s,
-            "| {}{} | {} | {} | {} | {} |",
-            r.name,
-            subset_note(r, n),
-            g("all"),
-            g("easy"),
-            g("medium"),
-            g("hard")
-        );
-    }
+    config_rows(&mut s, rows, n, |r| {
+        let g = |k: &str| slash(r.groups[k].accuracy, r.groups[k].robustness);
+        ["all", "easy", "medium", "hard"].map(g).to_vec()
+    });
     let _ = writeln!(s, "\n## Shape: ACD (m^2 x100) / Recall@0.2 m (%)\n\n| configuration | vs true surface | vs aggregated GT points |\n|---|---|---|");
-    for r in rows {
+    config_rows(&mut s, rows, n, |r| {
         let g = &r.groups["all"];
-        let _ = writeln!(
-            s,
-            "| {}{} | {} / {} | {} / {} |",
-            r.name,
-            subset_note(r, n),
-            f2(g.acd),
-            f1(g.recall),
-            f2(g.acd_points),
-            f1(g.recall_points)
-        );
-    }
+        vec![
+            format!("{} / {}", f2(g.acd), f1(g.recall)),
+            format!("{} / {}", f2(g.acd_points), f1(g.recall_points)),
+        ]
+    });
     let _ = writeln!(s, "\n## Adaptation curve (shape adapted in the first N frames)\n\n| frames adapted | Success | Precision | ACD x100 | Recall |\n|---|---|---|---|---|");
     for (label, name) in [
         ("0 (initial code)", "adapt first 0"),
@@ -544,7 +523,7 @@ fn markdown(rows: &[Row], infos: &[TrackletInfo]) -> String {
         for b in &bins {
             match db.iter().find(|(k, _)| k == b) {
                 Some((_, g)) => {
-                    let _ = write!(s, " {} / {} |", f1(g.success), f1(g.precision));
+                    let _ = write!(s, " {} |", slash(g.success, g.precision));
                 }
                 None => s.push_str(" - |"),
             }

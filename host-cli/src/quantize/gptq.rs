@@ -14,7 +14,7 @@
 
 use rayon::prelude::*;
 use sdftrack_core::model::quant::{Rounding, WeightLayer};
-use sdftrack_core::model::{Mlp, Scratch, SdfGrad};
+use sdftrack_core::model::{Mlp, Scratch, SdfDecoder, SdfGrad};
 
 /// Relative damping added to the Hessian's diagonal (GPTQ's default, 1 % of its mean).
 pub const DAMPING: f64 = 0.01;
@@ -332,7 +332,7 @@ pub fn near_surface_points<const L: usize, const H: usize>(
             pts.len()
         ];
         for _ in 0..3 {
-            mlp.backward(&cb, &pts, &mut g, None, &mut scratch);
+            mlp.eval_grad(&cb, &pts, &mut g, None, &mut scratch);
             for (p, r) in pts.iter_mut().zip(g.iter()) {
                 let g2: f32 = r.dp.iter().map(|v| v * v).sum();
                 if g2 > 1e-6 {
@@ -342,7 +342,7 @@ pub fn near_surface_points<const L: usize, const H: usize>(
                 }
             }
         }
-        mlp.backward(&cb, &pts, &mut g, None, &mut scratch);
+        mlp.eval_grad(&cb, &pts, &mut g, None, &mut scratch);
         for (p, r) in pts.iter().zip(g.iter()) {
             if out.len() < n && r.sdf.abs() < 0.01 && p.iter().all(|v| v.abs() <= half) {
                 out.push(p.map(|c| c + noise * rng.normal()));

@@ -3,7 +3,7 @@
 
 use super::*;
 use sdftrack_core::model::quant::{DzPath, QScratch};
-use sdftrack_core::model::{DefaultMlp, DefaultQMlp, Scratch, SdfGrad};
+use sdftrack_core::model::{DefaultMlp, DefaultQMlp, Scratch, SdfDecoder, SdfGrad};
 use std::time::Instant;
 
 type M = Mlp<16, 32>;
@@ -151,14 +151,14 @@ fn measure<const L: usize, const H: usize>(
         let (cb, qcb) = (m.code_bias(z), q.code_bias(z));
         let mut r = vec![blank; pts.len()];
         let mut rz = vec![[0.0f32; L]; pts.len()];
-        m.backward(&cb, pts, &mut r, Some(&mut rz), &mut fs);
+        m.eval_grad(&cb, pts, &mut r, Some(&mut rz), &mut fs);
         for (k, path) in [DzPath::Integer, DzPath::Dequantised]
             .into_iter()
             .enumerate()
         {
             let mut o = vec![blank; pts.len()];
             let mut oz = vec![[0.0f32; L]; pts.len()];
-            q.backward_with(&qcb, pts, &mut o, Some(&mut oz), &mut qs, path);
+            q.backward_inline(&qcb, pts, &mut o, Some(&mut oz), &mut qs, path);
             for i in 0..pts.len() {
                 let dzd: f64 = (0..L).map(|j| f64::from((oz[i][j] - rz[i][j]).abs())).sum();
                 s.dz_sum[k] += dzd / L as f64;
@@ -317,15 +317,15 @@ fn report() {
     let mut dz = vec![[0.0f32; 64]; pts.len()];
     let mut fs = Box::new(Scratch::new());
     let mut qs = Box::new(QScratch::new());
-    let tf = best_of(|| m.forward(&cb, &pts, &mut out));
-    let tq = best_of(|| q.forward(&qcb, &pts, &mut out));
-    let tfb = best_of(|| m.backward(&cb, &pts, &mut g, None, &mut fs));
-    let tqb = best_of(|| q.backward(&qcb, &pts, &mut g, None, &mut qs));
-    let tfz = best_of(|| m.backward(&cb, &pts, &mut g, Some(&mut dz), &mut fs));
+    let tf = best_of(|| m.eval(&cb, &pts, &mut out));
+    let tq = best_of(|| q.eval(&qcb, &pts, &mut out));
+    let tfb = best_of(|| m.eval_grad(&cb, &pts, &mut g, None, &mut fs));
+    let tqb = best_of(|| q.eval_grad(&qcb, &pts, &mut g, None, &mut qs));
+    let tfz = best_of(|| m.eval_grad(&cb, &pts, &mut g, Some(&mut dz), &mut fs));
     let tqz =
-        best_of(|| q.backward_with(&qcb, &pts, &mut g, Some(&mut dz), &mut qs, DzPath::Integer));
+        best_of(|| q.backward_inline(&qcb, &pts, &mut g, Some(&mut dz), &mut qs, DzPath::Integer));
     let tqzf = best_of(|| {
-        q.backward_with(
+        q.backward_inline(
             &qcb,
             &pts,
             &mut g,

@@ -79,6 +79,20 @@ where
             ));
         }
     }
+    let values = sample_grid(lo, hi, resolution, |pts, out| {
+        out.iter_mut().zip(pts).for_each(|(v, &p)| *v = f(p));
+    });
+    marching_cubes_grid(&values, lo, hi, resolution)
+}
+
+/// A field sampled on the grid [`marching_cubes_grid`] reads: `resolution + 1` points a side
+/// from `lo` to `hi`. `fill(points, values)` gets one z-slice's points in the grid's order
+/// (x fastest) and writes their values; the slices run in parallel, each value depending on
+/// its point only, so the grid is the same on every run. The caller checks `resolution`.
+pub fn sample_grid<F>(lo: [f32; 3], hi: [f32; 3], resolution: usize, fill: F) -> Vec<f32>
+where
+    F: Fn(&[[f32; 3]], &mut [f32]) + Sync,
+{
     let n = resolution;
     let s = n + 1;
     let coord = |k: usize, i: usize| lo[k] + (hi[k] - lo[k]) * (i as f32 / n as f32);
@@ -88,14 +102,12 @@ where
         .enumerate()
         .for_each(|(kz, slice)| {
             let z = coord(2, kz);
-            for (jy, row) in slice.chunks_mut(s).enumerate() {
-                let y = coord(1, jy);
-                for (ix, v) in row.iter_mut().enumerate() {
-                    *v = f([coord(0, ix), y, z]);
-                }
-            }
+            let pts: Vec<[f32; 3]> = (0..s * s)
+                .map(|g| [coord(0, g % s), coord(1, g / s), z])
+                .collect();
+            fill(&pts, slice);
         });
-    marching_cubes_grid(&values, lo, hi, n)
+    values
 }
 
 /// [`marching_cubes`] over values already sampled on the grid: `values[(k * s + j) * s + i]`

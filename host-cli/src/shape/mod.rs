@@ -18,7 +18,9 @@ mod score;
 mod voxel;
 
 pub use error::ShapeError;
-pub use isosurface::{check_resolution, marching_cubes, marching_cubes_grid, MAX_RESOLUTION};
+pub use isosurface::{
+    check_resolution, marching_cubes, marching_cubes_grid, sample_grid, MAX_RESOLUTION,
+};
 pub use kdtree::KdTree;
 pub use mesh::Mesh;
 pub use score::{acd, recall, RECALL_RADIUS};

@@ -276,6 +276,7 @@ impl BatchMlp {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::core::model::SdfDecoder;
     use crate::core::rng::SplitMix64;
 
     fn random_model(seed: u64) -> Box<DefaultMlp> {

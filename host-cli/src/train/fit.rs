@@ -7,7 +7,7 @@
 
 use super::adam::Adam;
 use super::batch_mlp::L;
-use crate::core::model::{DefaultMlp, Scratch, SdfGrad, DEFAULT_HIDDEN};
+use crate::core::model::{DefaultMlp, Scratch, SdfDecoder, SdfGrad, DEFAULT_HIDDEN};
 use rayon::prelude::*;
 
 /// Points per parallel work item (each with its own scratch). Fixed, so the sum order and
@@ -63,7 +63,7 @@ fn loss_grad(mlp: &DefaultMlp, pts: &[[f32; 3]], z: &[f32; L], o: &FitOptions) -
                 chunk.len()
             ];
             let mut dz = vec![[0.0f32; L]; chunk.len()];
-            mlp.backward(&cb, chunk, &mut out, Some(&mut dz), &mut scratch);
+            mlp.eval_grad(&cb, chunk, &mut out, Some(&mut dz), &mut scratch);
             let mut loss = 0.0f64;
             let mut g = [0.0f64; L];
             for (r, d) in out.iter().zip(dz.iter()) {
@@ -115,7 +115,7 @@ pub fn mean_abs_sdf(mlp: &DefaultMlp, z: &[f32; L], points: &[[f32; 3]]) -> f32 
         .par_chunks(CHUNK)
         .map(|chunk| {
             let mut out = vec![0.0f32; chunk.len()];
-            mlp.forward(&cb, chunk, &mut out);
+            mlp.eval(&cb, chunk, &mut out);
             out.iter().map(|v| v.abs() as f64).sum()
         })
         .collect();

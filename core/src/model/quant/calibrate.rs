@@ -7,6 +7,7 @@
 use super::fixed::Requant;
 use super::qmlp::{quantize_bias, QMlp, BIAS_MAX};
 use crate::model::{CodeBias, Mlp};
+use crate::rng::SplitMix64;
 
 /// Smallest scale ever used (keeps every scale positive, so divisions stay finite).
 const TINY: f32 = 1e-30;
@@ -32,6 +33,56 @@ impl ActBits {
             Self::Int8 => 127,
             Self::Int16 => i16::MAX,
         }
+    }
+}
+
+/// A calibration set drawn from a seed: the model's mean code, then `codes - 1` codes with
+/// `sigma * N(0, 1)` added to each entry; for each code, `points` points uniform in the cube
+/// of half-width `extent` (model frame). The ranges observed get `headroom` and the model is
+/// quantised with int16 activations. Deterministic: every target builds the same int8 model.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SeededCalibration {
+    /// Seed of the codes and points.
+    pub seed: u64,
+    /// Codes, the mean code first.
+    pub codes: usize,
+    /// Points per code.
+    pub points: usize,
+    /// Spread of the perturbed codes around the mean code.
+    pub code_sigma: f32,
+    /// Half-width of the point cube (model units).
+    pub extent: f32,
+    /// Headroom of the ranges over what calibration saw.
+    pub headroom: f32,
+}
+
+impl SeededCalibration {
+    /// The ranges `mlp` reaches over the set, before headroom.
+    pub fn ranges<const L: usize, const H: usize>(&self, mlp: &Mlp<L, H>) -> Ranges {
+        let scales = WeightScales::of(mlp);
+        let mut rng = SplitMix64::new(self.seed);
+        let mut ranges = Ranges::default();
+        for c in 0..self.codes {
+            let mut z = mlp.mean_code;
+            if c > 0 {
+                z.iter_mut()
+                    .for_each(|v| *v += self.code_sigma * rng.normal());
+            }
+            let cb = mlp.code_bias(&z);
+            for _ in 0..self.points {
+                let mut p = [0.0f32; 3];
+                p.iter_mut()
+                    .for_each(|v| *v = rng.uniform(-self.extent, self.extent));
+                ranges = ranges.max(Ranges::of_point(mlp, &scales, &cb, &p));
+            }
+        }
+        ranges
+    }
+
+    /// Quantises `mlp` into `q` over the set's ranges, weights rounded to nearest.
+    pub fn quantize<const L: usize, const H: usize>(&self, mlp: &Mlp<L, H>, q: &mut QMlp<L, H>) {
+        let ranges = self.ranges(mlp).with_headroom(self.headroom);
+        q.quantize_into(mlp, &ranges, ActBits::Int16);
     }
 }
 

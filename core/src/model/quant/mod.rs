@@ -126,7 +126,8 @@ mod qmlp;
 
 pub use blob::FORMAT_INT8;
 pub use calibrate::{
-    ActBits, Nearest, Ranges, Rounding, WeightLayer, WeightScales, INPUT_RANGE_MIN,
+    ActBits, Nearest, Ranges, Rounding, SeededCalibration, WeightLayer, WeightScales,
+    INPUT_RANGE_MIN,
 };
 pub use qmlp::{DzPath, QCodeBias, QMlp, QScratch, BIAS_MAX, DEFAULT_DZ_PATH, MAX_FAN_IN};
 

@@ -262,12 +262,9 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
 
     /// SDF values for a batch of points sharing one code:
     /// `out[i] = f(points[i])` for `i < min(points.len(), out.len())`.
-    pub fn forward(&self, cb: &QCodeBias<H>, points: &[[f32; 3]], out: &mut [f32]) {
-        self.forward_inline(cb, points, out);
-    }
-
-    /// [`QMlp::forward`], always inlined: a shell compiles it inside a function with wider
-    /// vector units enabled (`#[target_feature]`) to dispatch at run time. The same bits.
+    ///
+    /// Always inlined: a shell compiles it inside a function with wider vector units enabled
+    /// (`#[target_feature]`) to dispatch at run time. The same bits.
     #[inline(always)]
     pub fn forward_inline(&self, cb: &QCodeBias<H>, points: &[[f32; 3]], out: &mut [f32]) {
         let mut vals = [0.0f32; BLOCK];
@@ -278,55 +275,12 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         }
     }
 
-    /// f at one point.
-    pub fn sdf(&self, cb: &QCodeBias<H>, p: [f32; 3]) -> f32 {
-        let mut out = [0.0f32; 1];
-        self.forward(cb, &[p], &mut out);
-        out[0]
-    }
-
-    /// Values and gradients for a batch of points, df/dz by [`DEFAULT_DZ_PATH`].
-    pub fn backward(
-        &self,
-        cb: &QCodeBias<H>,
-        points: &[[f32; 3]],
-        out: &mut [SdfGrad],
-        dz: Option<&mut [[f32; L]]>,
-        scratch: &mut QScratch<H>,
-    ) {
-        self.backward_with(cb, points, out, dz, scratch, DEFAULT_DZ_PATH);
-    }
-
-    /// [`QMlp::backward`], always inlined (see [`QMlp::forward_inline`]).
+    /// Values and gradients for a batch of points sharing one code, df/dz (when asked for)
+    /// by the given path ([`SdfDecoder::eval_grad`] takes [`DEFAULT_DZ_PATH`]). For each
+    /// `i < n` (the shortest slice): `out[i]` gets `f` and `df/dp`, `dz[i]` gets `df/dz`.
+    /// Always inlined, like [`QMlp::forward_inline`].
     #[inline(always)]
     pub fn backward_inline(
-        &self,
-        cb: &QCodeBias<H>,
-        points: &[[f32; 3]],
-        out: &mut [SdfGrad],
-        dz: Option<&mut [[f32; L]]>,
-        scratch: &mut QScratch<H>,
-    ) {
-        self.backward_with_inline(cb, points, out, dz, scratch, DEFAULT_DZ_PATH);
-    }
-
-    /// Values and gradients for a batch of points sharing one code, df/dz (when asked for)
-    /// by the given path. For each `i < n` (the shortest slice): `out[i]` gets `f` and
-    /// `df/dp`, `dz[i]` gets `df/dz`.
-    pub fn backward_with(
-        &self,
-        cb: &QCodeBias<H>,
-        points: &[[f32; 3]],
-        out: &mut [SdfGrad],
-        dz: Option<&mut [[f32; L]]>,
-        scratch: &mut QScratch<H>,
-        path: DzPath,
-    ) {
-        self.backward_with_inline(cb, points, out, dz, scratch, path);
-    }
-
-    #[inline(always)]
-    fn backward_with_inline(
         &self,
         cb: &QCodeBias<H>,
         points: &[[f32; 3]],
@@ -459,7 +413,7 @@ impl<const L: usize, const H: usize> SdfDecoder<L> for QMlp<L, H> {
         self.code_bias(z)
     }
     fn eval(&self, code: &QCodeBias<H>, points: &[[f32; 3]], out: &mut [f32]) {
-        self.forward(code, points, out);
+        self.forward_inline(code, points, out);
     }
     fn eval_grad(
         &self,
@@ -469,7 +423,7 @@ impl<const L: usize, const H: usize> SdfDecoder<L> for QMlp<L, H> {
         dz: Option<&mut [[f32; L]]>,
         scratch: &mut QScratch<H>,
     ) {
-        self.backward(code, points, out, dz, scratch);
+        self.backward_inline(code, points, out, dz, scratch, DEFAULT_DZ_PATH);
     }
     fn mean_code(&self) -> [f32; L] {
         self.mean_code

@@ -8,7 +8,7 @@ use super::reference::{
     dot_ref, matvec_ref, point_ref, rdbpot_ref, requant_ref, srdhm_ref, MAX_ACC,
 };
 use super::*;
-use crate::model::{Mlp, ModelError, SdfGrad, BLOCK, FORMAT_F32, HEADER_LEN};
+use crate::model::{Mlp, ModelError, SdfDecoder, SdfGrad, BLOCK, FORMAT_F32, HEADER_LEN};
 use crate::rng::SplitMix64;
 use std::boxed::Box;
 use std::vec;
@@ -339,7 +339,7 @@ fn integer_pass_matches_reference_bit_for_bit() {
                 pts.len()
             ];
             let mut dz = vec![[0.0f32; L]; pts.len()];
-            q.backward_with(
+            q.backward_inline(
                 &cb,
                 &pts,
                 &mut out,
@@ -348,7 +348,7 @@ fn integer_pass_matches_reference_bit_for_bit() {
                 DzPath::Integer,
             );
             let mut dzf = vec![[0.0f32; L]; pts.len()];
-            q.backward_with(
+            q.backward_inline(
                 &cb,
                 &pts,
                 &mut out,
@@ -357,7 +357,7 @@ fn integer_pass_matches_reference_bit_for_bit() {
                 DzPath::Dequantised,
             );
             let mut vals = vec![0.0f32; pts.len()];
-            q.forward(&cb, &pts, &mut vals);
+            q.eval(&cb, &pts, &mut vals);
             for (i, &p) in pts.iter().enumerate() {
                 let (f, _, dp, dzr, dzfr) = point_ref(&q, &cb, p);
                 assert_eq!(
@@ -394,7 +394,7 @@ fn results_do_not_depend_on_batch_size() {
             pts.len()
         ];
         let mut all_dz = vec![[0.0f32; L]; pts.len()];
-        q.backward_with(&cb, &pts, &mut all, Some(&mut all_dz), &mut scratch, path);
+        q.backward_inline(&cb, &pts, &mut all, Some(&mut all_dz), &mut scratch, path);
         for chunk in [1usize, 3, 7, 8, 13] {
             for (k, c) in pts.chunks(chunk).enumerate() {
                 let mut o = vec![
@@ -405,7 +405,7 @@ fn results_do_not_depend_on_batch_size() {
                     c.len()
                 ];
                 let mut d = vec![[0.0f32; L]; c.len()];
-                q.backward_with(&cb, c, &mut o, Some(&mut d), &mut scratch, path);
+                q.backward_inline(&cb, c, &mut o, Some(&mut d), &mut scratch, path);
                 for i in 0..c.len() {
                     let g = k * chunk + i;
                     assert_eq!(o[i].sdf.to_bits(), all[g].sdf.to_bits());
@@ -438,7 +438,7 @@ fn errors(m: &M, q: &Q, seed: u64) -> (f32, f32, f32, f32, f32) {
                 sdf: 0.0,
                 dp: [0.0; 3],
             }];
-            q.backward(&qcb, &[p], &mut o, None, &mut scratch);
+            q.eval_grad(&qcb, &[p], &mut o, None, &mut scratch);
             let e = (o[0].sdf - r.sdf).abs();
             maxf = maxf.max(e);
             sumf += e;
@@ -490,7 +490,7 @@ fn dz_paths_agree_with_the_f32_model() {
                 dp: [0.0; 3],
             }];
             let mut d = [[0.0f32; L]];
-            q.backward_with(&qcb, &[p], &mut o, Some(&mut d), &mut scratch, path);
+            q.backward_inline(&qcb, &[p], &mut o, Some(&mut d), &mut scratch, path);
             for k in 0..L {
                 *e += (d[0][k] - dzr[k]).abs() / (L * n) as f32;
             }
@@ -826,15 +826,15 @@ fn speed() {
             })
             .fold(f64::INFINITY, f64::min)
     };
-    let tf = best(&mut || m.forward(&cb, pts, &mut out));
-    let tq = best(&mut || q.forward(&qcb, pts, &mut out));
-    let tfb = best(&mut || m.backward(&cb, pts, &mut g, None, &mut fs));
-    let tqb = best(&mut || q.backward(&qcb, pts, &mut g, None, &mut qs));
-    let tfz = best(&mut || m.backward(&cb, pts, &mut g, Some(&mut dz), &mut fs));
+    let tf = best(&mut || m.eval(&cb, pts, &mut out));
+    let tq = best(&mut || q.eval(&qcb, pts, &mut out));
+    let tfb = best(&mut || m.eval_grad(&cb, pts, &mut g, None, &mut fs));
+    let tqb = best(&mut || q.eval_grad(&qcb, pts, &mut g, None, &mut qs));
+    let tfz = best(&mut || m.eval_grad(&cb, pts, &mut g, Some(&mut dz), &mut fs));
     let tqz =
-        best(&mut || q.backward_with(&qcb, pts, &mut g, Some(&mut dz), &mut qs, DzPath::Integer));
+        best(&mut || q.backward_inline(&qcb, pts, &mut g, Some(&mut dz), &mut qs, DzPath::Integer));
     let tqf = best(&mut || {
-        q.backward_with(
+        q.backward_inline(
             &qcb,
             pts,
             &mut g,

@@ -104,7 +104,7 @@ fn exercise(mlp: &mut DefaultMlp, scratch: &mut sdftrack_core::model::Scratch<12
     let points: &[[f32; 3]] = hidden(&POINTS);
     let n = hidden(&N_OUT).min(16);
     let mut vals = [0.0f32; 16];
-    mlp.forward(&cb, points, vals.get_mut(..n).unwrap_or(&mut []));
+    mlp.eval(&cb, points, vals.get_mut(..n).unwrap_or(&mut []));
     vals.iter().for_each(|&v| sink.f32(v));
 
     let mut grads = [SdfGrad {
@@ -112,14 +112,14 @@ fn exercise(mlp: &mut DefaultMlp, scratch: &mut sdftrack_core::model::Scratch<12
         dp: [0.0; 3],
     }; 16];
     let mut dz = [[0.0f32; DEFAULT_LATENT]; 16];
-    mlp.backward(
+    mlp.eval_grad(
         &cb,
         points,
         grads.get_mut(..n).unwrap_or(&mut []),
         None,
         scratch,
     );
-    mlp.backward(
+    mlp.eval_grad(
         &cb,
         points,
         &mut grads,
@@ -166,7 +166,7 @@ fn track<D: SdfDecoder<DEFAULT_LATENT>>(model: &D) {
     };
     sink_frame(&mut sink, &tracker.step(frame, detection));
     sink_frame(&mut sink, &tracker.step(hidden(&FRAME), None));
-    sink.f32(tracker.code().iter().sum());
+    sink.f32(tracker.state().code.iter().sum());
     sink.u32(tracker.history().len() as u32);
 }
 
