@@ -275,34 +275,45 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
 
     /// Encodes the model as a blob into `out`; returns the length written.
     pub fn encode_blob(&self, out: &mut [u8]) -> Result<usize, ModelError> {
-        let len = Self::BLOB_LEN;
-        if out.len() < len {
-            return Err(ModelError::BufferTooSmall { needed: len });
-        }
-        write_header(out, FORMAT_F32, L, H);
-        let mut chunks = out
-            .get_mut(HEADER_LEN..len - 4)
-            .unwrap_or(&mut [])
-            .chunks_exact_mut(4);
-        // `for_each_param_mut` needs `&mut self`; walk a copy-free read-only twin instead.
-        let mut put = |v: f32| {
-            if let Some(c) = chunks.next() {
-                c.copy_from_slice(&v.to_le_bytes());
+        encode_frame(out, FORMAT_F32, L, H, Self::BLOB_LEN, |body| {
+            let mut chunks = body.chunks_exact_mut(4);
+            // `for_each_param_mut` needs `&mut self`; walk a copy-free read-only twin instead.
+            let mut put = |v: f32| {
+                if let Some(c) = chunks.next() {
+                    c.copy_from_slice(&v.to_le_bytes());
+                }
+            };
+            self.w1p.iter().flatten().for_each(|&v| put(v));
+            self.w1z.iter().flatten().for_each(|&v| put(v));
+            self.b1.iter().for_each(|&v| put(v));
+            for (w, b) in self.w.iter().zip(self.b.iter()) {
+                w.iter().flatten().for_each(|&v| put(v));
+                b.iter().for_each(|&v| put(v));
             }
-        };
-        self.w1p.iter().flatten().for_each(|&v| put(v));
-        self.w1z.iter().flatten().for_each(|&v| put(v));
-        self.b1.iter().for_each(|&v| put(v));
-        for (w, b) in self.w.iter().zip(self.b.iter()) {
-            w.iter().flatten().for_each(|&v| put(v));
-            b.iter().for_each(|&v| put(v));
-        }
-        self.w5.iter().for_each(|&v| put(v));
-        put(self.b5);
-        self.mean_code.iter().for_each(|&v| put(v));
-        seal(out, len - 4);
-        Ok(len)
+            self.w5.iter().for_each(|&v| put(v));
+            put(self.b5);
+            self.mean_code.iter().for_each(|&v| put(v));
+        })
     }
+}
+
+/// Writes a whole blob of `len` bytes into `out`: the header, the payload `body` fills (the
+/// bytes between the header and the CRC), the CRC. Returns `len`.
+pub(crate) fn encode_frame(
+    out: &mut [u8],
+    format: u8,
+    latent: usize,
+    hidden: usize,
+    len: usize,
+    body: impl FnOnce(&mut [u8]),
+) -> Result<usize, ModelError> {
+    if out.len() < len {
+        return Err(ModelError::BufferTooSmall { needed: len });
+    }
+    write_header(out, format, latent, hidden);
+    body(out.get_mut(HEADER_LEN..len - 4).unwrap_or(&mut []));
+    seal(out, len - 4);
+    Ok(len)
 }
 
 fn f32_le(c: &[u8]) -> f32 {

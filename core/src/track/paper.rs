@@ -911,25 +911,10 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
             let q = self.moved.points();
             let gq = &self.g_moved;
             let mut cd = 0.0f32;
-            if self.d_prev.n > 0 {
-                cd += chamfer(
-                    self.d_prev.points(),
-                    &self.g_prev,
-                    q,
-                    gq,
-                    &mut self.dq,
-                    true,
-                );
-            }
-            if self.d_init.n > 0 {
-                cd += chamfer(
-                    self.d_init.points(),
-                    &self.g_init,
-                    q,
-                    gq,
-                    &mut self.dq,
-                    true,
-                );
+            for (set, grid) in [(&self.d_prev, &self.g_prev), (&self.d_init, &self.g_init)] {
+                if set.n > 0 {
+                    cd += chamfer(set.points(), grid, q, gq, &mut self.dq, true);
+                }
             }
             cd += chamfer(self.d_agg.points(), &self.g_agg, q, gq, &mut self.dq, false);
             e.chamfer = cd;

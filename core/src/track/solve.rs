@@ -65,6 +65,60 @@ pub(crate) fn nearest_within(pts: &[[f32; 3]], p: &[f32; 3], max2: f32) -> Optio
 /// Smoothing width of the guarded regulariser's absolute values (code units).
 const CODE_L1_DELTA: f32 = 0.01;
 
+/// One Chamfer term as its pairs are summed: the normal equations and gradient of the
+/// squared offsets `|o - q|^2` of the matched pairs, their sum and count.
+struct PairTerm {
+    sys: NormalEquations<4>,
+    grad: [f32; 4],
+    sum: f32,
+    matched: u32,
+}
+
+impl PairTerm {
+    fn new() -> Self {
+        Self {
+            sys: NormalEquations::new(),
+            grad: [0.0; 4],
+            sum: 0.0,
+            matched: 0,
+        }
+    }
+
+    /// Adds the pair's residual `o - q`; `jac` holds the columns of d(o)/d(x, y, z, yaw).
+    fn add(&mut self, o: &[f32; 3], q: &[f32; 3], jac: &[[f32; 3]; 4]) {
+        self.matched += 1;
+        for axis in 0..3 {
+            let e = o.get(axis).copied().unwrap_or(0.0) - q.get(axis).copied().unwrap_or(0.0);
+            let j = [0, 1, 2, 3].map(|c| {
+                jac.get(c)
+                    .and_then(|col| col.get(axis))
+                    .copied()
+                    .unwrap_or(0.0)
+            });
+            self.sys.add(&j, e, 2.0);
+            for (gr, &jc) in self.grad.iter_mut().zip(j.iter()) {
+                *gr += 2.0 * e * jc;
+            }
+            self.sum += e * e;
+        }
+    }
+
+    /// Adds the mean over the pairs, times `weight`, to `ne` and `grad`; false (nothing
+    /// added) when no pair matched.
+    fn add_to(&mut self, weight: f32, ne: &mut NormalEquations<4>, grad: &mut [f32; 4]) -> bool {
+        if self.matched == 0 {
+            return false;
+        }
+        let w = weight / self.matched as f32;
+        self.sys.scale(w);
+        ne.add_system(&self.sys);
+        for (g, &gc) in grad.iter_mut().zip(self.grad.iter()) {
+            *g += w * gc;
+        }
+        true
+    }
+}
+
 impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: usize>
     Tracker<'_, D, L, P, N, S>
 {
@@ -91,10 +145,9 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         let cfg = self.cfg;
         let n = self.n_points;
         let mut ne = NormalEquations::<4>::new();
-        let mut ne_c = NormalEquations::<4>::new();
         let mut grad = [0.0f32; 4];
-        let mut grad_c = [0.0f32; 4];
-        let (mut sdf_loss, mut chamfer_loss, mut matched) = (0.0f32, 0.0f32, 0u32);
+        let mut history_term = PairTerm::new();
+        let mut sdf_loss = 0.0f32;
         let inv_n = if n > 0 { 1.0 / n as f32 } else { 0.0 };
         let use_chamfer = chamfer && !self.history.is_empty();
         let cut = outlier * self.state.scale;
@@ -137,36 +190,15 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
                 }
                 if use_chamfer {
                     if let Some(q) = self.history.nearest(*o, cfg.chamfer_max_dist) {
-                        matched += 1;
-                        for axis in 0..3 {
-                            let e = o.get(axis).copied().unwrap_or(0.0)
-                                - q.get(axis).copied().unwrap_or(0.0);
-                            let j = [0, 1, 2, 3].map(|c| {
-                                a.get(c)
-                                    .and_then(|col| col.get(axis))
-                                    .copied()
-                                    .unwrap_or(0.0)
-                            });
-                            ne_c.add(&j, e, 2.0);
-                            for (gr, &jc) in grad_c.iter_mut().zip(j.iter()) {
-                                *gr += 2.0 * e * jc;
-                            }
-                            chamfer_loss += e * e;
-                        }
+                        history_term.add(o, &q, &a);
                     }
                 }
             }
         }
         let mut loss = sdf_loss;
         let mut chamfer_mean = 0.0;
-        if matched > 0 {
-            let w = cfg.chamfer_weight / matched as f32;
-            ne_c.scale(w);
-            ne.add_system(&ne_c);
-            for (g, &gc) in grad.iter_mut().zip(grad_c.iter()) {
-                *g += w * gc;
-            }
-            chamfer_mean = chamfer_loss / matched as f32;
+        if history_term.add_to(cfg.chamfer_weight, &mut ne, &mut grad) {
+            chamfer_mean = history_term.sum / history_term.matched as f32;
             loss += cfg.chamfer_weight * chamfer_mean;
         }
         if let Some(det) = detection {
@@ -247,9 +279,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         for set in [&self.prev_set, &self.first_set] {
             let other = set.points();
             for forward in [true, false] {
-                let mut sys = NormalEquations::<4>::new();
-                let mut g = [0.0f32; 4];
-                let (mut sum, mut matched) = (0.0f32, 0u32);
+                let mut term = PairTerm::new();
                 let (from, to) = if forward { (cur, other) } else { (other, cur) };
                 for a in from {
                     let Some(b) = nearest_within(to, a, max2) else {
@@ -258,33 +288,12 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
                     // The residual is always (current point - other point); its Jacobian is
                     // the current point's.
                     let (o, q) = if forward { (*a, b) } else { (b, *a) };
-                    let jac = frame.jacobian(&o);
-                    matched += 1;
-                    for axis in 0..3 {
-                        let e = o.get(axis).copied().unwrap_or(0.0)
-                            - q.get(axis).copied().unwrap_or(0.0);
-                        let j = [0, 1, 2, 3].map(|c| {
-                            jac.get(c)
-                                .and_then(|col| col.get(axis))
-                                .copied()
-                                .unwrap_or(0.0)
-                        });
-                        sys.add(&j, e, 2.0);
-                        for (gr, &jc) in g.iter_mut().zip(j.iter()) {
-                            *gr += 2.0 * e * jc;
-                        }
-                        sum += e * e;
-                    }
+                    term.add(&o, &q, &frame.jacobian(&o));
                 }
-                if matched > 0 {
-                    let w = cfg.chamfer_weight / matched as f32;
-                    sys.scale(w);
-                    ne.add_system(&sys);
-                    for (gr, &gc) in grad.iter_mut().zip(g.iter()) {
-                        *gr += w * gc;
-                    }
-                    loss += cfg.chamfer_weight * sum / matched as f32;
-                    means += 0.25 * sum / matched as f32;
+                if term.add_to(cfg.chamfer_weight, ne, grad) {
+                    let (sum, matched) = (term.sum, term.matched as f32);
+                    loss += cfg.chamfer_weight * sum / matched;
+                    means += 0.25 * sum / matched;
                 }
             }
         }

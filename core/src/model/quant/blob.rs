@@ -21,7 +21,7 @@
 
 use super::fixed::{Requant, MAX_SHIFT};
 use super::qmlp::{QMlp, BIAS_MAX};
-use crate::model::blob::{check_frame, seal, write_header, BlobHeader, ModelError, HEADER_LEN};
+use crate::model::blob::{check_frame, encode_frame, BlobHeader, ModelError, HEADER_LEN};
 use crate::model::LAYERS;
 
 /// Number-format byte of an int8 model.
@@ -213,22 +213,16 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
 
     /// Encodes the model as an int8 blob into `out`; returns the length written.
     pub fn encode_blob(&self, out: &mut [u8]) -> Result<usize, ModelError> {
-        let len = Self::BLOB_LEN;
-        if out.len() < len {
-            return Err(ModelError::BufferTooSmall { needed: len });
-        }
-        write_header(out, FORMAT_INT8, L, H);
-        let body = out.get_mut(HEADER_LEN..len - 4).unwrap_or(&mut []);
-        let mut at = 0usize;
-        self.walk(&mut |kind, raw| {
-            let n = kind.size();
-            if let Some(dst) = body.get_mut(at..at + n) {
-                dst.copy_from_slice(raw.to_le_bytes().get(..n).unwrap_or(&[]));
-            }
-            at += n;
-        });
-        seal(out, len - 4);
-        Ok(len)
+        encode_frame(out, FORMAT_INT8, L, H, Self::BLOB_LEN, |body| {
+            let mut at = 0usize;
+            self.walk(&mut |kind, raw| {
+                let n = kind.size();
+                if let Some(dst) = body.get_mut(at..at + n) {
+                    dst.copy_from_slice(raw.to_le_bytes().get(..n).unwrap_or(&[]));
+                }
+                at += n;
+            });
+        })
     }
 }
 
