@@ -33,10 +33,10 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
-/// Exit code 2 and one line on stderr containing every one of `says`.
+/// Exit code 1 (the input refused) and one line on stderr containing every one of `says`.
 fn refused(o: &Output, says: &[&str]) -> String {
     let err = stderr(o);
-    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(o.status.code(), Some(1), "{err}");
     assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
     for s in says {
         assert!(err.contains(s), "{s:?} not in {err}");
@@ -479,6 +479,7 @@ fn simulate_refuses_a_used_folder() {
     std::fs::create_dir(d.join("suite")).unwrap();
     std::fs::write(d.join("suite/t009.mcap"), b"stale").unwrap();
     refused(
+        // `--out`, the former name of `--output`, still works.
         &sdftrack(&["simulate", "--suite", "mini", "--out", "suite"], d),
         &["suite", "not empty"],
     );
@@ -579,7 +580,7 @@ fn train_outputs_are_checked_before_any_training() {
     assert!(hidden(d).is_empty(), "{:?}", hidden(d));
 }
 
-/// Item 3 for `eval`: the report files in `--out` are checked before any tracking and
+/// Item 3 for `eval`: the report files in `--output` are checked before any tracking and
 /// written all or none; a failing run leaves no folder it created.
 #[cfg(unix)]
 #[test]
@@ -595,7 +596,7 @@ fn eval_outputs_are_checked_before_any_work_and_written_all_or_none() {
                 "eval",
                 "--suite",
                 "suite",
-                "--out",
+                "--output",
                 out,
                 "--only",
                 "full (fast)",
@@ -621,7 +622,7 @@ fn eval_outputs_are_checked_before_any_work_and_written_all_or_none() {
     refused(&eval("out"), &["out/report.md", "is a directory"]);
     assert_eq!(std::fs::read(d.join("suite/t000.mcap")).unwrap(), input);
     assert!(!d.join("out/report.json").exists());
-    // `--out` naming a file, or inside a file.
+    // `--output` naming a file, or inside a file.
     std::fs::write(d.join("notes.txt"), b"notes").unwrap();
     refused(&eval("notes.txt"), &["notes.txt", "is not a folder"]);
     assert_eq!(std::fs::read(d.join("notes.txt")).unwrap(), b"notes");
@@ -632,7 +633,7 @@ fn eval_outputs_are_checked_before_any_work_and_written_all_or_none() {
             "eval",
             "--suite",
             "suite",
-            "--out",
+            "--output",
             "fresh",
             "--int8-model",
             "bad.sdfm",

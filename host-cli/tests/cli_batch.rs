@@ -27,7 +27,7 @@ fn ok(o: &Output) -> String {
 
 fn refused(o: &Output, says: &str) -> String {
     let err = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains(says), "{says:?} not in {err}");
     err
 }
@@ -35,7 +35,7 @@ fn refused(o: &Output, says: &str) -> String {
 /// The mini suite in `dir/mini` (3 tracklets of 20 frames).
 fn mini(dir: &Path) -> Vec<String> {
     ok(&sdftrack(
-        &["simulate", "--suite", "mini", "--out", "mini"],
+        &["simulate", "--suite", "mini", "--output", "mini"],
         dir,
     ));
     let mut logs: Vec<String> = std::fs::read_dir(dir.join("mini"))
@@ -203,7 +203,15 @@ fn shards_cover_the_manifest_track_like_track_and_score_like_eval() {
 
     // eval --results scores the outputs exactly as eval scores its own runs.
     let from_results = ok(&sdftrack(
-        &["eval", "--results", "whole", "--json", "-o", "ev_results"],
+        &[
+            "eval",
+            "--results",
+            "whole",
+            "--json",
+            "-",
+            "-o",
+            "ev_results",
+        ],
         d,
     ));
     let from_suite = ok(&sdftrack(
@@ -214,6 +222,7 @@ fn shards_cover_the_manifest_track_like_track_and_score_like_eval() {
             "--only",
             "full (fast)",
             "--json",
+            "-",
             "-o",
             "ev_suite",
         ],

@@ -27,7 +27,7 @@ fn simulate_track_and_eval_the_mini_suite() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     ok(&sdftrack(
-        &["simulate", "--suite", "mini", "--out", "mini"],
+        &["simulate", "--suite", "mini", "--output", "mini"],
         d,
     ));
     let mut logs: Vec<_> = std::fs::read_dir(d.join("mini"))
@@ -131,9 +131,10 @@ fn simulate_track_and_eval_the_mini_suite() {
             "eval",
             "--suite",
             "mini",
-            "--out",
+            "--output",
             "eval",
             "--json",
+            "-",
             "--only",
             "full (fast),baseline (standard ICP)",
         ],
@@ -178,9 +179,10 @@ fn simulate_track_and_eval_the_mini_suite() {
             "eval",
             "--suite",
             "mini",
-            "--out",
+            "--output",
             "eval_q",
             "--json",
+            "-",
             "--only",
             "int8 model (fast)",
             "--int8-model",
@@ -217,7 +219,7 @@ fn simulate_track_and_eval_the_mini_suite() {
             "eval",
             "--suite",
             "mini",
-            "--out",
+            "--output",
             "eval_bad",
             "--int8-model",
             "f32.sdfm",
@@ -236,14 +238,14 @@ fn bad_input_gives_one_line_errors_and_no_output() {
     let d = dir.path();
     std::fs::write(d.join("junk.mcap"), b"this is not an mcap file").unwrap();
     let out = sdftrack(&["track", "junk.mcap", "-o", "out.mcap"], d);
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("junk.mcap"), "{err}");
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(!d.join("out.mcap").exists(), "no partial output");
 
     let out = sdftrack(&["track", "missing.mcap", "-o", "out.mcap"], d);
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("missing.mcap"));
 
     let out = sdftrack(
@@ -254,6 +256,6 @@ fn bad_input_gives_one_line_errors_and_no_output() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("7 values"));
 
     let out = sdftrack(&["eval", "--suite", "nowhere"], d);
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("nowhere"));
 }

@@ -123,7 +123,7 @@ def test_points_in_any_layout_give_the_same_result(mini):
 
 def cli_error(cli, *args) -> str:
     r = cli(*args, check=False)
-    assert r.returncode == 2, r.stderr
+    assert r.returncode == 1, r.stderr
     prefix = "sdftrack: error: "
     assert r.stderr.startswith(prefix), r.stderr
     return r.stderr[len(prefix):].strip()

@@ -47,7 +47,7 @@ def test_ray_writes_the_outputs_of_sdftrack_batch(cluster, cli, mini, tmp_path):
         assert on_disk[k] == cli_summary[k], k
     # eval --results scores the Ray outputs as the command's.
     scored = [
-        json.loads(cli("eval", "--results", d, "--no-shape", "--json", "-o", tmp_path / f"ev_{d.name}").stdout)
+        json.loads(cli("eval", "--results", d, "--no-shape", "--json", "-", "-o", tmp_path / f"ev_{d.name}").stdout)
         for d in (tmp_path / "cli", tmp_path / "ray")
     ]
     row = "batch results (fast)"

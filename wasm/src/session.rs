@@ -263,27 +263,12 @@ impl Session {
             f[DIST] = dist;
         }
         let m = &self.metrics;
-        let evaluated = m.frames() > 0;
-        f[SUCCESS] = if evaluated {
-            m.success() as f32
-        } else {
-            f32::NAN
-        };
-        f[PRECISION] = if evaluated {
-            m.precision() as f32
-        } else {
-            f32::NAN
-        };
-        f[MEAN_IOU] = if evaluated {
-            m.accuracy() as f32
-        } else {
-            f32::NAN
-        };
-        f[ROBUSTNESS] = if evaluated {
-            m.robustness() as f32
-        } else {
-            f32::NAN
-        };
+        // NaN until a frame with a ground-truth box has been scored.
+        let score = |v: f64| if m.frames() > 0 { v as f32 } else { f32::NAN };
+        f[SUCCESS] = score(m.success());
+        f[PRECISION] = score(m.precision());
+        f[MEAN_IOU] = score(m.accuracy());
+        f[ROBUSTNESS] = score(m.robustness());
         f[EVALUATED] = m.frames() as f32;
         f[POINTS_USED] = f32::from(r.points_used);
         f[POINTS_IN_CROP] = r.points_in_crop as f32;
@@ -321,22 +306,8 @@ impl Session {
             return Surface::default();
         }
         match &self.tracker {
-            AnyTracker::F32(m, t) => surface_points(
-                *m,
-                t.code(),
-                t.size(),
-                t.model_scale(),
-                &t.pose(),
-                resolution,
-            ),
-            AnyTracker::Int8(m, t) => surface_points(
-                *m,
-                t.code(),
-                t.size(),
-                t.model_scale(),
-                &t.pose(),
-                resolution,
-            ),
+            AnyTracker::F32(m, t) => surface_points(*m, t.state(), resolution),
+            AnyTracker::Int8(m, t) => surface_points(*m, t.state(), resolution),
         }
     }
 }

@@ -6,8 +6,8 @@
 //! (`p - f g / |g|^2`) and kept where |f| is then below a tenth of a cell. The result is in the world frame under the tracker's pose. Cheap (a few
 //! thousand decoder points) and deterministic; it never feeds back into tracking.
 
-use sdftrack_core::geometry::Pose;
 use sdftrack_core::model::{SdfDecoder, SdfGrad, BLOCK};
+use sdftrack_core::track::ObjectState;
 
 /// Margin around the box, as a factor of its half-extents.
 const MARGIN: f32 = 1.1;
@@ -35,17 +35,21 @@ pub struct Surface {
     pub normals: Vec<[f32; 3]>,
 }
 
-/// Surface points of the shape `code` of `model`, for a box of `size` (l, w, h, metres) at
-/// `pose` with object-to-model `scale`; `resolution` cells along the longest side (clamped
-/// to 4..=[`MAX_RESOLUTION`]).
+/// Surface points of the tracked object's shape under `model`: its code, in its box (size
+/// l, w, h in metres, object-to-model scale) at its pose; `resolution` cells along the
+/// longest side (clamped to 4..=[`MAX_RESOLUTION`]).
 pub fn surface_points<D: SdfDecoder<L>, const L: usize>(
     model: &D,
-    code: &[f32; L],
-    size: [f32; 3],
-    scale: f32,
-    pose: &Pose,
+    object: &ObjectState<L>,
     resolution: u32,
 ) -> Surface {
+    let ObjectState {
+        pose,
+        code,
+        size,
+        scale,
+    } = object;
+    let (size, scale) = (*size, *scale);
     let res = resolution.clamp(4, MAX_RESOLUTION) as f32;
     let prepared = model.prepare(code);
     let half = size.map(|s| 0.5 * s * scale * MARGIN);
@@ -183,6 +187,7 @@ fn near_surface<D: SdfDecoder<L>, const L: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use sdftrack_core::geometry::Pose;
     use sdftrack_core::model::{CodeBias, SdfGrad};
 
     #[test]
@@ -234,7 +239,13 @@ mod tests {
         let _ = CodeBias::<1>([0.0]);
         // A 1 m cube box: scale 0.88, so the sphere has radius 0.3 / 0.88 m.
         let pose = Pose::new(5.0, -2.0, 0.5, 0.7);
-        let s = surface_points(&Sphere, &[0.0], [1.0, 1.0, 1.0], 0.88, &pose, 16);
+        let object = ObjectState {
+            pose,
+            code: [0.0],
+            size: [1.0, 1.0, 1.0],
+            scale: 0.88,
+        };
+        let s = surface_points(&Sphere, &object, 16);
         assert!(s.points.len() > 200, "{}", s.points.len());
         assert!(s.points.len() <= MAX_POINTS);
         assert_eq!(s.points.len(), s.normals.len());

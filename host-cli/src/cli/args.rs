@@ -1,13 +1,22 @@
 //! The command line.
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use sdftrack::sim::BeamPattern;
 use sdftrack_core::geometry::BoundingBox;
 use sdftrack_core::track::TrackerConfig;
 use std::path::PathBuf;
 
+/// The exit codes, for `--help`.
+const EXIT_CODES: &str = "Exit codes:
+  0    success
+  1    the input, an output path or the system refused (a missing or malformed file,
+       an output that would overwrite an input, a full disk)
+  2    the command line is wrong
+  101  internal error (a bug in sdftrack)";
+
 /// Track an object through LiDAR scans while reconstructing its 3D shape.
 #[derive(Debug, Parser)]
-#[command(name = "sdftrack", version, about)]
+#[command(name = "sdftrack", version, about, after_help = EXIT_CODES)]
 pub struct Cli {
     /// Worker threads for parallel work (default: all cores). Results do not depend on it.
     #[arg(long, global = true)]
@@ -113,10 +122,8 @@ pub struct TrackerArgs {
     /// Adapt the shape in the first N frames only (0 = keep the initial shape).
     #[arg(long)]
     pub adapt_frames: Option<u32>,
-    /// A model file instead of the shipped one: f32, or int8 (from `sdftrack quantize`) to
-    /// track with the int8 decoder.
-    #[arg(long)]
-    pub model: Option<PathBuf>,
+    #[command(flatten)]
+    pub model: ModelArg,
 }
 
 impl TrackerArgs {
@@ -140,11 +147,32 @@ impl TrackerArgs {
     }
 }
 
+/// `--model FILE`, of every command that runs the decoder.
+#[derive(Debug, Clone, Args)]
+pub struct ModelArg {
+    /// A model file instead of the shipped one: f32, or int8 (from `sdftrack quantize`) where
+    /// the command runs the int8 decoder.
+    #[arg(long = "model", value_name = "FILE")]
+    pub file: Option<PathBuf>,
+}
+
+impl ModelArg {
+    /// The file given, if any.
+    pub fn path(&self) -> Option<&std::path::Path> {
+        self.file.as_deref()
+    }
+}
+
 /// `sdftrack demo`.
 #[derive(Debug, Args)]
 pub struct DemoArgs {
     /// Folder for demo.mcap and demo.png.
-    #[arg(long, default_value = "sdftrack-demo")]
+    #[arg(
+        long = "output",
+        short = 'o',
+        alias = "out",
+        default_value = "sdftrack-demo"
+    )]
     pub out: PathBuf,
     /// Seed of the simulated tracklet.
     #[arg(long, default_value_t = 7)]
@@ -176,7 +204,7 @@ pub struct SimulateArgs {
     #[arg(long, value_enum, default_value_t = SuiteName::Standard)]
     pub suite: SuiteName,
     /// Output folder (one MCAP per tracklet and suite.json).
-    #[arg(long, short, default_value = "suite")]
+    #[arg(long = "output", short = 'o', alias = "out", default_value = "suite")]
     pub out: PathBuf,
     /// Seed of the suite.
     #[arg(long, default_value_t = 1)]
@@ -186,17 +214,17 @@ pub struct SimulateArgs {
     #[arg(long, default_value = "target/scans")]
     pub scans: PathBuf,
     /// LiDAR beams (64, 32 or 16).
-    #[arg(long, default_value_t = 64)]
-    pub beams: u32,
+    #[arg(long, default_value = "64", value_parser = parse_beams)]
+    pub beams: BeamPattern,
     /// Real recorded scans to composite the targets into instead of synthetic scenes
     /// (KITTI .bin, .pcd, .mcap or FILE.mcap@k for its k-th scan; see docs/bench.md).
     #[arg(long, num_args = 1.., value_name = "FILE")]
     pub background: Vec<PathBuf>,
     /// Real-background tracklets to write (dealt over the backgrounds).
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, value_parser = parse_positive)]
     pub count: usize,
     /// Frames per real-background tracklet.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = parse_positive)]
     pub frames: usize,
     /// Beam pattern of the background scans: estimated from each scan, or a named sensor.
     #[arg(long, value_enum, default_value_t = SensorName::Auto)]
@@ -222,7 +250,12 @@ pub enum SensorName {
 #[derive(Debug, Args)]
 pub struct TrainArgs {
     /// Output model file.
-    #[arg(long, short, default_value = "model.sdfm")]
+    #[arg(
+        long = "output",
+        short = 'o',
+        alias = "out",
+        default_value = "model.sdfm"
+    )]
     pub out: PathBuf,
     /// A tiny run that finishes in well under a minute (for tests).
     #[arg(long)]
@@ -373,11 +406,11 @@ pub struct EvalArgs {
     #[arg(long, conflicts_with_all = ["suite", "only", "int8_model"])]
     pub results: Option<PathBuf>,
     /// Folder for the Markdown report and PNG plots.
-    #[arg(long, short, default_value = "eval")]
+    #[arg(long = "output", short = 'o', alias = "out", default_value = "eval")]
     pub out: PathBuf,
-    /// Print the JSON report to stdout instead of the tables.
-    #[arg(long)]
-    pub json: bool,
+    /// Also write the JSON report here ("-": to stdout, instead of the tables).
+    #[arg(long, value_name = "PATH")]
+    pub json: Option<PathBuf>,
     /// Run the slow `paper` preset on every K-th tracklet only.
     #[arg(long, default_value_t = 6)]
     pub paper_subset: usize,
@@ -391,9 +424,8 @@ pub struct EvalArgs {
     /// Skip the shape scores (meshing): tracking tables only, several times faster.
     #[arg(long)]
     pub no_shape: bool,
-    /// A model file instead of the shipped one.
-    #[arg(long)]
-    pub model: Option<PathBuf>,
+    #[command(flatten)]
+    pub model: ModelArg,
     /// The int8 model of the "int8 model" row (default: the shipped int8 model, or with
     /// --model that model quantised as `sdftrack quantize` does).
     #[arg(long)]
@@ -427,7 +459,7 @@ impl ShapeSourceArg {
 #[derive(Debug, Args)]
 pub struct MeshArgs {
     /// Output mesh (.ply or .obj), or the contact sheet (.png) with --contact-sheet.
-    #[arg(long, short)]
+    #[arg(long = "output", short = 'o', alias = "out")]
     pub out: PathBuf,
     /// Which shape: "mean" or a shape index (of --source) to fit (dense points).
     #[arg(long, default_value = "mean")]
@@ -442,9 +474,8 @@ pub struct MeshArgs {
     /// Marching-cubes resolution (cells per axis, 1 to 512).
     #[arg(long, default_value_t = 64, value_parser = parse_resolution)]
     pub resolution: usize,
-    /// A model file instead of the shipped one.
-    #[arg(long)]
-    pub model: Option<PathBuf>,
+    #[command(flatten)]
+    pub model: ModelArg,
 }
 
 /// `sdftrack shape-eval`.
@@ -457,23 +488,21 @@ pub struct ShapeEvalArgs {
     /// (one table each).
     #[arg(long, value_enum, default_value_t = ShapeSourceArg::Both)]
     pub source: ShapeSourceArg,
-    /// JSON to stdout instead of the table.
-    #[arg(long)]
-    pub json: bool,
-    /// A model file instead of the shipped one.
-    #[arg(long)]
-    pub model: Option<PathBuf>,
+    /// Also write the report as JSON here ("-": to stdout, instead of the table).
+    #[arg(long, value_name = "PATH")]
+    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub model: ModelArg,
 }
 
 /// `sdftrack quantize`.
 #[derive(Debug, Args)]
 pub struct QuantizeArgs {
     /// Output int8 model file.
-    #[arg(long, short)]
+    #[arg(long = "output", short = 'o', alias = "out")]
     pub out: PathBuf,
-    /// A model file instead of the shipped one.
-    #[arg(long)]
-    pub model: Option<PathBuf>,
+    #[command(flatten)]
+    pub model: ModelArg,
     /// How int8 weights are rounded: error-compensating (GPTQ) or to nearest.
     #[arg(long, value_enum, default_value_t = RoundingArg::Gptq)]
     pub rounding: RoundingArg,
@@ -494,9 +523,8 @@ pub struct BenchArgs {
     /// Frames per preset.
     #[arg(long, default_value_t = 100)]
     pub frames: usize,
-    /// A model file instead of the shipped one.
-    #[arg(long)]
-    pub model: Option<PathBuf>,
+    #[command(flatten)]
+    pub model: ModelArg,
 }
 
 fn parse_threshold(s: &str) -> Result<f32, String> {
@@ -511,6 +539,22 @@ fn parse_resolution(s: &str) -> Result<usize, String> {
     match s.trim().parse::<usize>() {
         Ok(n) if (1..=max).contains(&n) => Ok(n),
         _ => Err(format!("expected a whole number from 1 to {max}")),
+    }
+}
+
+fn parse_beams(s: &str) -> Result<BeamPattern, String> {
+    match s.trim() {
+        "64" => Ok(BeamPattern::Hdl64),
+        "32" => Ok(BeamPattern::Hdl32),
+        "16" => Ok(BeamPattern::Vlp16),
+        _ => Err("the LiDAR models have 64, 32 or 16 beams".into()),
+    }
+}
+
+fn parse_positive(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err("expected a whole number of at least 1".into()),
     }
 }
 

@@ -9,10 +9,10 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 pub fn run(a: BatchArgs) -> anyhow::Result<()> {
     let manifest = read_manifest(&a.manifest)?;
-    let model = BatchModel::load(a.tracker.model.as_deref())?;
+    let model = BatchModel::load(a.tracker.model.path())?;
     let settings = Settings {
         tracker: a.tracker.flags(),
-        model: a.tracker.model.clone(),
+        model: a.tracker.model.file.clone(),
         points_topic: a.points_topic.clone(),
         boxes_topic: a.boxes_topic.clone(),
         mesh: a.mesh,

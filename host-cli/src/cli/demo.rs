@@ -60,7 +60,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     let mcap = a.out.join("demo.mcap");
     let png = a.out.join("demo.png");
     // Both files or neither, never over a link or special file.
-    let staged = Staged::prepare(&[], &[("--out", &mcap), ("--out", &png)])?;
+    let staged = Staged::prepare(&[], &[("--output", &mcap), ("--output", &png)])?;
     let out = OutputOptions {
         copy_inputs: true,
         compression: a.compression.get(),

@@ -4,6 +4,7 @@ use super::args::{BenchArgs, EvalArgs};
 use super::output::{check_input, Staged};
 use super::progress::bar;
 use super::shape_cmds::load_model;
+use super::{is_stdout, UsageError};
 use anyhow::{bail, Context};
 use rayon::prelude::*;
 use sdftrack::eval::{
@@ -88,7 +89,7 @@ fn groups(scores: &[TrackletScore], infos: &[TrackletInfo]) -> BTreeMap<&'static
         .collect()
 }
 
-/// The files `eval` writes into `--out`, in the order they are staged.
+/// The files `eval` writes into `--output`, in the order they are staged.
 const REPORT_FILES: [&str; 6] = [
     "report.md",
     "report.json",
@@ -98,7 +99,7 @@ const REPORT_FILES: [&str; 6] = [
     "adaptation.png",
 ];
 
-/// The staged report files, and the `--out` folder when this run created it: dropped without
+/// The staged report files, and the `--output` folder when this run created it: dropped without
 /// a commit, the temporary files go and then the folder (when empty), so a command that fails
 /// leaves nothing behind.
 struct Reports {
@@ -131,12 +132,17 @@ impl Drop for Reports {
     }
 }
 
+/// `--json PATH` when it names a file (not "-", stdout).
+fn json_file(a: &EvalArgs) -> Option<&Path> {
+    a.json.as_deref().filter(|p| !is_stdout(p))
+}
+
 /// Checks the inputs and the report files before any work, and stages the files (see
-/// `output.rs`); creates `--out` when it is not there.
+/// `output.rs`); creates `--output` when it is not there.
 fn stage_outputs(a: &EvalArgs) -> anyhow::Result<Reports> {
     let mut inputs: Vec<(&str, &Path)> = Vec::new();
-    for (flag, p) in [("--model", &a.model), ("--int8-model", &a.int8_model)] {
-        if let Some(p) = p.as_deref() {
+    for (flag, p) in [("--model", a.model.path()), ("--int8-model", a.int8_model.as_deref())] {
+        if let Some(p) = p {
             check_input(flag, p)?;
             inputs.push((flag, p));
         }
@@ -156,10 +162,11 @@ fn stage_outputs(a: &EvalArgs) -> anyhow::Result<Reports> {
     }
     let created = match std::fs::symlink_metadata(&a.out) {
         Ok(m) if m.is_dir() || (m.file_type().is_symlink() && a.out.is_dir()) => None,
-        Ok(_) => bail!("--out {}: is not a folder", a.out.display()),
+        Ok(_) => bail!("--output {}: is not a folder", a.out.display()),
         Err(_) => {
-            std::fs::create_dir_all(&a.out)
-                .with_context(|| format!("--out {}: cannot create the folder", a.out.display()))?;
+            std::fs::create_dir_all(&a.out).with_context(|| {
+                format!("--output {}: cannot create the folder", a.out.display())
+            })?;
             Some(a.out.clone())
         }
     };
@@ -168,7 +175,11 @@ fn stage_outputs(a: &EvalArgs) -> anyhow::Result<Reports> {
         created,
     };
     let paths: Vec<std::path::PathBuf> = REPORT_FILES.iter().map(|f| a.out.join(f)).collect();
-    let outputs: Vec<(&str, &Path)> = paths.iter().map(|p| ("--out", p.as_path())).collect();
+    let mut outputs: Vec<(&str, &Path)> = paths.iter().map(|p| ("--output", p.as_path())).collect();
+    // A `--json` file is staged last, after the report files.
+    if let Some(p) = json_file(a) {
+        outputs.push(("--json", p));
+    }
     reports.staged = Some(Staged::prepare(&inputs, &outputs)?);
     Ok(reports)
 }
@@ -178,12 +189,16 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         return run_results(&a, dir);
     }
     let Some(suite_dir) = a.suite.as_deref() else {
-        bail!("give --suite DIR (tracklets to track) or --results DIR (outputs of sdftrack batch)");
+        return Err(UsageError(
+            "give --suite DIR (tracklets to track) or --results DIR (outputs of sdftrack batch)"
+                .into(),
+        )
+        .into());
     };
     let reports = stage_outputs(&a)?;
     let suite = load_suite(suite_dir)?;
-    let (model, _) = load_model(a.model.as_deref())?;
-    let qmodel = match (&a.int8_model, &a.model) {
+    let (model, _) = load_model(a.model.path())?;
+    let qmodel = match (&a.int8_model, a.model.path()) {
         (Some(p), _) => sdftrack::model_io::load_qmodel_file(p)?,
         (None, None) => sdftrack::model_io::load_default_qmodel(),
         (None, Some(_)) => super::shape_cmds::quantize_model(&model)?,
@@ -268,7 +283,7 @@ fn run_results(a: &EvalArgs, dir: &Path) -> anyhow::Result<()> {
         // Not used for the tracking scores.
         BatchModel::load(None)?
     } else {
-        match a.model.as_deref() {
+        match a.model.path() {
             Some(p) => {
                 let m = BatchModel::load(Some(p))?;
                 if m.crc != first.model_crc {
@@ -329,7 +344,7 @@ fn run_results(a: &EvalArgs, dir: &Path) -> anyhow::Result<()> {
     write_reports(a, &rows, &infos, reports)
 }
 
-/// Writes report.md, report.json and the plots into `--out` (staged: all or none) and prints
+/// Writes report.md, report.json and the plots into `--output` (staged: all or none) and prints
 /// the report.
 fn write_reports(
     a: &EvalArgs,
@@ -351,9 +366,13 @@ fn write_reports(
             staged.discard(i);
         }
     }
+    let json_text = serde_json::to_string_pretty(&json)?;
+    if json_file(a).is_some() {
+        write_file(staged, REPORT_FILES.len(), json_text.as_bytes())?;
+    }
     reports.commit()?;
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&json)?);
+    if a.json.as_deref().is_some_and(is_stdout) {
+        println!("{json_text}");
     } else {
         println!("{report}");
         eprintln!(
@@ -693,7 +712,7 @@ fn plots(
 }
 
 pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
-    let (model, _) = load_model(a.model.as_deref())?;
+    let (model, _) = load_model(a.model.path())?;
     eprintln!("simulating the mini suite and tracking it on one thread...");
     let rows = sdftrack::bench::measure(&model, a.frames);
     let cpu = std::fs::read_to_string("/proc/cpuinfo")

@@ -16,6 +16,57 @@ pub use args::Cli;
 use args::Command;
 use sdftrack::output;
 
+/// A command line that parses but asks for something the command cannot do (exit code 2,
+/// as clap's own usage errors); every other failure is one of the input or the system.
+#[derive(Debug)]
+pub struct UsageError(pub String);
+
+impl std::fmt::Display for UsageError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for UsageError {}
+
+/// Exit codes, as `--help` lists them (101, a panic's, marks an internal error: a bug).
+pub mod exit {
+    /// The input, an output path or the system refused (a missing or malformed file, an
+    /// output that would overwrite an input, a full disk).
+    pub const INPUT: i32 = 1;
+    /// The command line is wrong (clap's code).
+    pub const USAGE: i32 = 2;
+}
+
+/// The exit code of a failed command.
+pub fn exit_code(e: &anyhow::Error) -> i32 {
+    if e.downcast_ref::<UsageError>().is_some() {
+        exit::USAGE
+    } else {
+        exit::INPUT
+    }
+}
+
+/// Whether a `--json PATH` names stdout ("-").
+pub(crate) fn is_stdout(path: &std::path::Path) -> bool {
+    path.as_os_str() == "-"
+}
+
+/// Writes `text` whole to the `--json` file `path` (staged: the file appears complete or not
+/// at all), or prints it when `path` is "-".
+pub(crate) fn write_json(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
+    if is_stdout(path) {
+        println!("{text}");
+        return Ok(());
+    }
+    let staged = output::Staged::prepare(&[], &[("--json", path)])?;
+    let mut f = staged.file(0)?;
+    std::io::Write::write_all(&mut f, text.as_bytes())
+        .and_then(|()| f.sync_all())
+        .map_err(|e| anyhow::anyhow!("--json {}: cannot write: {e}", path.display()))?;
+    staged.commit()
+}
+
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     output::install_signal_cleanup()?;

@@ -2,6 +2,7 @@
 
 use super::args::{MeshArgs, QuantizeArgs, RoundingArg, ShapeEvalArgs, ShapeSourceArg};
 use super::output::{check_input, Staged};
+use super::UsageError;
 use anyhow::{bail, Context};
 use sdftrack::model_io::{load_default, parse_model, read_model_file, DEFAULT_MODEL};
 use sdftrack::shape_eval::decoder_mesh;
@@ -52,8 +53,8 @@ pub fn mesh(a: MeshArgs) -> anyhow::Result<()> {
             a.out.display()
         );
     }
-    let staged = stage(a.model.as_deref(), &a.out, "--out")?;
-    let (model, _) = load_model(a.model.as_deref())?;
+    let staged = stage(a.model.path(), &a.out, "--output")?;
+    let (model, _) = load_model(a.model.path())?;
     if a.contact_sheet {
         sdftrack::shape_eval::contact_sheet_sources(
             &model,
@@ -74,7 +75,10 @@ pub fn mesh(a: MeshArgs) -> anyhow::Result<()> {
             ShapeSourceArg::Family => TargetSource::Family,
             ShapeSourceArg::Outside => TargetSource::Outside,
             ShapeSourceArg::Both => {
-                bail!("--source both: a single shape needs --source family or outside")
+                return Err(UsageError(
+                    "--source both: a single shape needs --source family or outside".into(),
+                )
+                .into())
             }
         };
         let pts = dense_model_points(&TargetVehicle::generate(source, i), 4000, 1);
@@ -100,19 +104,20 @@ pub fn mesh(a: MeshArgs) -> anyhow::Result<()> {
 }
 
 pub fn shape_eval(a: ShapeEvalArgs) -> anyhow::Result<()> {
-    let (model, _) = load_model(a.model.as_deref())?;
+    let (model, _) = load_model(a.model.path())?;
     let reports: Vec<_> = a
         .source
         .sources()
         .into_iter()
         .map(|s| sdftrack::shape_eval::shape_eval_source(&model, a.shapes, s))
         .collect();
-    if a.json {
-        // One report per source, each naming its source.
-        println!("{}", serde_json::to_string_pretty(&reports)?);
-    } else {
+    if !a.json.as_deref().is_some_and(super::is_stdout) {
         let tables: Vec<String> = reports.iter().map(|r| r.table()).collect();
         println!("{}", tables.join("\n"));
+    }
+    if let Some(path) = a.json.as_deref() {
+        // One report per source, each naming its source.
+        super::write_json(path, &serde_json::to_string_pretty(&reports)?)?;
     }
     Ok(())
 }
@@ -128,8 +133,8 @@ pub fn quantize_model(
 pub fn quantize(a: QuantizeArgs) -> anyhow::Result<()> {
     use sdftrack::quantize::{quantize_standard_with, QuantizeOptions, WeightRounding};
     use sdftrack_core::model::quant::QMlp;
-    let staged = stage(a.model.as_deref(), &a.out, "--out")?;
-    let (model, _) = load_model(a.model.as_deref())?;
+    let staged = stage(a.model.path(), &a.out, "--output")?;
+    let (model, _) = load_model(a.model.path())?;
     let options = QuantizeOptions {
         rounding: match a.rounding {
             RoundingArg::Gptq => WeightRounding::Gptq,

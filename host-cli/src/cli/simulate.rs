@@ -2,7 +2,7 @@
 
 use super::args::{SensorName, SimulateArgs, SuiteName};
 use super::progress::bar;
-use anyhow::{bail, Context};
+use anyhow::Context;
 use sdftrack::sim::{
     load_background, real_suite_specs, run_simulate, run_simulate_real, BeamPattern, LidarConfig,
     RealBackground, SimOptions, SuiteKind,
@@ -22,12 +22,7 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
     if a.suite == SuiteName::V2 {
         return run_v2(a);
     }
-    let pattern = match a.beams {
-        64 => BeamPattern::Hdl64,
-        32 => BeamPattern::Hdl32,
-        16 => BeamPattern::Vlp16,
-        b => bail!("--beams {b}: the LiDAR models have 64, 32 or 16 beams"),
-    };
+    let pattern = a.beams;
     let options = SimOptions {
         lidar: LidarConfig {
             pattern,
@@ -48,9 +43,6 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
 
 /// `simulate --background FILE...`: targets composited into real scans.
 fn run_real(a: SimulateArgs) -> anyhow::Result<()> {
-    if a.count == 0 || a.frames == 0 {
-        bail!("--count and --frames must be at least 1");
-    }
     let pattern = match a.sensor {
         SensorName::Auto => None,
         SensorName::Hdl64 => Some(BeamPattern::Hdl64),

@@ -61,7 +61,7 @@ pub fn run(a: TrackArgs) -> anyhow::Result<()> {
     // output that could not be written.
     check_input("", &a.input)?;
     let mut inputs = vec![("", a.input.as_path())];
-    if let Some(m) = a.tracker.model.as_deref() {
+    if let Some(m) = a.tracker.model.path() {
         check_input("--model", m)?;
         inputs.push(("--model", m));
     }
@@ -87,7 +87,7 @@ pub fn run(a: TrackArgs) -> anyhow::Result<()> {
         read_seconds: started.elapsed().as_secs_f64(),
     };
     // An int8 model file (from `sdftrack quantize`) tracks with the int8 decoder.
-    match a.tracker.model.as_deref() {
+    match a.tracker.model.path() {
         Some(path) => {
             let label = path.display().to_string();
             match read_model_file(path, parse_any_model)? {

@@ -518,7 +518,7 @@ fn report_trained() {
 }
 
 /// The shipped int8 model is the standard quantisation of the shipped f32 model, bit for bit
-/// (so `sdftrack quantize --out core/models/default_int8.sdfm` reproduces it), and GPTQ
+/// (so `sdftrack quantize --output core/models/default_int8.sdfm` reproduces it), and GPTQ
 /// rounding actually changed weights against round to nearest.
 #[test]
 fn shipped_int8_model_is_the_standard_quantisation() {
@@ -529,7 +529,7 @@ fn shipped_int8_model_is_the_standard_quantisation() {
     assert_eq!(
         &blob[..n],
         crate::model_io::DEFAULT_QMODEL,
-        "core/models/default_int8.sdfm is stale: rewrite it with `sdftrack quantize --out core/models/default_int8.sdfm`"
+        "core/models/default_int8.sdfm is stale: rewrite it with `sdftrack quantize --output core/models/default_int8.sdfm`"
     );
     let shipped = crate::model_io::load_default_qmodel();
     let near = quantize_standard_with(

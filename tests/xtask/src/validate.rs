@@ -159,7 +159,7 @@ fn run() -> anyhow::Result<()> {
     )?;
     println!("== sdftrack demo (12 frames)");
     let demo = dir.join("demo");
-    sdftrack(&root, &["demo", "--out", s(&demo), "--frames", "12"])?;
+    sdftrack(&root, &["demo", "--output", s(&demo), "--frames", "12"])?;
     suite_files.push(demo.join("demo.mcap"));
 
     println!("== inputs written by the Python mcap writer (lz4, zstd) track like the original");
