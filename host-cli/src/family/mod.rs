@@ -10,11 +10,14 @@
 //! Two disjoint streams: [`TRAIN_SEED`] for training, [`HELDOUT_SEED`] for the simulator's
 //! targets and the evaluation.
 
+mod chassis;
 mod class;
+pub(crate) mod draw;
 pub(crate) mod primitives;
-mod sampling;
+pub(crate) mod sampling;
 mod vehicle;
 
+pub use chassis::{Chassis, Wheels};
 pub use class::VehicleClass;
 pub use vehicle::{Vehicle, HELDOUT_SEED, TRAIN_SEED};
 

@@ -1,10 +1,11 @@
-//! Surface samples and DeepSDF training samples of a [`Vehicle`].
+//! Surface samples and DeepSDF training samples of a [`Vehicle`], and the surface sampler the
+//! outside vehicles ([`crate::outside`]) use as well.
 //!
 //! ## Surface sampling
 //! Points are drawn uniformly in the tight box grown by a margin; those whose |sdf| is below
 //! a thin band (2 cm) are kept and projected onto the zero set with Newton steps
-//! `p -= f grad / |grad|^2` until |f| < 1e-4 m (those that do not converge in 8 steps are
-//! dropped). For an exact SDF the band has the same thickness everywhere, so the kept points
+//! `p -= f grad / |grad|^2` until |f| < 1e-4 m (those that do not converge in a few steps, 8
+//! for the family, are dropped). For an exact SDF the band has the same thickness everywhere, so the kept points
 //! are uniform over the surface area; where the field is a bound (smooth-minimum joins, where
 //! |grad| < 1) the band is slightly thicker and those joins are slightly over-sampled.
 //!
@@ -20,55 +21,89 @@ use sdftrack_core::rng::SplitMix64;
 const BAND: f32 = 0.02;
 /// Convergence tolerance of the projection (m).
 const TOL: f32 = 1e-4;
+/// Finite-difference step of [`central_gradient`] (m).
+const H: f32 = 5e-4;
+
+/// Gradient of `sdf` at `p` by central differences (step 0.5 mm).
+pub(crate) fn central_gradient(sdf: impl Fn([f32; 3]) -> f32, p: [f32; 3]) -> [f32; 3] {
+    let mut g = [0.0f32; 3];
+    for (k, gk) in g.iter_mut().enumerate() {
+        let (mut a, mut b) = (p, p);
+        a[k] += H;
+        b[k] -= H;
+        *gk = (sdf(a) - sdf(b)) / (2.0 * H);
+    }
+    g
+}
+
+/// `n` points on the zero set of `sdf`, a shape in its object frame whose tight box centred at
+/// the origin is `size` (m), roughly uniform over its area (see the module notes); each
+/// candidate gets at most `newton_steps` projection steps. Deterministic for a given `rng`
+/// state; fewer than `n` only for a broken shape (the number of candidates is capped).
+pub(crate) fn surface_points(
+    sdf: impl Fn([f32; 3]) -> f32,
+    size: (f32, f32, f32),
+    newton_steps: usize,
+    n: usize,
+    rng: &mut SplitMix64,
+) -> Vec<[f32; 3]> {
+    let mut out = Vec::with_capacity(n);
+    let margin = 2.0 * BAND;
+    let half = [
+        0.5 * size.0 + margin,
+        0.5 * size.1 + margin,
+        0.5 * size.2 + margin,
+    ];
+    // The band holds about 10% of the box; this cap is only reached by a broken shape.
+    let max_tries = n.saturating_mul(2000).saturating_add(100_000);
+    let mut tries = 0usize;
+    while out.len() < n && tries < max_tries {
+        tries += 1;
+        let p = [
+            rng.uniform(-half[0], half[0]),
+            rng.uniform(-half[1], half[1]),
+            rng.uniform(-half[2], half[2]),
+        ];
+        let f = sdf(p);
+        if f.abs() >= BAND {
+            continue;
+        }
+        if let Some(q) = project(&sdf, p, f, newton_steps) {
+            out.push(q);
+        }
+    }
+    out
+}
+
+/// Newton projection of `p` (with `f = sdf(p)`) onto the zero set in at most `steps` steps,
+/// `None` if it fails.
+fn project(
+    sdf: &impl Fn([f32; 3]) -> f32,
+    mut p: [f32; 3],
+    mut f: f32,
+    steps: usize,
+) -> Option<[f32; 3]> {
+    for _ in 0..steps {
+        if f.abs() < TOL {
+            return Some(p);
+        }
+        let g = central_gradient(sdf, p);
+        let gg = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+        if gg < 1e-6 {
+            return None;
+        }
+        let s = f / gg;
+        p = [p[0] - s * g[0], p[1] - s * g[1], p[2] - s * g[2]];
+        f = sdf(p);
+    }
+    (f.abs() < TOL).then_some(p)
+}
 
 impl Vehicle {
     /// `n` points on the surface (object frame, m), roughly uniform over its area (see the
     /// module notes). Deterministic for a given `rng` state.
     pub fn sample_surface(&self, n: usize, rng: &mut SplitMix64) -> Vec<[f32; 3]> {
-        let mut out = Vec::with_capacity(n);
-        let margin = 2.0 * BAND;
-        let half = [
-            0.5 * self.length + margin,
-            0.5 * self.width + margin,
-            0.5 * self.height + margin,
-        ];
-        // The band holds about 10% of the box; this cap is only reached by a broken shape.
-        let max_tries = n.saturating_mul(2000).saturating_add(100_000);
-        let mut tries = 0usize;
-        while out.len() < n && tries < max_tries {
-            tries += 1;
-            let p = [
-                rng.uniform(-half[0], half[0]),
-                rng.uniform(-half[1], half[1]),
-                rng.uniform(-half[2], half[2]),
-            ];
-            let f = self.sdf(p);
-            if f.abs() >= BAND {
-                continue;
-            }
-            if let Some(q) = self.project(p, f) {
-                out.push(q);
-            }
-        }
-        out
-    }
-
-    /// Newton projection of `p` (with `f = sdf(p)`) onto the zero set, `None` if it fails.
-    fn project(&self, mut p: [f32; 3], mut f: f32) -> Option<[f32; 3]> {
-        for _ in 0..8 {
-            if f.abs() < TOL {
-                return Some(p);
-            }
-            let g = self.gradient(p);
-            let gg = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
-            if gg < 1e-6 {
-                return None;
-            }
-            let s = f / gg;
-            p = [p[0] - s * g[0], p[1] - s * g[1], p[2] - s * g[2]];
-            f = self.sdf(p);
-        }
-        (f.abs() < TOL).then_some(p)
+        surface_points(|p| self.sdf(p), self.size(), 8, n, rng)
     }
 
     /// `n` DeepSDF training samples `(p_M, sdf_M)` in the model frame (see the module notes):

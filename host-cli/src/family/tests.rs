@@ -44,7 +44,7 @@ fn training_and_heldout_differ() {
     for v in shapes(HELDOUT_SEED, 200) {
         for t in &train {
             assert!(
-                (v.length, v.width, v.height) != (t.length, t.width, t.height),
+                v.size() != t.size(),
                 "held-out {} equals training {}",
                 v.index,
                 t.index
@@ -61,7 +61,7 @@ fn signs_inside_and_outside() {
     {
         let (l, w, h) = v.size();
         // Deep inside the lower body: mid-length, centre line, halfway up the body.
-        let z_mid = -0.5 * h + 0.5 * (v.ground_clearance + v.belt_height);
+        let z_mid = -0.5 * h + 0.5 * (v.chassis.ground_clearance + v.chassis.belt_height);
         let inside = [
             [0.0, 0.0, z_mid],
             [0.25 * l, 0.0, z_mid],
@@ -72,11 +72,11 @@ fn signs_inside_and_outside() {
             assert!(d < -0.05, "{} {}: sdf {d} at {p:?}", v.class, v.index);
         }
         // Tyre centres are solid.
-        for &ax in &v.axles {
+        for &ax in &v.chassis.wheels.axles {
             let p = [
                 ax,
-                0.5 * w - 0.5 * v.wheel_width - 0.01,
-                -0.5 * h + v.wheel_radius,
+                0.5 * w - 0.5 * v.chassis.wheels.width - 0.01,
+                -0.5 * h + v.chassis.wheels.radius,
             ];
             assert!(v.sdf(p) < 0.0, "{} tyre at {p:?}", v.class);
         }
@@ -100,7 +100,7 @@ fn signs_inside_and_outside() {
             );
         }
         // Under the body, between the axles, is free space (the ground clearance).
-        let under = [0.0, 0.0, -0.5 * h + 0.5 * v.ground_clearance];
+        let under = [0.0, 0.0, -0.5 * h + 0.5 * v.chassis.ground_clearance];
         assert!(v.sdf(under) > 0.0, "{} under the body", v.class);
     }
 }
@@ -162,7 +162,7 @@ fn surface_samples_on_zero_set_and_fill_the_box() {
             }
         }
         // The box is tight and centred: the samples reach every face (within a few cm).
-        let half = [0.5 * v.length, 0.5 * v.width, 0.5 * v.height];
+        let half = v.chassis.half_extents();
         for k in 0..3 {
             assert!(
                 hi[k] <= half[k] + 1e-3 && lo[k] >= -half[k] - 1e-3,

@@ -22,10 +22,13 @@
 //! So the field is a close lower bound of the distance: safe for sphere tracing and exact on
 //! the zero set, which is what the sampling and the LiDAR need.
 
+use super::chassis::{Chassis, Wheels};
 use super::class::{ClassSpec, VehicleClass};
+use super::draw::{draw, pick_weighted};
 use super::primitives::{
     extrude, inset_convex, polygon, rounded_box, rounded_cylinder_y, smooth_min,
 };
+use super::sampling::central_gradient;
 use sdftrack_core::rng::SplitMix64;
 
 /// The seed of the training shapes' stream.
@@ -102,32 +105,17 @@ impl RBox {
     }
 }
 
-/// One vehicle of the family, in metres. Its object frame has the origin at the centre of its
-/// tight bounding box and +x along the heading; the tyres touch the ground at `z = -height / 2`.
+/// One vehicle of the family, in metres, in the object frame of its [`Chassis`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Vehicle {
     /// The class.
     pub class: VehicleClass,
-    /// Tight bounding-box length (m, along +x).
-    pub length: f32,
-    /// Tight bounding-box width (m, along +y).
-    pub width: f32,
-    /// Tight bounding-box height (m, along +z).
-    pub height: f32,
     /// The stream seed it was generated from.
     pub seed: u64,
     /// Its index in that stream.
     pub index: u32,
-    /// Tyre radius (m).
-    pub wheel_radius: f32,
-    /// Tyre width (m).
-    pub wheel_width: f32,
-    /// Axle positions along x in the object frame (front, rear).
-    pub axles: [f32; 2],
-    /// Ground clearance of the body (m).
-    pub ground_clearance: f32,
-    /// Height of the belt line, the top of the lower body, above the ground (m).
-    pub belt_height: f32,
+    /// Its tight box, body heights and wheels.
+    pub chassis: Chassis,
     /// Whether it carries a roof box.
     pub roof_box: bool,
     body: Prism,
@@ -137,11 +125,6 @@ pub struct Vehicle {
     extra: Option<RBox>,
     roof: Option<RBox>,
     bed: Option<RBox>,
-    arch_radius: f32,
-    arch_y: (f32, f32),
-    wheel_y: f32,
-    tyre_edge: f32,
-    dish: (f32, f32),
 }
 
 /// Mixes a stream seed and an index into the seed of one shape's generator.
@@ -152,27 +135,11 @@ fn shape_seed(seed: u64, index: u32) -> u64 {
     s.next_u64()
 }
 
-fn range(rng: &mut SplitMix64, r: (f32, f32)) -> f32 {
-    rng.uniform(r.0, r.1)
-}
-
-fn pick_class(rng: &mut SplitMix64) -> VehicleClass {
-    let u = rng.next_f32();
-    let mut acc = 0.0;
-    for c in VehicleClass::ALL {
-        acc += c.weight();
-        if u < acc {
-            return c;
-        }
-    }
-    VehicleClass::Sedan
-}
-
 impl Vehicle {
     /// Shape `index` of the stream `seed` (deterministic: same arguments, same vehicle).
     pub fn generate(seed: u64, index: u32) -> Vehicle {
         let mut rng = SplitMix64::new(shape_seed(seed, index));
-        let class = pick_class(&mut rng);
+        let class = pick_weighted(&mut rng, &VehicleClass::ALL, VehicleClass::weight);
         Self::build(class, seed, index, &mut rng)
     }
 
@@ -188,9 +155,9 @@ impl Vehicle {
 
     fn build(class: VehicleClass, seed: u64, index: u32, rng: &mut SplitMix64) -> Vehicle {
         let s: ClassSpec = class.spec();
-        let l = range(rng, s.length);
-        let w = range(rng, s.width);
-        let h = range(rng, s.height);
+        let l = draw(rng, s.length);
+        let w = draw(rng, s.width);
+        let h = draw(rng, s.height);
         let (hl, hw) = (0.5 * l, 0.5 * w);
 
         // Roof box first: it takes its height off the cabin.
@@ -202,9 +169,9 @@ impl Vehicle {
         };
         let roof_z = h - roof_box_h + if roof_box { 0.02 } else { 0.0 };
 
-        let mut wheel_r = range(rng, s.wheel_radius);
-        let clearance = range(rng, s.clearance);
-        let belt = (range(rng, s.belt) * roof_z)
+        let mut wheel_r = draw(rng, s.wheel_radius);
+        let clearance = draw(rng, s.clearance);
+        let belt = (draw(rng, s.belt) * roof_z)
             .max(2.0 * wheel_r + 0.1)
             .min(roof_z - 0.35);
         wheel_r = wheel_r.min(0.5 * (belt - 0.1));
@@ -212,8 +179,8 @@ impl Vehicle {
         // Body profile (x, z), counter-clockwise.
         let prot = rng.uniform(0.02, 0.05);
         let (xf, xr) = (hl - prot, -hl + prot);
-        let nose_run = range(rng, s.nose) * l;
-        let tail_run = range(rng, s.tail) * l;
+        let nose_run = draw(rng, s.nose) * l;
+        let tail_run = draw(rng, s.tail) * l;
         let span = belt - clearance;
         let nose_drop = rng.uniform(0.12, 0.25) * span;
         let tail_drop = rng.uniform(0.05, 0.20) * span;
@@ -301,61 +268,64 @@ impl Vehicle {
         });
 
         // Wheels: axles well inside the overhangs so the arches never reach the bumper ends.
-        let oh_f = (range(rng, s.overhang) * l).max(wheel_r + arch_gap + 0.15);
-        let oh_r = (1.1 * range(rng, s.overhang) * l).max(wheel_r + arch_gap + 0.15);
+        let oh_f = (draw(rng, s.overhang) * l).max(wheel_r + arch_gap + 0.15);
+        let oh_r = (1.1 * draw(rng, s.overhang) * l).max(wheel_r + arch_gap + 0.15);
         let axles = [hl - oh_f, -hl + oh_r];
         let wheel_width = rng.uniform(0.19, 0.28) * (w / 1.9);
         let inset = rng.uniform(0.0, 0.03);
         let wheel_y = hw - inset - 0.5 * wheel_width;
         let arch_inner = wheel_y - 0.5 * wheel_width - 0.05;
         let arch_outer = hw + 0.3;
-        let dish = (wheel_r * rng.uniform(0.55, 0.7), rng.uniform(0.015, 0.04));
+        let hub = (wheel_r * rng.uniform(0.55, 0.7), rng.uniform(0.015, 0.04));
+        let cabin_blend = rng.uniform(0.04, 0.08);
+        let wheels = Wheels {
+            radius: wheel_r,
+            width: wheel_width,
+            axles,
+            tyre_y: wheel_y,
+            tyre_edge: rng.uniform(0.03, 0.06),
+            hub,
+            arch_radius: wheel_r + arch_gap,
+            arch_y: Wheels::arch_span(arch_inner, arch_outer),
+        };
 
         Vehicle {
             class,
-            length: l,
-            width: w,
-            height: h,
             seed,
             index,
-            wheel_radius: wheel_r,
-            wheel_width,
-            axles,
-            ground_clearance: clearance,
-            belt_height: belt,
+            chassis: Chassis {
+                length: l,
+                width: w,
+                height: h,
+                ground_clearance: clearance,
+                belt_height: belt,
+                wheels,
+            },
             roof_box,
             body,
             cabin,
-            cabin_blend: rng.uniform(0.04, 0.08),
+            cabin_blend,
             bumpers,
             extra,
             roof,
             bed,
-            arch_radius: wheel_r + arch_gap,
-            arch_y: (
-                0.5 * (arch_inner + arch_outer),
-                0.5 * (arch_outer - arch_inner),
-            ),
-            wheel_y,
-            tyre_edge: rng.uniform(0.03, 0.06),
-            dish,
         }
     }
 
     /// The tight bounding box `(length, width, height)` (m).
     pub fn size(&self) -> (f32, f32, f32) {
-        (self.length, self.width, self.height)
+        self.chassis.size()
     }
 
     /// Object-to-model scale `0.88 / max(l, w, h)` (`sdftrack_core::geometry::model_scale`).
     pub fn model_scale(&self) -> f32 {
-        sdftrack_core::geometry::model_scale(self.length, self.width, self.height)
+        self.chassis.model_scale()
     }
 
     /// Signed distance (m) at `p` in the object frame (m): negative inside.
     pub fn sdf(&self, p: [f32; 3]) -> f32 {
-        // Ground frame, mirrored: every part is symmetric about the x-z plane.
-        let g = [p[0], p[1].abs(), p[2] + 0.5 * self.height];
+        // Every part is symmetric about the x-z plane.
+        let g = self.chassis.ground_frame(p);
         let mut d = smooth_min(self.body.sdf(g), self.cabin.sdf(g), self.cabin_blend);
         for b in &self.bumpers {
             d = smooth_min(d, b.sdf(g), 0.03);
@@ -369,52 +339,15 @@ impl Vehicle {
         if let Some(b) = &self.bed {
             d = d.max(-b.sdf(g));
         }
-        let r = self.wheel_radius;
-        for &ax in &self.axles {
-            let arch = rounded_cylinder_y(
-                g,
-                [ax, self.arch_y.0, r],
-                self.arch_radius,
-                self.arch_y.1,
-                0.0,
-            );
-            d = d.max(-arch);
-        }
-        for &ax in &self.axles {
-            let half = 0.5 * self.wheel_width;
-            let mut tyre = rounded_cylinder_y(g, [ax, self.wheel_y, r], r, half, self.tyre_edge);
-            // Dished hub on the outer face.
-            let dish = rounded_cylinder_y(
-                g,
-                [ax, self.wheel_y + half, r],
-                self.dish.0,
-                self.dish.1,
-                0.0,
-            );
-            tyre = tyre.max(-dish);
-            d = d.min(tyre);
-        }
-        let clip = rounded_box(
-            p,
-            [0.0, 0.0, 0.0],
-            [0.5 * self.length, 0.5 * self.width, 0.5 * self.height],
-            0.0,
-        );
+        let c = &self.chassis;
+        let d = c.wheels.add_to(d, g, rounded_cylinder_y);
+        let clip = rounded_box(p, [0.0, 0.0, 0.0], c.half_extents(), 0.0);
         d.max(clip)
     }
 
     /// Gradient of [`sdf`](Self::sdf) at `p` by central differences (step 0.5 mm).
     pub fn gradient(&self, p: [f32; 3]) -> [f32; 3] {
-        const H: f32 = 5e-4;
-        let mut g = [0.0f32; 3];
-        for (k, gk) in g.iter_mut().enumerate() {
-            let mut a = p;
-            let mut b = p;
-            a[k] += H;
-            b[k] -= H;
-            *gk = (self.sdf(a) - self.sdf(b)) / (2.0 * H);
-        }
-        g
+        central_gradient(|q| self.sdf(q), p)
     }
 
     /// Signed distance in the model frame: `sdf(p_m / s) * s` with `s` the model scale.

@@ -28,10 +28,13 @@
 //!
 //! Object frame as the family's: origin at the centre of the tight bounding box, +x forward,
 //! z up, metres. One stream, [`OUTSIDE_SEED`].
+//!
+//! What it takes from the family is what is not shape: the [`Chassis`](crate::family::Chassis)
+//! description (the tight box, the body heights, the wheel layout, built here from this
+//! module's own cylinders), the parameter draws and the surface sampler.
 
 mod body;
 mod geom;
-mod sampling;
 mod vehicle;
 
 pub use body::BodyType;

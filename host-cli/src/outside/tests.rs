@@ -45,7 +45,10 @@ fn sizes_in_range_and_all_body_types() {
         assert!((1.6..=2.1).contains(&w), "{t} width {w}");
         assert!((1.3..=2.1).contains(&h), "{t} height {h}");
         assert!((v.model_scale() - 0.88 / l.max(w).max(h)).abs() < 1e-6);
-        assert!(v.axles[0] > v.axles[1] && v.ground_clearance < v.belt_height);
+        assert!(
+            v.chassis.wheels.axles[0] > v.chassis.wheels.axles[1]
+                && v.chassis.ground_clearance < v.chassis.belt_height
+        );
         seen.insert(v.body);
     }
     assert_eq!(seen.len(), BodyType::ALL.len(), "body types {seen:?}");
@@ -60,7 +63,7 @@ fn signs_inside_and_outside() {
         let t = v.body_type();
         let floor = -0.5 * h;
         // Deep in the lower body: mid-length, halfway between the floor and the belt.
-        let z_mid = floor + 0.5 * (v.ground_clearance + v.belt_height);
+        let z_mid = floor + 0.5 * (v.chassis.ground_clearance + v.chassis.belt_height);
         for p in [
             [0.0, 0.0, z_mid],
             [0.0, 0.3 * w, z_mid],
@@ -75,13 +78,17 @@ fn signs_inside_and_outside() {
         }
         // Tyres are solid: the tread just above the ground, between the faces (the outer face
         // is 0 to 4 cm in from the side).
-        for &ax in &v.axles {
-            let p = [ax, 0.5 * w - 0.04 - 0.3 * v.wheel_width, floor + 0.05];
+        for &ax in &v.chassis.wheels.axles {
+            let p = [
+                ax,
+                0.5 * w - 0.04 - 0.3 * v.chassis.wheels.width,
+                floor + 0.05,
+            ];
             assert!(v.sdf(p) < 0.0, "{t} tyre at {p:?}");
         }
         // Free space under the body between the axles, and far away.
         assert!(
-            v.sdf([0.0, 0.0, floor + 0.5 * v.ground_clearance]) > 0.0,
+            v.sdf([0.0, 0.0, floor + 0.5 * v.chassis.ground_clearance]) > 0.0,
             "{t}"
         );
         for p in [
@@ -142,7 +149,7 @@ fn surface_samples_on_zero_set_in_the_tight_box() {
                 hi[k] = hi[k].max(p[k]);
             }
         }
-        let half = [0.5 * v.length, 0.5 * v.width, 0.5 * v.height];
+        let half = v.chassis.half_extents();
         for k in 0..3 {
             assert!(
                 hi[k] <= half[k] + 1e-3 && lo[k] >= -half[k] - 1e-3,

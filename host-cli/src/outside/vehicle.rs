@@ -2,6 +2,9 @@
 
 use super::body::{BodySpec, BodyType, Rear};
 use super::geom::{aabb, cylinder_y, smooth_max, Polygon};
+use crate::family::draw::{draw, pick_weighted};
+use crate::family::sampling::{central_gradient, surface_points};
+use crate::family::{Chassis, Wheels};
 use sdftrack_core::rng::SplitMix64;
 
 /// The seed of the outside vehicles' stream (never used in training).
@@ -9,34 +12,21 @@ pub const OUTSIDE_SEED: u64 = 0x0075_1DE0_CA25_0001;
 
 /// Straight pieces per fillet arc.
 const FILLET_SEGMENTS: usize = 4;
+/// Newton steps before a surface-sample candidate is given up.
+const NEWTON_STEPS: usize = 10;
 
 /// A vehicle built from a side profile, a front section and a plan (see the module notes), in
-/// metres. Object frame: origin at the centre of the tight bounding box, +x forward, z up; the
-/// tyres touch `z = -height / 2`.
+/// metres, in the object frame of its [`Chassis`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExtrudedVehicle {
     /// The body type.
     pub body: BodyType,
-    /// Tight bounding-box length (m, along +x).
-    pub length: f32,
-    /// Tight bounding-box width (m, along +y).
-    pub width: f32,
-    /// Tight bounding-box height (m, along +z).
-    pub height: f32,
     /// The stream seed it was generated from.
     pub seed: u64,
     /// Its index in that stream.
     pub index: u32,
-    /// Tyre radius (m).
-    pub wheel_radius: f32,
-    /// Tyre width (m).
-    pub wheel_width: f32,
-    /// Axle positions along x in the object frame (front, rear).
-    pub axles: [f32; 2],
-    /// Ground clearance of the body (m).
-    pub ground_clearance: f32,
-    /// Height of the belt line (where the greenhouse starts to narrow) above the ground (m).
-    pub belt_height: f32,
+    /// Its tight box, body heights and wheels.
+    pub chassis: Chassis,
     /// Side profile in (x, z_ground).
     profile: Polygon,
     /// Front section in (y, z_ground), symmetric.
@@ -47,13 +37,6 @@ pub struct ExtrudedVehicle {
     edge_blend: f32,
     /// A pickup's bed cavity (ground frame box lo, hi), in |y|.
     bed: Option<([f32; 3], [f32; 3])>,
-    /// Centre of the tyre across y (|y|), its rim rounding, the rim recess (radius, depth).
-    tyre_y: f32,
-    tyre_edge: f32,
-    recess: (f32, f32),
-    /// Arch radius and its |y| span (centre, half).
-    arch_radius: f32,
-    arch_y: (f32, f32),
 }
 
 /// Mixes a stream seed and an index into the seed of one shape's generator (a different mix
@@ -64,22 +47,6 @@ fn shape_seed(seed: u64, index: u32) -> u64 {
     );
     r.next_u64();
     r.next_u64()
-}
-
-fn pick_body(rng: &mut SplitMix64) -> BodyType {
-    let u = rng.next_f32();
-    let mut acc = 0.0;
-    for b in BodyType::ALL {
-        acc += b.weight();
-        if u < acc {
-            return b;
-        }
-    }
-    BodyType::Sedan
-}
-
-fn draw(rng: &mut SplitMix64, r: (f32, f32)) -> f32 {
-    rng.uniform(r.0, r.1)
 }
 
 /// Points along a curved face from `a` to `b` (each `[t, v]`: `t` along the face, `v` the
@@ -129,7 +96,7 @@ impl ExtrudedVehicle {
     /// Shape `index` of the stream `seed` (deterministic: same arguments, same vehicle).
     pub fn generate(seed: u64, index: u32) -> Self {
         let mut rng = SplitMix64::new(shape_seed(seed, index));
-        let body = pick_body(&mut rng);
+        let body = pick_weighted(&mut rng, &BodyType::ALL, BodyType::weight);
         Self::build(body, seed, index, &mut rng)
     }
 
@@ -313,29 +280,35 @@ impl ExtrudedVehicle {
         let arch_in = tyre_y - 0.5 * wheel_width - 0.04;
         let arch_out = hw + 0.5;
         let recess = (wheel_r * rng.uniform(0.60, 0.72), rng.uniform(0.015, 0.035));
+        let edge_blend = rng.uniform(0.06, 0.12);
+        let wheels = Wheels {
+            radius: wheel_r,
+            width: wheel_width,
+            axles: [x_front_axle, x_rear_axle],
+            tyre_y,
+            tyre_edge: rng.uniform(0.03, 0.05),
+            hub: recess,
+            arch_radius: wheel_r + gap,
+            arch_y: Wheels::arch_span(arch_in, arch_out),
+        };
 
         ExtrudedVehicle {
             body,
-            length: l,
-            width: w,
-            height: h,
             seed,
             index,
-            wheel_radius: wheel_r,
-            wheel_width,
-            axles: [x_front_axle, x_rear_axle],
-            ground_clearance: c,
-            belt_height: belt,
+            chassis: Chassis {
+                length: l,
+                width: w,
+                height: h,
+                ground_clearance: c,
+                belt_height: belt,
+                wheels,
+            },
             profile,
             section,
             plan,
-            edge_blend: rng.uniform(0.06, 0.12),
+            edge_blend,
             bed,
-            tyre_y,
-            tyre_edge: rng.uniform(0.03, 0.05),
-            recess,
-            arch_radius: wheel_r + gap,
-            arch_y: (0.5 * (arch_in + arch_out), 0.5 * (arch_out - arch_in)),
         }
     }
 
@@ -346,19 +319,19 @@ impl ExtrudedVehicle {
 
     /// The tight bounding box `(length, width, height)` (m).
     pub fn size(&self) -> (f32, f32, f32) {
-        (self.length, self.width, self.height)
+        self.chassis.size()
     }
 
     /// Object-to-model scale `0.88 / max(l, w, h)` (`sdftrack_core::geometry::model_scale`).
     pub fn model_scale(&self) -> f32 {
-        sdftrack_core::geometry::model_scale(self.length, self.width, self.height)
+        self.chassis.model_scale()
     }
 
     /// Signed distance (m) at `p` in the object frame (m), negative inside: a lower bound of
     /// the true distance, exact inside the body and on its faces (see the module notes).
     pub fn sdf(&self, p: [f32; 3]) -> f32 {
-        // Ground frame, mirrored: the vehicle is symmetric about the x-z plane.
-        let g = [p[0], p[1].abs(), p[2] + 0.5 * self.height];
+        // The vehicle is symmetric about the x-z plane.
+        let g = self.chassis.ground_frame(p);
         let side = self.profile.sdf([g[0], g[2]]);
         let front = self.section.sdf([g[1], g[2]]);
         let top = self.plan.sdf([g[0], g[1]]);
@@ -366,43 +339,21 @@ impl ExtrudedVehicle {
         if let Some((lo, hi)) = self.bed {
             d = d.max(-aabb(g, lo, hi));
         }
-        let r = self.wheel_radius;
-        for &ax in &self.axles {
-            let arch = cylinder_y(
-                g,
-                [ax, self.arch_y.0, r],
-                self.arch_radius,
-                self.arch_y.1,
-                0.0,
-            );
-            d = d.max(-arch);
-        }
-        let half = 0.5 * self.wheel_width;
-        for &ax in &self.axles {
-            let tyre = cylinder_y(g, [ax, self.tyre_y, r], r, half, self.tyre_edge);
-            let recess = cylinder_y(
-                g,
-                [ax, self.tyre_y + half, r],
-                self.recess.0,
-                self.recess.1,
-                0.0,
-            );
-            d = d.min(tyre.max(-recess));
-        }
-        d
+        self.chassis.wheels.add_to(d, g, cylinder_y)
     }
 
     /// Gradient of [`sdf`](Self::sdf) at `p` by central differences (step 0.5 mm).
     pub fn gradient(&self, p: [f32; 3]) -> [f32; 3] {
-        const H: f32 = 5e-4;
-        let mut g = [0.0f32; 3];
-        for (k, gk) in g.iter_mut().enumerate() {
-            let (mut a, mut b) = (p, p);
-            a[k] += H;
-            b[k] -= H;
-            *gk = (self.sdf(a) - self.sdf(b)) / (2.0 * H);
-        }
-        g
+        central_gradient(|q| self.sdf(q), p)
+    }
+
+    /// `n` points on the surface (object frame, m), roughly uniform over its area: the family's
+    /// sampler ([`crate::family`]), with up to 10 Newton steps a candidate. Where the field is
+    /// exact the samples are uniform over the area; in the rounded edges' blends (|grad| < 1)
+    /// the band around the zero set is slightly thicker and those edges slightly over-sampled.
+    /// Deterministic for a given `rng` state; fewer than `n` only for a broken shape.
+    pub fn sample_surface(&self, n: usize, rng: &mut SplitMix64) -> Vec<[f32; 3]> {
+        surface_points(|p| self.sdf(p), self.size(), NEWTON_STEPS, n, rng)
     }
 
     /// Signed distance in the model frame: `sdf(p_m / s) * s` with `s` the model scale.

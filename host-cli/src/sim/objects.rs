@@ -59,8 +59,8 @@ impl Shape {
     /// Half-extents of the local bounding box (centred at the local origin).
     pub fn half_extents(&self) -> [f32; 3] {
         match self {
-            Shape::Vehicle(v) => [0.5 * v.length, 0.5 * v.width, 0.5 * v.height],
-            Shape::Extruded(v) => [0.5 * v.length, 0.5 * v.width, 0.5 * v.height],
+            Shape::Vehicle(v) => v.chassis.half_extents(),
+            Shape::Extruded(v) => v.chassis.half_extents(),
             Shape::Pole { radius, height } => [*radius, *radius, 0.5 * height],
             Shape::Wall { half } => *half,
             Shape::Bush { radius, waves } => {

@@ -237,7 +237,8 @@ impl Scene {
                 let v = Vehicle::training(train_index(rng));
                 let speed = rng.uniform(4.0, 12.0);
                 // Late enough that it is clear of the sight line during the first frames.
-                let earliest = first_frames + (v.length + self.target.size().0 + 2.0) / speed;
+                let earliest =
+                    first_frames + (v.chassis.length + self.target.size().0 + 2.0) / speed;
                 let latest = 0.85 * dur;
                 if earliest < latest {
                     let t_occ = rng.uniform(earliest, latest);
@@ -293,7 +294,7 @@ impl Scene {
                 let lat = side * rng.uniform(5.5, 6.5);
                 let (x, y, yaw) = self.path.at_arc(s, lat);
                 let flip = if rng.next_f32() < 0.3 { PI } else { 0.0 };
-                let z = 0.5 * v.height;
+                let z = 0.5 * v.chassis.height;
                 candidates.push(Clutter {
                     shape: Arc::new(Shape::Vehicle(v)),
                     motion: Motion::Fixed(Pose::new(x, y, z, yaw + flip)),

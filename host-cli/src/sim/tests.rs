@@ -136,7 +136,7 @@ fn mini_suite_tracklets() {
         let v = crate::family::Vehicle::heldout(s.target_shape);
         assert_eq!(
             (t.boxes[0][0].bbox.l, t.boxes[0][0].bbox.w),
-            (v.length, v.width)
+            (v.chassis.length, v.chassis.width)
         );
         assert!((sim.distances[0] - s.distance).abs() < 0.25 * s.distance + 1.0);
     }
@@ -340,7 +340,7 @@ fn outside_target_simulates_on_the_extruded_surface() {
     assert_eq!(m["shape_source"], "outside");
     assert_eq!(m["class"], v.body_type());
     assert_eq!(m["shape_seed"], crate::outside::OUTSIDE_SEED.to_string());
-    assert_eq!(m["length"], format!("{:.4}", v.length));
+    assert_eq!(m["length"], format!("{:.4}", v.chassis.length));
     // The family default is unchanged and says so.
     let fam = simulate_frames(&spec(12.0, EgoMode::Follow, Maneuver::Turn, 12), 1);
     let fm = &fam.tracklet.metadata[SIM_METADATA];

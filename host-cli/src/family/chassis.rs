@@ -1,0 +1,105 @@
+//! What every generated vehicle, the family's and the outside ones ([`crate::outside`]), is
+//! described by besides its body: the tight box, the heights of the body line and the wheels
+//! (two axles, a tyre at each end, each in an arch carved from the body; each source builds
+//! them from its own cylinder primitive).
+
+/// The tight box, body heights and wheels of a generated vehicle, in metres. Its object frame
+/// has the origin at the centre of the tight box, +x forward and z up; the tyres touch the
+/// ground at `z = -height / 2`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Chassis {
+    /// Tight bounding-box length (m, along +x).
+    pub length: f32,
+    /// Tight bounding-box width (m, along +y).
+    pub width: f32,
+    /// Tight bounding-box height (m, along +z).
+    pub height: f32,
+    /// Ground clearance of the body (m).
+    pub ground_clearance: f32,
+    /// Height of the belt line above the ground (m): the top of the family's lower body, where
+    /// an outside vehicle's greenhouse starts to narrow.
+    pub belt_height: f32,
+    /// The wheels and their arches.
+    pub wheels: Wheels,
+}
+
+impl Chassis {
+    /// The tight bounding box `(length, width, height)` (m).
+    pub fn size(&self) -> (f32, f32, f32) {
+        (self.length, self.width, self.height)
+    }
+
+    /// Half the tight box: `[length, width, height] / 2` (m).
+    pub fn half_extents(&self) -> [f32; 3] {
+        [0.5 * self.length, 0.5 * self.width, 0.5 * self.height]
+    }
+
+    /// Object-to-model scale `0.88 / max(l, w, h)` (`sdftrack_core::geometry::model_scale`).
+    pub fn model_scale(&self) -> f32 {
+        sdftrack_core::geometry::model_scale(self.length, self.width, self.height)
+    }
+
+    /// The object-frame point `p` in the ground frame (x forward, z up from the ground),
+    /// mirrored to `|y|`: both sources build symmetric vehicles.
+    pub(crate) fn ground_frame(&self, p: [f32; 3]) -> [f32; 3] {
+        [p[0], p[1].abs(), p[2] + 0.5 * self.height]
+    }
+}
+
+/// Four wheels on two axles, mirrored about the x-z plane, in a vehicle's ground frame (x
+/// forward, z up from the ground; `y` here is `|y|`). The tyres touch the ground.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Wheels {
+    /// Tyre radius (m).
+    pub radius: f32,
+    /// Tyre width (m).
+    pub width: f32,
+    /// Axle positions along x in the object frame (front, rear).
+    pub axles: [f32; 2],
+    /// Centre of the tyre across `|y|` (m).
+    pub(crate) tyre_y: f32,
+    /// Rounding of the tyre's rims (m).
+    pub(crate) tyre_edge: f32,
+    /// The hub recess in the tyre's outer face: radius and depth (m).
+    pub(crate) hub: (f32, f32),
+    /// Radius of the arches (m).
+    pub(crate) arch_radius: f32,
+    /// The arches' span across `|y|`: centre and half-width (m).
+    pub(crate) arch_y: (f32, f32),
+}
+
+impl Wheels {
+    /// The arches' span across `|y|` (centre, half-width) from its inner and outer ends.
+    pub(crate) fn arch_span(inner: f32, outer: f32) -> (f32, f32) {
+        (0.5 * (inner + outer), 0.5 * (outer - inner))
+    }
+
+    /// The field `d` (at the ground-frame point `g`, mirrored to `|y|`) with the arches carved
+    /// out of it and the tyres joined to it; `cylinder(p, centre, radius, half_y, rim_edge)` is
+    /// the exact signed distance of a cylinder along y.
+    pub(crate) fn add_to(
+        &self,
+        mut d: f32,
+        g: [f32; 3],
+        cylinder: impl Fn([f32; 3], [f32; 3], f32, f32, f32) -> f32,
+    ) -> f32 {
+        let r = self.radius;
+        for &ax in &self.axles {
+            let arch = cylinder(
+                g,
+                [ax, self.arch_y.0, r],
+                self.arch_radius,
+                self.arch_y.1,
+                0.0,
+            );
+            d = d.max(-arch);
+        }
+        let half = 0.5 * self.width;
+        for &ax in &self.axles {
+            let tyre = cylinder(g, [ax, self.tyre_y, r], r, half, self.tyre_edge);
+            let hub = cylinder(g, [ax, self.tyre_y + half, r], self.hub.0, self.hub.1, 0.0);
+            d = d.min(tyre.max(-hub));
+        }
+        d
+    }
+}
