@@ -2,7 +2,7 @@
 
 use super::lidar::LidarConfig;
 use super::suite::{simulate_frames, simulate_full, split_by_points, suite};
-use super::suite::{SuiteKind, DIFFICULTY_FRAMES, SIM_METADATA};
+use super::suite::{Difficulty, SimTracklet, SuiteKind, DIFFICULTY_FRAMES, SIM_METADATA};
 use crate::log::{write_tracklet_file_with, Compression, LogError};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -74,6 +74,34 @@ pub struct SuiteEntry {
     pub ego: String,
 }
 
+impl SuiteEntry {
+    /// The entry of `sim`, written as `file`, once its difficulty is set (its class comes
+    /// from the log's simulator metadata).
+    pub fn new(file: String, sim: &SimTracklet) -> SuiteEntry {
+        let spec = &sim.spec;
+        let class = sim
+            .tracklet
+            .metadata
+            .get(SIM_METADATA)
+            .and_then(|m| m.get("class"))
+            .cloned()
+            .unwrap_or_default();
+        SuiteEntry {
+            file,
+            difficulty: sim.difficulty.map_or("", Difficulty::name).to_string(),
+            mean_points_first10: sim.mean_points_first10(),
+            mean_points: sim.mean_points(),
+            mean_distance: sim.mean_distance(),
+            frames: sim.target_points.len(),
+            class,
+            shape_index: spec.target_shape,
+            shape_source: spec.target_source.name().to_string(),
+            maneuver: spec.maneuver.name().to_string(),
+            ego: spec.ego.name().to_string(),
+        }
+    }
+}
+
 /// `suite.json`: what [`run_simulate`] wrote.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SuiteIndex {
@@ -92,6 +120,18 @@ pub struct SuiteIndex {
 /// File name of tracklet `i`.
 pub fn tracklet_file_name(i: usize) -> String {
     format!("t{i:03}.mcap")
+}
+
+/// Removes what a failed suite run wrote into `dir`: tracklets `0..count`, `suite.json`, and
+/// the folder itself if the run `created` it (and it is empty now).
+pub(crate) fn remove_suite(dir: &Path, count: usize, created: bool) {
+    for i in 0..count {
+        let _ = std::fs::remove_file(dir.join(tracklet_file_name(i)));
+    }
+    let _ = std::fs::remove_file(dir.join("suite.json"));
+    if created {
+        let _ = std::fs::remove_dir(dir);
+    }
 }
 
 /// A suite folder must be new or empty: writing into a used one would overwrite some files
@@ -159,12 +199,7 @@ pub fn run_simulate(
         .map(|(spec, &d)| {
             let mut sim = simulate_full(spec);
             // The split of the whole suite, from the first pass.
-            sim.difficulty = Some(d);
-            sim.tracklet
-                .metadata
-                .entry(SIM_METADATA.to_string())
-                .or_default()
-                .insert("difficulty".to_string(), d.name().to_string());
+            sim.set_difficulty(d);
             let file = tracklet_file_name(spec.index);
             let path = out_dir.join(&file);
             let res = write_tracklet_file_with(&path, &sim.tracklet, options.compression)
@@ -172,38 +207,11 @@ pub fn run_simulate(
             let n = done.fetch_add(1, Ordering::SeqCst) + 1;
             progress(n, total);
             res.map_err(|e| (path, e))?;
-            let class = sim
-                .tracklet
-                .metadata
-                .get(SIM_METADATA)
-                .and_then(|m| m.get("class"))
-                .cloned()
-                .unwrap_or_default();
-            Ok(SuiteEntry {
-                file,
-                difficulty: d.name().to_string(),
-                mean_points_first10: sim.mean_points_first10(),
-                mean_points: sim.mean_points(),
-                mean_distance: sim.mean_distance(),
-                frames: sim.target_points.len(),
-                class,
-                shape_index: spec.target_shape,
-                shape_source: spec.target_source.name().to_string(),
-                maneuver: spec.maneuver.name().to_string(),
-                ego: spec.ego.name().to_string(),
-            })
+            Ok(SuiteEntry::new(file, &sim))
         })
         .collect();
 
-    let cleanup = |dir: &Path| {
-        for i in 0..total {
-            let _ = std::fs::remove_file(dir.join(tracklet_file_name(i)));
-        }
-        let _ = std::fs::remove_file(dir.join("suite.json"));
-        if created_dir {
-            let _ = std::fs::remove_dir(dir);
-        }
-    };
+    let cleanup = |dir: &Path| remove_suite(dir, total, created_dir);
     let mut entries = Vec::with_capacity(total);
     for r in written {
         match r {

@@ -13,12 +13,12 @@ use super::background::{
 };
 use super::lidar::{BeamPattern, LidarConfig};
 use super::objects::{footprint, Placed, Shape};
-use super::output::{tracklet_file_name, SuiteEntry, SuiteIndex};
+use super::output::{remove_suite, tracklet_file_name, SuiteEntry, SuiteIndex};
 use super::raycast::{target_sector, ScanReturns};
 use super::suite::TargetSource;
 use super::suite::{
-    split_by_points, EgoMode, SimTracklet, TrackletSpec, DIFFICULTY_FRAMES, SIM_METADATA,
-    TARGET_ID, TRUE_SURFACE_POINTS,
+    split_by_points, tracklet_metadata, EgoMode, SimTracklet, TrackletSpec, DIFFICULTY_FRAMES,
+    SIM_METADATA, TARGET_ID, TRUE_SURFACE_POINTS,
 };
 use super::target::TargetVehicle;
 use super::trajectory::{Maneuver, Path};
@@ -529,6 +529,7 @@ pub fn simulate_real_frames(spec: &RealSpec, frames: usize) -> Result<SimTrackle
     Ok(sim)
 }
 
+/// [`tracklet_metadata`] with the background's own and the placement's.
 fn metadata(
     sim: &SimTracklet,
     spec: &RealSpec,
@@ -536,7 +537,7 @@ fn metadata(
     tries: usize,
 ) -> BTreeMap<String, String> {
     let h = spec.target.half_extents();
-    let mut m = BTreeMap::new();
+    let mut m = tracklet_metadata(sim);
     let mut put = |k: &str, v: String| {
         m.insert(k.to_string(), v);
     };
@@ -549,43 +550,14 @@ fn metadata(
     put("placement_tries", tries.to_string());
     put("sensor", spec.sensor.clone());
     put("beams", spec.elevations.len().to_string());
-    put("seed", spec.seed.to_string());
-    put("index", spec.index.to_string());
     match spec.target.as_ref() {
         Shape::Vehicle(v) => put("class", v.class.name().to_string()),
         Shape::Extruded(v) => put("class", v.body_type().to_string()),
         _ => {}
     }
-    put("shape_source", spec.target_source.name().to_string());
-    put(
-        "shape_seed",
-        super::target::source_seed(spec.target_source).to_string(),
-    );
     put("length", format!("{:.4}", 2.0 * h[0]));
     put("width", format!("{:.4}", 2.0 * h[1]));
     put("height", format!("{:.4}", 2.0 * h[2]));
-    put("shape_index", spec.shape_index.to_string());
-    put("frames", sim.target_points.len().to_string());
-    put("ego", EgoMode::Static.name().to_string());
-    put("maneuver", spec.maneuver.name().to_string());
-    put("h_res_deg", spec.lidar.h_res_deg.to_string());
-    put("rate_hz", spec.lidar.rate_hz.to_string());
-    put("range_noise", spec.lidar.range_noise.to_string());
-    put("dropout", spec.lidar.dropout.to_string());
-    put("distance_nominal", format!("{:.3}", spec.distance));
-    put("distance_mean", format!("{:.3}", sim.mean_distance()));
-    put(
-        "mean_points_first10",
-        format!("{:.2}", sim.mean_points_first10()),
-    );
-    put(
-        "target_points",
-        sim.target_points
-            .iter()
-            .map(|n| n.to_string())
-            .collect::<Vec<_>>()
-            .join(","),
-    );
     m
 }
 
@@ -749,15 +721,7 @@ pub fn run_simulate_real(
         message: e.to_string(),
     })?;
     let total = specs.len();
-    let cleanup = |dir: &FsPath| {
-        for i in 0..total {
-            let _ = std::fs::remove_file(dir.join(tracklet_file_name(i)));
-        }
-        let _ = std::fs::remove_file(dir.join("suite.json"));
-        if created_dir {
-            let _ = std::fs::remove_dir(dir);
-        }
-    };
+    let cleanup = |dir: &FsPath| remove_suite(dir, total, created_dir);
     let prefix: Result<Vec<f32>, RealError> = specs
         .par_iter()
         .map(|s| simulate_real_frames(s, DIFFICULTY_FRAMES).map(|t| t.mean_points_first10()))
@@ -776,32 +740,13 @@ pub fn run_simulate_real(
         .zip(difficulty.par_iter())
         .map(|(spec, &d)| {
             let mut sim = simulate_real(spec)?;
-            sim.difficulty = Some(d);
-            let meta = sim
-                .tracklet
-                .metadata
-                .entry(SIM_METADATA.to_string())
-                .or_default();
-            meta.insert("difficulty".to_string(), d.name().to_string());
-            let class = meta.get("class").cloned().unwrap_or_default();
+            sim.set_difficulty(d);
             let file = tracklet_file_name(spec.index);
             let res = write_tracklet_file_with(out_dir.join(&file), &sim.tracklet, compression)
                 .map_err(RealError::Log);
             progress(done.fetch_add(1, Ordering::SeqCst) + 1, total);
             res?;
-            Ok(SuiteEntry {
-                file,
-                difficulty: d.name().to_string(),
-                mean_points_first10: sim.mean_points_first10(),
-                mean_points: sim.mean_points(),
-                mean_distance: sim.mean_distance(),
-                frames: sim.target_points.len(),
-                class,
-                shape_index: spec.shape_index,
-                maneuver: spec.maneuver.name().to_string(),
-                ego: EgoMode::Static.name().to_string(),
-                shape_source: spec.target_source.name().to_string(),
-            })
+            Ok(SuiteEntry::new(file, &sim))
         })
         .collect();
     let mut entries = Vec::with_capacity(total);

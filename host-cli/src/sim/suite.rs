@@ -168,6 +168,19 @@ impl SimTracklet {
         }
         self.distances.iter().sum::<f32>() / self.distances.len() as f32
     }
+
+    /// Sets its difficulty to `d`, also as `difficulty` in the log's simulator metadata, and
+    /// returns that metadata.
+    pub fn set_difficulty(&mut self, d: Difficulty) -> &mut BTreeMap<String, String> {
+        self.difficulty = Some(d);
+        let meta = self
+            .tracklet
+            .metadata
+            .entry(SIM_METADATA.to_string())
+            .or_default();
+        meta.insert("difficulty".to_string(), d.name().to_string());
+        meta
+    }
 }
 
 fn mean_first(v: &[usize], n: usize) -> f32 {
@@ -336,43 +349,28 @@ pub fn simulate_frames(spec: &TrackletSpec, frames: usize) -> SimTracklet {
     sim
 }
 
-fn metadata(sim: &SimTracklet, scene: &Scene) -> BTreeMap<String, String> {
+/// The simulator metadata of every tracklet, synthetic or composited into a real scan: its
+/// spec, the target's stream, the LiDAR's settings and the target's distances and points.
+pub(crate) fn tracklet_metadata(sim: &SimTracklet) -> BTreeMap<String, String> {
     let spec = &sim.spec;
-    let v = &scene.target;
     let mut m = BTreeMap::new();
     let mut put = |k: &str, v: String| {
         m.insert(k.to_string(), v);
     };
     put("seed", spec.seed.to_string());
     put("index", spec.index.to_string());
-    let (length, width, height) = v.size();
-    put("class", v.kind_name().to_string());
-    put("length", format!("{length:.4}"));
-    put("width", format!("{width:.4}"));
-    put("height", format!("{height:.4}"));
     put("shape_index", spec.target_shape.to_string());
     put("shape_seed", source_seed(spec.target_source).to_string());
-    put("shape_source", v.source_name().to_string());
+    put("shape_source", spec.target_source.name().to_string());
     put("frames", sim.target_points.len().to_string());
     put("ego", spec.ego.name().to_string());
     put("maneuver", spec.maneuver.name().to_string());
-    put("clutter_objects", scene.clutter_count().to_string());
-    put("occluders", scene.occluder_count().to_string());
-    put("sensor", spec.lidar.pattern.name().to_string());
     put("h_res_deg", spec.lidar.h_res_deg.to_string());
     put("rate_hz", spec.lidar.rate_hz.to_string());
     put("range_noise", spec.lidar.range_noise.to_string());
     put("dropout", spec.lidar.dropout.to_string());
-    put("max_range", spec.lidar.max_range.to_string());
-    put("mount_height", spec.lidar.mount_height.to_string());
     put("distance_nominal", format!("{:.3}", spec.distance));
-    let (lo, hi) = sim
-        .distances
-        .iter()
-        .fold((f32::MAX, f32::MIN), |a, &d| (a.0.min(d), a.1.max(d)));
-    put("distance_min", format!("{lo:.3}"));
     put("distance_mean", format!("{:.3}", sim.mean_distance()));
-    put("distance_max", format!("{hi:.3}"));
     put(
         "mean_points_first10",
         format!("{:.2}", sim.mean_points_first10()),
@@ -388,6 +386,34 @@ fn metadata(sim: &SimTracklet, scene: &Scene) -> BTreeMap<String, String> {
     m
 }
 
+/// [`tracklet_metadata`] with the synthetic scene's own: the target's class and size, the
+/// other objects, the beam pattern and the range limits.
+fn metadata(sim: &SimTracklet, scene: &Scene) -> BTreeMap<String, String> {
+    let spec = &sim.spec;
+    let v = &scene.target;
+    let mut m = tracklet_metadata(sim);
+    let mut put = |k: &str, v: String| {
+        m.insert(k.to_string(), v);
+    };
+    let (length, width, height) = v.size();
+    put("class", v.kind_name().to_string());
+    put("length", format!("{length:.4}"));
+    put("width", format!("{width:.4}"));
+    put("height", format!("{height:.4}"));
+    put("clutter_objects", scene.clutter_count().to_string());
+    put("occluders", scene.occluder_count().to_string());
+    put("sensor", spec.lidar.pattern.name().to_string());
+    put("max_range", spec.lidar.max_range.to_string());
+    put("mount_height", spec.lidar.mount_height.to_string());
+    let (lo, hi) = sim
+        .distances
+        .iter()
+        .fold((f32::MAX, f32::MIN), |a, &d| (a.0.min(d), a.1.max(d)));
+    put("distance_min", format!("{lo:.3}"));
+    put("distance_max", format!("{hi:.3}"));
+    m
+}
+
 /// The LiDAR_SOT split over a suite: sorted by [`SimTracklet::mean_points_first10`]
 /// (ties by index), the lowest third is hard, the middle third medium, the top third easy.
 /// Also writes `difficulty` into each tracklet's metadata.
@@ -395,12 +421,7 @@ pub fn assign_difficulty(tracklets: &mut [SimTracklet]) {
     let keys: Vec<f32> = tracklets.iter().map(|t| t.mean_points_first10()).collect();
     let classes = split_by_points(&keys);
     for (t, d) in tracklets.iter_mut().zip(classes) {
-        t.difficulty = Some(d);
-        t.tracklet
-            .metadata
-            .entry(SIM_METADATA.to_string())
-            .or_default()
-            .insert("difficulty".to_string(), d.name().to_string());
+        t.set_difficulty(d);
     }
 }
 

@@ -13,11 +13,11 @@
 
 use super::background::load_background;
 use super::lidar::{BeamPattern, LidarConfig};
-use super::output::{tracklet_file_name, SuiteEntry, SuiteIndex};
+use super::output::{remove_suite, tracklet_file_name, SuiteEntry, SuiteIndex};
 use super::real::{real_suite_specs_from, simulate_real_frames, RealBackground, RealSpec};
 use super::suite::{
     simulate_frames, split_by_points, suite, SimTracklet, SuiteKind, TargetSource, TrackletSpec,
-    DIFFICULTY_FRAMES, SIM_METADATA,
+    DIFFICULTY_FRAMES,
 };
 use crate::log::{write_tracklet_file_with, Compression};
 use rayon::prelude::*;
@@ -176,15 +176,7 @@ pub fn run_simulate_v2(
     }
     let created = !out_dir.exists();
     std::fs::create_dir_all(out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
-    let cleanup = || {
-        for i in 0..items.len() {
-            let _ = std::fs::remove_file(out_dir.join(tracklet_file_name(i)));
-        }
-        let _ = std::fs::remove_file(out_dir.join("suite.json"));
-        if created {
-            let _ = std::fs::remove_dir(out_dir);
-        }
-    };
+    let cleanup = || remove_suite(out_dir, items.len(), created);
     let total = items.len();
     let done = AtomicUsize::new(0);
     let run = || -> Result<SuiteIndex, String> {
@@ -202,33 +194,13 @@ pub fn run_simulate_v2(
             .enumerate()
             .map(|(i, (it, &d))| {
                 let mut sim = it.simulate(it.frames())?;
-                sim.difficulty = Some(d);
-                let meta = sim
-                    .tracklet
-                    .metadata
-                    .entry(SIM_METADATA.to_string())
-                    .or_default();
-                meta.insert("difficulty".to_string(), d.name().to_string());
-                meta.insert("suite".to_string(), "v2".to_string());
-                let get = |k: &str| meta.get(k).cloned().unwrap_or_default();
-                let (class, source) = (get("class"), get("shape_source"));
+                sim.set_difficulty(d)
+                    .insert("suite".to_string(), "v2".to_string());
                 let file = tracklet_file_name(i);
                 write_tracklet_file_with(out_dir.join(&file), &sim.tracklet, compression)
                     .map_err(|e| format!("{}: {e}", out_dir.join(&file).display()))?;
                 progress(done.fetch_add(1, Ordering::SeqCst) + 1, total);
-                Ok(SuiteEntry {
-                    file,
-                    difficulty: d.name().to_string(),
-                    mean_points_first10: sim.mean_points_first10(),
-                    mean_points: sim.mean_points(),
-                    mean_distance: sim.mean_distance(),
-                    frames: sim.target_points.len(),
-                    class,
-                    shape_index: sim.spec.target_shape,
-                    maneuver: sim.spec.maneuver.name().to_string(),
-                    ego: sim.spec.ego.name().to_string(),
-                    shape_source: source,
-                })
+                Ok(SuiteEntry::new(file, &sim))
             })
             .collect::<Result<_, String>>()?;
         let index = SuiteIndex {
