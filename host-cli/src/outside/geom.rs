@@ -172,6 +172,19 @@ mod tests {
         ]
     }
 
+    /// An L shape, 2 m by 2 m with the 1 m square notch at (1..2, 1..2), its concave corner
+    /// rounded by `notch_radius`.
+    fn l_shape(notch_radius: f32) -> Vec<([f32; 2], f32)> {
+        vec![
+            ([0.0, 0.0], 0.0),
+            ([2.0, 0.0], 0.0),
+            ([2.0, 1.0], 0.0),
+            ([1.0, 1.0], notch_radius),
+            ([1.0, 2.0], 0.0),
+            ([0.0, 2.0], 0.0),
+        ]
+    }
+
     #[test]
     fn polygon_distances_and_signs() {
         let sq = Polygon::filleted(&square(), 4);
@@ -180,17 +193,7 @@ mod tests {
         assert!((sq.sdf([3.0, 1.0]) - 1.0).abs() < 1e-6);
         assert!((sq.sdf([3.0, 3.0]) - 2f32.sqrt()).abs() < 1e-6);
         // An L shape (non-convex): the notch is outside.
-        let l = Polygon::filleted(
-            &[
-                ([0.0, 0.0], 0.0),
-                ([2.0, 0.0], 0.0),
-                ([2.0, 1.0], 0.0),
-                ([1.0, 1.0], 0.0),
-                ([1.0, 2.0], 0.0),
-                ([0.0, 2.0], 0.0),
-            ],
-            3,
-        );
+        let l = Polygon::filleted(&l_shape(0.0), 3);
         assert!((l.sdf([1.5, 1.5]) - 0.5).abs() < 1e-6);
         assert!((l.sdf([0.5, 1.5]) + 0.5).abs() < 1e-6);
     }
@@ -215,17 +218,7 @@ mod tests {
         let big = Polygon::filleted(&c, 8);
         assert!((big.pts[2][1] - 1.1).abs() < 1e-5, "{:?}", big.pts[2]);
         // A concave corner is filleted too (the arc lies in the notch).
-        let l = Polygon::filleted(
-            &[
-                ([0.0, 0.0], 0.0),
-                ([2.0, 0.0], 0.0),
-                ([2.0, 1.0], 0.0),
-                ([1.0, 1.0], 0.3),
-                ([1.0, 2.0], 0.0),
-                ([0.0, 2.0], 0.0),
-            ],
-            6,
-        );
+        let l = Polygon::filleted(&l_shape(0.3), 6);
         assert!(l.sdf([1.05, 1.05]) < 0.0);
     }
 
