@@ -141,7 +141,10 @@ fn json_file(a: &EvalArgs) -> Option<&Path> {
 /// `output.rs`); creates `--output` when it is not there.
 fn stage_outputs(a: &EvalArgs) -> anyhow::Result<Reports> {
     let mut inputs: Vec<(&str, &Path)> = Vec::new();
-    for (flag, p) in [("--model", a.model.path()), ("--int8-model", a.int8_model.as_deref())] {
+    for (flag, p) in [
+        ("--model", a.model.path()),
+        ("--int8-model", a.int8_model.as_deref()),
+    ] {
         if let Some(p) = p {
             check_input(flag, p)?;
             inputs.push((flag, p));
