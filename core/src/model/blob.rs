@@ -151,6 +151,18 @@ fn u32_at(b: &[u8], at: usize) -> u32 {
 }
 
 impl BlobHeader {
+    /// Errors unless the blob holds a model of latent size `latent` and width `hidden` (and
+    /// the layer count and point size of this format).
+    pub(crate) fn check_dims(&self, latent: usize, hidden: usize) -> Result<(), ModelError> {
+        let expected = (LAYERS as u16, latent as u16, hidden as u16, 3u16);
+        let found = (self.layers, self.latent, self.hidden, self.point_dims);
+        let fits = latent <= usize::from(u16::MAX) && hidden <= usize::from(u16::MAX);
+        if found != expected || !fits {
+            return Err(ModelError::DimsMismatch { expected, found });
+        }
+        Ok(())
+    }
+
     /// Parses and checks the header's magic and version (not the dims).
     pub fn parse(bytes: &[u8]) -> Result<Self, ModelError> {
         if bytes.len() < HEADER_LEN {
@@ -227,20 +239,6 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
     /// Size in bytes of this model's f32 blob.
     pub const BLOB_LEN: usize = HEADER_LEN + 4 * Self::PARAMS + 4;
 
-    fn check_dims(header: &BlobHeader) -> Result<(), ModelError> {
-        let expected = (LAYERS as u16, L as u16, H as u16, 3u16);
-        let found = (
-            header.layers,
-            header.latent,
-            header.hidden,
-            header.point_dims,
-        );
-        if found != expected || L > usize::from(u16::MAX) || H > usize::from(u16::MAX) {
-            return Err(ModelError::DimsMismatch { expected, found });
-        }
-        Ok(())
-    }
-
     /// Visits every parameter slot in blob order.
     fn for_each_param_mut(&mut self, mut f: impl FnMut(&mut f32)) {
         self.w1p.iter_mut().flatten().for_each(&mut f);
@@ -263,7 +261,7 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
         if header.format != FORMAT_F32 {
             return Err(ModelError::UnsupportedFormat(header.format));
         }
-        Self::check_dims(&header)?;
+        header.check_dims(L, H)?;
         let payload = check_frame(bytes, Self::BLOB_LEN)?;
         if let Some(index) = payload.chunks_exact(4).position(|c| !f32_le(c).is_finite()) {
             return Err(ModelError::NonFinite { index });

@@ -37,7 +37,7 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
         pb.set_position(done as u64);
     })?;
     pb.finish_and_clear();
-    print_written(&index, &a.out, start);
+    print_written(&index, "tracklets", &a.out, start);
     Ok(())
 }
 
@@ -77,16 +77,7 @@ fn run_real(a: SimulateArgs) -> anyhow::Result<()> {
         pb.set_position(done as u64);
     })?;
     pb.finish_and_clear();
-    let count = |d: &str| index.tracklets.iter().filter(|t| t.difficulty == d).count();
-    println!(
-        "wrote {} real-background tracklets ({} easy, {} medium, {} hard) to {} in {:.1} s",
-        index.tracklets.len(),
-        count("easy"),
-        count("medium"),
-        count("hard"),
-        a.out.display(),
-        start.elapsed().as_secs_f64()
-    );
+    print_written(&index, "real-background tracklets", &a.out, start);
     Ok(())
 }
 
@@ -109,19 +100,20 @@ fn run_v2(a: SimulateArgs) -> anyhow::Result<()> {
     for n in notes {
         eprintln!("note: {n}");
     }
-    print_written(&index, &a.out, start);
+    print_written(&index, "tracklets", &a.out, start);
     Ok(())
 }
 
-/// The one-line summary of a written suite.
+/// The one-line summary of a written suite: "wrote N `what` (by difficulty) to DIR in T s".
 fn print_written(
     index: &sdftrack::sim::SuiteIndex,
+    what: &str,
     out: &std::path::Path,
     start: std::time::Instant,
 ) {
     let count = |d: &str| index.tracklets.iter().filter(|t| t.difficulty == d).count();
     println!(
-        "wrote {} tracklets ({} easy, {} medium, {} hard) to {} in {:.1} s",
+        "wrote {} {what} ({} easy, {} medium, {} hard) to {} in {:.1} s",
         index.tracklets.len(),
         count("easy"),
         count("medium"),

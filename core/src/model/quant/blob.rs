@@ -22,7 +22,6 @@
 use super::fixed::{Requant, MAX_SHIFT};
 use super::qmlp::{QMlp, BIAS_MAX};
 use crate::model::blob::{check_frame, encode_frame, BlobHeader, ModelError, HEADER_LEN};
-use crate::model::LAYERS;
 
 /// Number-format byte of an int8 model.
 pub const FORMAT_INT8: u8 = 1;
@@ -168,27 +167,13 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         set_f32s(g, Kind::F32, &mut self.mean_code);
     }
 
-    fn check_dims(header: &BlobHeader) -> Result<(), ModelError> {
-        let expected = (LAYERS as u16, L as u16, H as u16, 3u16);
-        let found = (
-            header.layers,
-            header.latent,
-            header.hidden,
-            header.point_dims,
-        );
-        if found != expected {
-            return Err(ModelError::DimsMismatch { expected, found });
-        }
-        Ok(())
-    }
-
     /// Checks an int8 blob and, only if every check passes, loads it into `self` in place.
     pub fn load_blob(&mut self, bytes: &[u8]) -> Result<(), ModelError> {
         let header = BlobHeader::parse(bytes)?;
         if header.format != FORMAT_INT8 {
             return Err(ModelError::UnsupportedFormat(header.format));
         }
-        Self::check_dims(&header)?;
+        header.check_dims(L, H)?;
         let payload = check_frame(bytes, Self::BLOB_LEN)?;
         // Pass 1: check every value (the walk gives the kinds; `self` is not touched).
         let mut at = 0usize;
