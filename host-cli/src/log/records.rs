@@ -45,6 +45,10 @@ struct Body<'a> {
 }
 
 impl<'a> Body<'a> {
+    /// A cursor at the start of `b`, the body of a `what` record (for the messages).
+    fn new(b: &'a [u8], what: &'static str) -> Body<'a> {
+        Body { b, pos: 0, what }
+    }
     fn take(&mut self, n: usize, field: &str) -> Result<&'a [u8], LogError> {
         let end = self.pos.checked_add(n).filter(|&e| e <= self.b.len());
         let Some(end) = end else {
@@ -82,30 +86,23 @@ impl<'a> Body<'a> {
     }
     /// A `Map<u16, u64>` (a byte length, then 10-byte entries).
     fn id_map(&mut self, field: &str) -> Result<BTreeMap<u16, u64>, LogError> {
-        let n = self.u32(field)? as usize;
-        let mut inner = Body {
-            b: self.take(n, field)?,
-            pos: 0,
-            what: self.what,
-        };
-        let mut m = BTreeMap::new();
-        while inner.pos < inner.b.len() {
-            let k = inner.u16(field)?;
-            m.insert(k, inner.u64(field)?);
-        }
-        Ok(m)
+        self.map_of(field, |e| Ok((e.u16(field)?, e.u64(field)?)))
     }
+    /// A `Map<string, string>` (a byte length, then key and value strings).
     fn map(&mut self, field: &str) -> Result<BTreeMap<String, String>, LogError> {
+        self.map_of(field, |e| Ok((e.string(field)?, e.string(field)?)))
+    }
+    /// A map: its byte length, then entries read by `entry` until those bytes are used up.
+    fn map_of<K: Ord, V>(
+        &mut self,
+        field: &str,
+        entry: impl Fn(&mut Body<'a>) -> Result<(K, V), LogError>,
+    ) -> Result<BTreeMap<K, V>, LogError> {
         let n = self.u32(field)? as usize;
-        let mut inner = Body {
-            b: self.take(n, field)?,
-            pos: 0,
-            what: self.what,
-        };
+        let mut inner = Body::new(self.take(n, field)?, self.what);
         let mut m = BTreeMap::new();
         while inner.pos < inner.b.len() {
-            let k = inner.string(field)?;
-            let v = inner.string(field)?;
+            let (k, v) = entry(&mut inner)?;
             m.insert(k, v);
         }
         Ok(m)
@@ -160,11 +157,7 @@ pub(crate) fn parse_index(opcode: u8, data: &[u8]) -> Result<IndexRecord, LogErr
         OP_METADATA_INDEX => "metadata index",
         _ => return Ok(IndexRecord::Other),
     };
-    let mut r = Body {
-        b: data,
-        pos: 0,
-        what,
-    };
+    let mut r = Body::new(data, what);
     Ok(match opcode {
         OP_MESSAGE_INDEX => {
             let channel_id = r.u16("channel id")?;
@@ -241,11 +234,7 @@ pub(crate) fn parse(opcode: u8, data: &[u8]) -> Result<Record<'_>, LogError> {
         OP_METADATA => "metadata",
         _ => return Ok(Record::Other),
     };
-    let mut r = Body {
-        b: data,
-        pos: 0,
-        what,
-    };
+    let mut r = Body::new(data, what);
     Ok(match opcode {
         OP_SCHEMA => {
             let id = r.u16("id")?;
@@ -300,11 +289,7 @@ fn u64_at(b: &[u8], at: usize) -> Option<u64> {
 /// The body's fields: start, end, uncompressed size, CRC, compression, records length,
 /// records.
 pub(crate) fn check_chunk(b: &[u8], at: usize) -> Result<(), LogError> {
-    let mut r = Body {
-        b,
-        pos: 0,
-        what: "chunk",
-    };
+    let mut r = Body::new(b, "chunk");
     let head = (|| -> Result<(String, u64), LogError> {
         r.take(28, "header")?;
         let compression = r.string("compression")?;
