@@ -291,7 +291,19 @@ pub fn triangle_mesh_json(
         .iter()
         .map(|p| json!({ "x": p[0], "y": p[1], "z": p[2] }))
         .collect();
-    let mut e = entity_json(time_ns, frame_id, entity_id);
+    let e = entity_json(time_ns, frame_id, entity_id);
+    triangle_list_update(e, pose, points, color, &[])
+}
+
+/// A `foxglove.SceneUpdate` of the one entity `e`, given one `TriangleListPrimitive`:
+/// `points` placed by `pose`, in triangles by `indices` (none: every three points one).
+fn triangle_list_update(
+    mut e: serde_json::Map<String, Value>,
+    pose: &Pose,
+    points: Vec<Value>,
+    color: [f32; 4],
+    indices: &[u32],
+) -> Value {
     e.insert(
         "triangles".into(),
         json!([{
@@ -299,7 +311,7 @@ pub fn triangle_mesh_json(
             "points": points,
             "color": color_json(color),
             "colors": [],
-            "indices": [],
+            "indices": indices,
         }]),
     );
     json!({ "deletions": [], "entities": [Value::Object(e)] })
@@ -341,17 +353,7 @@ pub fn indexed_mesh_json(
     let indices: Vec<u32> = triangles.iter().flatten().copied().collect();
     let mut e = entity_json(time_ns, frame_id, entity_id);
     e.insert("frame_locked".into(), json!(frame_locked));
-    e.insert(
-        "triangles".into(),
-        json!([{
-            "pose": pose_json(pose),
-            "points": points,
-            "color": color_json(color),
-            "colors": [],
-            "indices": indices,
-        }]),
-    );
-    json!({ "deletions": [], "entities": [Value::Object(e)] })
+    triangle_list_update(e, pose, points, color, &indices)
 }
 
 impl LogWriter {
@@ -490,68 +492,48 @@ impl LogWriter {
         time_ns: u64,
         data: &[u8],
     ) -> Result<(), LogError> {
-        self.raw_message_inner(
-            topic,
-            schema_name,
-            schema_encoding,
-            schema_data,
-            message_encoding,
-            time_ns,
-            data,
-        )
-        .map_err(|e| self.located(e))
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn raw_message_inner(
-        &mut self,
-        topic: &str,
-        schema_name: &str,
-        schema_encoding: &str,
-        schema_data: &[u8],
-        message_encoding: &str,
-        time_ns: u64,
-        data: &[u8],
-    ) -> Result<(), LogError> {
-        let (id, sequence) = match self.channels.get_mut(topic) {
-            Some(slot) => {
-                if slot.schema != schema_name {
-                    return Err(LogError::Mcap(format!(
-                        "topic {topic} already carries {}, cannot write {schema_name} on it",
-                        slot.schema
-                    )));
+        let written = (|| -> Result<(), LogError> {
+            let (id, sequence) = match self.channels.get_mut(topic) {
+                Some(slot) => {
+                    if slot.schema != schema_name {
+                        return Err(LogError::Mcap(format!(
+                            "topic {topic} already carries {}, cannot write {schema_name} on it",
+                            slot.schema
+                        )));
+                    }
+                    slot.sequence = slot.sequence.wrapping_add(1);
+                    (slot.id, slot.sequence)
                 }
-                slot.sequence = slot.sequence.wrapping_add(1);
-                (slot.id, slot.sequence)
-            }
-            None => {
-                let w = self.inner()?;
-                let schema_id = w
-                    .add_schema(schema_name, schema_encoding, schema_data)
-                    .map_err(mcap_err)?;
-                let id = w
-                    .add_channel(schema_id, topic, message_encoding, &BTreeMap::new())
-                    .map_err(mcap_err)?;
-                self.channels.insert(
-                    topic.to_string(),
-                    ChannelSlot {
-                        id,
-                        schema: schema_name.to_string(),
-                        sequence: 0,
-                    },
-                );
-                (id, 0)
-            }
-        };
-        let header = mcap::records::MessageHeader {
-            channel_id: id,
-            sequence,
-            log_time: time_ns,
-            publish_time: time_ns,
-        };
-        self.inner()?
-            .write_to_known_channel(&header, data)
-            .map_err(mcap_err)
+                None => {
+                    let w = self.inner()?;
+                    let schema_id = w
+                        .add_schema(schema_name, schema_encoding, schema_data)
+                        .map_err(mcap_err)?;
+                    let id = w
+                        .add_channel(schema_id, topic, message_encoding, &BTreeMap::new())
+                        .map_err(mcap_err)?;
+                    self.channels.insert(
+                        topic.to_string(),
+                        ChannelSlot {
+                            id,
+                            schema: schema_name.to_string(),
+                            sequence: 0,
+                        },
+                    );
+                    (id, 0)
+                }
+            };
+            let header = mcap::records::MessageHeader {
+                channel_id: id,
+                sequence,
+                log_time: time_ns,
+                publish_time: time_ns,
+            };
+            self.inner()?
+                .write_to_known_channel(&header, data)
+                .map_err(mcap_err)
+        })();
+        written.map_err(|e| self.located(e))
     }
 
     fn json_message(
@@ -711,15 +693,7 @@ impl LogWriter {
     ) -> Result<(), LogError> {
         let data = encode_marker_array(time_ns, markers, distro);
         let schema = marker_array_schema(distro);
-        self.raw_message(
-            topic,
-            MARKER_ARRAY_NAME,
-            "ros2msg",
-            schema.as_bytes(),
-            "cdr",
-            time_ns,
-            &data,
-        )
+        self.cdr_message(topic, MARKER_ARRAY_NAME, &schema, time_ns, &data)
     }
 
     /// Writes a CDR `tf2_msgs/msg/TFMessage`.
@@ -730,15 +704,7 @@ impl LogWriter {
         transforms: &[Transform<'_>],
     ) -> Result<(), LogError> {
         let data = encode_tf_message(time_ns, transforms);
-        self.raw_message(
-            topic,
-            TF_MESSAGE_NAME,
-            "ros2msg",
-            tf_message_schema().as_bytes(),
-            "cdr",
-            time_ns,
-            &data,
-        )
+        self.cdr_message(topic, TF_MESSAGE_NAME, &tf_message_schema(), time_ns, &data)
     }
 
     /// Writes a CDR `sensor_msgs/msg/PointCloud2` (e.g. from [`encode_pointcloud2`]) on a
@@ -746,14 +712,26 @@ impl LogWriter {
     ///
     /// [`encode_pointcloud2`]: super::encode_pointcloud2
     pub fn pointcloud2(&mut self, topic: &str, time_ns: u64, cdr: &[u8]) -> Result<(), LogError> {
+        self.cdr_message(topic, POINT_CLOUD2_NAME, POINT_CLOUD2_SCHEMA, time_ns, cdr)
+    }
+
+    /// Writes a CDR message on a channel whose schema is the `ros2msg` text `schema`.
+    fn cdr_message(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema: &str,
+        time_ns: u64,
+        data: &[u8],
+    ) -> Result<(), LogError> {
         self.raw_message(
             topic,
-            POINT_CLOUD2_NAME,
+            schema_name,
             "ros2msg",
-            POINT_CLOUD2_SCHEMA.as_bytes(),
+            schema.as_bytes(),
             "cdr",
             time_ns,
-            cdr,
+            data,
         )
     }
 
