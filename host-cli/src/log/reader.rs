@@ -346,6 +346,20 @@ impl Catalog {
     fn topic_of(&self, id: u16) -> &str {
         self.channels.get(&id).map_or("", |ch| ch.topic.as_str())
     }
+
+    /// The error for a topic asked for by name that none of the usable channels carries:
+    /// `why` it is unusable when the file has the topic, else that the topic is not there.
+    fn unusable_topic(&self, topic: &str, why: &str) -> LogError {
+        if self.channels.values().any(|ch| ch.topic == topic) {
+            LogError::BadMessage {
+                topic: topic.to_string(),
+                log_time: 0,
+                why: why.into(),
+            }
+        } else {
+            LogError::TopicNotFound(topic.to_string())
+        }
+    }
 }
 
 /// Whether the selection can use a channel's messages at all (a point cloud or a
@@ -417,15 +431,10 @@ pub(crate) fn choose_scans(
             match found {
                 Some(&(id, kind, _)) => (id, kind),
                 None => {
-                    return Err(if c.channels.values().any(|ch| &ch.topic == t) {
-                        LogError::BadMessage {
-                            topic: t.clone(),
-                            log_time: 0,
-                            why: "the channel is not a point cloud (foxglove.PointCloud json or sensor_msgs/msg/PointCloud2 cdr)".into(),
-                        }
-                    } else {
-                        LogError::TopicNotFound(t.clone())
-                    })
+                    return Err(c.unusable_topic(
+                        t,
+                        "the channel is not a point cloud (foxglove.PointCloud json or sensor_msgs/msg/PointCloud2 cdr)",
+                    ))
                 }
             }
         }
@@ -524,15 +533,9 @@ pub(crate) fn read_shape_and_boxes(
         Some(t) => match scene_ids.iter().find(|&&id| c.topic_of(id) == t) {
             Some(&id) => Some(id),
             None => {
-                return Err(if c.channels.values().any(|ch| &ch.topic == t) {
-                    LogError::BadMessage {
-                        topic: t.clone(),
-                        log_time: 0,
-                        why: "the channel is not a foxglove.SceneUpdate json channel".into(),
-                    }
-                } else {
-                    LogError::TopicNotFound(t.clone())
-                })
+                return Err(
+                    c.unusable_topic(t, "the channel is not a foxglove.SceneUpdate json channel")
+                )
             }
         },
         None => {
