@@ -239,21 +239,22 @@ impl Cdr {
     fn u8(&mut self, v: u8) {
         self.0.push(v);
     }
+    /// A primitive's little-endian bytes, aligned to its size.
+    fn primitive<const N: usize>(&mut self, bytes: [u8; N]) {
+        self.align(N);
+        self.0.extend_from_slice(&bytes);
+    }
     fn u32(&mut self, v: u32) {
-        self.align(4);
-        self.0.extend_from_slice(&v.to_le_bytes());
+        self.primitive(v.to_le_bytes());
     }
     fn i32(&mut self, v: i32) {
-        self.align(4);
-        self.0.extend_from_slice(&v.to_le_bytes());
+        self.primitive(v.to_le_bytes());
     }
     fn f32(&mut self, v: f32) {
-        self.align(4);
-        self.0.extend_from_slice(&v.to_le_bytes());
+        self.primitive(v.to_le_bytes());
     }
     fn f64(&mut self, v: f64) {
-        self.align(8);
-        self.0.extend_from_slice(&v.to_le_bytes());
+        self.primitive(v.to_le_bytes());
     }
     fn string(&mut self, s: &str) {
         self.u32(s.len() as u32 + 1);
@@ -273,15 +274,14 @@ impl Cdr {
         self.time(time_ns);
         self.string(frame_id);
     }
-    fn vector(&mut self, v: [f64; 3]) {
+    /// A fixed-size run of float64 fields (a point, a vector, a quaternion).
+    fn vector<const N: usize>(&mut self, v: [f64; N]) {
         for c in v {
             self.f64(c);
         }
     }
     fn yaw_quaternion(&mut self, yaw: f32) {
-        for c in super::writer::yaw_quaternion(yaw) {
-            self.f64(c);
-        }
+        self.vector(super::writer::yaw_quaternion(yaw));
     }
 }
 
