@@ -431,6 +431,20 @@ mod tests {
         v
     }
 
+    /// Fails when `dir` holds temporaries or backups (names that start with a dot).
+    fn assert_no_leftovers(dir: &Path) {
+        let left = leftovers(dir);
+        assert!(left.is_empty(), "{left:?}");
+    }
+
+    /// A temporary folder and two output paths in it, `x.mcap` and `y.json`.
+    fn two_outputs() -> (tempfile::TempDir, PathBuf, PathBuf) {
+        let dir = tempfile::tempdir().unwrap();
+        let x = dir.path().join("x.mcap");
+        let y = dir.path().join("y.json");
+        (dir, x, y)
+    }
+
     #[test]
     fn an_output_that_is_an_input_or_another_output_is_refused() {
         let dir = tempfile::tempdir().unwrap();
@@ -446,11 +460,7 @@ mod tests {
         let err = Staged::prepare(&[("", &a)], &[("-o", &out), ("--json", &out)]).unwrap_err();
         assert!(err.to_string().contains("both name"), "{err}");
         assert_eq!(std::fs::read(&a).unwrap(), b"input");
-        assert!(
-            leftovers(dir.path()).is_empty(),
-            "{:?}",
-            leftovers(dir.path())
-        );
+        assert_no_leftovers(dir.path());
     }
 
     #[cfg(unix)]
@@ -481,9 +491,7 @@ mod tests {
 
     #[test]
     fn commit_renames_every_output_and_leaves_no_temporaries() {
-        let dir = tempfile::tempdir().unwrap();
-        let x = dir.path().join("x.mcap");
-        let y = dir.path().join("y.json");
+        let (dir, x, y) = two_outputs();
         std::fs::write(&y, b"old").unwrap();
         let s = Staged::prepare(&[], &[("-o", &x), ("--json", &y)]).unwrap();
         assert!(TempFiles::is_registered(s.temp_path(0)));
@@ -494,18 +502,12 @@ mod tests {
         assert_eq!(std::fs::read(&x).unwrap(), b"X");
         assert_eq!(std::fs::read(&y).unwrap(), b"Y");
         assert!(!TempFiles::is_registered(&t0));
-        assert!(
-            leftovers(dir.path()).is_empty(),
-            "{:?}",
-            leftovers(dir.path())
-        );
+        assert_no_leftovers(dir.path());
     }
 
     #[test]
     fn a_failed_commit_commits_nothing_and_restores_the_old_files() {
-        let dir = tempfile::tempdir().unwrap();
-        let x = dir.path().join("x.mcap");
-        let y = dir.path().join("y.json");
+        let (dir, x, y) = two_outputs();
         std::fs::write(&x, b"old x").unwrap();
         let s = Staged::prepare(&[], &[("-o", &x), ("--json", &y)]).unwrap();
         std::fs::write(s.temp_path(0), b"new x").unwrap();
@@ -520,28 +522,18 @@ mod tests {
             "first output taken back"
         );
         assert!(!y.exists());
-        assert!(
-            leftovers(dir.path()).is_empty(),
-            "{:?}",
-            leftovers(dir.path())
-        );
+        assert_no_leftovers(dir.path());
     }
 
     #[test]
     fn an_output_that_became_a_folder_meanwhile_stops_the_commit() {
-        let dir = tempfile::tempdir().unwrap();
-        let x = dir.path().join("x.mcap");
-        let y = dir.path().join("y.json");
+        let (dir, x, y) = two_outputs();
         let s = Staged::prepare(&[], &[("-o", &x), ("--json", &y)]).unwrap();
         std::fs::create_dir(&y).unwrap();
         let err = s.commit().unwrap_err();
         assert!(err.to_string().contains("is a directory"), "{err}");
         assert!(!x.exists(), "nothing committed");
-        assert!(
-            leftovers(dir.path()).is_empty(),
-            "{:?}",
-            leftovers(dir.path())
-        );
+        assert_no_leftovers(dir.path());
     }
 
     #[test]
