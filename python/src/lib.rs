@@ -78,6 +78,33 @@ fn py_err(e: anyhow::Error) -> PyErr {
     }
 }
 
+/// The `#[pymethods]` block of a class whose plain getters each return the field
+/// (`fields of (path)`), or the result of the method (`methods of (path)`), of the same name on
+/// `self.path`: the methods in the first braces, then those getters (with their doc comments),
+/// then the methods in the last braces.
+macro_rules! pymethods_with_getters {
+    (
+        $class:ident { $($before:tt)* }
+        $kind:ident of $path:tt { $( $(#[$doc:meta])* $name:ident: $ty:ty, )* }
+        { $($after:tt)* }
+    ) => {
+        #[pymethods]
+        impl $class {
+            $($before)*
+            $(
+                $(#[$doc])*
+                #[getter]
+                fn $name(&self) -> $ty {
+                    pymethods_with_getters!(@get $kind self $path $name)
+                }
+            )*
+            $($after)*
+        }
+    };
+    (@get fields $self:tt ($($path:ident).+) $name:ident) => { $self.$($path).+.$name };
+    (@get methods $self:tt ($($path:ident).+) $name:ident) => { $self.$($path).+.$name() };
+}
+
 // ---------------------------------------------------------------------------------------------
 // Models
 
@@ -319,101 +346,85 @@ struct FrameResult {
     tracked: TrackedFrame,
 }
 
-#[pymethods]
-impl FrameResult {
-    /// Frame index since `init` (0 for the first frame).
-    #[getter]
-    fn frame(&self) -> usize {
-        self.frame
-    }
-    /// The estimated pose (x, y, z, yaw).
-    #[getter]
-    fn pose(&self) -> (f32, f32, f32, f32) {
-        let p = self.tracked.result.pose;
-        (p.x, p.y, p.z, p.yaw)
-    }
-    /// The estimated box (x, y, z, yaw, l, w, h); the size is the first frame's.
-    #[getter(r#box)]
-    fn bbox(&self) -> (f32, f32, f32, f32, f32, f32, f32) {
-        box_tuple(&self.tracked.result.bbox)
-    }
-    /// Points used (after crop, ground removal and subsampling).
-    #[getter]
-    fn points_used(&self) -> u16 {
-        self.tracked.result.points_used
-    }
-    /// Points in the crop before subsampling.
-    #[getter]
-    fn points_in_crop(&self) -> u32 {
-        self.tracked.result.points_in_crop
-    }
-    /// Non-finite input points dropped.
-    #[getter]
-    fn invalid_points(&self) -> u32 {
-        self.tracked.result.invalid_points
-    }
-    /// Mean smooth-L1 SDF loss at the final pose.
-    #[getter]
-    fn sdf_loss(&self) -> f32 {
-        self.tracked.result.sdf_loss
-    }
-    /// Mean Chamfer loss (m^2) at the final pose.
-    #[getter]
-    fn chamfer_loss(&self) -> f32 {
-        self.tracked.result.chamfer_loss
-    }
-    /// Pose iterations run.
-    #[getter]
-    fn iterations(&self) -> u16 {
-        self.tracked.result.iterations
-    }
-    /// Whether the shape code was updated in this frame.
-    #[getter]
-    fn shape_updated(&self) -> bool {
-        self.tracked.result.shape_updated
-    }
-    /// "Ok", "FewPoints", "NoPoints", "Lost", or "NonFinite" (a result with non-finite values).
-    #[getter]
-    fn health(&self) -> String {
-        if self.tracked.non_finite().is_empty() {
-            format!("{:?}", self.tracked.result.health)
-        } else {
-            "NonFinite".into()
+pymethods_with_getters! {
+    FrameResult {
+        /// Frame index since `init` (0 for the first frame).
+        #[getter]
+        fn frame(&self) -> usize {
+            self.frame
+        }
+        /// The estimated pose (x, y, z, yaw).
+        #[getter]
+        fn pose(&self) -> (f32, f32, f32, f32) {
+            let p = self.tracked.result.pose;
+            (p.x, p.y, p.z, p.yaw)
+        }
+        /// The estimated box (x, y, z, yaw, l, w, h); the size is the first frame's.
+        #[getter(r#box)]
+        fn bbox(&self) -> (f32, f32, f32, f32, f32, f32, f32) {
+            box_tuple(&self.tracked.result.bbox)
         }
     }
-    /// The shape code after this frame (64 float32).
-    #[getter]
-    fn code<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
-        PyArray1::from_slice(py, &self.tracked.code)
+    fields of (tracked.result) {
+        /// Points used (after crop, ground removal and subsampling).
+        points_used: u16,
+        /// Points in the crop before subsampling.
+        points_in_crop: u32,
+        /// Non-finite input points dropped.
+        invalid_points: u32,
+        /// Mean smooth-L1 SDF loss at the final pose.
+        sdf_loss: f32,
+        /// Mean Chamfer loss (m^2) at the final pose.
+        chamfer_loss: f32,
+        /// Pose iterations run.
+        iterations: u16,
+        /// Whether the shape code was updated in this frame.
+        shape_updated: bool,
     }
-    /// The points the tracker used (N x 3 float32, world frame).
-    #[getter]
-    fn object_points<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        points_array(py, &self.tracked.object_points)
-    }
+    {
+        /// "Ok", "FewPoints", "NoPoints", "Lost", or "NonFinite" (a result with non-finite values).
+        #[getter]
+        fn health(&self) -> String {
+            if self.tracked.non_finite().is_empty() {
+                format!("{:?}", self.tracked.result.health)
+            } else {
+                "NonFinite".into()
+            }
+        }
+        /// The shape code after this frame (64 float32).
+        #[getter]
+        fn code<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+            PyArray1::from_slice(py, &self.tracked.code)
+        }
+        /// The points the tracker used (N x 3 float32, world frame).
+        #[getter]
+        fn object_points<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+            points_array(py, &self.tracked.object_points)
+        }
 
-    /// json(track_id="target", time_ns=0) -> str
-    ///
-    /// The frame as the line `sdftrack track --json` writes for it (compact JSON, no newline).
-    #[pyo3(signature = (track_id="target", time_ns=0))]
-    fn json(&self, track_id: &str, time_ns: u64) -> String {
-        let mut f = self.tracked.clone();
-        f.time_ns = time_ns;
-        frame_record(track_id, self.frame, &f).to_string()
-    }
+        /// json(track_id="target", time_ns=0) -> str
+        ///
+        /// The frame as the line `sdftrack track --json` writes for it (compact JSON, no newline).
+        #[pyo3(signature = (track_id="target", time_ns=0))]
+        fn json(&self, track_id: &str, time_ns: u64) -> String {
+            let mut f = self.tracked.clone();
+            f.time_ns = time_ns;
+            frame_record(track_id, self.frame, &f).to_string()
+        }
 
-    fn __repr__(&self) -> String {
-        let p = self.tracked.result.pose;
-        format!(
-            "FrameResult(frame={}, pose=({}, {}, {}, {}), health={:?}, points_used={})",
-            self.frame,
-            p.x,
-            p.y,
-            p.z,
-            p.yaw,
-            self.health(),
-            self.tracked.result.points_used
-        )
+        fn __repr__(&self) -> String {
+            let p = self.tracked.result.pose;
+            format!(
+                "FrameResult(frame={}, pose=({}, {}, {}, {}), health={:?}, points_used={})",
+                self.frame,
+                p.x,
+                p.y,
+                p.z,
+                p.yaw,
+                self.health(),
+                self.tracked.result.points_used
+            )
+        }
     }
 }
 
@@ -889,44 +900,36 @@ fn center_distance(a: &Bound<'_, PyAny>, b: &Bound<'_, PyAny>) -> PyResult<f32> 
     Ok(metrics::center_distance(&a, &b))
 }
 
+/// `acc` after `push` has given it every one of `values`, in order.
+fn pushed<A>(mut acc: A, values: Vec<f32>, push: impl Fn(&mut A, f32)) -> A {
+    for v in values {
+        push(&mut acc, v);
+    }
+    acc
+}
+
 /// success(ious) -> float: Success (x100), the area under the IoU success curve.
 #[pyfunction]
 fn success(ious: Vec<f32>) -> f64 {
-    let mut sp = SuccessPrecision::new();
-    for i in ious {
-        sp.push(i, 0.0);
-    }
-    sp.success()
+    pushed(SuccessPrecision::new(), ious, |sp, i| sp.push(i, 0.0)).success()
 }
 
 /// precision(distances) -> float: Precision (x100) over centre distances (m), 0 to 2 m.
 #[pyfunction]
 fn precision(distances: Vec<f32>) -> f64 {
-    let mut sp = SuccessPrecision::new();
-    for d in distances {
-        sp.push(1.0, d);
-    }
-    sp.precision()
+    pushed(SuccessPrecision::new(), distances, |sp, d| sp.push(1.0, d)).precision()
 }
 
 /// accuracy(ious) -> float: the mean IoU, in [0, 1].
 #[pyfunction]
 fn accuracy(ious: Vec<f32>) -> f64 {
-    let mut a = Accuracy::new();
-    for i in ious {
-        a.push(i);
-    }
-    a.value()
+    pushed(Accuracy::new(), ious, Accuracy::push).value()
 }
 
 /// robustness(ious) -> float: LiDAR_SOT's robustness of one tracklet, in [0, 1].
 #[pyfunction]
 fn robustness(ious: Vec<f32>) -> f64 {
-    let mut r = Robustness::new();
-    for i in ious {
-        r.push(i);
-    }
-    r.finish()
+    pushed(Robustness::new(), ious, Robustness::push).finish()
 }
 
 /// Metrics()
@@ -940,89 +943,97 @@ struct Metrics {
     m: TrackingMetrics,
 }
 
-#[pymethods]
-impl Metrics {
-    #[new]
-    fn new() -> Self {
-        Self::default()
+pymethods_with_getters! {
+    Metrics {
+        #[new]
+        fn new() -> Self {
+            Self::default()
+        }
+        /// push(iou, distance): one frame of the open tracklet.
+        fn push(&mut self, iou: f32, distance: f32) {
+            self.m.push(iou, distance);
+        }
+        /// push_boxes(truth, predicted) -> (iou, distance): one frame from two boxes.
+        fn push_boxes(
+            &mut self,
+            truth: &Bound<'_, PyAny>,
+            predicted: &Bound<'_, PyAny>,
+        ) -> PyResult<(f32, f32)> {
+            let (g, p) = boxes_pair(truth, predicted)?;
+            Ok(self.m.push_boxes(&g, &p))
+        }
+        /// Closes the open tracklet.
+        fn end_tracklet(&mut self) {
+            self.m.end_tracklet();
+        }
     }
-    /// push(iou, distance): one frame of the open tracklet.
-    fn push(&mut self, iou: f32, distance: f32) {
-        self.m.push(iou, distance);
+    methods of (m) {
+        /// Success (x100).
+        success: f64,
+        /// Precision (x100).
+        precision: f64,
+        /// Accuracy, in [0, 1].
+        accuracy: f64,
+        /// Robustness, in [0, 1] (length-weighted over tracklets).
+        robustness: f64,
+        /// Frames pushed.
+        frames: u32,
+        /// Tracklets closed.
+        tracklets: u32,
     }
-    /// push_boxes(truth, predicted) -> (iou, distance): one frame from two boxes.
-    fn push_boxes(
-        &mut self,
-        truth: &Bound<'_, PyAny>,
-        predicted: &Bound<'_, PyAny>,
-    ) -> PyResult<(f32, f32)> {
-        let (g, p) = boxes_pair(truth, predicted)?;
-        Ok(self.m.push_boxes(&g, &p))
-    }
-    /// Closes the open tracklet.
-    fn end_tracklet(&mut self) {
-        self.m.end_tracklet();
-    }
-    /// Success (x100).
-    #[getter]
-    fn success(&self) -> f64 {
-        self.m.success()
-    }
-    /// Precision (x100).
-    #[getter]
-    fn precision(&self) -> f64 {
-        self.m.precision()
-    }
-    /// Accuracy, in [0, 1].
-    #[getter]
-    fn accuracy(&self) -> f64 {
-        self.m.accuracy()
-    }
-    /// Robustness, in [0, 1] (length-weighted over tracklets).
-    #[getter]
-    fn robustness(&self) -> f64 {
-        self.m.robustness()
-    }
-    /// Frames pushed.
-    #[getter]
-    fn frames(&self) -> u32 {
-        self.m.frames()
-    }
-    /// Tracklets closed.
-    #[getter]
-    fn tracklets(&self) -> u32 {
-        self.m.tracklets()
-    }
+    {}
 }
 
 // ---------------------------------------------------------------------------------------------
 // Batch runs (the units of work of the Ray driver in sdftrack.batch)
 
-#[allow(clippy::too_many_arguments)]
-fn settings(
-    preset: &str,
-    model: Option<PathBuf>,
-    mesh: bool,
-    points_topic: Option<String>,
-    boxes_topic: Option<String>,
-    no_shape_loss: bool,
-    no_chamfer: bool,
-    no_regulariser: bool,
-    adapt_frames: Option<u32>,
-) -> PyResult<Settings> {
-    Ok(Settings {
-        tracker: flags(
-            preset,
-            no_shape_loss,
-            no_chamfer,
-            no_regulariser,
-            adapt_frames,
-        )?,
-        model,
-        points_topic,
-        boxes_topic,
-        mesh,
-    })
+/// A `#[pyfunction]` whose parameters end with the batch settings, keywords with
+/// `sdftrack batch`'s defaults: preset="fast", model=None, mesh=False, points_topic=None,
+/// boxes_topic=None, no_shape_loss=False, no_chamfer=False, no_regulariser=False and
+/// adapt_frames=None. The body calls the closure it names after `=>` for the `Settings`
+/// (raising ValueError for an unknown preset) at the point where it wants them checked.
+macro_rules! batch_pyfunction {
+    (
+        $(#[$meta:meta])*
+        fn $name:ident<$lt:lifetime>(
+            $py:ident $(, $arg:ident: $argty:ty $(= $default:tt)?)* $(,)?
+        ) -> $ret:ty => $settings:ident $body:block
+    ) => {
+        $(#[$meta])*
+        #[pyfunction]
+        #[pyo3(signature = ($($arg $(= $default)?,)* preset="fast", model=None, mesh=false, points_topic=None, boxes_topic=None, no_shape_loss=false, no_chamfer=false, no_regulariser=false, adapt_frames=None))]
+        #[allow(clippy::too_many_arguments)]
+        fn $name<$lt>(
+            $py: Python<$lt>,
+            $($arg: $argty,)*
+            preset: &str,
+            model: Option<PathBuf>,
+            mesh: bool,
+            points_topic: Option<String>,
+            boxes_topic: Option<String>,
+            no_shape_loss: bool,
+            no_chamfer: bool,
+            no_regulariser: bool,
+            adapt_frames: Option<u32>,
+        ) -> $ret {
+            let $settings = move || -> PyResult<Settings> {
+                Ok(Settings {
+                    tracker: flags(
+                        preset,
+                        no_shape_loss,
+                        no_chamfer,
+                        no_regulariser,
+                        adapt_frames,
+                    )?,
+                    model,
+                    points_topic,
+                    boxes_topic,
+                    mesh,
+                })
+            };
+            $body
+        }
+    };
 }
 
 fn entry_dict<'py>(py: Python<'py>, e: &Entry) -> PyResult<Bound<'py, PyDict>> {
@@ -1067,150 +1078,88 @@ fn read_manifest<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyL
     Ok(list)
 }
 
-/// batch_pending(manifest, outdir, shard=(0, 1), preset="fast", model=None, mesh=False, ...)
-///   -> (list[dict], int)
-///
-/// Creates `outdir` if needed and returns the entries of the shard still to track and how
-/// many are complete. Raises BatchError, before any work, when `outdir` holds result files of
-/// another manifest or other settings (as `sdftrack batch` refuses them).
-#[pyfunction]
-#[pyo3(signature = (manifest, outdir, shard=(0, 1), preset="fast", model=None, mesh=false, points_topic=None, boxes_topic=None, no_shape_loss=false, no_chamfer=false, no_regulariser=false, adapt_frames=None))]
-#[allow(clippy::too_many_arguments)]
-fn batch_pending<'py>(
-    py: Python<'py>,
-    manifest: PathBuf,
-    outdir: PathBuf,
-    shard: (usize, usize),
-    preset: &str,
-    model: Option<PathBuf>,
-    mesh: bool,
-    points_topic: Option<String>,
-    boxes_topic: Option<String>,
-    no_shape_loss: bool,
-    no_chamfer: bool,
-    no_regulariser: bool,
-    adapt_frames: Option<u32>,
-) -> PyResult<(Bound<'py, PyList>, usize)> {
-    let s = settings(
-        preset,
-        model,
-        mesh,
-        points_topic,
-        boxes_topic,
-        no_shape_loss,
-        no_chamfer,
-        no_regulariser,
-        adapt_frames,
-    )?;
-    let shard = Shard::parse(&format!("{}/{}", shard.0, shard.1))
-        .map_err(|e| PyValueError::new_err(format!("shard {e}")))?;
-    let m = batch::read_manifest(&manifest).map_err(py_err)?;
-    let crc = BatchModel::load(s.model.as_deref()).map_err(py_err)?.crc;
-    batch::prepare_outdir(&outdir).map_err(py_err)?;
-    let mine = m.entries.iter().filter(|e| shard.contains(e.index));
-    let (todo, done) = batch::pending(mine, &outdir, &s, crc).map_err(py_err)?;
-    let list = PyList::empty(py);
-    for e in todo {
-        list.append(entry_dict(py, e)?)?;
+batch_pyfunction! {
+    /// batch_pending(manifest, outdir, shard=(0, 1), preset="fast", model=None, mesh=False, ...)
+    ///   -> (list[dict], int)
+    ///
+    /// Creates `outdir` if needed and returns the entries of the shard still to track and how
+    /// many are complete. Raises BatchError, before any work, when `outdir` holds result files of
+    /// another manifest or other settings (as `sdftrack batch` refuses them).
+    fn batch_pending<'py>(
+        py,
+        manifest: PathBuf,
+        outdir: PathBuf,
+        shard: (usize, usize) = (0, 1),
+    ) -> PyResult<(Bound<'py, PyList>, usize)> => batch_settings {
+        let s = batch_settings()?;
+        let shard = Shard::parse(&format!("{}/{}", shard.0, shard.1))
+            .map_err(|e| PyValueError::new_err(format!("shard {e}")))?;
+        let m = batch::read_manifest(&manifest).map_err(py_err)?;
+        let crc = BatchModel::load(s.model.as_deref()).map_err(py_err)?.crc;
+        batch::prepare_outdir(&outdir).map_err(py_err)?;
+        let mine = m.entries.iter().filter(|e| shard.contains(e.index));
+        let (todo, done) = batch::pending(mine, &outdir, &s, crc).map_err(py_err)?;
+        let list = PyList::empty(py);
+        for e in todo {
+            list.append(entry_dict(py, e)?)?;
+        }
+        Ok((list, done))
     }
-    Ok((list, done))
 }
 
-/// batch_entry(entry, outdir, entries, threads=1, preset="fast", model=None, mesh=False, ...)
-///   -> dict
-///
-/// Tracks one manifest entry (a dict from `read_manifest`) and writes its outputs into
-/// `outdir` exactly as `sdftrack batch` does, unless they are complete already. `entries` is
-/// the manifest's entry count. Returns {"skipped", "frames", "seconds", "warnings"}; raises
-/// LogError, ModelError, TrackError or BatchError with the command's message. Runs without
-/// the GIL on `threads` worker threads (meshing only; results do not depend on it).
-#[pyfunction]
-#[pyo3(signature = (entry, outdir, entries, threads=1, preset="fast", model=None, mesh=false, points_topic=None, boxes_topic=None, no_shape_loss=false, no_chamfer=false, no_regulariser=false, adapt_frames=None))]
-#[allow(clippy::too_many_arguments)]
-fn batch_entry<'py>(
-    py: Python<'py>,
-    entry: &Bound<'py, PyDict>,
-    outdir: PathBuf,
-    entries: usize,
-    threads: usize,
-    preset: &str,
-    model: Option<PathBuf>,
-    mesh: bool,
-    points_topic: Option<String>,
-    boxes_topic: Option<String>,
-    no_shape_loss: bool,
-    no_chamfer: bool,
-    no_regulariser: bool,
-    adapt_frames: Option<u32>,
-) -> PyResult<Bound<'py, PyDict>> {
-    let e = entry_from(entry)?;
-    let s = settings(
-        preset,
-        model,
-        mesh,
-        points_topic,
-        boxes_topic,
-        no_shape_loss,
-        no_chamfer,
-        no_regulariser,
-        adapt_frames,
-    )?;
-    let outcome = py.detach(|| -> anyhow::Result<batch::Outcome> {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads.max(1))
-            .build()
-            .map_err(|err| anyhow::anyhow!("cannot start {threads} worker threads: {err}"))?;
-        pool.install(|| {
-            let m = BatchModel::load(s.model.as_deref())?;
-            batch::prepare_outdir(&outdir)?;
-            batch::run_entry(&e, entries, &outdir, &s, &m)
-        })
-    });
-    let o = outcome.map_err(py_err)?;
-    let d = PyDict::new(py);
-    d.set_item("skipped", o.skipped)?;
-    d.set_item("frames", o.frames)?;
-    d.set_item("seconds", o.seconds)?;
-    d.set_item("warnings", o.warnings)?;
-    Ok(d)
+batch_pyfunction! {
+    /// batch_entry(entry, outdir, entries, threads=1, preset="fast", model=None, mesh=False, ...)
+    ///   -> dict
+    ///
+    /// Tracks one manifest entry (a dict from `read_manifest`) and writes its outputs into
+    /// `outdir` exactly as `sdftrack batch` does, unless they are complete already. `entries` is
+    /// the manifest's entry count. Returns {"skipped", "frames", "seconds", "warnings"}; raises
+    /// LogError, ModelError, TrackError or BatchError with the command's message. Runs without
+    /// the GIL on `threads` worker threads (meshing only; results do not depend on it).
+    fn batch_entry<'py>(
+        py,
+        entry: &Bound<'py, PyDict>,
+        outdir: PathBuf,
+        entries: usize,
+        threads: usize = 1,
+    ) -> PyResult<Bound<'py, PyDict>> => batch_settings {
+        let e = entry_from(entry)?;
+        let s = batch_settings()?;
+        let outcome = py.detach(|| -> anyhow::Result<batch::Outcome> {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.max(1))
+                .build()
+                .map_err(|err| anyhow::anyhow!("cannot start {threads} worker threads: {err}"))?;
+            pool.install(|| {
+                let m = BatchModel::load(s.model.as_deref())?;
+                batch::prepare_outdir(&outdir)?;
+                batch::run_entry(&e, entries, &outdir, &s, &m)
+            })
+        });
+        let o = outcome.map_err(py_err)?;
+        let d = PyDict::new(py);
+        d.set_item("skipped", o.skipped)?;
+        d.set_item("frames", o.frames)?;
+        d.set_item("seconds", o.seconds)?;
+        d.set_item("warnings", o.warnings)?;
+        Ok(d)
+    }
 }
 
-/// batch_describe(preset="fast", model=None, mesh=False, ...) -> dict
-///
-/// What a batch's files record of its settings: {"label", "settings", "model_crc32", "mesh"}.
-#[pyfunction]
-#[pyo3(signature = (preset="fast", model=None, mesh=false, points_topic=None, boxes_topic=None, no_shape_loss=false, no_chamfer=false, no_regulariser=false, adapt_frames=None))]
-#[allow(clippy::too_many_arguments)]
-fn batch_describe<'py>(
-    py: Python<'py>,
-    preset: &str,
-    model: Option<PathBuf>,
-    mesh: bool,
-    points_topic: Option<String>,
-    boxes_topic: Option<String>,
-    no_shape_loss: bool,
-    no_chamfer: bool,
-    no_regulariser: bool,
-    adapt_frames: Option<u32>,
-) -> PyResult<Bound<'py, PyDict>> {
-    let s = settings(
-        preset,
-        model,
-        mesh,
-        points_topic,
-        boxes_topic,
-        no_shape_loss,
-        no_chamfer,
-        no_regulariser,
-        adapt_frames,
-    )?;
-    let crc = BatchModel::load(s.model.as_deref()).map_err(py_err)?.crc;
-    let d = PyDict::new(py);
-    d.set_item("label", s.tracker.label())?;
-    d.set_item("settings", format!("{:?}", s.tracker.config()))?;
-    d.set_item("model_crc32", format!("{crc:08x}"))?;
-    d.set_item("mesh", s.mesh)?;
-    Ok(d)
+batch_pyfunction! {
+    /// batch_describe(preset="fast", model=None, mesh=False, ...) -> dict
+    ///
+    /// What a batch's files record of its settings: {"label", "settings", "model_crc32", "mesh"}.
+    fn batch_describe<'py>(py) -> PyResult<Bound<'py, PyDict>> => batch_settings {
+        let s = batch_settings()?;
+        let crc = BatchModel::load(s.model.as_deref()).map_err(py_err)?.crc;
+        let d = PyDict::new(py);
+        d.set_item("label", s.tracker.label())?;
+        d.set_item("settings", format!("{:?}", s.tracker.config()))?;
+        d.set_item("model_crc32", format!("{crc:08x}"))?;
+        d.set_item("mesh", s.mesh)?;
+        Ok(d)
+    }
 }
 
 /// write_summary(outdir, name, text) -> str
