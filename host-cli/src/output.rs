@@ -105,16 +105,21 @@ struct Entry {
 /// Distinguishes temporary files of one process.
 static COUNTER: AtomicU64 = AtomicU64::new(0);
 
-/// A sibling of `target` named `.NAME.WHAT{pid}-{n}` that did not exist, created empty.
-fn create_sibling(target: &Path, what: &str) -> std::io::Result<(PathBuf, File)> {
+/// A sibling name of `target`, `.NAME.WHAT{pid}-{n}`, with an `n` new to this process.
+fn sibling_name(target: &Path, what: &str) -> PathBuf {
     let name = target
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     let dir = target.parent().unwrap_or_else(|| Path::new(""));
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    dir.join(format!(".{name}.{what}{}-{n}", std::process::id()))
+}
+
+/// A sibling of `target` named `.NAME.WHAT{pid}-{n}` that did not exist, created empty.
+fn create_sibling(target: &Path, what: &str) -> std::io::Result<(PathBuf, File)> {
     loop {
-        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let p = dir.join(format!(".{name}.{what}{}-{n}", std::process::id()));
+        let p = sibling_name(target, what);
         match OpenOptions::new().write(true).create_new(true).open(&p) {
             Ok(f) => return Ok((p, f)),
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
@@ -125,14 +130,8 @@ fn create_sibling(target: &Path, what: &str) -> std::io::Result<(PathBuf, File)>
 
 /// A free sibling name for a backup (not created: `rename` creates it).
 fn backup_name(target: &Path) -> PathBuf {
-    let name = target
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let dir = target.parent().unwrap_or_else(|| Path::new(""));
     loop {
-        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let p = dir.join(format!(".{name}.bak{}-{n}", std::process::id()));
+        let p = sibling_name(target, "bak");
         if std::fs::symlink_metadata(&p).is_err() {
             return p;
         }
