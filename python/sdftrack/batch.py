@@ -238,7 +238,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         )
     except _native.SdftrackError as e:
         print(f"sdftrack: error: {e}", file=sys.stderr)
-        return 2
+        return 1
     print(
         f"batch (ray): {s['tracked']} tracked ({s['frames']} frames, {s['frames_per_second']:.1f} frames/s on "
         f"{s['threads']} CPUs), {s['already_complete']} already complete, {len(s['failed'])} failed; "
@@ -251,7 +251,7 @@ def main(argv: Optional[List[str]] = None) -> int:
             "run the same command again to retry them",
             file=sys.stderr,
         )
-        return 2
+        return 1
     return 0
 
 

@@ -91,7 +91,7 @@ def test_a_dead_worker_is_retried_and_bad_entries_are_listed(cluster, cli, mini,
     assert [p.name for p in results(out)] == [p.name for p in results(tmp_path / "cli")]
     for x, y in zip(results(out), results(tmp_path / "cli")):
         assert timeless(x) == timeless(y)
-    # The command line: the failed entry fails again (exit 2), the others are skipped.
-    assert sdftrack.batch.main([str(manifest), "-o", str(out), "--no-progress"]) == 2
+    # The command line: the failed entry fails again (exit 1), the others are skipped.
+    assert sdftrack.batch.main([str(manifest), "-o", str(out), "--no-progress"]) == 1
     s = json.loads((out / "summary-ray.json").read_text())
     assert (s["tracked"], s["already_complete"], len(s["failed"])) == (0, 2, 1)
