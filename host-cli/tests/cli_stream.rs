@@ -105,6 +105,34 @@ fn same_both_ways(dir: &Path, input: &str, extra: &[&str]) -> String {
     log
 }
 
+/// The same command on the same input writes the same bytes, whenever the mesher thread
+/// finishes its meshes (each is written a fixed number of scans after its own).
+#[test]
+fn the_same_command_writes_the_same_bytes() {
+    let dirs: Vec<_> = (0..3).map(|_| tempfile::tempdir().unwrap()).collect();
+    let many = simulated(12);
+    for extra in [&["--all-tracks"][..], &["--whole-log", "--ros2"][..]] {
+        let mut outputs = Vec::new();
+        for dir in &dirs {
+            let d = dir.path();
+            write_tracklet_file(d.join("in.mcap"), &many).unwrap();
+            let mut args = vec!["track", "in.mcap", "-o", "out.mcap", "--json", "out.json"];
+            args.extend_from_slice(extra);
+            ok(&sdftrack(&args, d));
+            outputs.push((
+                std::fs::read(d.join("out.mcap")).unwrap(),
+                std::fs::read(d.join("out.json")).unwrap(),
+            ));
+            std::fs::remove_file(d.join("out.mcap")).unwrap();
+            std::fs::remove_file(d.join("out.json")).unwrap();
+        }
+        for o in &outputs[1..] {
+            assert!(o.0 == outputs[0].0, "the output logs differ ({extra:?})");
+            assert!(o.1 == outputs[0].1, "the JSON lines differ ({extra:?})");
+        }
+    }
+}
+
 #[test]
 fn streaming_and_whole_log_tracking_give_the_same_bits() {
     let dir = tempfile::tempdir().unwrap();

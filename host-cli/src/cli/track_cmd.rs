@@ -9,8 +9,9 @@
 //!
 //! Shapes are meshed on a thread of their own ([`OutputLog`]): the tracker hands each frame's
 //! code over and goes on; a mesh is built only when the surface moved
-//! ([`ShapeCadence`](sdftrack::shape_log::ShapeCadence)) and written when it is ready, at the
-//! log time of its scan.
+//! ([`ShapeCadence`](sdftrack::shape_log::ShapeCadence)) and written, at the log time of its
+//! scan, [`MESH_LAG`] scans later (waiting for it then if need be), so the output's bytes do
+//! not depend on how fast the mesher ran.
 
 use super::args::TrackArgs;
 use super::output::{check_input, Scratch, Staged};
@@ -718,16 +719,21 @@ struct MeshJob {
     last: bool,
 }
 
-/// A mesh the mesher built, to be written at its scan's time.
+/// The mesher's answer to one job: the mesh to write at its scan's time, if the cadence
+/// asked for one.
 struct MeshDone {
     track: usize,
     time_ns: u64,
-    mesh: ShapeMesh,
+    mesh: Option<ShapeMesh>,
 }
 
+/// Scans after its own that a mesh is written: the mesher runs this far behind the tracker
+/// before the tracker waits for it.
+pub const MESH_LAG: usize = 4;
+
 /// The output log written one scan at a time (the channels of formats.md, and the inputs with
-/// `copy_inputs`), with the shape meshes built on a thread of its own and written as they
-/// come.
+/// `copy_inputs`), with the shape meshes built on a thread of its own and written
+/// [`MESH_LAG`] scans after their own.
 pub struct OutputLog<'scope> {
     w: LogWriter,
     frame_id: String,
@@ -739,6 +745,8 @@ pub struct OutputLog<'scope> {
     spans: Vec<std::ops::Range<usize>>,
     jobs: Option<mpsc::Sender<MeshJob>>,
     meshes: mpsc::Receiver<MeshDone>,
+    /// Jobs sent per scan whose answers are not read yet, oldest first.
+    in_flight: std::collections::VecDeque<usize>,
     mesher: Option<ScopedJoinHandle<'scope, Result<(), String>>>,
     /// Meshes written per track.
     counts: Vec<usize>,
@@ -776,22 +784,22 @@ impl<'scope> OutputLog<'scope> {
                     .collect();
                 let mut index = vec![0usize; cadences.len()];
                 for job in job_rx {
-                    let (Some(c), Some(k)) =
-                        (cadences.get_mut(job.track), index.get_mut(job.track))
-                    else {
-                        continue;
-                    };
-                    if let Some(mesh) = c.offer(*k, &job.code, job.sound, job.last)? {
-                        let done = MeshDone {
-                            track: job.track,
-                            time_ns: job.time_ns,
-                            mesh,
-                        };
-                        if mesh_tx.send(done).is_err() {
-                            break;
+                    let mesh = match (cadences.get_mut(job.track), index.get_mut(job.track)) {
+                        (Some(c), Some(k)) => {
+                            let mesh = c.offer(*k, &job.code, job.sound, job.last)?;
+                            *k += 1;
+                            mesh
                         }
+                        _ => None,
+                    };
+                    let done = MeshDone {
+                        track: job.track,
+                        time_ns: job.time_ns,
+                        mesh,
+                    };
+                    if mesh_tx.send(done).is_err() {
+                        break;
                     }
-                    *k += 1;
                 }
                 Ok(())
             })
@@ -805,6 +813,7 @@ impl<'scope> OutputLog<'scope> {
             spans: spans.iter().map(|s| s.scans.clone()).collect(),
             jobs: Some(jobs),
             meshes,
+            in_flight: std::collections::VecDeque::new(),
             mesher: Some(mesher),
             counts: vec![0; spans.len()],
         }
@@ -946,8 +955,10 @@ impl<'scope> OutputLog<'scope> {
             }
         }
         if let Some(jobs) = &self.jobs {
+            let mut sent = 0;
             for (k, f) in frames.iter().enumerate() {
                 if let Some(f) = f {
+                    sent += 1;
                     // A send fails only when the mesher stopped on an error, which `finish`
                     // reports.
                     let _ = jobs.send(MeshJob {
@@ -959,43 +970,55 @@ impl<'scope> OutputLog<'scope> {
                     });
                 }
             }
+            self.in_flight.push_back(sent);
         }
-        // The meshes ready so far; the rest come in later scans or at the finish.
-        while let Ok(m) = self.meshes.try_recv() {
-            self.write_mesh(m)?;
+        // The meshes of the scan MESH_LAG back; the later ones come in later scans or at the
+        // finish.
+        while self.in_flight.len() > MESH_LAG {
+            let n = self.in_flight.pop_front().unwrap_or(0);
+            for _ in 0..n {
+                // Fails only when the mesher stopped on an error, which `finish` reports.
+                let Ok(m) = self.meshes.recv() else {
+                    return Ok(());
+                };
+                self.write_mesh(m)?;
+            }
         }
         Ok(())
     }
 
     /// Writes one mesh: in the object's own frame, following it (frame_locked), carried
     /// along by the transforms until the next.
-    fn write_mesh(&mut self, m: MeshDone) -> anyhow::Result<()> {
-        let (Some(id), Some(frame)) = (self.ids.get(m.track), self.frames.get(m.track)) else {
-            bail!("a mesh of track {} of {}", m.track, self.ids.len());
+    fn write_mesh(&mut self, done: MeshDone) -> anyhow::Result<()> {
+        let Some(mesh) = done.mesh else {
+            return Ok(());
+        };
+        let (track, time_ns) = (done.track, done.time_ns);
+        let (Some(id), Some(frame)) = (self.ids.get(track), self.frames.get(track)) else {
+            bail!("a mesh of track {} of {}", track, self.ids.len());
         };
         self.w.indexed_mesh(
             "/sdftrack/shape",
-            m.time_ns,
+            time_ns,
             frame,
             id,
             Pose::default(),
-            &m.mesh.vertices,
-            &m.mesh.triangles,
+            &mesh.vertices,
+            &mesh.triangles,
             SHAPE_COLOR,
             true,
         )?;
         if let Some(distro) = self.opts.ros2 {
-            let corners: Vec<[f32; 3]> = m
-                .mesh
+            let corners: Vec<[f32; 3]> = mesh
                 .triangles
                 .iter()
                 .flatten()
-                .filter_map(|&v| m.mesh.vertices.get(v as usize).copied())
+                .filter_map(|&v| mesh.vertices.get(v as usize).copied())
                 .collect();
             let marker = Marker {
                 frame_id: frame,
                 ns: "sdftrack/shape",
-                id: m.track as i32,
+                id: track as i32,
                 kind: MarkerKind::TriangleList,
                 pose: Pose::default(),
                 scale: [1.0; 3],
@@ -1004,9 +1027,9 @@ impl<'scope> OutputLog<'scope> {
                 points: &corners,
             };
             self.w
-                .marker_array("/sdftrack/markers", m.time_ns, &[marker], distro)?;
+                .marker_array("/sdftrack/markers", time_ns, &[marker], distro)?;
         }
-        if let Some(c) = self.counts.get_mut(m.track) {
+        if let Some(c) = self.counts.get_mut(track) {
             *c += 1;
         }
         Ok(())
