@@ -14,15 +14,17 @@ fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// Trains with the default settings (the same as `sdftrack train --seed 1`) and writes
-/// `core/models/default.sdfm`; checkpoints go to `target/train-default.ckpt`.
+/// Trains with the default settings (the same as `sdftrack train --seed 1`) into
+/// `target/train-default/default.sdfm` (checkpoints beside it); copy it over
+/// `core/models/default.sdfm` to ship it. Nothing in the source tree is written.
 #[test]
 #[ignore]
 fn train_shipped_model() {
+    std::fs::create_dir_all(repo().join("target/train-default")).unwrap();
     let opts = TrainOptions {
         seed: 1,
-        out: Some(repo().join("core/models/default.sdfm")),
-        checkpoint: Some(repo().join("target/train-default.ckpt")),
+        out: Some(repo().join("target/train-default/default.sdfm")),
+        checkpoint: Some(repo().join("target/train-default/default.ckpt")),
         checkpoint_every: 2,
         ..TrainOptions::default()
     };

@@ -8,8 +8,9 @@
 //! - the history of `N` voxels and `S = 2 N` hash slots (`20 N + 2 S` bytes);
 //! - the decoder's backward scratch (16 KB for the default decoder).
 //!
-//! [`DefaultTracker`] (P = 512, N = 4096) is 129 KB; [`EmbeddedTracker`]
-//! (P = 256, N = 1024) 53 KB (`static_memory_budget` test). Neither counts the model's weights, which are borrowed.
+//! [`DefaultTracker`] (P = 512, N = 4096) is 138,032 bytes on a 64-bit host;
+//! [`EmbeddedTracker`] (P = 256, N = 1024) 60,208 bytes (the `static_memory_budget` test
+//! asserts both). Neither counts the model's weights, which are borrowed.
 //!
 //! # Robustness
 //! Non-finite input points are dropped and counted; frames with fewer than `min_points`

@@ -275,44 +275,51 @@ fn empty_tiny_nan_and_oversized_frames() {
     assert!(tr.state().pose.x.is_finite() && tr.state().pose.yaw.is_finite());
 }
 
+/// The poses of a short constructed tracklet, hashed: the same bits on every run and every
+/// target (the CRC below was computed once and is checked in; a change to any pose bit of
+/// the fast tracker shows here).
 #[test]
-fn identical_bits_on_every_run() {
+fn poses_match_their_checked_in_hash() {
     let dec = BoxDecoder {
         mean: [0.01, 0.0, 0.0],
     };
-    let run = || {
-        let mut rng = SplitMix64::new(6);
-        let obj = surface_points([0.02, 0.01, 0.0], 700, &mut rng);
-        let mut tr = T::new(&dec, TrackerConfig::fast());
-        tr.init(&first_box(), &scan(true_pose(0), &obj));
-        (1..10)
-            .map(|t| {
-                tr.step(&scan(true_pose(t), &obj), None)
-                    .pose
-                    .to_array()
-                    .map(f32::to_bits)
-            })
-            .collect::<Vec<_>>()
-    };
-    assert_eq!(run(), run());
+    let mut rng = SplitMix64::new(6);
+    let obj = surface_points([0.02, 0.01, 0.0], 700, &mut rng);
+    let mut tr = T::new(&dec, TrackerConfig::fast());
+    tr.init(&first_box(), &scan(true_pose(0), &obj));
+    let mut bytes = std::vec::Vec::new();
+    for t in 1..10 {
+        let pose = tr.step(&scan(true_pose(t), &obj), None).pose;
+        for v in pose.to_array() {
+            bytes.extend_from_slice(&v.to_bits().to_le_bytes());
+        }
+    }
+    assert_eq!(
+        crate::crc32::crc32(&bytes),
+        POSES_CRC,
+        "{:#010x}",
+        crate::crc32::crc32(&bytes)
+    );
 }
 
+/// CRC-32 of the poses of [`poses_match_their_checked_in_hash`].
+const POSES_CRC: u32 = 0x1982_cba2;
+
+/// The sizes the module docs give, exactly (a 64-bit host: the borrowed model is one
+/// pointer; on a 32-bit target each tracker is a few bytes smaller).
 #[test]
+#[cfg(target_pointer_width = "64")]
 fn static_memory_budget() {
     use crate::model::DefaultMlp;
     let default = core::mem::size_of::<DefaultTracker<'_, DefaultMlp>>();
     let embedded = core::mem::size_of::<EmbeddedTracker<'_, DefaultMlp>>();
     let paper = core::mem::size_of::<PaperTracker<'_, DefaultMlp, 64>>();
     let engine = core::mem::size_of::<DefaultEngine<'_, DefaultMlp>>();
-    std::println!(
-        "DefaultTracker: {default} bytes, EmbeddedTracker: {embedded} bytes, \
-         PaperTracker: {paper} bytes, DefaultEngine: {engine} bytes"
-    );
-    assert!(default <= 256 * 1024, "{default}");
-    assert!(embedded <= 64 * 1024, "{embedded}");
-    // The paper's sets; the engine is the larger of its two trackers.
-    assert!(paper <= 512 * 1024, "{paper}");
-    assert!(engine <= paper + 64, "{engine}");
+    assert_eq!(default, 138_032, "DefaultTracker");
+    assert_eq!(embedded, 60_208, "EmbeddedTracker");
+    assert_eq!(paper, 488_080, "PaperTracker");
+    // The engine is the larger of its two trackers, the discriminant in its padding.
+    assert_eq!(engine, paper, "DefaultEngine");
 }
 
 // --- Real-scan mechanisms on constructed scenes -------------------------------------------
