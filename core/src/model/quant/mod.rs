@@ -106,12 +106,9 @@
 //!   ([`DzPath::Dequantised`]) because it needs no calibrated `df/dz` range, so it cannot
 //!   saturate for codes beyond calibration. The integer path stays (and is tested).
 //! - Size: 68,172 bytes int8 blob vs 233,752 f32 (3.43x smaller).
-//! - Speed (`cargo test -p sdftrack-core --release quant::tests::speed -- --ignored
-//!   --nocapture`: 256-point batches, best of 200, this machine; f32 / int us per point):
-//!   default x86-64 target (SSE2 only): forward 3.46 / 8.12 (int at 0.43x the f32 speed),
-//!   f + dp 7.28 / 12.96 (0.56x), f + dp + dz 7.89 / 13.77 (0.57x). With
-//!   `-C target-cpu=native` (AVX-512): forward 2.58 / 2.42 (1.07x), f + dp 5.79 / 5.30
-//!   (1.09x), f + dp + dz 6.25 / 5.95 (1.05x). On SSE2 the forward's axpy form (input-major
+//! - Speed: `cargo bench -p sdftrack-tests --bench decoder` measures both decoders on the
+//!   baseline and the AVX2 kernels beside an SGEMM reference (figures and the machine in
+//!   `docs/performance.md`). On SSE2 the forward's axpy form (input-major
 //!   weights, `i32` products) stays scalar: SSE2 has no 32-bit vector multiply and LLVM
 //!   does not vectorise it; the backward's dot form vectorises (`pmaddwd`) thanks to the 16
 //!   lane accumulators. A second, output-major copy of the hidden weights would give the
