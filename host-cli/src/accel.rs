@@ -84,35 +84,11 @@ impl<'a, M> Wide<'a, M> {
     }
 }
 
-/// A decoder the host can run at its widest level (the f32 and int8 models).
-pub trait HostDecoder: WideKernels {
-    /// This decoder wrapped for the host's widest level.
-    type Wide<'a>: SdfDecoder<64, Prepared = Self::Prepared, Scratch = Self::Scratch> + Sync
-    where
-        Self: 'a;
-    /// The wrapper at `level` (the baseline where the CPU lacks it).
-    fn wide_at(&self, level: Level) -> Self::Wide<'_>;
-    /// The wrapper at [`Level::detect`].
-    fn wide(&self) -> Self::Wide<'_> {
-        self.wide_at(Level::detect())
-    }
-}
-
-impl<M: WideKernels> HostDecoder for M {
-    type Wide<'a>
-        = Wide<'a, M>
-    where
-        M: 'a;
-    fn wide_at(&self, level: Level) -> Wide<'_, M> {
-        Wide::at(self, level)
-    }
-}
-
-/// Implements [`WideKernels`] for a model by naming its two kernels in `mod avx2` (on other
+/// Implements [`HostDecoder`] for a model by naming its two kernels in `mod avx2` (on other
 /// architectures no [`Avx2`] is ever made, and the baseline runs).
 macro_rules! wide_kernels {
     ($model:ty, $prepared:ty, $scratch:ty, $forward:ident, $backward:ident) => {
-        impl WideKernels for $model {
+        impl HostDecoder for $model {
             fn eval_avx2(&self, _cpu: Avx2, code: &$prepared, p: &[[f32; 3]], out: &mut [f32]) {
                 #[cfg(target_arch = "x86_64")]
                 // SAFETY: an `Avx2` exists only where the CPU reported AVX2 (`Wide::at`).
@@ -199,8 +175,9 @@ mod avx2 {
 #[derive(Debug, Clone, Copy)]
 pub struct Avx2(());
 
-/// A model whose batched calls the host can run compiled for AVX2.
-pub trait WideKernels: SdfDecoder<64> + Sync {
+/// A decoder the host can run at its widest level (the f32 and int8 models): its batched
+/// calls compiled for AVX2, and the [`Wide`] wrapper that dispatches to them.
+pub trait HostDecoder: SdfDecoder<64> + Sync {
     /// [`SdfDecoder::eval`] with AVX2 enabled.
     fn eval_avx2(&self, cpu: Avx2, code: &Self::Prepared, points: &[[f32; 3]], out: &mut [f32]);
     /// [`SdfDecoder::eval_grad`] with AVX2 enabled.
@@ -213,9 +190,23 @@ pub trait WideKernels: SdfDecoder<64> + Sync {
         dz: Option<&mut [[f32; 64]]>,
         scratch: &mut Self::Scratch,
     );
+    /// The wrapper at `level` (the baseline where the CPU lacks it).
+    fn wide_at(&self, level: Level) -> Wide<'_, Self>
+    where
+        Self: Sized,
+    {
+        Wide::at(self, level)
+    }
+    /// The wrapper at [`Level::detect`].
+    fn wide(&self) -> Wide<'_, Self>
+    where
+        Self: Sized,
+    {
+        self.wide_at(Level::detect())
+    }
 }
 
-impl<M: WideKernels> SdfDecoder<64> for Wide<'_, M> {
+impl<M: HostDecoder> SdfDecoder<64> for Wide<'_, M> {
     type Prepared = M::Prepared;
     type Scratch = M::Scratch;
 

@@ -1,7 +1,7 @@
 //! Tracking a decoded tracklet: the one loop every shell runs (CLI, eval, wasm, firmware
 //! checks), so they cannot drift apart.
 
-use crate::accel::{HostDecoder, Level};
+use crate::accel::{HostDecoder, Level, Wide};
 use crate::log::{Scan, TrackBox, Tracklet};
 use sdftrack_core::geometry::BoundingBox;
 use sdftrack_core::model::SdfDecoder;
@@ -382,7 +382,7 @@ pub fn track_with<D: HostDecoder, const P: usize, const N: usize, const S: usize
     // The host's widest vector unit (the same bits as the baseline kernels).
     let wide = model.wide_at(opts.kernels);
     let mut stepper =
-        TrackStepper::<D::Wide<'_>, P, N, S>::new(&wide, span.track_id, span.first_box, opts)
+        TrackStepper::<Wide<'_, D>, P, N, S>::new(&wide, span.track_id, span.first_box, opts)
             .from_scan(span.scans.start);
     let frames = t
         .scans

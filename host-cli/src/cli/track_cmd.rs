@@ -67,7 +67,7 @@ pub fn run(a: TrackArgs) -> anyhow::Result<()> {
         inputs.push(("--model", m));
     }
     let mut outputs = vec![("-o", a.output.as_path())];
-    let json_file = a.json.as_deref().filter(|p| p.as_os_str() != "-");
+    let json_file = a.json.as_deref().filter(|p| !super::is_stdout(p));
     if let Some(j) = json_file {
         outputs.push(("--json", j));
     }
@@ -317,7 +317,7 @@ where
     staged.commit()?;
     if let (Some(spools), None) = (
         done.json,
-        a.json.as_deref().filter(|p| p.as_os_str() != "-"),
+        a.json.as_deref().filter(|p| !super::is_stdout(p)),
     ) {
         let mut out = std::io::stdout().lock();
         for mut s in spools {
