@@ -3,40 +3,25 @@
 //! command and the Python bindings (`python/`) are shells over it.
 
 pub use sdftrack_core as core;
+/// The log crate: the MCAP contract ([`log`]), the tracking loop ([`pipeline`]), the wide
+/// kernels ([`accel`]) and the model files ([`model_io`]).
+pub use sdftrack_log as log;
+pub use sdftrack_log::{accel, model_io, pipeline};
 
-pub mod accel;
-#[cfg(feature = "cli")]
 pub mod family;
-#[cfg(feature = "cli")]
 pub mod kitti;
-pub mod log;
-pub mod model_io;
-#[cfg(feature = "cli")]
 pub mod outside;
-pub mod pipeline;
 pub mod results;
 
-#[cfg(feature = "cli")]
 pub mod batch;
-#[cfg(feature = "cli")]
 pub mod bench;
-#[cfg(feature = "cli")]
 pub mod eval;
-#[cfg(feature = "cli")]
 pub mod icp;
-#[cfg(feature = "cli")]
 pub mod output;
-#[cfg(feature = "cli")]
 pub mod plot;
-#[cfg(feature = "cli")]
 pub mod quantize;
-#[cfg(feature = "cli")]
 pub mod shape;
-#[cfg(feature = "cli")]
 pub mod shape_eval;
-#[cfg(feature = "cli")]
 pub mod shape_log;
-#[cfg(feature = "cli")]
 pub mod sim;
-#[cfg(feature = "cli")]
 pub mod train;

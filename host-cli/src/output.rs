@@ -9,11 +9,10 @@
 //! [`TempFiles`], which the SIGINT/SIGTERM handler of [`install_signal_cleanup`] empties before
 //! the process exits.
 
-use crate::log::TempFiles;
+use crate::log::{create_sibling, replace_problem, sibling_name, TempFiles};
 use anyhow::{bail, Context};
-use std::fs::{File, OpenOptions};
+use std::fs::File;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Makes SIGINT and SIGTERM remove every registered temporary file, print one line and exit
 /// with 128 + the signal number (130 for SIGINT, 143 for SIGTERM), as shells report it.
@@ -67,18 +66,6 @@ fn file_id(_: &std::fs::Metadata) -> Option<(u64, u64)> {
     None
 }
 
-/// How many names the file has (1 where the platform cannot tell).
-#[cfg(unix)]
-fn link_count(m: &std::fs::Metadata) -> u64 {
-    use std::os::unix::fs::MetadataExt;
-    m.nlink()
-}
-
-#[cfg(not(unix))]
-fn link_count(_: &std::fs::Metadata) -> u64 {
-    1
-}
-
 /// A path resolved for comparison: its canonical form and, when it exists, its file identity.
 #[derive(Debug)]
 struct Resolved {
@@ -102,32 +89,6 @@ struct Entry {
     discarded: bool,
 }
 
-/// Distinguishes temporary files of one process.
-static COUNTER: AtomicU64 = AtomicU64::new(0);
-
-/// A sibling name of `target`, `.NAME.WHAT{pid}-{n}`, with an `n` new to this process.
-fn sibling_name(target: &Path, what: &str) -> PathBuf {
-    let name = target
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let dir = target.parent().unwrap_or_else(|| Path::new(""));
-    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    dir.join(format!(".{name}.{what}{}-{n}", std::process::id()))
-}
-
-/// A sibling of `target` named `.NAME.WHAT{pid}-{n}` that did not exist, created empty.
-fn create_sibling(target: &Path, what: &str) -> std::io::Result<(PathBuf, File)> {
-    loop {
-        let p = sibling_name(target, what);
-        match OpenOptions::new().write(true).create_new(true).open(&p) {
-            Ok(f) => return Ok((p, f)),
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
-            Err(e) => return Err(e),
-        }
-    }
-}
-
 /// A free sibling name for a backup (not created: `rename` creates it).
 fn backup_name(target: &Path) -> PathBuf {
     loop {
@@ -135,28 +96,6 @@ fn backup_name(target: &Path) -> PathBuf {
         if std::fs::symlink_metadata(&p).is_err() {
             return p;
         }
-    }
-}
-
-/// Why `path` may not be replaced by a new regular file, if it may not.
-fn replace_problem(path: &Path) -> Option<String> {
-    match std::fs::symlink_metadata(path) {
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
-        Err(e) => Some(format!("cannot inspect it: {e}")),
-        Ok(m) if m.file_type().is_symlink() => Some(
-            "is a symbolic link; outputs are written only as regular files (name the file itself)"
-                .into(),
-        ),
-        Ok(m) if m.is_dir() => Some("is a directory".into()),
-        Ok(m) if !m.is_file() => Some(
-            "is not a regular file (a device, FIFO or socket); outputs are written only as regular files"
-                .into(),
-        ),
-        Ok(m) if link_count(&m) > 1 => Some(format!(
-            "has {} hard links; replacing it would cut it off from the other names",
-            link_count(&m)
-        )),
-        Ok(_) => None,
     }
 }
 
@@ -239,7 +178,6 @@ impl Staged {
                 format!("{flag} {}: cannot create a file next to it", path.display())
             })?;
             drop(file);
-            TempFiles::register(&temp);
             // Pushed at once: Drop removes it if a later output fails.
             staged.entries.push(Entry {
                 flag: flag.to_string(),
@@ -273,7 +211,6 @@ impl Staged {
                 e.target.display()
             )
         })?;
-        TempFiles::register(&path);
         Ok(Scratch {
             path,
             file: std::io::BufWriter::new(file),

@@ -60,3 +60,48 @@ fn fast_recovers_known_motion_on_the_mean_shape() {
         assert!(d < 0.02 && yaw < 0.5, "frame {t}: {d:.4} m, {yaw:.3} deg");
     }
 }
+
+/// The pipeline runs the decoder on the widest kernels (AVX2 here); the plain core tracker
+/// on the baseline kernels must give the same bits, pose and code, frame by frame.
+#[test]
+fn a_tracklet_tracked_on_avx2_gives_the_baseline_poses() {
+    use sdftrack::accel::{HostDecoder, Level};
+    use sdftrack::pipeline::{track, TrackOptions};
+    use sdftrack::sim::{simulate, suite, SuiteKind};
+    use sdftrack_core::model::DefaultMlp;
+    use sdftrack_core::track::Tracker;
+    if Level::best() != Level::Avx2 {
+        eprintln!("SKIPPED: this CPU has no AVX2, only the baseline kernels run here");
+        return;
+    }
+    let model = load_default();
+    let spec = suite(SuiteKind::Mini, 1)
+        .into_iter()
+        .next()
+        .expect("mini suite");
+    let t = simulate(&spec);
+    // Through the pipeline: the wide kernels (AVX2 here).
+    assert_eq!(model.wide().level(), Level::detect());
+    let run = track(&*model, &t, &TrackOptions::default()).expect("tracks");
+    // The plain core tracker on the baseline kernels.
+    let first = t.boxes[0]
+        .iter()
+        .find(|b| b.track_id == run.track_id)
+        .expect("box");
+    let mut tracker: Box<Tracker<'_, DefaultMlp, 64, 512, 4096, 8192>> =
+        Box::new(Tracker::new(&*model, TrackerConfig::fast()));
+    for (i, (scan, f)) in t.scans.iter().zip(&run.frames).enumerate() {
+        let r = if i == 0 {
+            tracker.init(&first.bbox, &scan.points)
+        } else {
+            tracker.step(&scan.points, None)
+        };
+        let bits = |b: &sdftrack_core::geometry::BoundingBox| {
+            [b.pose.x, b.pose.y, b.pose.z, b.pose.yaw, b.l, b.w, b.h].map(f32::to_bits)
+        };
+        assert_eq!(bits(&r.bbox), bits(&f.result.bbox), "frame {i}");
+        let code: Vec<u32> = tracker.state().code.iter().map(|v| v.to_bits()).collect();
+        let want: Vec<u32> = f.code.iter().map(|v| v.to_bits()).collect();
+        assert_eq!(code, want, "frame {i}: code");
+    }
+}

@@ -2,7 +2,6 @@
 //!
 //! Both are `#[ignore]`d (minutes, not a unit test); `core/models/README.md` records the
 //! invocation, the settings and the numbers of the committed model.
-#![cfg(feature = "cli")]
 
 use sdftrack::core::model::SdfDecoder;
 use sdftrack::core::rng::SplitMix64;

@@ -556,7 +556,7 @@ class PaperReference:
 
 
 def read_track(path: str, track_id: str | None = None):
-    """The scans of a log's track as `sdftrack track` picks it (host-cli/src/pipeline.rs
+    """The scans of a log's track as `sdftrack track` picks it (log/src/pipeline.rs
     `track_span_of`): the id is `track_id`, else "target" when the first scan with boxes has
     it, else that scan's first box; it is tracked from its first box to its last, or to the end
     of the log when all the log's boxes are on one scan. Returns (id, first box, [(scan index,

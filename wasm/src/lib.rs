@@ -10,7 +10,7 @@
 //! - [`model`]: the embedded default model (`core/models/default.sdfm`), its int8 form
 //!   quantised in the module ([`model::quantize`]), or a blob the user loads.
 //! - [`session`]: an MCAP tracklet read by the host library's one log reader
-//!   (`sdftrack::log::read_tracklet`, zstd and lz4 chunks in pure Rust), tracked frame by
+//!   (`sdftrack_log::read_tracklet`, zstd and lz4 chunks in pure Rust), tracked frame by
 //!   frame exactly as the native pipeline does, with the core's live metrics.
 //! - [`shape`]: surface points of the current shape code, for drawing.
 //! - [`exports`]: the tracking exports the page (`wasm/www/`) and `tests/web/` call.

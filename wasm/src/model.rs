@@ -6,12 +6,12 @@ use sdftrack_core::model::quant::{SeededCalibration, FORMAT_INT8};
 use sdftrack_core::model::{BlobHeader, DefaultMlp, DefaultQMlp, FORMAT_F32};
 use std::sync::OnceLock;
 
-/// The default model, embedded at build time (`core/models/default.sdfm`).
-pub static EMBEDDED: &[u8] = include_bytes!("../../core/models/default.sdfm");
+/// The default model (`core/models/default.sdfm`), embedded once, by the log crate.
+pub use sdftrack_log::model_io::DEFAULT_MODEL as EMBEDDED;
 
 /// The default model's int8 form, made by `sdftrack quantize` (GPTQ rounding; see
-/// `core/models/README.md`), embedded as it is.
-pub static EMBEDDED_INT8: &[u8] = include_bytes!("../../core/models/default_int8.sdfm");
+/// `core/models/README.md`), embedded once, by the log crate.
+pub use sdftrack_log::model_io::DEFAULT_QMODEL as EMBEDDED_INT8;
 /// The calibration of an f32 blob the user gives: the mean code and 15 seeded codes 0.3
 /// around it, 128 points each in a cube of half-width 0.7 (model units; the object's
 /// half-extent is 0.44, the tracker's crop reaches 1.5 times that), ranges with 4x headroom

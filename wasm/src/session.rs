@@ -1,19 +1,20 @@
 //! One tracking session: an opened tracklet, the chosen model and preset, the tracker and the
 //! live metrics, stepped one frame at a time by the page.
 //!
-//! The loop is the native pipeline's (`sdftrack::pipeline::track`): frame 0 starts the tracker
-//! with the first box of track "target" (else the first box), each later scan is one
-//! `step(points, None)`, so the poses are the CLI's bit for bit (checked by
-//! `tests/web/node_track.test.mjs`).
+//! The loop is the native one, not a copy of it: the track and its span are
+//! `sdftrack_log::pipeline::track_span`'s (track "target", else the first box; from its first
+//! box to its last), and each frame is one `pipeline::Stepper::step`, so the poses are the
+//! CLI's bit for bit (checked by `tests/web/node_track.test.mjs`). Frame `i` of a session is
+//! scan `first_scan + i` of the log.
 
 use crate::model::{Models, Precision};
 use crate::shape::{surface_points, Surface};
-use sdftrack::log::{read_tracklet, ReadOptions, Tracklet};
-use sdftrack::pipeline::{first_box, ground_truth, TrackOptions};
 use sdftrack_core::geometry::BoundingBox;
 use sdftrack_core::metrics::TrackingMetrics;
 use sdftrack_core::model::{DefaultMlp, DefaultQMlp};
-use sdftrack_core::track::{DefaultEngine, FrameResult, Health, TrackerConfig};
+use sdftrack_core::track::{FrameResult, Health, TrackerConfig};
+use sdftrack_log::pipeline::{ground_truth, track_span, Stepper, TrackOptions, TrackSpan};
+use sdftrack_log::{read_tracklet, ReadOptions, Scan, Tracklet};
 
 /// The tracker's presets, by the export's code: 0 fast, 1 paper.
 pub fn preset(code: u32) -> Option<(TrackerConfig, &'static str)> {
@@ -73,25 +74,21 @@ pub mod field {
     pub const FRAME_LEN: usize = 32;
 }
 
-/// The tracker over the decoder chosen.
-enum AnyTracker {
-    F32(&'static DefaultMlp, Box<DefaultEngine<'static, DefaultMlp>>),
-    Int8(
-        &'static DefaultQMlp,
-        Box<DefaultEngine<'static, DefaultQMlp>>,
-    ),
+/// The native stepper over the decoder chosen.
+enum AnyStepper {
+    F32(&'static DefaultMlp, Stepper<'static, DefaultMlp>),
+    Int8(&'static DefaultQMlp, Stepper<'static, DefaultQMlp>),
 }
 
 /// An opened tracklet and the tracking state.
 pub struct Session {
     tracklet: Tracklet,
-    track_id: String,
-    first: BoundingBox,
+    span: TrackSpan,
     truth: Vec<Option<BoundingBox>>,
     models: &'static Models,
     precision: Precision,
     preset: u32,
-    tracker: AnyTracker,
+    tracker: AnyStepper,
     next: usize,
     metrics: TrackingMetrics,
     frame: [f32; field::FRAME_LEN],
@@ -100,31 +97,50 @@ pub struct Session {
 impl core::fmt::Debug for Session {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("Session")
-            .field("track_id", &self.track_id)
-            .field("frames", &self.tracklet.scans.len())
+            .field("track_id", &self.span.track_id)
+            .field("frames", &self.frames())
             .field("next", &self.next)
             .finish()
     }
 }
 
-fn new_tracker(
+fn options(preset_code: u32) -> Result<TrackOptions, String> {
+    let (config, _) = preset(preset_code).ok_or("unknown preset")?;
+    Ok(TrackOptions {
+        config,
+        ..TrackOptions::default()
+    })
+}
+
+fn new_stepper(
     models: &'static Models,
     precision: Precision,
-    config: TrackerConfig,
-) -> Result<AnyTracker, String> {
+    span: &TrackSpan,
+    opts: &TrackOptions,
+) -> Result<AnyStepper, String> {
+    let (id, first) = (span.track_id.clone(), span.first_box);
     Ok(match precision {
         Precision::F32 => {
             let m = models
                 .f32
                 .as_deref()
                 .ok_or("this model is an int8 blob: only the int8 decoder is available")?;
-            AnyTracker::F32(m, Box::new(DefaultEngine::new(m, config)))
+            AnyStepper::F32(m, Stepper::new(m, id, first, opts))
         }
         Precision::Int8 => {
             let m = &*models.int8;
-            AnyTracker::Int8(m, Box::new(DefaultEngine::new(m, config)))
+            AnyStepper::Int8(m, Stepper::new(m, id, first, opts))
         }
     })
+}
+
+/// The scan of frame `i` of `span`.
+fn frame_scan<'t>(tracklet: &'t Tracklet, span: &TrackSpan, i: usize) -> Option<&'t Scan> {
+    let scan = span.scans.start.checked_add(i)?;
+    span.scans
+        .contains(&scan)
+        .then(|| tracklet.scans.get(scan))
+        .flatten()
 }
 
 impl Session {
@@ -136,18 +152,13 @@ impl Session {
         precision: Precision,
     ) -> Result<Self, String> {
         let tracklet = read_tracklet(bytes, &ReadOptions::default()).map_err(|e| e.to_string())?;
-        let (config, _) = preset(preset_code).ok_or("unknown preset")?;
-        let opts = TrackOptions {
-            config,
-            ..TrackOptions::default()
-        };
-        let (track_id, first) = first_box(&tracklet, &opts).map_err(|e| e.to_string())?;
-        let truth = ground_truth(&tracklet, &track_id);
-        let tracker = new_tracker(models, precision, config)?;
+        let opts = options(preset_code)?;
+        let span = track_span(&tracklet, &opts).map_err(|e| e.to_string())?;
+        let truth = ground_truth(&tracklet, &span.track_id);
+        let tracker = new_stepper(models, precision, &span, &opts)?;
         Ok(Self {
             tracklet,
-            track_id,
-            first,
+            span,
             truth,
             models,
             precision,
@@ -166,8 +177,8 @@ impl Session {
         preset_code: u32,
         precision: Precision,
     ) -> Result<(), String> {
-        let (config, _) = preset(preset_code).ok_or("unknown preset")?;
-        self.tracker = new_tracker(models, precision, config)?;
+        let opts = options(preset_code)?;
+        self.tracker = new_stepper(models, precision, &self.span, &opts)?;
         self.models = models;
         self.preset = preset_code;
         self.precision = precision;
@@ -177,9 +188,9 @@ impl Session {
         Ok(())
     }
 
-    /// Scans in the tracklet.
+    /// Frames to track: the scans of the track's span.
     pub fn frames(&self) -> usize {
-        self.tracklet.scans.len()
+        self.span.scans.len()
     }
 
     /// The next frame [`Session::step`] tracks.
@@ -189,7 +200,7 @@ impl Session {
 
     /// The tracked track id.
     pub fn track_id(&self) -> &str {
-        &self.track_id
+        &self.span.track_id
     }
 
     /// The models in use.
@@ -202,32 +213,24 @@ impl Session {
         (self.preset, self.precision)
     }
 
-    /// The points of scan `i` (empty when there is no such scan).
+    /// The points of frame `i` (empty when there is no such frame).
     pub fn scan_points(&self, i: usize) -> &[[f32; 3]] {
-        self.tracklet
-            .scans
-            .get(i)
-            .map_or(&[], |s| s.points.as_slice())
+        frame_scan(&self.tracklet, &self.span, i).map_or(&[], |s| s.points.as_slice())
     }
 
     /// Tracks the next frame and fills the frame record; returns the frame's index.
     pub fn step(&mut self) -> Result<usize, String> {
         let i = self.next;
-        let scan = self
-            .tracklet
-            .scans
-            .get(i)
-            .ok_or_else(|| format!("all {} frames are tracked", self.tracklet.scans.len()))?;
-        let points = &scan.points;
-        let result = match &mut self.tracker {
-            AnyTracker::F32(_, t) if i == 0 => t.init(&self.first, points),
-            AnyTracker::F32(_, t) => t.step(points, None),
-            AnyTracker::Int8(_, t) if i == 0 => t.init(&self.first, points),
-            AnyTracker::Int8(_, t) => t.step(points, None),
+        let scan = frame_scan(&self.tracklet, &self.span, i)
+            .ok_or_else(|| format!("all {} frames are tracked", self.frames()))?;
+        let frame = match &mut self.tracker {
+            AnyStepper::F32(_, t) => t.step(scan),
+            AnyStepper::Int8(_, t) => t.step(scan),
         };
+        let scan_points = scan.points.len();
+        let truth = self.truth.get(self.span.scans.start + i).copied().flatten();
         self.next = i + 1;
-        let truth = self.truth.get(i).copied().flatten();
-        self.fill_frame(i, &result, truth, points.len());
+        self.fill_frame(i, &frame.result, truth, scan_points);
         Ok(i)
     }
 
@@ -294,8 +297,8 @@ impl Session {
     /// The points the tracker used in the last frame (world frame).
     pub fn object_points(&self) -> &[[f32; 3]] {
         match &self.tracker {
-            AnyTracker::F32(_, t) => t.object_points(),
-            AnyTracker::Int8(_, t) => t.object_points(),
+            AnyStepper::F32(_, t) => t.tracker().object_points(),
+            AnyStepper::Int8(_, t) => t.tracker().object_points(),
         }
     }
 
@@ -306,8 +309,8 @@ impl Session {
             return Surface::default();
         }
         match &self.tracker {
-            AnyTracker::F32(m, t) => surface_points(*m, t.state(), resolution),
-            AnyTracker::Int8(m, t) => surface_points(*m, t.state(), resolution),
+            AnyStepper::F32(m, t) => surface_points(*m, t.tracker().state(), resolution),
+            AnyStepper::Int8(m, t) => surface_points(*m, t.tracker().state(), resolution),
         }
     }
 }

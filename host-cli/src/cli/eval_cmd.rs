@@ -208,7 +208,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     };
     let mut infos: Vec<TrackletInfo> = suite
         .iter()
-        .map(|(n, t)| sdftrack::eval::tracklet_info(n, t, "target"))
+        .map(|(n, t)| sdftrack::eval::tracklet_info(n, t, sdftrack::sim::TARGET_ID))
         .collect();
     assign_difficulty(&mut infos);
     let mut configs = standard_configs(a.paper_subset);

@@ -11,8 +11,8 @@ use std::collections::BTreeMap;
 
 /// Name of the metadata record the simulator writes into each tracklet.
 pub const SIM_METADATA: &str = "sdftrack.sim";
-/// Track id of the target's ground-truth boxes.
-pub const TARGET_ID: &str = "target";
+/// Track id of the target's ground-truth boxes: the one `sdftrack track` picks by default.
+pub const TARGET_ID: &str = sdftrack_log::pipeline::DEFAULT_TRACK;
 /// Number of surface samples stored as the true shape.
 pub const TRUE_SURFACE_POINTS: usize = 5000;
 /// Frames the difficulty split averages over.

@@ -311,7 +311,7 @@ impl Checkpoint {
 
     /// Writes the checkpoint atomically (temp file, then rename).
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
-        crate::model_io::write_atomic(path, &self.encode()).map_err(|source| CheckpointError::Io {
+        crate::log::write_atomic(path, &self.encode()).map_err(|source| CheckpointError::Io {
             path: path.display().to_string(),
             source,
         })

@@ -14,7 +14,7 @@
 //!   same loop, and the number of frames.
 //!
 //! Frame 0 is `init` with the tracklet's first box, then `step(points, None)` per frame: the
-//! host's loop (`sdftrack::pipeline::track_with`).
+//! host's loop (`sdftrack_log::pipeline::track_with`).
 
 use crate::hex_stream::HexStream;
 use crate::measure;

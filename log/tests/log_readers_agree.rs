@@ -2,8 +2,8 @@
 //! (what `track`, `batch`, `eval` and the Python bindings open files with), say the same thing
 //! about the same bytes: the same tracklet, or the same error, word for word.
 
-use sdftrack::core::geometry::{BoundingBox, Pose};
-use sdftrack::log::{
+use sdftrack_core::geometry::{BoundingBox, Pose};
+use sdftrack_log::{
     read_tracklet, read_tracklet_file, write_tracklet_to_vec, LogError, LogReader, ReadOptions,
     Scan, TrackBox, Tracklet,
 };

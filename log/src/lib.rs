@@ -1,6 +1,17 @@
-//! The MCAP log contract (`docs/formats.md`): one reader and one writer, used by every command
-//! and by the wasm build. This module compiles without the `cli` feature and for
-//! wasm32-unknown-unknown.
+//! sdftrack's log crate: what every shell over the no_std core shares (the `sdftrack` command,
+//! the Python bindings and the browser build). It needs `std` and nothing of a command line
+//! (no clap, no threads), and builds for wasm32-unknown-unknown.
+//!
+//! - The MCAP log contract (`docs/formats.md`): one reader and one writer, below.
+//! - [`pipeline`]: the one tracking loop over decoded scans (pick the first box, start the
+//!   tracker on it, step it scan by scan), whole-log ([`pipeline::track`]) or a scan at a time
+//!   ([`pipeline::Stepper`]).
+//! - [`accel`]: the decoder on the host's widest vector unit (AVX2 where the CPU has it), the
+//!   same bits as the core's baseline kernels.
+//! - [`model_io`]: the shipped models, embedded once, and `.sdfm` files.
+//!
+//! The `compress` feature (default) writes zstd and lz4 chunks with the C libraries; without it
+//! (the wasm build) logs are read in pure Rust and written uncompressed.
 //!
 //! - Writing: [`LogWriter`] (a file, renamed into place by `finish`, or memory) with
 //!   `point_cloud`, `boxes`, `triangle_mesh`, `pointcloud2`, `metadata`, `raw_message`;
@@ -12,8 +23,14 @@
 //!   over a path, both with every message in memory; [`LogReader`] over a file (or bytes) one
 //!   scan at a time, from the summary's chunk index, so memory stays flat in the log's length
 //!   (the CLI's `track`). [`ReadOptions`] picks topics and the track.
-//! - Temporary output files: [`TempFiles`], removed by the binary's signal handler.
+//! - Temporary output files: [`TempFiles`], removed by the binary's signal handler; the one
+//!   naming of temporary siblings, the one rule of what may be replaced ([`replace_problem`])
+//!   and the one atomic write ([`write_atomic`]).
 //! - Errors: [`LogError`], one line each; file-level functions prefix the path.
+
+pub mod accel;
+pub mod model_io;
+pub mod pipeline;
 
 mod chunk;
 mod cloud_json;
@@ -38,14 +55,16 @@ pub use packed::Numeric;
 pub use pointcloud2::{
     encode_pointcloud2, Pc2Field, Pc2Layout, POINT_CLOUD2_NAME, POINT_CLOUD2_SCHEMA,
 };
-pub use reader::{first_box, read_tracklet, read_tracklet_file, ReadOptions};
+pub use reader::{read_tracklet, read_tracklet_file, ReadOptions};
 pub use ros2::{
     encode_marker_array, encode_tf_message, marker_array_schema, tf_message_schema, Marker,
     MarkerKind, Ros2Distro, Transform, MARKER_ARRAY_NAME, TF_MESSAGE_NAME,
 };
 pub use scene::quaternion_yaw;
 pub use stream::LogReader;
-pub use temp::{TempFiles, TempFilesGuard};
+pub use temp::{
+    create_sibling, replace_problem, sibling_name, write_atomic, TempFiles, TempFilesGuard,
+};
 pub use types::{Scan, TrackBox, Tracklet};
 pub use writer::{
     boxes_json, frame_transform_json, indexed_mesh_json, labelled_boxes_json, point_cloud_json,

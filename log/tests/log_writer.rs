@@ -1,7 +1,7 @@
 //! The writer: atomic file output, no partial files, in-memory output equal to file output.
 
-use sdftrack::core::geometry::{BoundingBox, Pose};
-use sdftrack::log::{
+use sdftrack_core::geometry::{BoundingBox, Pose};
+use sdftrack_log::{
     write_tracklet_file, write_tracklet_to_vec, LogWriter, Scan, TrackBox, Tracklet,
 };
 use std::collections::BTreeMap;

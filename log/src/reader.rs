@@ -647,20 +647,6 @@ pub fn read_tracklet(bytes: &[u8], opts: &ReadOptions) -> Result<Tracklet, LogEr
     })
 }
 
-/// The first scan's box (of `track_id`, or the first box when `None`): the tracker's start.
-pub fn first_box<'a>(t: &'a Tracklet, track_id: Option<&str>) -> Result<&'a TrackBox, LogError> {
-    let first = t.boxes.first().and_then(|b| {
-        b.iter().find(|b| match track_id {
-            Some(id) => b.track_id == id,
-            None => true,
-        })
-    });
-    first.ok_or_else(|| LogError::NoFirstBoxes {
-        topic: String::new(),
-        log_time: t.scans.first().map_or(0, |s| s.time_ns),
-    })
-}
-
 /// Reads a tracklet from an MCAP file; errors are prefixed with the path.
 pub fn read_tracklet_file(
     path: impl AsRef<Path>,

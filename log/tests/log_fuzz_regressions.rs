@@ -1,14 +1,14 @@
 //! Inputs found by `cargo xtask fuzz` (minimized), each once a panic or a wrong result of the
 //! reader; now each is a one-line error.
 
-use sdftrack::log::{
+use sdftrack_log::{
     read_tracklet, LogError, LogWriter, ReadOptions, POINT_CLOUD_NAME, POINT_CLOUD_SCHEMA,
     TOPIC_POINTS,
 };
 
 const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
-fn read(bytes: &[u8]) -> Result<sdftrack::log::Tracklet, LogError> {
+fn read(bytes: &[u8]) -> Result<sdftrack_log::Tracklet, LogError> {
     read_tracklet(bytes, &ReadOptions::default())
 }
 
@@ -152,9 +152,9 @@ fn a_newline_in_an_id_or_a_topic_is_escaped_so_the_error_stays_one_line() {
         .unwrap();
     w.raw_message(
         "/gt/boxes",
-        sdftrack::log::SCENE_UPDATE_NAME,
+        sdftrack_log::SCENE_UPDATE_NAME,
         "jsonschema",
-        sdftrack::log::SCENE_UPDATE_SCHEMA.as_bytes(),
+        sdftrack_log::SCENE_UPDATE_SCHEMA.as_bytes(),
         "json",
         1000,
         message,

@@ -1,8 +1,8 @@
 //! Round trips of every message kind through real files: writer -> bytes on disk -> reader
 //! (and, for meshes, the raw JSON read back with the `mcap` crate).
 
-use sdftrack::core::geometry::{BoundingBox, Pose};
-use sdftrack::log::{
+use sdftrack_core::geometry::{BoundingBox, Pose};
+use sdftrack_log::{
     read_tracklet, read_tracklet_file, write_tracklet_file, LogWriter, ReadOptions, Scan, TrackBox,
     Tracklet, POINT_CLOUD_NAME, POINT_CLOUD_SCHEMA,
 };
@@ -277,7 +277,7 @@ fn triangle_mesh_and_boxes_carry_every_required_field() {
     assert_eq!(msgs[1].2["entities"][0]["triangles"], json!([]));
     // The mesh file has no point cloud: as a tracklet input that is the no-point-cloud error.
     let err = read_tracklet(&bytes, &ReadOptions::default()).unwrap_err();
-    assert_eq!(err, sdftrack::log::LogError::NoPointCloud);
+    assert_eq!(err, sdftrack_log::LogError::NoPointCloud);
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! ROS 2 `sensor_msgs/msg/PointCloud2` (CDR): FLOAT64, shuffled and extra fields, both byte
 //! orders, through real files.
 
-use sdftrack::log::{
+use sdftrack_log::{
     encode_pointcloud2, read_tracklet, read_tracklet_file, LogError, LogWriter, Numeric, Pc2Field,
     Pc2Layout, ReadOptions, Scan, Tracklet,
 };

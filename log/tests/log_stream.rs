@@ -3,9 +3,9 @@
 //! without message indexes, messages outside chunks, zstd), the same order, and the same
 //! refusal of damaged files.
 
-use sdftrack::core::geometry::{BoundingBox, Pose};
-use sdftrack::core::rng::SplitMix64;
-use sdftrack::log::{
+use sdftrack_core::geometry::{BoundingBox, Pose};
+use sdftrack_core::rng::SplitMix64;
+use sdftrack_log::{
     boxes_json, point_cloud_json, read_tracklet, read_tracklet_file, write_tracklet_to_vec_with,
     Compression, LogError, LogReader, LogWriter, ReadOptions, Scan, TrackBox, Tracklet,
     GT_BOX_COLOR, OBJECT_FRAME, POINT_CLOUD_NAME, POINT_CLOUD_SCHEMA, SCENE_UPDATE_NAME,

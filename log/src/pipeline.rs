@@ -2,7 +2,7 @@
 //! checks), so they cannot drift apart.
 
 use crate::accel::{HostDecoder, Level, Wide};
-use crate::log::{Scan, TrackBox, Tracklet};
+use crate::{Scan, TrackBox, Tracklet};
 use sdftrack_core::geometry::BoundingBox;
 use sdftrack_core::model::SdfDecoder;
 use sdftrack_core::track::{Engine, FrameResult, Health, TrackerConfig};
@@ -222,6 +222,10 @@ impl FrameTally {
     }
 }
 
+/// The track id tracked when none is named and the log's first boxes include it (the
+/// simulator's object; otherwise the first box of the first scan with boxes).
+pub const DEFAULT_TRACK: &str = "target";
+
 /// Picks the track id and first box.
 pub fn first_box(t: &Tracklet, opts: &TrackOptions) -> Result<(String, BoundingBox), TrackError> {
     first_box_of(t.scans.len(), t.boxes.first().map(Vec::as_slice), opts)
@@ -250,7 +254,7 @@ pub fn first_box_of(
             .ok_or_else(|| TrackError::UnknownTrack(id.clone()))?,
         None => boxes
             .iter()
-            .find(|b| b.track_id == "target")
+            .find(|b| b.track_id == DEFAULT_TRACK)
             .or_else(|| boxes.first())
             .ok_or(TrackError::NoFirstBox)?,
     };
@@ -309,7 +313,7 @@ pub fn track_span_of(
                 .ok_or(TrackError::NoFirstBox)?;
             first
                 .iter()
-                .find(|b| b.track_id == "target")
+                .find(|b| b.track_id == DEFAULT_TRACK)
                 .or_else(|| first.first())
                 .ok_or(TrackError::NoFirstBox)?
                 .track_id
@@ -394,8 +398,23 @@ pub fn track_with<D: HostDecoder, const P: usize, const N: usize, const S: usize
     Ok(stepper.into_run(frames))
 }
 
+/// `f()` and its wall time (s). The browser build (wasm32-unknown-unknown) has no clock in
+/// `std`, so its time is zero there.
+fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    #[cfg(not(all(target_arch = "wasm32", target_os = "unknown")))]
+    {
+        let start = std::time::Instant::now();
+        let v = f();
+        (v, start.elapsed().as_secs_f64())
+    }
+    #[cfg(all(target_arch = "wasm32", target_os = "unknown"))]
+    {
+        (f(), 0.0)
+    }
+}
+
 /// The tracking loop of [`track_with`], fed one scan at a time: for logs read one scan at a
-/// time ([`LogReader`](crate::log::LogReader)), and for several tracks stepped together over
+/// time ([`LogReader`](crate::LogReader)), and for several tracks stepped together over
 /// one pass of the scans. Frame 0 starts the tracker from the first box, each later scan
 /// steps it; the frames are the same bits as [`track_with`]'s.
 pub struct TrackStepper<'m, D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize> {
@@ -453,12 +472,13 @@ impl<'m, D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize>
 
     /// Tracks the next scan (the first one starts the tracker).
     pub fn step(&mut self, scan: &Scan) -> TrackedFrame {
-        let start = std::time::Instant::now();
-        let result = if self.frames == 0 {
-            self.tracker.init(&self.first, &scan.points)
-        } else {
-            self.tracker.step(&scan.points, None)
-        };
+        let (result, seconds) = timed(|| {
+            if self.frames == 0 {
+                self.tracker.init(&self.first, &scan.points)
+            } else {
+                self.tracker.step(&scan.points, None)
+            }
+        });
         let frame = TrackedFrame {
             time_ns: scan.time_ns,
             result,
@@ -470,8 +490,13 @@ impl<'m, D: SdfDecoder<64>, const P: usize, const N: usize, const S: usize>
             code: self.tracker.code().to_vec(),
         };
         self.frames += 1;
-        self.seconds += start.elapsed().as_secs_f64();
+        self.seconds += seconds;
         frame
+    }
+
+    /// The tracker (its state, the points it used, its shape code).
+    pub fn tracker(&self) -> &Engine<'m, D, 64, P, N, S> {
+        &self.tracker
     }
 
     /// The tracked id.

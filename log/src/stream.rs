@@ -804,7 +804,7 @@ impl Iterator for LogReader<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::log::{write_tracklet_to_vec, Scan};
+    use crate::{write_tracklet_to_vec, Scan};
 
     #[test]
     fn scans_are_read_with_a_few_chunks_in_memory_at_most() {

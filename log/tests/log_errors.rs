@@ -1,7 +1,8 @@
 //! Every way a log can be wrong gives its own one-line error.
 
-use sdftrack::core::geometry::{BoundingBox, Pose};
-use sdftrack::log::{
+use sdftrack_core::geometry::{BoundingBox, Pose};
+use sdftrack_log::pipeline::{first_box, TrackError, TrackOptions};
+use sdftrack_log::{
     read_tracklet, read_tracklet_file, write_tracklet_to_vec, LogError, LogWriter, ReadOptions,
     Scan, TrackBox, Tracklet, POINT_CLOUD_NAME, POINT_CLOUD_SCHEMA,
 };
@@ -46,7 +47,7 @@ fn one_line(e: &LogError) {
 fn flipped_byte_is_a_crc_mismatch() {
     // Uncompressed chunks, so the message bytes are there to flip.
     let good =
-        sdftrack::log::write_tracklet_to_vec_with(&tracklet(3), sdftrack::log::Compression::None)
+        sdftrack_log::write_tracklet_to_vec_with(&tracklet(3), sdftrack_log::Compression::None)
             .unwrap();
     assert!(read(&good).is_ok());
     // Flip one base64 character inside a point cloud's data to another valid one, so only the
@@ -252,8 +253,7 @@ fn missing_first_boxes() {
     let bytes = write_tracklet_to_vec(&t).unwrap();
     let back = read(&bytes).unwrap();
     assert!(back.boxes[0].is_empty() && !back.boxes[1].is_empty());
-    let span = sdftrack::pipeline::track_span(&back, &sdftrack::pipeline::TrackOptions::default())
-        .unwrap();
+    let span = sdftrack_log::pipeline::track_span(&back, &TrackOptions::default()).unwrap();
     assert_eq!(span.scans, 1..3);
     // A track id that no scan has.
     let bytes = write_tracklet_to_vec(&tracklet(2)).unwrap();
@@ -266,21 +266,19 @@ fn missing_first_boxes() {
         matches!(&err, LogError::NoFirstBoxes { topic, log_time: 10 } if topic.contains("zz")),
         "{err}"
     );
-    // No box channel at all: the scans read, and first_box says what is missing.
+    // No box channel at all: the scans read, and the first box's pick says what is missing.
     let mut t = tracklet(2);
     t.boxes = vec![vec![], vec![]];
     let back = read(&write_tracklet_to_vec(&t).unwrap()).unwrap();
     assert_eq!(back.scans.len(), 2);
-    let err = sdftrack::log::first_box(&back, None).unwrap_err();
-    assert!(
-        matches!(err, LogError::NoFirstBoxes { log_time: 10, .. }),
-        "{err}"
-    );
+    let err = first_box(&back, &TrackOptions::default()).unwrap_err();
+    assert!(matches!(err, TrackError::NoFirstBox), "{err}");
     let ok = read(&write_tracklet_to_vec(&tracklet(2)).unwrap()).unwrap();
-    assert_eq!(
-        sdftrack::log::first_box(&ok, Some("a")).unwrap().track_id,
-        "a"
-    );
+    let named = TrackOptions {
+        track_id: Some("a".into()),
+        ..TrackOptions::default()
+    };
+    assert_eq!(first_box(&ok, &named).unwrap().0, "a");
 }
 
 #[test]
@@ -420,9 +418,9 @@ fn boxes_from_the_log_are_checked_like_init() {
                 "size": {"x": size, "y": 1, "z": 1}}]}]});
             w.raw_message(
                 "/gt/boxes",
-                sdftrack::log::SCENE_UPDATE_NAME,
+                sdftrack_log::SCENE_UPDATE_NAME,
                 "jsonschema",
-                sdftrack::log::SCENE_UPDATE_SCHEMA.as_bytes(),
+                sdftrack_log::SCENE_UPDATE_SCHEMA.as_bytes(),
                 "json",
                 time,
                 update.to_string().as_bytes(),
@@ -481,7 +479,7 @@ fn a_record_running_past_its_chunk_is_an_error_not_a_panic() {
         bad[records + 1..records + 9].copy_from_slice(&(records_len + extra).to_le_bytes());
         let err = read(&bad).unwrap_err();
         one_line(&err);
-        let streamed = sdftrack::log::LogReader::from_bytes(&bad, &ReadOptions::default())
+        let streamed = sdftrack_log::LogReader::from_bytes(&bad, &ReadOptions::default())
             .and_then(|r| r.into_tracklet())
             .unwrap_err();
         assert_eq!(

@@ -397,7 +397,7 @@ mod tests {
 
     #[test]
     fn index_records_parse_as_the_mcap_crate_parses_them() {
-        use crate::log::{write_tracklet_to_vec, Scan, Tracklet};
+        use crate::{write_tracklet_to_vec, Scan, Tracklet};
         let t = Tracklet {
             scans: (0..5u64)
                 .map(|k| Scan {

@@ -3,10 +3,9 @@
 //! A model file is exactly core's blob (see `sdftrack_core::model`), so the same bytes load on
 //! the host, in the browser and on the microcontroller.
 
-use crate::core::model::quant::FORMAT_INT8;
-use crate::core::model::{BlobHeader, DefaultMlp, DefaultQMlp, ModelError};
+use sdftrack_core::model::quant::FORMAT_INT8;
+use sdftrack_core::model::{BlobHeader, DefaultMlp, DefaultQMlp, ModelError};
 use std::fmt;
-use std::io::Write;
 use std::path::Path;
 
 /// The shipped default model (trained by `sdftrack train`, see `core/models/README.md`).
@@ -150,29 +149,16 @@ pub fn save_model_file(path: &Path, mlp: &DefaultMlp) -> Result<(), ModelFileErr
         path: path.display().to_string(),
         error,
     })?;
-    write_atomic(path, &bytes).map_err(|source| ModelFileError::Io {
+    crate::temp::write_atomic(path, &bytes).map_err(|source| ModelFileError::Io {
         path: path.display().to_string(),
         source,
     })
 }
 
-/// Writes `bytes` to `path` through `path.tmp` and a rename.
-pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = std::path::PathBuf::from(tmp);
-    {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-    }
-    std::fs::rename(&tmp, path)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::crc32::crc32;
+    use sdftrack_core::crc32::crc32;
 
     #[test]
     fn shipped_model_loads_and_its_checksum_matches() {
@@ -194,7 +180,12 @@ mod tests {
         save_model_file(&path, &m).unwrap();
         let back = load_model_file(&path).unwrap();
         assert_eq!(encode_model(&back).unwrap(), encode_model(&m).unwrap());
-        assert!(!dir.path().join("m.sdfm.tmp").exists());
+        let left: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .filter(|n| n != "m.sdfm")
+            .collect();
+        assert!(left.is_empty(), "temporary files left: {left:?}");
     }
 
     #[test]

@@ -7,7 +7,7 @@
 // A counting global allocator is an `unsafe impl`; it only forwards to `System`.
 #![allow(unsafe_code)]
 
-use sdftrack::log::{read_tracklet, LogError, ReadOptions};
+use sdftrack_log::{read_tracklet, LogError, ReadOptions};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 

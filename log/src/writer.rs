@@ -20,10 +20,9 @@ use base64::Engine;
 use sdftrack_core::geometry::Pose;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
-use std::fs::{File, OpenOptions};
+use std::fs::File;
 use std::io::{BufWriter, Cursor, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 /// `foxglove.PointCloud` JSON schema (byte-identical copy of the Foxglove file).
 pub const POINT_CLOUD_SCHEMA: &str = include_str!("schemas/PointCloud.json");
@@ -88,9 +87,6 @@ struct ChannelSlot {
     sequence: u32,
 }
 
-/// Distinguishes temporary files of several writers in one process (no pid or clock on wasm).
-static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
-
 /// Writes an MCAP log: chunked (zstd by default, see [`Compression`]), with message and chunk
 /// indexes, statistics and CRCs, so validating readers (Foxglove, Python `mcap`) accept it.
 pub struct LogWriter {
@@ -122,19 +118,12 @@ fn mcap_err(e: mcap::McapError) -> LogError {
     }
 }
 
-/// Refuses to replace `path` unless it is absent or a regular file: renaming over a device
-/// node, FIFO, socket or symbolic link would replace that special file with ours.
+/// Refuses to replace `path` where [`replace_problem`](crate::replace_problem) says it may not
+/// be replaced by a new regular file.
 pub(crate) fn check_replaceable(path: &Path) -> Result<(), LogError> {
-    match std::fs::symlink_metadata(path) {
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-        Err(e) => Err(e.into()),
-        Ok(m) if m.file_type().is_symlink() => Err(LogError::Io(
-            "is a symbolic link; outputs are written only as regular files".into(),
-        )),
-        Ok(m) if !m.is_file() => Err(LogError::Io(
-            "is not a regular file (a directory, device, FIFO or socket); outputs are written only as regular files".into(),
-        )),
-        Ok(_) => Ok(()),
+    match crate::temp::replace_problem(path) {
+        Some(why) => Err(LogError::Io(why)),
+        None => Ok(()),
     }
 }
 
@@ -374,28 +363,11 @@ impl LogWriter {
 
     fn create_inner(path: &Path, compression: Compression) -> Result<LogWriter, LogError> {
         let opts = options(compression)?;
-        let name = path
-            .file_name()
-            .ok_or_else(|| LogError::Io("the output path has no file name".into()))?
-            .to_string_lossy()
-            .into_owned();
+        if path.file_name().is_none() {
+            return Err(LogError::Io("the output path has no file name".into()));
+        }
         check_replaceable(path)?;
-        let dir = path.parent().unwrap_or_else(|| Path::new(""));
-        let mut attempt = 0u32;
-        let (file, temp) = loop {
-            let n = TEMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-            let temp = dir.join(format!(".{name}.tmp{n}"));
-            match OpenOptions::new().write(true).create_new(true).open(&temp) {
-                Ok(f) => {
-                    TempFiles::register(&temp);
-                    break (f, temp);
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && attempt < 1000 => {
-                    attempt += 1;
-                }
-                Err(e) => return Err(e.into()),
-            }
-        };
+        let (temp, file) = crate::temp::create_sibling(path, "tmp")?;
         let mut w = LogWriter {
             writer: None,
             target: Some((path.to_path_buf(), temp)),

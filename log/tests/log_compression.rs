@@ -6,7 +6,7 @@
 //! (and drops the indexes and summary, which point at the old offsets), producing a valid MCAP
 //! like another recorder with compression would.
 
-use sdftrack::log::{
+use sdftrack_log::{
     read_tracklet, read_tracklet_file, write_tracklet_to_vec_with, Compression, LogError,
     LogReader, ReadOptions, Scan, Tracklet,
 };
@@ -22,7 +22,7 @@ use common::{recompress, u64_at, zstd, zstd_multi_frame};
 
 fn big_tracklet() -> Tracklet {
     // ~300 KB of points per scan so chunks span several 128 KiB zstd blocks.
-    let mut rng = sdftrack::core::rng::SplitMix64::new(7);
+    let mut rng = sdftrack_core::rng::SplitMix64::new(7);
     Tracklet {
         scans: (0..3u64)
             .map(|k| Scan {
@@ -171,7 +171,7 @@ fn the_writers_own_compressions_read_back_and_name_themselves_in_the_chunks() {
     }
     // zstd is the default.
     assert_eq!(
-        sdftrack::log::write_tracklet_to_vec(&t).unwrap(),
+        sdftrack_log::write_tracklet_to_vec(&t).unwrap(),
         write_tracklet_to_vec_with(&t, Compression::Zstd).unwrap()
     );
 }
