@@ -1,6 +1,6 @@
 //! Fixed-iteration solvers with static memory: the normal equations of Gauss-Newton /
-//! Levenberg-Marquardt (4 x 4 for the pose, L x L for the shape code) and the paper's SGD
-//! step schedule.
+//! Levenberg-Marquardt (4 x 4 for the pose, L x L for the shape code) and the one
+//! Levenberg-Marquardt driver both solves run.
 //!
 //! Normal equations are accumulated in f32 in a fixed order by the callers and solved by a
 //! Cholesky factorisation of `A + mu * diag(A) + eps * I` on a fixed-size array (in
@@ -151,6 +151,58 @@ impl<const N: usize> NormalEquations<N> {
             None
         }
     }
+}
+
+/// Damping never falls below this, nor rises above its inverse.
+pub const MIN_DAMPING: f32 = 1e-7;
+/// Absolute diagonal regularisation of the damped systems.
+pub const DIAG_EPS: f32 = 1e-9;
+
+/// A least-squares problem as [`levenberg_marquardt`] sees it. The problem keeps its current
+/// estimate and the last candidate tried; the driver only decides which steps to take.
+pub trait LmProblem<const N: usize> {
+    /// Writes the Gauss-Newton system at the current estimate into `ne` (in place: at
+    /// `N = 64` a system is 16 KB, and the driver keeps only one).
+    fn linearise(&mut self, ne: &mut NormalEquations<N>);
+    /// The loss of the current estimate moved by `step`, kept as the candidate.
+    fn try_step(&mut self, step: &[f32; N]) -> f32;
+    /// Makes the candidate the current estimate.
+    fn accept(&mut self);
+}
+
+/// `iters` Levenberg-Marquardt iterations on `problem`, whose current estimate has loss
+/// `loss`, from damping `damping`. A step is taken only if it lowers the loss (so every
+/// estimate the problem ends on was evaluated); then the damping falls by 0.3 and the system
+/// is rebuilt at the new estimate. A step that does not, or a singular damped system, raises
+/// the damping tenfold. Returns the loss of the final estimate.
+pub fn levenberg_marquardt<const N: usize>(
+    problem: &mut impl LmProblem<N>,
+    mut loss: f32,
+    damping: f32,
+    iters: u16,
+) -> f32 {
+    let mut ne = NormalEquations::<N>::new();
+    let mut mu = damping;
+    let mut stale = true;
+    for _ in 0..iters {
+        if stale {
+            problem.linearise(&mut ne);
+            stale = false;
+        }
+        let trial = ne
+            .solve_damped(mu, DIAG_EPS)
+            .map(|step| problem.try_step(&step));
+        match trial {
+            Some(cand) if cand < loss => {
+                problem.accept();
+                loss = cand;
+                stale = true;
+                mu = (mu * 0.3).max(MIN_DAMPING);
+            }
+            _ => mu = (mu * 10.0).min(1.0 / MIN_DAMPING),
+        }
+    }
+    loss
 }
 
 /// `sum_k term(k)` for `k < n` in nalgebra's dot-product order: eight partial sums over whole

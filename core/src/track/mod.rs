@@ -65,7 +65,7 @@ impl FrameSet {
     }
 
     /// The points of `src` (world) at `frame`, evenly subsampled to the capacity.
-    fn fill(&mut self, src: &[[f32; 3]], frame: &Frame) {
+    fn fill(&mut self, src: &[[f32; 3]], tf: &ObjectTransform) {
         let total = src.len();
         self.n = 0;
         for (j, p) in src.iter().enumerate() {
@@ -73,7 +73,7 @@ impl FrameSet {
                 total <= FRAME_SET || (j * FRAME_SET) / total != ((j + 1) * FRAME_SET) / total;
             if take {
                 if let Some(slot) = self.pts.get_mut(self.n) {
-                    *slot = frame.object(p);
+                    *slot = tf.object(p);
                     self.n += 1;
                 }
             }
@@ -174,7 +174,8 @@ pub struct Tracker<
     /// Frame and pose of the last pose solve.
     last_solved: u32,
     pose_solved: Pose,
-    frame: u32,
+    /// Frames stepped since `init` (0 at `init`).
+    frame_index: u32,
     starved: u16,
     /// The first frame's code, the anchor of the guarded regulariser.
     first_code: [f32; L],
@@ -199,7 +200,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
 {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("Tracker")
-            .field("frame", &self.frame)
+            .field("frame_index", &self.frame_index)
             .field("pose", &self.state.pose)
             .field("history", &self.history.len())
             .finish()
@@ -211,16 +212,17 @@ pub type DefaultTracker<'m, D> = Tracker<'m, D, 64, 512, 4096, 8192>;
 /// The microcontroller tracker: 256 points per frame, 1024 history voxels.
 pub type EmbeddedTracker<'m, D> = Tracker<'m, D, 64, 256, 1024, 2048>;
 
-/// The frame a pose solve works in: world -> object -> model, with sin/cos computed once.
+/// The object's transform at one pose: world -> object -> model coordinates, with sin/cos
+/// computed once.
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct Frame {
+pub(crate) struct ObjectTransform {
     pub pose: Pose,
     pub sin: f32,
     pub cos: f32,
     pub scale: f32,
 }
 
-impl Frame {
+impl ObjectTransform {
     pub fn new(pose: Pose, scale: f32) -> Self {
         Self {
             pose,
@@ -274,7 +276,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             measured: 0,
             last_solved: 0,
             pose_solved: Pose::default(),
-            frame: 0,
+            frame_index: 0,
             starved: 0,
             first_code: code,
             loss_mean: 0.0,
@@ -303,7 +305,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         self.measured = 0;
         self.last_solved = 0;
         self.pose_solved = first_box.pose;
-        self.frame = 0;
+        self.frame_index = 0;
         self.starved = 0;
         self.loss_mean = 0.0;
         self.ground_offset = 0.0;
@@ -319,18 +321,18 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
                 .clamp(-MAX_GROUND_OFFSET, MAX_GROUND_OFFSET);
         }
         let (in_crop, invalid) = self.crop(points, first_box.pose, self.cfg.first_crop_scale);
-        let frame = Frame::new(self.state.pose, self.state.scale);
+        let tf = ObjectTransform::new(self.state.pose, self.state.scale);
         let mut shape_updated = false;
         if self.n_points >= usize::from(self.cfg.min_points) && self.cfg.init_code {
-            self.fit_code_to_frame(&frame);
+            self.fit_code_to_scan();
             shape_updated = true;
         }
         self.first_code = self.state.code;
-        let sdf_loss = self.update_residuals(&frame);
+        let sdf_loss = self.update_residuals(&tf);
         self.loss_mean = sdf_loss;
-        self.add_to_history(&frame);
+        self.add_to_history(&tf);
         let used = self.points.get(..self.n_points).unwrap_or(&[]);
-        self.first_set.fill(used, &frame);
+        self.first_set.fill(used, &tf);
         self.prev_set = self.first_set;
         FrameResult {
             pose: self.state.pose,
@@ -348,7 +350,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
 
     /// Tracks one more frame. `detection` is an optional detector box (Eq. 7).
     pub fn step(&mut self, points: &[[f32; 3]], detection: Option<&BoundingBox>) -> FrameResult {
-        self.frame = self.frame.saturating_add(1);
+        self.frame_index = self.frame_index.saturating_add(1);
         let cfg = self.cfg;
         let coasting = cfg.recovery && self.starved > 0;
         let mut predicted = self.predict();
@@ -362,7 +364,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         if coasting {
             predicted = self.on_ground(predicted);
         }
-        if self.frame == 1 && cfg.register_first_motion {
+        if self.frame_index == 1 && cfg.register_first_motion {
             predicted = self.register_first_motion(points, predicted);
             self.estimate_ground(points, predicted, scale);
         }
@@ -389,7 +391,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             health: self.health_for(n),
         };
         let solved = n >= usize::from(cfg.min_points);
-        let adapt_allowed = self.frame <= cfg.adapt_frames && cfg.adapt_frames > 0;
+        let adapt_allowed = self.frame_index <= cfg.adapt_frames && cfg.adapt_frames > 0;
         if solved && adapt_allowed && cfg.code_before_pose && self.adaptation_trusted(n, None) {
             self.adapt_code();
             result.shape_updated = true;
@@ -418,14 +420,14 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         result.bbox = self.state.bbox();
         result.health = self.health_for(n);
         if solved {
-            let frame = Frame::new(self.state.pose, self.state.scale);
+            let tf = ObjectTransform::new(self.state.pose, self.state.scale);
             result.sdf_loss = match residuals_at {
                 Some((p, l)) if p == self.state.pose => l,
-                _ => self.update_residuals(&frame),
+                _ => self.update_residuals(&tf),
             };
             let trusted = self.adaptation_trusted(n, Some(result.sdf_loss));
             if trusted || !cfg.guarded_adaptation {
-                self.add_to_history(&frame);
+                self.add_to_history(&tf);
             }
             if adapt_allowed && !cfg.code_before_pose && trusted {
                 self.adapt_code();
@@ -437,7 +439,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
                 (1.0 - GUARD_EMA) * self.loss_mean + GUARD_EMA * result.sdf_loss
             };
             let used = self.points.get(..self.n_points).unwrap_or(&[]);
-            self.prev_set.fill(used, &frame);
+            self.prev_set.fill(used, &tf);
         }
         result
     }
@@ -470,7 +472,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         if !self.cfg.multi_start {
             return (pose, iters, chamfer, None);
         }
-        let sdf = self.update_residuals(&Frame::new(pose, self.state.scale));
+        let sdf = self.update_residuals(&ObjectTransform::new(pose, self.state.scale));
         if sdf <= self.cfg.multi_start_loss {
             return (pose, iters, chamfer, Some(sdf));
         }
@@ -578,7 +580,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
     /// The public code's motion model: previous pose plus the mean of 0.5 * average motion
     /// and 0.5 * last motion. While coasting (recovery on) only the translation is applied.
     fn predict(&self) -> Pose {
-        if !self.cfg.motion_model || self.frame <= 1 {
+        if !self.cfg.motion_model || self.frame_index <= 1 {
             return self.state.pose;
         }
         let d = self.motion();
@@ -594,7 +596,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         let k = if self.cfg.recovery {
             self.measured
         } else {
-            self.frame.saturating_sub(1)
+            self.frame_index.saturating_sub(1)
         };
         if k == 0 || !self.cfg.motion_model {
             return [0.0; 4];
@@ -616,7 +618,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         }
         // A solve after starved frames spans several frames: its motion per frame.
         let frames = if self.cfg.recovery {
-            self.frame.saturating_sub(self.last_solved).max(1) as f32
+            self.frame_index.saturating_sub(self.last_solved).max(1) as f32
         } else {
             1.0
         };
@@ -643,7 +645,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             *s += v;
         }
         self.measured = self.measured.saturating_add(1);
-        self.last_solved = self.frame;
+        self.last_solved = self.frame_index;
         self.pose_solved = new_pose;
     }
 
@@ -651,7 +653,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
     /// the ground threshold, finite; an even-stride subsample when more than the capacity.
     /// Returns (points in the crop, invalid points).
     fn crop(&mut self, input: &[[f32; 3]], pose: Pose, scale: f32) -> (u32, u32) {
-        let frame = Frame::new(pose, 1.0);
+        let tf = ObjectTransform::new(pose, 1.0);
         let half = [
             0.5 * self.state.size[0] * scale,
             0.5 * self.state.size[1] * scale,
@@ -666,7 +668,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             None
         };
         let keep = |p: &[f32; 3]| {
-            let o = frame.object(p);
+            let o = tf.object(p);
             let ground = match plane {
                 Some(g) => p[2] < g.height(p[0], p[1]) + clearance,
                 None => o[2] < floor,
@@ -706,7 +708,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
 
     /// Stores each current point's SDF residual (model units) at `frame`; returns the mean
     /// smooth-L1 loss.
-    fn update_residuals(&mut self, frame: &Frame) -> f32 {
+    fn update_residuals(&mut self, tf: &ObjectTransform) -> f32 {
         let n = self.n_points;
         let (Some(pts), Some(res)) = (self.points.get(..n), self.residuals.get_mut(..n)) else {
             return 0.0;
@@ -714,7 +716,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         let mut block = [[0.0f32; 3]; BLOCK];
         for (pc, rc) in pts.chunks(BLOCK).zip(res.chunks_mut(BLOCK)) {
             for (b, p) in block.iter_mut().zip(pc.iter()) {
-                *b = frame.model(&frame.object(p));
+                *b = tf.model(&tf.object(p));
             }
             self.model
                 .eval(&self.prepared, block.get(..pc.len()).unwrap_or(&[]), rc);
@@ -731,7 +733,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
     }
 
     /// Adds the current frame's inlier points (object frame) to the history.
-    fn add_to_history(&mut self, frame: &Frame) {
+    fn add_to_history(&mut self, tf: &ObjectTransform) {
         let gate = self.cfg.history_gate * self.state.scale;
         for (p, &r) in self
             .points
@@ -740,7 +742,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             .take(self.n_points)
         {
             if r <= gate {
-                let _ = self.history.insert(frame.object(p));
+                let _ = self.history.insert(tf.object(p));
             }
         }
     }
@@ -767,7 +769,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
 
     /// Frames processed since [`Tracker::init`].
     pub fn frame_index(&self) -> u32 {
-        self.frame
+        self.frame_index
     }
 }
 

@@ -14,7 +14,7 @@
 //! tracker, to be kept in a `Box`. Random draws come from one seeded stream, so a run is
 //! reproducible bit for bit.
 
-use super::{Frame, FrameResult, Health, ObjectState, TrackerConfig};
+use super::{FrameResult, Health, ObjectState, ObjectTransform, TrackerConfig};
 use crate::geometry::{wrap_angle, BoundingBox, Pose};
 use crate::model::{SdfDecoder, SdfGrad, BLOCK};
 use crate::optim::smooth_l1;
@@ -127,7 +127,7 @@ fn finite(p: &[f32; 3]) -> bool {
 }
 
 /// Points of `scan` in `k` x the box of `size` at `test` (finite ones only).
-fn count_in(scan: &[[f32; 3]], test: &Frame, size: &[f32; 3], k: f32) -> usize {
+fn count_in(scan: &[[f32; 3]], test: &ObjectTransform, size: &[f32; 3], k: f32) -> usize {
     scan.iter()
         .filter(|p| finite(p) && inside(&test.object(p), size, k))
         .count()
@@ -139,10 +139,10 @@ fn count_in(scan: &[[f32; 3]], test: &Frame, size: &[f32; 3], k: f32) -> usize {
 fn crop_into<const C: usize>(
     rng: &mut SplitMix64,
     scan: &[[f32; 3]],
-    test: &Frame,
+    test: &ObjectTransform,
     size: &[f32; 3],
     k: f32,
-    to: &Frame,
+    to: &ObjectTransform,
     total: usize,
     cap: usize,
     dst: &mut Cloud<C>,
@@ -355,7 +355,8 @@ pub struct PaperTracker<'m, D: SdfDecoder<L>, const L: usize> {
     model: &'m D,
     cfg: TrackerConfig,
     state: ObjectState<L>,
-    frame: u32,
+    /// Frames stepped since `init` (0 at `init`).
+    frame_index: u32,
     code0: [f32; L],
     prepared: D::Prepared,
     rng: SplitMix64,
@@ -394,7 +395,7 @@ pub struct PaperTracker<'m, D: SdfDecoder<L>, const L: usize> {
 impl<D: SdfDecoder<L>, const L: usize> core::fmt::Debug for PaperTracker<'_, D, L> {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("PaperTracker")
-            .field("frame", &self.frame)
+            .field("frame_index", &self.frame_index)
             .field("pose", &self.state.pose)
             .field("agg", &self.agg.n)
             .finish()
@@ -411,7 +412,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
             model,
             cfg,
             state: ObjectState::new(code),
-            frame: 0,
+            frame_index: 0,
             code0: code,
             prepared: model.prepare(&code),
             rng: SplitMix64::new(SEED),
@@ -439,8 +440,8 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
         }
     }
 
-    fn frame_of(&self, pose: Pose) -> Frame {
-        Frame::new(pose, self.state.scale)
+    fn transform_at(&self, pose: Pose) -> ObjectTransform {
+        ObjectTransform::new(pose, self.state.scale)
     }
 
     /// Frame 0 with its given box: the first code is fitted to the points in the box.
@@ -448,13 +449,13 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
         self.state.size = [first_box.l, first_box.w, first_box.h];
         self.state.scale = first_box.model_scale();
         self.state.pose = first_box.pose;
-        self.frame = 0;
+        self.frame_index = 0;
         self.rng = SplitMix64::new(SEED);
         self.motion_sum = [0.0; 4];
         self.motion_last = [0.0; 4];
         self.motions = 0;
         self.unsolved = 0;
-        let f = self.frame_of(self.state.pose);
+        let f = self.transform_at(self.state.pose);
         let size = self.state.size;
         let invalid = points.iter().filter(|p| !finite(p)).count() as u32;
         let n_init = count_in(points, &f, &size, 1.0);
@@ -627,10 +628,10 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
 
     /// Tracks one more frame.
     pub fn step(&mut self, points: &[[f32; 3]]) -> FrameResult {
-        self.frame = self.frame.saturating_add(1);
-        let t = self.frame;
+        self.frame_index = self.frame_index.saturating_add(1);
+        let t = self.frame_index;
         let b = self.state.pose;
-        let fb = self.frame_of(b);
+        let fb = self.transform_at(b);
         let size = self.state.size;
         let invalid = points.iter().filter(|p| !finite(p)).count() as u32;
         // 1. The proposal.
@@ -651,7 +652,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
             b
         };
         // 2. The current points: in 1.5 x the proposal, in B's frame.
-        let fq = self.frame_of(q);
+        let fq = self.transform_at(q);
         let n_cur = count_in(points, &fq, &size, CROP);
         let mut result = FrameResult {
             pose: q,
@@ -730,7 +731,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
         result.pose = self.state.pose;
         result.bbox = self.state.bbox();
         // 6. The sets of later frames.
-        let fnew = self.frame_of(self.state.pose);
+        let fnew = self.transform_at(self.state.pose);
         if solved && (t - 1).is_multiple_of(AGG_EVERY) {
             // A reservoir over every aggregated point: once full, the k-th point (0-based)
             // replaces a random slot with probability AGG_CAP / (k + 1), so `agg` stays a
@@ -767,7 +768,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
     }
 
     /// Frame 1's proposal: frame 0's points registered to frame 1's in 3 x B.
-    fn register(&mut self, points: &[[f32; 3]], fb: &Frame) -> Pose {
+    fn register(&mut self, points: &[[f32; 3]], fb: &ObjectTransform) -> Pose {
         let size = self.state.size;
         let n_dst = count_in(points, fb, &size, REG_CROP);
         if self.reg_src.n == 0 || n_dst <= MIN_SET {
@@ -1006,7 +1007,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
 
     /// Frames tracked since `init` (0 after `init`).
     pub fn frame_index(&self) -> u32 {
-        self.frame
+        self.frame_index
     }
 }
 
@@ -1111,7 +1112,7 @@ mod tests {
         let mut tr = tracker(&dec);
         tr.init(&first_box(), &scan(pose_at_speed(0, 0.3), &obj));
         let frame1 = scan(pose_at_speed(1, 0.3), &obj);
-        let fb = tr.frame_of(tr.state.pose);
+        let fb = tr.transform_at(tr.state.pose);
         let n = count_in(&frame1, &fb, &tr.state.size, CROP);
         let init = tr.init.clone();
         let agg = tr.agg.clone();

@@ -5,17 +5,20 @@
 //! plus `gamma * mean ||x - nn(x)||^2` over the points with a history neighbour; the code adds
 //! `lambda * mean(z^2)`. `Fast` runs Levenberg-Marquardt on those losses with IRLS weights
 //! (smooth-L1's majoriser: `1 / delta` inside, `1 / |r|` outside) and accepts a step only if it
-//! lowers the loss, so every returned pose or code was evaluated; `Paper` runs plain SGD.
+//! lowers the loss, so every returned pose or code was evaluated (the one driver,
+//! [`levenberg_marquardt`], runs both). The paper preset's SGD loop is in `paper.rs`.
+//!
+//! The pose loss is a sum of terms, one function each, added in this order: the SDF term
+//! ([`Tracker::add_sdf_term`], Eq. 5's first sum), the Chamfer term against the history
+//! ([`Tracker::add_history_term`], Eq. 5's second), the detection term (Eq. 7,
+//! [`add_detection_term`]), the public code's single-frame Chamfer terms
+//! ([`Tracker::add_frame_chamfer_terms`]) and the ground term ([`Tracker::add_ground_term`]).
 
-use super::{Frame, Tracker};
+use super::{ObjectTransform, Tracker};
 use crate::geometry::{wrap_angle, BoundingBox, Pose};
 use crate::model::{SdfDecoder, SdfGrad, BLOCK};
-use crate::optim::{smooth_l1, NormalEquations};
-
-/// Damping never falls below this, nor rises above its inverse.
-const MIN_DAMPING: f32 = 1e-7;
-/// Absolute diagonal regularisation of the normal equations.
-const DIAG_EPS: f32 = 1e-9;
+use crate::optim::{levenberg_marquardt, smooth_l1, LmProblem, NormalEquations};
+use crate::track::ground::GroundPlane;
 
 /// Loss, gradient and Gauss-Newton system of the pose loss at one pose.
 pub(crate) struct PoseLinearisation {
@@ -28,11 +31,40 @@ pub(crate) struct PoseLinearisation {
     pub ne: NormalEquations<4>,
 }
 
+impl PoseLinearisation {
+    fn zero() -> Self {
+        Self {
+            loss: 0.0,
+            chamfer: 0.0,
+            grad: [0.0; 4],
+            ne: NormalEquations::new(),
+        }
+    }
+
+    /// Adds a weighted residual `r` with Jacobian row `j` to the system and `w_grad * j` to
+    /// the gradient.
+    fn add_row(&mut self, j: &[f32; 4], r: f32, w_system: f32, w_grad: f32) {
+        self.ne.add(j, r, w_system);
+        for (g, &jc) in self.grad.iter_mut().zip(j.iter()) {
+            *g += w_grad * jc;
+        }
+    }
+}
+
+/// The terms of one pose phase besides those the configuration fixes.
+#[derive(Clone, Copy)]
+pub(crate) struct PoseTerms {
+    /// With the Chamfer terms (the history's and the single-frame ones).
+    chamfer: bool,
+    /// SDF residuals beyond this (metres) count as a constant.
+    outlier: f32,
+}
+
 /// Where the code solve takes its points from.
 #[derive(Clone, Copy)]
 pub(crate) enum CodePoints {
-    /// The current frame's points at the current pose (first-frame fit, Eq. 3).
-    Frame,
+    /// The current scan's points at the current pose (first-frame fit, Eq. 3).
+    Scan,
     /// The history, evenly subsampled to the frame capacity (adaptation, Eq. 6).
     History,
 }
@@ -119,159 +151,158 @@ impl PairTerm {
     }
 }
 
+/// Eq. 7's detection term: `weight * |pose - detection|` over x, y, z and yaw (wrapped), its
+/// system from IRLS weights `weight / |r|` (floored at 1 cm / 0.01 rad).
+fn add_detection_term(pose: Pose, det: &BoundingBox, weight: f32, lin: &mut PoseLinearisation) {
+    let target = det.pose.to_array();
+    let cur = pose.to_array();
+    for c in 0..4 {
+        let mut r = cur.get(c).copied().unwrap_or(0.0) - target.get(c).copied().unwrap_or(0.0);
+        if c == 3 {
+            r = wrap_angle(r);
+        }
+        let mut j = [0.0f32; 4];
+        if let Some(v) = j.get_mut(c) {
+            *v = 1.0;
+        }
+        let a = libm::fabsf(r);
+        let sign = if r > 0.0 {
+            1.0
+        } else if r < 0.0 {
+            -1.0
+        } else {
+            0.0
+        };
+        lin.add_row(&j, r, weight / a.max(0.01), weight * sign);
+        lin.loss += weight * a;
+    }
+}
+
 impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: usize>
     Tracker<'_, D, L, P, N, S>
 {
+    /// The terms of the final pose phase.
+    fn fine_terms(&self) -> PoseTerms {
+        PoseTerms {
+            chamfer: self.cfg.use_chamfer,
+            outlier: self.cfg.sdf_outlier,
+        }
+    }
+
     #[cfg(test)]
     pub(crate) fn linearise_pose(
         &mut self,
         pose: Pose,
         detection: Option<&BoundingBox>,
     ) -> PoseLinearisation {
-        let cfg = self.cfg;
-        self.linearise_pose_with(pose, detection, cfg.use_chamfer, cfg.sdf_outlier)
+        let terms = self.fine_terms();
+        self.pose_loss(pose, detection, terms)
     }
 
-    /// The pose loss with or without the Chamfer term, SDF residuals beyond `outlier` metres
-    /// counted as a constant.
-    fn linearise_pose_with(
+    /// The pose loss at `pose`, term by term (see the module docs for the order).
+    fn pose_loss(
         &mut self,
         pose: Pose,
         detection: Option<&BoundingBox>,
-        chamfer: bool,
-        outlier: f32,
+        terms: PoseTerms,
     ) -> PoseLinearisation {
-        let frame = Frame::new(pose, self.state.scale);
+        let tf = ObjectTransform::new(pose, self.state.scale);
         let cfg = self.cfg;
+        let mut lin = PoseLinearisation::zero();
+        if cfg.use_shape_loss {
+            self.add_sdf_term(&tf, terms.outlier, &mut lin);
+        }
+        if terms.chamfer && !self.history.is_empty() {
+            self.add_history_term(&tf, &mut lin);
+        }
+        if let Some(det) = detection {
+            add_detection_term(pose, det, cfg.detection_weight, &mut lin);
+        }
+        if terms.chamfer && cfg.frame_chamfer {
+            self.add_frame_chamfer_terms(&tf, &mut lin);
+        }
+        if let Some(g) = self
+            .ground
+            .filter(|_| cfg.ground_from_scan && cfg.ground_weight > 0.0)
+        {
+            self.add_ground_term(pose, &g, &mut lin);
+        }
+        lin
+    }
+
+    /// Eq. 5's SDF term: `mean smooth_l1(f(s T^-1 x, z))` over the scan's points, residuals
+    /// beyond `outlier` metres counted as the constant loss at the cut.
+    fn add_sdf_term(&mut self, tf: &ObjectTransform, outlier: f32, lin: &mut PoseLinearisation) {
         let n = self.n_points;
-        let mut ne = NormalEquations::<4>::new();
-        let mut grad = [0.0f32; 4];
-        let mut history_term = PairTerm::new();
-        let mut sdf_loss = 0.0f32;
         let inv_n = if n > 0 { 1.0 / n as f32 } else { 0.0 };
-        let use_chamfer = chamfer && !self.history.is_empty();
+        let delta = self.cfg.sdf_delta;
         let cut = outlier * self.state.scale;
-        let cut_loss = smooth_l1(cut, cfg.sdf_delta).0;
+        let cut_loss = smooth_l1(cut, delta).0;
         let mut obj = [[0.0f32; 3]; BLOCK];
         let mut mdl = [[0.0f32; 3]; BLOCK];
         let mut out = [SdfGrad {
             sdf: 0.0,
             dp: [0.0; 3],
         }; BLOCK];
+        let mut loss = 0.0f32;
         let pts = self.points.get(..n).unwrap_or(&[]);
         for pc in pts.chunks(BLOCK) {
             let m = pc.len();
             for ((o, md), p) in obj.iter_mut().zip(mdl.iter_mut()).zip(pc.iter()) {
-                *o = frame.object(p);
-                *md = frame.model(o);
+                *o = tf.object(p);
+                *md = tf.model(o);
             }
-            if cfg.use_shape_loss {
-                let (Some(mp), Some(op)) = (mdl.get(..m), out.get_mut(..m)) else {
-                    continue;
-                };
-                self.model
-                    .eval_grad(&self.prepared, mp, op, None, &mut self.scratch);
-            }
+            let (Some(mp), Some(op)) = (mdl.get(..m), out.get_mut(..m)) else {
+                continue;
+            };
+            self.model
+                .eval_grad(&self.prepared, mp, op, None, &mut self.scratch);
             for (o, g) in obj.iter().zip(out.iter()).take(m) {
-                let a = frame.jacobian(o);
-                if cfg.use_shape_loss && libm::fabsf(g.sdf) > cut {
-                    sdf_loss += cut_loss * inv_n;
-                } else if cfg.use_shape_loss {
-                    let (l, dl, w) = smooth_l1(g.sdf, cfg.sdf_delta);
-                    let j = [0, 1, 2, 3].map(|c| {
-                        a.get(c)
-                            .map_or(0.0, |col| self.state.scale * dot3(&g.dp, col))
-                    });
-                    ne.add(&j, g.sdf, w * inv_n);
-                    for (gr, &jc) in grad.iter_mut().zip(j.iter()) {
-                        *gr += dl * inv_n * jc;
-                    }
-                    sdf_loss += l * inv_n;
+                if libm::fabsf(g.sdf) > cut {
+                    loss += cut_loss * inv_n;
+                    continue;
                 }
-                if use_chamfer {
-                    if let Some(q) = self.history.nearest(*o, cfg.chamfer_max_dist) {
-                        history_term.add(o, &q, &a);
-                    }
-                }
+                let a = tf.jacobian(o);
+                let (l, dl, w) = smooth_l1(g.sdf, delta);
+                let j = [0, 1, 2, 3].map(|c| {
+                    a.get(c)
+                        .map_or(0.0, |col| self.state.scale * dot3(&g.dp, col))
+                });
+                lin.add_row(&j, g.sdf, w * inv_n, dl * inv_n);
+                loss += l * inv_n;
             }
         }
-        let mut loss = sdf_loss;
-        let mut chamfer_mean = 0.0;
-        if history_term.add_to(cfg.chamfer_weight, &mut ne, &mut grad) {
-            chamfer_mean = history_term.sum / history_term.matched as f32;
-            loss += cfg.chamfer_weight * chamfer_mean;
-        }
-        if let Some(det) = detection {
-            let target = det.pose.to_array();
-            let cur = pose.to_array();
-            for c in 0..4 {
-                let mut r =
-                    cur.get(c).copied().unwrap_or(0.0) - target.get(c).copied().unwrap_or(0.0);
-                if c == 3 {
-                    r = wrap_angle(r);
-                }
-                let mut j = [0.0f32; 4];
-                if let Some(v) = j.get_mut(c) {
-                    *v = 1.0;
-                }
-                let a = libm::fabsf(r);
-                ne.add(&j, r, cfg.detection_weight / a.max(0.01));
-                if let Some(g) = grad.get_mut(c) {
-                    *g += cfg.detection_weight
-                        * if r > 0.0 {
-                            1.0
-                        } else if r < 0.0 {
-                            -1.0
-                        } else {
-                            0.0
-                        };
-                }
-                loss += cfg.detection_weight * a;
+        lin.loss += loss;
+    }
+
+    /// Eq. 5's Chamfer term: `gamma * mean |x - nn(x)|^2` over the scan's points with a
+    /// history neighbour within `chamfer_max_dist`.
+    fn add_history_term(&self, tf: &ObjectTransform, lin: &mut PoseLinearisation) {
+        let cfg = self.cfg;
+        let mut term = PairTerm::new();
+        for p in self.points.iter().take(self.n_points) {
+            let o = tf.object(p);
+            if let Some(q) = self.history.nearest(o, cfg.chamfer_max_dist) {
+                term.add(&o, &q, &tf.jacobian(&o));
             }
         }
-        if chamfer && cfg.frame_chamfer {
-            let (l, c) = self.frame_chamfer_terms(&frame, &mut ne, &mut grad);
-            loss += l;
-            chamfer_mean += c;
-        }
-        if let Some(g) = self
-            .ground
-            .filter(|_| cfg.ground_from_scan && cfg.ground_weight > 0.0)
-        {
-            // The box bottom rests on the ground at the first frame's offset.
-            let bottom = pose.z - 0.5 * self.state.size[2] - self.ground_offset;
-            let r = (bottom - g.height(pose.x, pose.y)) * self.state.scale;
-            let (l, dl, w) = smooth_l1(r, cfg.sdf_delta);
-            let j = [-g.gx, -g.gy, 1.0, 0.0].map(|v| v * self.state.scale);
-            ne.add(&j, r, w * cfg.ground_weight);
-            for (gr, &jc) in grad.iter_mut().zip(j.iter()) {
-                *gr += cfg.ground_weight * dl * jc;
-            }
-            loss += cfg.ground_weight * l;
-        }
-        PoseLinearisation {
-            loss,
-            chamfer: chamfer_mean,
-            grad,
-            ne,
+        if term.add_to(cfg.chamfer_weight, &mut lin.ne, &mut lin.grad) {
+            let mean = term.sum / term.matched as f32;
+            lin.chamfer += mean;
+            lin.loss += cfg.chamfer_weight * mean;
         }
     }
 
     /// The public code's single-frame Chamfer terms: the current points (object frame at
-    /// `frame`) against the previous and the first frame's points, both directions, each a
-    /// mean of squared offsets over the pairs within `chamfer_max_dist`, weighted by
-    /// `chamfer_weight`. Adds to `ne` and `grad`; returns (loss, mean of the four means).
-    fn frame_chamfer_terms(
-        &self,
-        frame: &Frame,
-        ne: &mut NormalEquations<4>,
-        grad: &mut [f32; 4],
-    ) -> (f32, f32) {
+    /// `tf`) against the previous and the first frame's points, both directions, each a mean
+    /// of squared offsets over the pairs within `chamfer_max_dist`, weighted by
+    /// `chamfer_weight`. `lin.chamfer` gains the mean of the four means.
+    fn add_frame_chamfer_terms(&self, tf: &ObjectTransform, lin: &mut PoseLinearisation) {
         let cfg = self.cfg;
         let n = self.n_points;
         let mut cur = [[0.0f32; 3]; P];
         for (o, p) in cur.iter_mut().zip(self.points.iter()).take(n) {
-            *o = frame.object(p);
+            *o = tf.object(p);
         }
         let cur = cur.get(..n).unwrap_or(&[]);
         let max2 = cfg.chamfer_max_dist * cfg.chamfer_max_dist;
@@ -288,16 +319,30 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
                     // The residual is always (current point - other point); its Jacobian is
                     // the current point's.
                     let (o, q) = if forward { (*a, b) } else { (b, *a) };
-                    term.add(&o, &q, &frame.jacobian(&o));
+                    term.add(&o, &q, &tf.jacobian(&o));
                 }
-                if term.add_to(cfg.chamfer_weight, ne, grad) {
+                if term.add_to(cfg.chamfer_weight, &mut lin.ne, &mut lin.grad) {
                     let (sum, matched) = (term.sum, term.matched as f32);
                     loss += cfg.chamfer_weight * sum / matched;
                     means += 0.25 * sum / matched;
                 }
             }
         }
-        (loss, means)
+        lin.loss += loss;
+        lin.chamfer += means;
+    }
+
+    /// The box bottom rests on the scan's ground `g` at the first frame's offset: a
+    /// smooth-L1 of the height gap, weighted by `ground_weight`.
+    fn add_ground_term(&self, pose: Pose, g: &GroundPlane, lin: &mut PoseLinearisation) {
+        let cfg = self.cfg;
+        let scale = self.state.scale;
+        let bottom = pose.z - 0.5 * self.state.size[2] - self.ground_offset;
+        let r = (bottom - g.height(pose.x, pose.y)) * scale;
+        let (l, dl, w) = smooth_l1(r, cfg.sdf_delta);
+        let j = [-g.gx, -g.gy, 1.0, 0.0].map(|v| v * scale);
+        lin.add_row(&j, r, w * cfg.ground_weight, cfg.ground_weight * dl);
+        lin.loss += cfg.ground_weight * l;
     }
 
     /// Levenberg-Marquardt on the pose, SDF-only iterations first; returns (pose, iterations,
@@ -309,77 +354,65 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
     ) -> (Pose, u16, f32, f32) {
         let (mut pose, mut iters) = (start, 0);
         if self.cfg.use_shape_loss && self.cfg.coarse_iters > 0 {
-            let (p, i, _, _) = self.lm_phase(
-                start,
-                detection,
-                false,
-                f32::INFINITY,
-                self.cfg.coarse_iters,
-            );
-            pose = p;
-            iters += i;
+            let coarse = PoseTerms {
+                chamfer: false,
+                outlier: f32::INFINITY,
+            };
+            pose = self
+                .pose_phase(start, detection, coarse, self.cfg.coarse_iters)
+                .0;
+            iters += self.cfg.coarse_iters;
         }
-        let (p, i, chamfer, loss) = self.lm_phase(
-            pose,
-            detection,
-            self.cfg.use_chamfer,
-            self.cfg.sdf_outlier,
-            self.cfg.pose_iters,
-        );
-        (p, iters + i, chamfer, loss)
+        let terms = self.fine_terms();
+        let (pose, lin) = self.pose_phase(pose, detection, terms, self.cfg.pose_iters);
+        (pose, iters + self.cfg.pose_iters, lin.chamfer, lin.loss)
     }
 
-    fn lm_phase(
+    /// One pose phase: `iters` LM iterations on the loss with `terms`.
+    fn pose_phase(
         &mut self,
         start: Pose,
         detection: Option<&BoundingBox>,
-        chamfer: bool,
-        outlier: f32,
-        max_iters: u16,
-    ) -> (Pose, u16, f32, f32) {
-        let mut best = start;
-        let mut lin = self.linearise_pose_with(best, detection, chamfer, outlier);
-        let mut mu = self.cfg.lm_damping;
-        let mut iters = 0;
-        for _ in 0..max_iters {
-            iters += 1;
-            let Some(step) = lin.ne.solve_damped(mu, DIAG_EPS) else {
-                mu = (mu * 10.0).min(1.0 / MIN_DAMPING);
-                continue;
-            };
-            let trial = best.offset(step);
-            let cand = self.linearise_pose_with(trial, detection, chamfer, outlier);
-            if cand.loss < lin.loss {
-                best = trial;
-                lin = cand;
-                mu = (mu * 0.3).max(MIN_DAMPING);
-            } else {
-                mu = (mu * 10.0).min(1.0 / MIN_DAMPING);
-            }
-        }
-        (best, iters, lin.chamfer, lin.loss)
+        terms: PoseTerms,
+        iters: u16,
+    ) -> (Pose, PoseLinearisation) {
+        let lin = self.pose_loss(start, detection, terms);
+        let (loss, damping) = (lin.loss, self.cfg.lm_damping);
+        let mut fit = PoseFit {
+            current: (start, lin),
+            candidate: None,
+            tracker: self,
+            detection,
+            terms,
+        };
+        levenberg_marquardt(&mut fit, loss, damping, iters);
+        fit.current
     }
 
     /// The `i`-th of `count` code-fit points, in the model frame.
-    fn code_point(&self, src: CodePoints, frame: &Frame, i: usize, count: usize) -> [f32; 3] {
+    fn code_point(
+        &self,
+        src: CodePoints,
+        tf: &ObjectTransform,
+        i: usize,
+        count: usize,
+    ) -> [f32; 3] {
         match src {
-            CodePoints::Frame => self
+            CodePoints::Scan => self
                 .points
                 .get(i)
-                .map_or([0.0; 3], |p| frame.model(&frame.object(p))),
+                .map_or([0.0; 3], |p| tf.model(&tf.object(p))),
             CodePoints::History => {
                 let len = self.history.len();
                 let idx = (i * len).checked_div(count).unwrap_or(0);
-                self.history
-                    .point(idx)
-                    .map_or([0.0; 3], |o| frame.model(&o))
+                self.history.point(idx).map_or([0.0; 3], |o| tf.model(&o))
             }
         }
     }
 
     fn code_point_count(&self, src: CodePoints) -> usize {
         match src {
-            CodePoints::Frame => self.n_points,
+            CodePoints::Scan => self.n_points,
             CodePoints::History => self
                 .history
                 .len()
@@ -392,7 +425,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
     pub(crate) fn code_loss(
         &self,
         src: CodePoints,
-        frame: &Frame,
+        tf: &ObjectTransform,
         z: &[f32; L],
         prep: &D::Prepared,
     ) -> f32 {
@@ -405,7 +438,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         while start < count {
             let m = (count - start).min(BLOCK);
             for (k, b) in block.iter_mut().enumerate().take(m) {
-                *b = self.code_point(src, frame, start + k, count);
+                *b = self.code_point(src, tf, start + k, count);
             }
             self.model
                 .eval(prep, block.get(..m).unwrap_or(&[]), &mut vals);
@@ -434,13 +467,12 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         }
     }
 
-    /// Gauss-Newton system (or, for SGD, the gradient in `ne.b`, negated) of the code loss.
+    /// The Gauss-Newton system of the code loss at the current code.
     fn linearise_code(
         &mut self,
         src: CodePoints,
-        frame: &Frame,
+        tf: &ObjectTransform,
         ne: &mut NormalEquations<L>,
-        want_system: bool,
     ) {
         *ne = NormalEquations::new();
         let count = self.code_point_count(src);
@@ -455,7 +487,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         while start < count {
             let m = (count - start).min(BLOCK);
             for (k, b) in block.iter_mut().enumerate().take(m) {
-                *b = self.code_point(src, frame, start + k, count);
+                *b = self.code_point(src, tf, start + k, count);
             }
             if let (Some(bp), Some(op), Some(dp)) =
                 (block.get(..m), out.get_mut(..m), dz.get_mut(..m))
@@ -464,14 +496,8 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
                     .eval_grad(&self.prepared, bp, op, Some(dp), &mut self.scratch);
             }
             for (g, j) in out.iter().zip(dz.iter()).take(m) {
-                let (_, dl, w) = smooth_l1(g.sdf, self.cfg.sdf_delta);
-                if want_system {
-                    ne.add(j, g.sdf, w * inv);
-                } else {
-                    for (b, &jk) in ne.b.iter_mut().zip(j.iter()) {
-                        *b -= dl * inv * jk;
-                    }
-                }
+                let (_, _, w) = smooth_l1(g.sdf, self.cfg.sdf_delta);
+                ne.add(j, g.sdf, w * inv);
             }
             start += m;
         }
@@ -486,76 +512,130 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
                 if let Some(e) = j.get_mut(k) {
                     *e = 1.0;
                 }
-                let (_, d_abs, w_abs) = smooth_l1(v, CODE_L1_DELTA);
-                let (_, d_anc, w_anc) = smooth_l1(v - v0, CODE_L1_DELTA);
-                if want_system {
-                    ne.add(&j, v, self.cfg.code_reg_abs * w_abs * inv_l);
-                    ne.add(&j, v - v0, anchor * w_anc * inv_l);
-                } else if let Some(b) = ne.b.get_mut(k) {
-                    *b -= (self.cfg.code_reg_abs * d_abs + anchor * d_anc) * inv_l;
-                }
+                let (_, _, w_abs) = smooth_l1(v, CODE_L1_DELTA);
+                let (_, _, w_anc) = smooth_l1(v - v0, CODE_L1_DELTA);
+                ne.add(&j, v, self.cfg.code_reg_abs * w_abs * inv_l);
+                ne.add(&j, v - v0, anchor * w_anc * inv_l);
             }
         } else if self.cfg.use_regulariser && L > 0 {
-            let w = 2.0 * self.cfg.code_reg / L as f32;
-            if want_system {
-                ne.add_prior(&self.state.code, w);
-            } else {
-                for (b, &zk) in ne.b.iter_mut().zip(self.state.code.iter()) {
-                    *b -= w * zk;
-                }
-            }
+            ne.add_prior(&self.state.code, 2.0 * self.cfg.code_reg / L as f32);
         }
     }
 
+    /// `lm_iters` LM iterations on the code at the current pose.
     fn solve_code(&mut self, src: CodePoints, lm_iters: u16) {
-        let frame = Frame::new(self.state.pose, self.state.scale);
-        let mut ne = NormalEquations::<L>::new();
-        let mut loss = self.code_loss(src, &frame, &self.state.code, &self.prepared);
-        let mut mu = self.cfg.lm_damping;
-        let mut stale = true;
-        for _ in 0..lm_iters {
-            if stale {
-                self.linearise_code(src, &frame, &mut ne, true);
-                stale = false;
-            }
-            let Some(step) = ne.solve_damped(mu, DIAG_EPS) else {
-                mu = (mu * 10.0).min(1.0 / MIN_DAMPING);
-                continue;
-            };
-            let mut trial = self.state.code;
-            for (t, &s) in trial.iter_mut().zip(step.iter()) {
-                *t += s;
-            }
-            let prep = self.model.prepare(&trial);
-            let cand = self.code_loss(src, &frame, &trial, &prep);
-            if cand < loss {
-                self.state.code = trial;
-                self.prepared = prep;
-                loss = cand;
-                stale = true;
-                mu = (mu * 0.3).max(MIN_DAMPING);
-            } else {
-                mu = (mu * 10.0).min(1.0 / MIN_DAMPING);
-            }
-        }
+        let tf = ObjectTransform::new(self.state.pose, self.state.scale);
+        let loss = self.code_loss(src, &tf, &self.state.code, &self.prepared);
+        let damping = self.cfg.lm_damping;
+        let mut fit = CodeFit {
+            candidate: None,
+            tracker: self,
+            src,
+            tf,
+        };
+        levenberg_marquardt(&mut fit, loss, damping, lm_iters);
     }
 
     /// The anchor term's weight: none before the first frame's code exists.
     fn anchor_weight(&self) -> f32 {
-        if self.frame == 0 {
+        if self.frame_index == 0 {
             0.0
         } else {
             self.cfg.code_reg_anchor
         }
     }
 
-    /// Eq. 3: the first frame's code from the points in the given box.
-    pub(super) fn fit_code_to_frame(&mut self, _frame: &Frame) {
-        self.solve_code(CodePoints::Frame, self.cfg.init_code_iters);
+    /// Eq. 3: the first frame's code from the scan's points in the given box.
+    pub(super) fn fit_code_to_scan(&mut self) {
+        self.solve_code(CodePoints::Scan, self.cfg.init_code_iters);
     }
 
     /// Eq. 6: the code adapted to the whole history at the current pose.
     pub(super) fn adapt_code(&mut self) {
         self.solve_code(CodePoints::History, self.cfg.code_iters);
+    }
+}
+
+/// The pose solve as an [`LmProblem`]: the current pose and candidate with their
+/// linearisations (a pose's loss and system come from one pass over the points).
+struct PoseFit<
+    't,
+    'm,
+    'd,
+    D: SdfDecoder<L>,
+    const L: usize,
+    const P: usize,
+    const N: usize,
+    const S: usize,
+> {
+    tracker: &'t mut Tracker<'m, D, L, P, N, S>,
+    detection: Option<&'d BoundingBox>,
+    terms: PoseTerms,
+    current: (Pose, PoseLinearisation),
+    candidate: Option<(Pose, PoseLinearisation)>,
+}
+
+impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: usize> LmProblem<4>
+    for PoseFit<'_, '_, '_, D, L, P, N, S>
+{
+    fn linearise(&mut self, ne: &mut NormalEquations<4>) {
+        ne.clone_from(&self.current.1.ne);
+    }
+
+    fn try_step(&mut self, step: &[f32; 4]) -> f32 {
+        let pose = self.current.0.offset(*step);
+        let lin = self.tracker.pose_loss(pose, self.detection, self.terms);
+        let loss = lin.loss;
+        self.candidate = Some((pose, lin));
+        loss
+    }
+
+    fn accept(&mut self) {
+        if let Some(c) = self.candidate.take() {
+            self.current = c;
+        }
+    }
+}
+
+/// The code solve as an [`LmProblem`]: the tracker's code is the current estimate; the
+/// candidate keeps its prepared decoder input so an accepted step is not prepared twice.
+struct CodeFit<
+    't,
+    'm,
+    D: SdfDecoder<L>,
+    const L: usize,
+    const P: usize,
+    const N: usize,
+    const S: usize,
+> {
+    tracker: &'t mut Tracker<'m, D, L, P, N, S>,
+    src: CodePoints,
+    tf: ObjectTransform,
+    candidate: Option<([f32; L], D::Prepared)>,
+}
+
+impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: usize> LmProblem<L>
+    for CodeFit<'_, '_, D, L, P, N, S>
+{
+    fn linearise(&mut self, ne: &mut NormalEquations<L>) {
+        self.tracker.linearise_code(self.src, &self.tf, ne);
+    }
+
+    fn try_step(&mut self, step: &[f32; L]) -> f32 {
+        let mut z = self.tracker.state.code;
+        for (t, &s) in z.iter_mut().zip(step.iter()) {
+            *t += s;
+        }
+        let prep = self.tracker.model.prepare(&z);
+        let loss = self.tracker.code_loss(self.src, &self.tf, &z, &prep);
+        self.candidate = Some((z, prep));
+        loss
+    }
+
+    fn accept(&mut self) {
+        if let Some((z, prep)) = self.candidate.take() {
+            self.tracker.state.code = z;
+            self.tracker.prepared = prep;
+        }
     }
 }

@@ -165,7 +165,7 @@ fn pose_gradient_case(frame_chamfer: bool) {
     tr.init(&first_box(), &scan(true_pose(0), &obj));
     // Load frame 1's points and evaluate the loss around a perturbed pose.
     let truth = true_pose(1);
-    tr.frame = 1;
+    tr.frame_index = 1;
     tr.crop(&scan(truth, &obj), truth, 1.5);
     let at = truth.offset([0.07, -0.05, 0.03, 0.02]);
     let det = BoundingBox::new(truth.offset([0.2, 0.1, 0.0, 0.05]), 4.4, 2.0, 1.6);
@@ -203,15 +203,10 @@ fn shape_adaptation_lowers_history_residual() {
         &BoundingBox::new(true_pose(0), 4.4, 2.3, 1.4),
         &scan(true_pose(0), &obj),
     );
-    let frame = Frame::new(tr.state().pose, tr.state().scale);
-    let before = tr.code_loss(CodePoints::History, &frame, &[0.0; 3], &[0.0; 3]);
+    let tf = ObjectTransform::new(tr.state().pose, tr.state().scale);
+    let before = tr.code_loss(CodePoints::History, &tf, &[0.0; 3], &[0.0; 3]);
     tr.adapt_code();
-    let after = tr.code_loss(
-        CodePoints::History,
-        &frame,
-        &tr.state().code,
-        &tr.state().code,
-    );
+    let after = tr.code_loss(CodePoints::History, &tf, &tr.state().code, &tr.state().code);
     assert!(after < 0.5 * before, "history loss {before} -> {after}");
     for (z, t) in tr.state().code.iter().zip(truth_code.iter()) {
         assert!(
