@@ -14,7 +14,7 @@
 //! - [`load_results`]: the finished result files of an output folder, back as [`TrackRun`]s
 //!   that score exactly as the runs that wrote them (`sdftrack eval --results`).
 
-use crate::eval::{score_run, ShapeSource, TrackletScore};
+use crate::eval::{score_run, TrackletScore};
 use crate::log::{read_tracklet_file, ReadOptions, Tracklet};
 use crate::model_io::{
     blob_crc, load_default, parse_any_model, read_model_file, AnyModel, DEFAULT_MODEL,
@@ -25,6 +25,7 @@ use crate::pipeline::{track, TrackOptions, TrackRun, TrackedFrame};
 use crate::results::frame_json;
 use crate::shape::Mesh;
 use crate::shape_eval::tracked_mesh;
+use crate::shape_eval::ScoredShape;
 use anyhow::{bail, Context};
 use sdftrack_core::geometry::{BoundingBox, Pose};
 use sdftrack_core::track::{FrameResult, Health, TrackerConfig};
@@ -951,7 +952,7 @@ pub fn score_result(
     model: &AnyModel,
     shape: bool,
 ) -> TrackletScore {
-    let shape = shape.then_some(ShapeSource::Decoder);
+    let shape = shape.then_some(ScoredShape::Decoder);
     match model {
         AnyModel::F32(m) => score_run(index, log, &r.run, &**m, shape),
         AnyModel::Int8(q) => score_run(index, log, &r.run, &**q, shape),

@@ -7,21 +7,12 @@
 
 use crate::log::Tracklet;
 use crate::pipeline::{ground_truth, track, track_embedded, TrackOptions, TrackRun};
+use crate::shape_eval::ScoredShape;
 use rayon::prelude::*;
 use sdftrack_core::metrics::TrackingMetrics;
 use sdftrack_core::model::{DefaultMlp, DefaultQMlp, SdfDecoder};
 use sdftrack_core::track::TrackerConfig;
 use serde::Serialize;
-
-/// How a configuration's shape is reconstructed for ACD/Recall.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ShapeSource {
-    /// The zero level set of the decoder at the final code.
-    Decoder,
-    /// The aggregated (history) points themselves: the model-free baseline.
-    Aggregated,
-}
 
 /// One row of the tables.
 #[derive(Debug, Clone)]
@@ -31,7 +22,7 @@ pub struct EvalConfig {
     /// Tracker settings.
     pub config: TrackerConfig,
     /// Shape reconstruction.
-    pub shape: ShapeSource,
+    pub shape: ScoredShape,
     /// Run on every `subset`-th tracklet only (1 = all), for slow presets.
     pub subset: usize,
     /// Track with the microcontroller's capacities (256 points, 1024 voxels).
@@ -80,7 +71,7 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
     let row = |name: &str, config: TrackerConfig| EvalConfig {
         name: name.into(),
         config,
-        shape: ShapeSource::Decoder,
+        shape: ScoredShape::Decoder,
         subset: 1,
         embedded: false,
         int8: false,
@@ -134,7 +125,7 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
     rows.push(EvalConfig {
         name: "baseline (standard ICP)".into(),
         config: TrackerConfig::fast(),
-        shape: ShapeSource::Aggregated,
+        shape: ScoredShape::Aggregated,
         subset: 1,
         embedded: false,
         int8: false,
@@ -144,7 +135,7 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
     rows.push(EvalConfig {
         name: "baseline (LM-ICP)".into(),
         config: baseline_config(),
-        shape: ShapeSource::Aggregated,
+        shape: ScoredShape::Aggregated,
         subset: 1,
         embedded: false,
         int8: false,
@@ -326,7 +317,7 @@ pub fn score_run<D>(
     t: &Tracklet,
     run: &TrackRun,
     model: &D,
-    shape: Option<ShapeSource>,
+    shape: Option<ScoredShape>,
 ) -> TrackletScore
 where
     D: SdfDecoder<64> + Sync,

@@ -21,7 +21,7 @@
 //! box, so the vehicle's roll and pitch (a degree or two) tilt its points slightly inside it.
 //! Frame k is at k * 100 ms (10 Hz).
 
-use crate::log::{LogError, LogWriter, TrackBox, TOPIC_GT_BOXES, TOPIC_POINTS};
+use crate::log::{BoxUpdate, LogError, LogWriter, TrackBox, TOPIC_GT_BOXES, TOPIC_POINTS};
 use sdftrack_core::geometry::{BoundingBox, Pose};
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;
@@ -646,15 +646,10 @@ pub fn import_kitti(
             .map(|id| id.to_string())
             .collect();
         if !boxes.is_empty() || !gone.is_empty() {
-            w.labelled_boxes(
-                TOPIC_GT_BOXES,
-                time_ns,
-                frame_id,
-                &boxes,
-                &meta,
-                &gone,
-                LABEL_COLOR,
-            )?;
+            let update = BoxUpdate::new(&boxes, LABEL_COLOR)
+                .with_metadata(&meta)
+                .deleting(&gone);
+            w.box_update(TOPIC_GT_BOXES, time_ns, frame_id, &update)?;
         }
         summary.boxes += boxes.len();
         last_seen = here;

@@ -1,7 +1,6 @@
 //! Shapes out of the decoder, and their scores: the mesh of a code's zero level set, ACD and
 //! Recall against the aggregated ground-truth points and against the true surface.
 
-use crate::eval::ShapeSource;
 use crate::log::Tracklet;
 use crate::pipeline::{ground_truth, TrackRun};
 use crate::shape::{
@@ -12,6 +11,16 @@ use rayon::prelude::*;
 use sdftrack_core::model::{DefaultMlp, SdfDecoder, DEFAULT_LATENT};
 use sdftrack_core::rng::SplitMix64;
 use serde::Serialize;
+
+/// How a configuration's shape is reconstructed for ACD/Recall.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ScoredShape {
+    /// The zero level set of the decoder at the final code.
+    Decoder,
+    /// The aggregated (history) points themselves: the model-free baseline.
+    Aggregated,
+}
 
 /// Grid cells along each axis of the reconstruction grid (over the object's box plus a
 /// margin). The true surface of a held-out vehicle meshed this way scores ACD x100 0.030
@@ -104,15 +113,15 @@ pub fn score_tracklet_shape<D>(
     t: &Tracklet,
     run: &TrackRun,
     model: &D,
-    source: ShapeSource,
+    source: ScoredShape,
 ) -> Option<ShapeScores>
 where
     D: SdfDecoder<DEFAULT_LATENT> + Sync,
     D::Prepared: Sync,
 {
     let recon: Vec<[f32; 3]> = match source {
-        ShapeSource::Aggregated => run.history.clone(),
-        ShapeSource::Decoder => {
+        ScoredShape::Aggregated => run.history.clone(),
+        ScoredShape::Decoder => {
             let size = [run.first_box.l, run.first_box.w, run.first_box.h];
             tracked_mesh(model, run.final_code(), size, run.model_scale)?
                 .sample(MESH_SAMPLES, 0x5eed)

@@ -2,9 +2,9 @@
 //! ([`chunk_records`], through the one [`decompress_chunk`]), and the records inside walked
 //! ([`walk_records`]) or one message taken out ([`message_at`]).
 
+use super::error::map_mcap;
 use super::error::LogError;
 use super::lz4::Lz4Decompressor;
-use super::reader::map_mcap;
 #[cfg(feature = "compress")]
 use super::zstd::CZstdDecompressor;
 #[cfg(not(feature = "compress"))]

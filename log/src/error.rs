@@ -164,3 +164,31 @@ impl From<std::io::Error> for LogError {
         LogError::Io(e.to_string())
     }
 }
+
+/// The reader's error for a failure of the `mcap` crate's record parser.
+pub(crate) fn map_mcap(e: mcap::McapError) -> LogError {
+    match e {
+        mcap::McapError::BadMagic => LogError::Truncated("no MCAP magic at the end".into()),
+        mcap::McapError::UnexpectedEof => {
+            LogError::Truncated("ends in the middle of a record".into())
+        }
+        mcap::McapError::UnexpectedEoc => {
+            LogError::Truncated("a chunk ends in the middle of a record".into())
+        }
+        mcap::McapError::BadFooter => LogError::Truncated("no footer before the end magic".into()),
+        mcap::McapError::BadChunkCrc { .. }
+        | mcap::McapError::BadDataCrc { .. }
+        | mcap::McapError::BadSummaryCrc { .. }
+        | mcap::McapError::BadAttachmentCrc { .. } => LogError::CrcMismatch(e.to_string()),
+        mcap::McapError::UnsupportedCompression(c) => LogError::UnsupportedCompression(c),
+        // Beyond the file (or, inside a zstd chunk, beyond what it could unpack to): reported
+        // like any record that runs past the end.
+        mcap::McapError::RecordTooLarge { opcode, len } => LogError::Truncated(format!(
+            "a record (opcode {opcode:#04x}) claims {len} bytes, more than the file can hold"
+        )),
+        mcap::McapError::ChunkTooLarge(len) => LogError::Truncated(format!(
+            "a chunk claims {len} bytes, more than the file can hold"
+        )),
+        other => LogError::Mcap(other.to_string()),
+    }
+}

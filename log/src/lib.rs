@@ -60,17 +60,16 @@ pub use ros2::{
     encode_marker_array, encode_tf_message, marker_array_schema, tf_message_schema, Marker,
     MarkerKind, Ros2Distro, Transform, MARKER_ARRAY_NAME, TF_MESSAGE_NAME,
 };
-pub use scene::quaternion_yaw;
+pub use scene::{quaternion_yaw, yaw_quaternion};
 pub use stream::LogReader;
 pub use temp::{
     create_sibling, replace_problem, sibling_name, write_atomic, TempFiles, TempFilesGuard,
 };
 pub use types::{Scan, TrackBox, Tracklet};
 pub use writer::{
-    boxes_json, frame_transform_json, indexed_mesh_json, labelled_boxes_json, point_cloud_json,
+    box_update_json, boxes_json, frame_transform_json, indexed_mesh_json, point_cloud_json,
     timestamp_json, triangle_mesh_json, write_tracklet_file, write_tracklet_file_with,
-    write_tracklet_to_vec, write_tracklet_to_vec_with, yaw_quaternion, LogWriter,
-    FRAME_TRANSFORM_NAME, FRAME_TRANSFORM_SCHEMA, GT_BOX_COLOR, OBJECT_FRAME, POINT_CLOUD_NAME,
-    POINT_CLOUD_SCHEMA, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, TOPIC_GT_BOXES, TOPIC_GT_SHAPE,
-    TOPIC_POINTS,
+    write_tracklet_to_vec, write_tracklet_to_vec_with, BoxUpdate, LogWriter, FRAME_TRANSFORM_NAME,
+    FRAME_TRANSFORM_SCHEMA, GT_BOX_COLOR, OBJECT_FRAME, POINT_CLOUD_NAME, POINT_CLOUD_SCHEMA,
+    SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, TOPIC_GT_BOXES, TOPIC_GT_SHAPE, TOPIC_POINTS,
 };

@@ -7,7 +7,7 @@
 
 use super::chunk::{check_chunk_crc, chunk_records_unchecked, walk_records};
 use super::cloud_json::{decode_point_cloud_json, CloudError, DecodedCloud};
-use super::error::LogError;
+use super::error::{map_mcap, LogError};
 use super::pointcloud2::{decode_pointcloud2, POINT_CLOUD2_NAME};
 use super::records::{self, Record};
 use super::scene::{decode_scene_boxes, has_cubes};
@@ -151,31 +151,6 @@ struct Contents {
     defs: Definitions,
     messages: Vec<RawMessage>,
     metadata: BTreeMap<String, BTreeMap<String, String>>,
-}
-
-pub(crate) fn map_mcap(e: McapError) -> LogError {
-    match e {
-        McapError::BadMagic => LogError::Truncated("no MCAP magic at the end".into()),
-        McapError::UnexpectedEof => LogError::Truncated("ends in the middle of a record".into()),
-        McapError::UnexpectedEoc => {
-            LogError::Truncated("a chunk ends in the middle of a record".into())
-        }
-        McapError::BadFooter => LogError::Truncated("no footer before the end magic".into()),
-        McapError::BadChunkCrc { .. }
-        | McapError::BadDataCrc { .. }
-        | McapError::BadSummaryCrc { .. }
-        | McapError::BadAttachmentCrc { .. } => LogError::CrcMismatch(e.to_string()),
-        McapError::UnsupportedCompression(c) => LogError::UnsupportedCompression(c),
-        // Beyond the file (or, inside a zstd chunk, beyond what it could unpack to): reported
-        // like any record that runs past the end.
-        McapError::RecordTooLarge { opcode, len } => LogError::Truncated(format!(
-            "a record (opcode {opcode:#04x}) claims {len} bytes, more than the file can hold"
-        )),
-        McapError::ChunkTooLarge(len) => LogError::Truncated(format!(
-            "a chunk claims {len} bytes, more than the file can hold"
-        )),
-        other => LogError::Mcap(other.to_string()),
-    }
 }
 
 impl Contents {

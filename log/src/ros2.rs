@@ -281,7 +281,7 @@ impl Cdr {
         }
     }
     fn yaw_quaternion(&mut self, yaw: f32) {
-        self.vector(super::writer::yaw_quaternion(yaw));
+        self.vector(super::scene::yaw_quaternion(yaw));
     }
 }
 

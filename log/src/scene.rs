@@ -1,9 +1,16 @@
-//! Decoding boxes from `foxglove.SceneUpdate` JSON: each entity's first cube is its box.
+//! Boxes in `foxglove.SceneUpdate` JSON (each entity's first cube is its box) and the yaw
+//! quaternions both ways.
 
 use super::cloud_json::{field, num};
 use super::types::TrackBox;
 use sdftrack_core::geometry::{BoundingBox, Pose};
 use serde_json::Value;
+
+/// Quaternion (x, y, z, w) of a rotation by `yaw` about +z.
+pub fn yaw_quaternion(yaw: f32) -> [f64; 4] {
+    let half = f64::from(yaw) * 0.5;
+    [0.0, 0.0, half.sin(), half.cos()]
+}
 
 /// Yaw (rotation about +z) of a unit quaternion (x, y, z, w).
 pub fn quaternion_yaw(q: [f64; 4]) -> f64 {

@@ -23,11 +23,11 @@ use super::chunk::{
     check_chunk_crc, chunk_records, chunk_records_unchecked, message_at, message_body,
     record_header, walk_records,
 };
-use super::error::LogError;
+use super::error::{map_mcap, LogError};
 use super::reader::{
-    choose_scans, decode_scan, define_schema, is_candidate, map_mcap, read_shape_and_boxes,
-    scan_entries, whole_file, Catalog, ChannelInfo, Definitions, Entry, Fetch, Loc, ReadOptions,
-    ScanChoice, RECORD_LIMIT_FACTOR,
+    choose_scans, decode_scan, define_schema, is_candidate, read_shape_and_boxes, scan_entries,
+    whole_file, Catalog, ChannelInfo, Definitions, Entry, Fetch, Loc, ReadOptions, ScanChoice,
+    RECORD_LIMIT_FACTOR,
 };
 use super::records::{self, IndexRecord};
 use super::types::{Scan, TrackBox, Tracklet};

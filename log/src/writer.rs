@@ -14,6 +14,7 @@ use super::ros2::{
     encode_marker_array, encode_tf_message, marker_array_schema, tf_message_schema, Marker,
     Ros2Distro, Transform, MARKER_ARRAY_NAME, TF_MESSAGE_NAME,
 };
+use super::scene::yaw_quaternion;
 use super::temp::TempFiles;
 use super::types::{Scan, TrackBox, Tracklet};
 use base64::Engine;
@@ -142,12 +143,6 @@ pub fn timestamp_json(time_ns: u64) -> Value {
     json!({ "sec": time_ns / 1_000_000_000, "nsec": time_ns % 1_000_000_000 })
 }
 
-/// Quaternion (x, y, z, w) of a rotation by `yaw` about +z.
-pub fn yaw_quaternion(yaw: f32) -> [f64; 4] {
-    let half = f64::from(yaw) * 0.5;
-    [0.0, 0.0, half.sin(), half.cos()]
-}
-
 fn pose_json(p: &Pose) -> Value {
     let q = yaw_quaternion(p.yaw);
     json!({
@@ -209,21 +204,55 @@ pub fn point_cloud_json(time_ns: u64, frame_id: &str, points: &[[f32; 3]]) -> Va
     })
 }
 
-/// The JSON of a `foxglove.SceneUpdate` with one cube entity per box.
-pub fn boxes_json(time_ns: u64, frame_id: &str, boxes: &[TrackBox], color: [f32; 4]) -> Value {
-    labelled_boxes_json(time_ns, frame_id, boxes, &[], &[], color)
+/// A `foxglove.SceneUpdate` of boxes: one cube entity per box (id = track id), key/value
+/// metadata per box (same index; missing = none) and the entities of ended tracks removed.
+#[derive(Debug, Clone, Copy)]
+pub struct BoxUpdate<'a> {
+    /// The boxes, one entity each.
+    pub boxes: &'a [TrackBox],
+    /// Key/value pairs of the box with the same index.
+    pub metadata: &'a [Vec<(String, String)>],
+    /// Entity ids to delete (a track that ended).
+    pub deleted: &'a [String],
+    /// RGBA of every cube.
+    pub color: [f32; 4],
 }
 
-/// [`boxes_json`] with key/value `metadata` per box (same index; missing = none) and the
-/// entities of `deleted` ids removed (a track that ended).
-pub fn labelled_boxes_json(
-    time_ns: u64,
-    frame_id: &str,
-    boxes: &[TrackBox],
-    metadata: &[Vec<(String, String)>],
-    deleted: &[String],
-    color: [f32; 4],
-) -> Value {
+impl<'a> BoxUpdate<'a> {
+    /// `boxes` in `color`, without metadata or deletions.
+    pub fn new(boxes: &'a [TrackBox], color: [f32; 4]) -> Self {
+        Self {
+            boxes,
+            metadata: &[],
+            deleted: &[],
+            color,
+        }
+    }
+
+    /// The same update with per-box metadata.
+    pub fn with_metadata(self, metadata: &'a [Vec<(String, String)>]) -> Self {
+        Self { metadata, ..self }
+    }
+
+    /// The same update, deleting the entities `deleted`.
+    pub fn deleting(self, deleted: &'a [String]) -> Self {
+        Self { deleted, ..self }
+    }
+}
+
+/// The JSON of a `foxglove.SceneUpdate` with one cube entity per box.
+pub fn boxes_json(time_ns: u64, frame_id: &str, boxes: &[TrackBox], color: [f32; 4]) -> Value {
+    box_update_json(time_ns, frame_id, &BoxUpdate::new(boxes, color))
+}
+
+/// The JSON of a [`BoxUpdate`].
+pub fn box_update_json(time_ns: u64, frame_id: &str, update: &BoxUpdate<'_>) -> Value {
+    let BoxUpdate {
+        boxes,
+        metadata,
+        deleted,
+        color,
+    } = *update;
     let entities: Vec<Value> = boxes
         .iter()
         .enumerate()
@@ -555,8 +584,7 @@ impl LogWriter {
         boxes: &[TrackBox],
         color: [f32; 4],
     ) -> Result<(), LogError> {
-        let v = boxes_json(time_ns, frame_id, boxes, color);
-        self.json_message(topic, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, time_ns, &v)
+        self.box_update(topic, time_ns, frame_id, &BoxUpdate::new(boxes, color))
     }
 
     /// Writes a `foxglove.SceneUpdate` with one `TriangleListPrimitive`: `triangles` holds
@@ -619,20 +647,15 @@ impl LogWriter {
         self.json_message(topic, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, time_ns, &v)
     }
 
-    /// Writes a `foxglove.SceneUpdate` of boxes with per-box key/value metadata and the
-    /// entities of `deleted` ids removed (see [`labelled_boxes_json`]).
-    #[allow(clippy::too_many_arguments)]
-    pub fn labelled_boxes(
+    /// Writes a [`BoxUpdate`] as a `foxglove.SceneUpdate`.
+    pub fn box_update(
         &mut self,
         topic: &str,
         time_ns: u64,
         frame_id: &str,
-        boxes: &[TrackBox],
-        metadata: &[Vec<(String, String)>],
-        deleted: &[String],
-        color: [f32; 4],
+        update: &BoxUpdate<'_>,
     ) -> Result<(), LogError> {
-        let v = labelled_boxes_json(time_ns, frame_id, boxes, metadata, deleted, color);
+        let v = box_update_json(time_ns, frame_id, update);
         self.json_message(topic, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, time_ns, &v)
     }
 

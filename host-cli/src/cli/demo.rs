@@ -52,7 +52,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
         &log,
         &run,
         &*model,
-        sdftrack::eval::ShapeSource::Decoder,
+        sdftrack::shape_eval::ScoredShape::Decoder,
     );
 
     std::fs::create_dir_all(&a.out)

@@ -21,8 +21,8 @@ use anyhow::{bail, Context};
 use rayon::prelude::*;
 use sdftrack::accel::HostDecoder;
 use sdftrack::log::{
-    read_tracklet_file, Compression, LogReader, LogWriter, Marker, MarkerKind, ReadOptions,
-    Ros2Distro, Scan, TrackBox, Tracklet, Transform,
+    read_tracklet_file, BoxUpdate, Compression, LogReader, LogWriter, Marker, MarkerKind,
+    ReadOptions, Ros2Distro, Scan, TrackBox, Tracklet, Transform,
 };
 use sdftrack::model_io::{parse_any_model, read_model_file, AnyModel};
 use sdftrack::pipeline::{
@@ -864,25 +864,11 @@ impl<'scope> OutputLog<'scope> {
                 })
             })
             .collect();
-        self.w.labelled_boxes(
-            "/sdftrack/boxes",
-            t,
-            frame_id,
-            &boxes,
-            &[],
-            &deleted,
-            TRACK_COLOR,
-        )?;
+        let update = BoxUpdate::new(&boxes, TRACK_COLOR).deleting(&deleted);
+        self.w.box_update("/sdftrack/boxes", t, frame_id, &update)?;
         if !deleted.is_empty() {
-            self.w.labelled_boxes(
-                "/sdftrack/shape",
-                t,
-                frame_id,
-                &[],
-                &[],
-                &deleted,
-                SHAPE_COLOR,
-            )?;
+            let update = BoxUpdate::new(&[], SHAPE_COLOR).deleting(&deleted);
+            self.w.box_update("/sdftrack/shape", t, frame_id, &update)?;
         }
         for (child, f) in self.frames.iter().zip(&sound) {
             if let Some(f) = f {

@@ -135,6 +135,21 @@ pub(crate) fn inset_convex(v: &[[f32; 2]], r: f32) -> Option<Vec<[f32; 2]>> {
     Some(out)
 }
 
+/// Finite-difference step of [`central_gradient`] (m).
+const H: f32 = 5e-4;
+
+/// Gradient of `sdf` at `p` by central differences (step 0.5 mm).
+pub(crate) fn central_gradient(sdf: impl Fn([f32; 3]) -> f32, p: [f32; 3]) -> [f32; 3] {
+    let mut g = [0.0f32; 3];
+    for (k, gk) in g.iter_mut().enumerate() {
+        let (mut a, mut b) = (p, p);
+        a[k] += H;
+        b[k] -= H;
+        *gk = (sdf(a) - sdf(b)) / (2.0 * H);
+    }
+    g
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

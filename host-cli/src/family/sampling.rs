@@ -14,6 +14,7 @@
 //! variance 0.0025 (std 0.05), 45% with variance 0.00025 (std 0.0158), 10% uniform in
 //! `[-0.5, 0.5]^3`.
 
+use super::primitives::central_gradient;
 use super::vehicle::Vehicle;
 use sdftrack_core::rng::SplitMix64;
 
@@ -21,20 +22,6 @@ use sdftrack_core::rng::SplitMix64;
 const BAND: f32 = 0.02;
 /// Convergence tolerance of the projection (m).
 const TOL: f32 = 1e-4;
-/// Finite-difference step of [`central_gradient`] (m).
-const H: f32 = 5e-4;
-
-/// Gradient of `sdf` at `p` by central differences (step 0.5 mm).
-pub(crate) fn central_gradient(sdf: impl Fn([f32; 3]) -> f32, p: [f32; 3]) -> [f32; 3] {
-    let mut g = [0.0f32; 3];
-    for (k, gk) in g.iter_mut().enumerate() {
-        let (mut a, mut b) = (p, p);
-        a[k] += H;
-        b[k] -= H;
-        *gk = (sdf(a) - sdf(b)) / (2.0 * H);
-    }
-    g
-}
 
 /// `n` points on the zero set of `sdf`, a shape in its object frame whose tight box centred at
 /// the origin is `size` (m), roughly uniform over its area (see the module notes); each

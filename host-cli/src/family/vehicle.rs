@@ -26,9 +26,8 @@ use super::chassis::{Chassis, Wheels};
 use super::class::{ClassSpec, VehicleClass};
 use super::draw::{draw, pick_weighted};
 use super::primitives::{
-    extrude, inset_convex, polygon, rounded_box, rounded_cylinder_y, smooth_min,
+    central_gradient, extrude, inset_convex, polygon, rounded_box, rounded_cylinder_y, smooth_min,
 };
-use super::sampling::central_gradient;
 use sdftrack_core::rng::SplitMix64;
 
 /// The seed of the training shapes' stream.

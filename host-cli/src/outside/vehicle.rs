@@ -3,7 +3,8 @@
 use super::body::{BodySpec, BodyType, Rear};
 use super::geom::{aabb, cylinder_y, smooth_max, Polygon};
 use crate::family::draw::{draw, pick_weighted};
-use crate::family::sampling::{central_gradient, surface_points};
+use crate::family::primitives::central_gradient;
+use crate::family::sampling::surface_points;
 use crate::family::{Chassis, Wheels};
 use sdftrack_core::rng::SplitMix64;
 

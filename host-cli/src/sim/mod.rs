@@ -28,6 +28,7 @@ mod output;
 mod raycast;
 mod real;
 mod scene;
+mod spec;
 mod suite;
 mod suite_v2;
 mod target;
@@ -49,10 +50,13 @@ pub use real::{
     MIN_START_POINTS, OBSTACLE_MARGIN, PLACEMENT_TRIES, RANGE_LIMITS, WHEEL_SPREAD,
 };
 pub use scene::{Scene, SensorPose};
+pub use spec::{
+    EgoMode, TargetSource, TrackletSpec, DIFFICULTY_FRAMES, SIM_METADATA, TARGET_ID,
+    TRUE_SURFACE_POINTS,
+};
 pub use suite::{
     assign_difficulty, simulate, simulate_frames, simulate_full, split_by_points, suite,
-    Difficulty, EgoMode, SimTracklet, SuiteKind, TargetSource, TrackletSpec, DIFFICULTY_FRAMES,
-    SIM_METADATA, TARGET_ID, TRUE_SURFACE_POINTS,
+    Difficulty, SimTracklet, SuiteKind,
 };
 pub use suite_v2::{
     load_scan_list, run_simulate_v2, suite_v2, V2Item, V2_REAL, V2_REAL_FRAMES,

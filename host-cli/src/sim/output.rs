@@ -1,8 +1,9 @@
 //! Writing a suite to disk: one MCAP file per tracklet plus `suite.json`.
 
 use super::lidar::LidarConfig;
+use super::spec::{DIFFICULTY_FRAMES, SIM_METADATA};
 use super::suite::{simulate_frames, simulate_full, split_by_points, suite};
-use super::suite::{Difficulty, SimTracklet, SuiteKind, DIFFICULTY_FRAMES, SIM_METADATA};
+use super::suite::{Difficulty, SimTracklet, SuiteKind};
 use crate::log::{write_tracklet_file_with, Compression, LogError};
 use rayon::prelude::*;
 use serde::Serialize;

@@ -15,11 +15,11 @@ use super::lidar::{BeamPattern, LidarConfig};
 use super::objects::{footprint, Placed, Shape};
 use super::output::{remove_suite, tracklet_file_name, SuiteEntry, SuiteIndex};
 use super::raycast::{target_sector, ScanReturns};
-use super::suite::TargetSource;
-use super::suite::{
-    split_by_points, tracklet_metadata, EgoMode, SimTracklet, TrackletSpec, DIFFICULTY_FRAMES,
-    SIM_METADATA, TARGET_ID, TRUE_SURFACE_POINTS,
+use super::spec::TargetSource;
+use super::spec::{
+    EgoMode, TrackletSpec, DIFFICULTY_FRAMES, SIM_METADATA, TARGET_ID, TRUE_SURFACE_POINTS,
 };
+use super::suite::{split_by_points, tracklet_metadata, SimTracklet};
 use super::target::TargetVehicle;
 use super::trajectory::{Maneuver, Path};
 use crate::log::{write_tracklet_file_with, Compression, LogError, Scan, TrackBox, Tracklet};

@@ -10,7 +10,7 @@
 
 use super::ground::Ground;
 use super::objects::{footprint, footprints_overlap, Placed, Shape};
-use super::suite::{EgoMode, TrackletSpec};
+use super::spec::{EgoMode, TrackletSpec};
 use super::target::TargetVehicle;
 use super::trajectory::Path;
 use crate::family::Vehicle;
@@ -228,7 +228,7 @@ impl Scene {
         }
         // An occluder passing between a static sensor and the target.
         let dur = spec.frames.max(10) as f32 / spec.lidar.rate_hz;
-        let first_frames = super::suite::DIFFICULTY_FRAMES as f32 / spec.lidar.rate_hz;
+        let first_frames = super::spec::DIFFICULTY_FRAMES as f32 / spec.lidar.rate_hz;
         match self.ego {
             Ego::Static { x, y } if rng.next_f32() < 0.8 => {
                 // A car in the lane on the sensor's side, timed to cross the line of sight.
@@ -352,7 +352,7 @@ impl Scene {
         // passes later).
         let sight: Vec<(f32, [[f32; 2]; 4])> = times
             .iter()
-            .take(super::suite::DIFFICULTY_FRAMES)
+            .take(super::spec::DIFFICULTY_FRAMES)
             .map(|&t| (t, self.sight_quad(t)))
             .collect();
         let mut kept: Vec<Clutter> = Vec::new();

@@ -15,10 +15,8 @@ use super::background::load_background;
 use super::lidar::{BeamPattern, LidarConfig};
 use super::output::{remove_suite, tracklet_file_name, SuiteEntry, SuiteIndex};
 use super::real::{real_suite_specs_from, simulate_real_frames, RealBackground, RealSpec};
-use super::suite::{
-    simulate_frames, split_by_points, suite, SimTracklet, SuiteKind, TargetSource, TrackletSpec,
-    DIFFICULTY_FRAMES,
-};
+use super::spec::{TargetSource, TrackletSpec, DIFFICULTY_FRAMES};
+use super::suite::{simulate_frames, split_by_points, suite, SimTracklet, SuiteKind};
 use crate::log::{write_tracklet_file_with, Compression};
 use rayon::prelude::*;
 use serde::Deserialize;

@@ -2,7 +2,7 @@
 //! (a shape source the decoder never saw, see [`crate::outside`]).
 
 use super::objects::Shape;
-use super::suite::TargetSource;
+use super::spec::TargetSource;
 use crate::family::{Vehicle, HELDOUT_SEED};
 use crate::outside::{ExtrudedVehicle, OUTSIDE_SEED};
 use sdftrack_core::rng::SplitMix64;

@@ -273,6 +273,18 @@ impl BatchMlp {
     }
 }
 
+/// The mean of the codes, summed in shape order in f64.
+pub fn mean_code(codes: &[[f32; L]]) -> [f32; L] {
+    let mut acc = [0.0f64; L];
+    for c in codes {
+        for (a, &v) in acc.iter_mut().zip(c.iter()) {
+            *a += v as f64;
+        }
+    }
+    let n = codes.len().max(1) as f64;
+    core::array::from_fn(|k| (acc[k] / n) as f32)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

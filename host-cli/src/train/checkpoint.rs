@@ -330,7 +330,7 @@ impl Checkpoint {
             .chunks_exact(L)
             .map(|c| core::array::from_fn(|k| c[k]))
             .collect();
-        m.mean_code = super::trainer::mean_code(&codes);
+        m.mean_code = super::batch_mlp::mean_code(&codes);
         m
     }
 

@@ -7,7 +7,7 @@
 //! resumed from a checkpoint ends with the same bits as one that never stopped.
 
 use super::adam::Adam;
-use super::batch_mlp::{BatchMlp, Tape, IN, L, N_PARAMS};
+use super::batch_mlp::{mean_code, BatchMlp, Tape, IN, L, N_PARAMS};
 use super::checkpoint::{Checkpoint, RunSettings};
 use super::dataset::{permutation, shape_seed, Dataset};
 use super::options::{Progress, ShapeSource, TrainError, TrainOptions, TrainReport};
@@ -242,18 +242,6 @@ fn fresh_state(settings: RunSettings) -> Checkpoint {
         adam_z: Adam::new(n_codes),
         epoch_losses: Vec::new(),
     }
-}
-
-/// The mean of the codes, summed in shape order in f64.
-pub fn mean_code(codes: &[[f32; L]]) -> [f32; L] {
-    let mut acc = [0.0f64; L];
-    for c in codes {
-        for (a, &v) in acc.iter_mut().zip(c.iter()) {
-            *a += v as f64;
-        }
-    }
-    let n = codes.len().max(1) as f64;
-    core::array::from_fn(|k| (acc[k] / n) as f32)
 }
 
 /// Writes the rows `[p, z_shape]` of the samples `idx` into the tape's input.
