@@ -8,6 +8,7 @@
 use crate::log::Tracklet;
 use crate::pipeline::{ground_truth, track, track_embedded, TrackOptions, TrackRun};
 use crate::shape_eval::ScoredShape;
+use crate::sim::{split_by_points, Difficulty, DIFFICULTY_FRAMES, SIM_METADATA};
 use rayon::prelude::*;
 use sdftrack_core::metrics::TrackingMetrics;
 use sdftrack_core::model::{DefaultMlp, DefaultQMlp, SdfDecoder};
@@ -167,12 +168,12 @@ pub struct TrackletInfo {
     pub name: String,
     /// Frames.
     pub frames: usize,
-    /// Mean ground-truth object points over the first 10 frames.
+    /// Mean ground-truth object points over the first [`DIFFICULTY_FRAMES`] frames.
     pub mean_points_first10: f64,
     /// Mean distance of the target from the sensor (m).
     pub mean_distance: f64,
-    /// "easy", "medium" or "hard".
-    pub difficulty: &'static str,
+    /// The LiDAR_SOT class, set over the whole suite by [`assign_difficulty`] (`None` before).
+    pub difficulty: Option<Difficulty>,
     /// "synthetic" (a simulated scene), "real" (a simulated target in a recorded scan) or
     /// "recorded" (a log the simulator did not make).
     pub background: &'static str,
@@ -187,7 +188,7 @@ pub struct TrackletInfo {
 fn mean_distance(t: &Tracklet, gt: &[Option<sdftrack_core::geometry::BoundingBox>]) -> f64 {
     if let Some(d) = t
         .metadata
-        .get("sdftrack.sim")
+        .get(SIM_METADATA)
         .and_then(|m| m.get("distance_mean"))
         .and_then(|s| s.parse::<f64>().ok())
     {
@@ -209,7 +210,7 @@ fn mean_distance(t: &Tracklet, gt: &[Option<sdftrack_core::geometry::BoundingBox
 pub fn tracklet_info(name: &str, t: &Tracklet, track_id: &str) -> TrackletInfo {
     let gt = ground_truth(t, track_id);
     let mut counts = Vec::new();
-    for (scan, b) in t.scans.iter().zip(gt.iter()).take(10) {
+    for (scan, b) in t.scans.iter().zip(gt.iter()).take(DIFFICULTY_FRAMES) {
         if let Some(b) = b {
             counts.push(scan.points.iter().filter(|p| b.contains(**p, 1.0)).count() as f64);
         }
@@ -219,7 +220,7 @@ pub fn tracklet_info(name: &str, t: &Tracklet, track_id: &str) -> TrackletInfo {
     } else {
         counts.iter().sum::<f64>() / counts.len() as f64
     };
-    let sim = t.metadata.get(crate::sim::SIM_METADATA);
+    let sim = t.metadata.get(SIM_METADATA);
     let background = match sim {
         None => "recorded",
         Some(m) if m.contains_key("background") => "real",
@@ -235,32 +236,18 @@ pub fn tracklet_info(name: &str, t: &Tracklet, track_id: &str) -> TrackletInfo {
         frames: t.scans.len(),
         mean_points_first10,
         mean_distance: mean_distance(t, &gt),
-        // Set over the whole suite by `assign_difficulty`.
-        difficulty: "medium",
+        difficulty: None,
         background,
         shape_source,
     }
 }
 
-/// LiDAR_SOT's split: sort by mean points over the first 10 frames; lowest third hard, middle
-/// medium, top easy (ties broken by suite order, so the split is deterministic).
+/// The LiDAR_SOT split of the suite ([`split_by_points`] on the mean points over the first
+/// frames, the simulator's rule).
 pub fn assign_difficulty(infos: &mut [TrackletInfo]) {
-    let mut order: Vec<usize> = (0..infos.len()).collect();
-    order.sort_by(|&a, &b| {
-        infos[a]
-            .mean_points_first10
-            .total_cmp(&infos[b].mean_points_first10)
-            .then(a.cmp(&b))
-    });
-    let n = infos.len();
-    for (rank, &i) in order.iter().enumerate() {
-        infos[i].difficulty = if rank * 3 < n {
-            "hard"
-        } else if rank * 3 < 2 * n {
-            "medium"
-        } else {
-            "easy"
-        };
+    let keys: Vec<f64> = infos.iter().map(|i| i.mean_points_first10).collect();
+    for (info, d) in infos.iter_mut().zip(split_by_points(&keys)) {
+        info.difficulty = Some(d);
     }
 }
 

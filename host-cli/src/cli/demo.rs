@@ -1,8 +1,8 @@
 //! `sdftrack demo`: the README's first command. Needs no files.
 
 use super::args::DemoArgs;
+use super::model_arg::load_model;
 use super::output::Staged;
-use super::shape_cmds::load_model;
 use super::track_cmd::{write_output, OutputOptions, Provenance};
 use anyhow::Context;
 use sdftrack::log::LogWriter;
@@ -110,7 +110,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     println!(
         "sdftrack demo: tracked a simulated {} over {} frames",
         log.metadata
-            .get("sdftrack.sim")
+            .get(sdftrack::sim::SIM_METADATA)
             .and_then(|s| s.get("class"))
             .map_or("vehicle", |c| c.as_str()),
         run.frames.len()

@@ -1,9 +1,9 @@
-//! `sdftrack eval` and `sdftrack bench`.
+//! `sdftrack eval`: the paper's tables over a suite.
 
-use super::args::{BenchArgs, EvalArgs};
+use super::args::EvalArgs;
+use super::model_arg::load_model;
 use super::output::{check_input, Staged};
 use super::progress::bar;
-use super::shape_cmds::load_model;
 use super::{is_stdout, UsageError};
 use anyhow::{bail, Context};
 use rayon::prelude::*;
@@ -11,6 +11,7 @@ use sdftrack::eval::{
     assign_difficulty, pool, run_config, standard_configs, GroupScores, TrackletInfo, TrackletScore,
 };
 use sdftrack::log::{read_tracklet_file, ReadOptions, Tracklet};
+use sdftrack::sim::Difficulty;
 use sdftrack_core::metrics::SuccessPrecision;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
@@ -68,10 +69,10 @@ const GROUPS: [&str; 10] = [
 fn in_group(g: &str, i: &TrackletInfo) -> bool {
     match g {
         "all" => true,
-        "easy" | "medium" | "hard" => i.difficulty == g,
+        "easy" | "medium" | "hard" => i.difficulty.map(Difficulty::name) == Some(g),
         "synthetic" | "real" => i.background == g,
         "family" | "outside" => i.shape_source == g,
-        "real hard" => i.background == "real" && i.difficulty == "hard",
+        "real hard" => i.background == "real" && i.difficulty == Some(Difficulty::Hard),
         "recorded" => i.background == "recorded",
         _ => false,
     }
@@ -204,7 +205,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let qmodel = match (&a.int8_model, a.model.path()) {
         (Some(p), _) => sdftrack::model_io::load_qmodel_file(p)?,
         (None, None) => sdftrack::model_io::load_default_qmodel(),
-        (None, Some(_)) => super::shape_cmds::quantize_model(&model)?,
+        (None, Some(_)) => super::quantize_cmd::quantize_model(&model)?,
     };
     let mut infos: Vec<TrackletInfo> = suite
         .iter()
@@ -454,9 +455,9 @@ fn distance_bins(r: &Row, infos: &[TrackletInfo]) -> Vec<(u32, GroupScores)> {
 
 fn markdown(rows: &[Row], infos: &[TrackletInfo]) -> String {
     let n = infos.len();
-    let count = |d: &str| infos.iter().filter(|i| i.difficulty == d).count();
+    let count = |d: Difficulty| infos.iter().filter(|i| i.difficulty == Some(d)).count();
     let mut s = String::new();
-    let _ = writeln!(s, "# sdftrack evaluation\n\n{n} tracklets: {} easy, {} medium, {} hard (LiDAR_SOT split by mean object points in the first 10 frames).\n", count("easy"), count("medium"), count("hard"));
+    let _ = writeln!(s, "# sdftrack evaluation\n\n{n} tracklets: {} easy, {} medium, {} hard (LiDAR_SOT split by mean object points in the first 10 frames).\n", count(Difficulty::Easy), count(Difficulty::Medium), count(Difficulty::Hard));
     let _ = writeln!(s, "## Success / Precision\n\n| configuration | All | Easy | Medium | Hard | frames/s | iterations/frame |\n|---|---|---|---|---|---|---|");
     config_rows(&mut s, rows, n, |r| {
         let g = |k: &str| slash(r.groups[k].success, r.groups[k].precision);
@@ -712,33 +713,4 @@ fn plots(
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     }
     Ok(written)
-}
-
-pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
-    let (model, _) = load_model(a.model.path())?;
-    eprintln!("simulating the mini suite and tracking it on one thread...");
-    let rows = sdftrack::bench::measure(&model, a.frames);
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown CPU".into());
-    println!(
-        "| preset | frames | mean points/frame | ms/frame | frames/s |\n|---|---|---|---|---|"
-    );
-    for r in &rows {
-        println!(
-            "| {} | {} | {:.0} | {:.2} | {:.1} |",
-            r.preset,
-            r.frames,
-            r.mean_points,
-            1e3 * r.seconds / r.frames.max(1) as f64,
-            r.fps()
-        );
-    }
-    println!("\none core of: {cpu}; tracking loop only (decoding excluded)");
-    Ok(())
 }

@@ -2,10 +2,13 @@
 
 mod args;
 mod batch_cmd;
+mod bench_cmd;
 mod demo;
 mod eval_cmd;
 mod import_cmd;
+mod model_arg;
 mod progress;
+mod quantize_cmd;
 mod shape_cmds;
 mod simulate;
 mod track_cmd;
@@ -83,8 +86,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(a) => eval_cmd::run(a),
         Command::Mesh(a) => shape_cmds::mesh(a),
         Command::ShapeEval(a) => shape_cmds::shape_eval(a),
-        Command::Quantize(a) => shape_cmds::quantize(a),
-        Command::Bench(a) => eval_cmd::bench(a),
+        Command::Quantize(a) => quantize_cmd::quantize(a),
+        Command::Bench(a) => bench_cmd::bench(a),
         Command::Batch(a) => batch_cmd::run(a),
     }
 }

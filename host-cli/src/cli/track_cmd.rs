@@ -14,9 +14,9 @@
 //! not depend on how fast the mesher ran.
 
 use super::args::TrackArgs;
+use super::model_arg::load_model;
 use super::output::{check_input, Scratch, Staged};
 use super::progress::bar;
-use super::shape_cmds::{blob_crc, load_model};
 use anyhow::{bail, Context};
 use rayon::prelude::*;
 use sdftrack::accel::HostDecoder;
@@ -24,6 +24,7 @@ use sdftrack::log::{
     read_tracklet_file, BoxUpdate, Compression, LogReader, LogWriter, Marker, MarkerKind,
     ReadOptions, Ros2Distro, Scan, TrackBox, Tracklet, Transform,
 };
+use sdftrack::model_io::blob_crc;
 use sdftrack::model_io::{parse_any_model, read_model_file, AnyModel};
 use sdftrack::pipeline::{
     all_track_ids_of, track, track_span_of, FrameTally, Stepper, TrackOptions, TrackRun, TrackSpan,

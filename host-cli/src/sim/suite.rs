@@ -32,8 +32,10 @@ impl SuiteKind {
     }
 }
 
-/// Difficulty class of a tracklet (LiDAR_SOT rule, see [`assign_difficulty`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+/// Difficulty class of a tracklet (LiDAR_SOT rule, see [`split_by_points`]); serialised as
+/// its [`name`](Self::name).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Difficulty {
     /// Top third by mean target points.
     Easy,
@@ -344,11 +346,16 @@ pub fn assign_difficulty(tracklets: &mut [SimTracklet]) {
     }
 }
 
-/// The difficulty of each entry of `mean_points` under the LiDAR_SOT rule.
-pub fn split_by_points(mean_points: &[f32]) -> Vec<Difficulty> {
+/// The difficulty of each entry of `mean_points` (mean target points over the first
+/// [`DIFFICULTY_FRAMES`] frames) under the LiDAR_SOT rule: sorted ascending, ties by index,
+/// the lowest third is hard, the middle third medium, the top third easy. The one definition
+/// of the split: the simulator's (`f32` keys) and `sdftrack eval`'s (`f64`, any log) both call
+/// it; widening to `f64` keeps the order.
+pub fn split_by_points<K: Copy + Into<f64>>(mean_points: &[K]) -> Vec<Difficulty> {
     let n = mean_points.len();
+    let key = |i: usize| -> f64 { mean_points[i].into() };
     let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&a, &b| mean_points[a].total_cmp(&mean_points[b]).then(a.cmp(&b)));
+    order.sort_by(|&a, &b| key(a).total_cmp(&key(b)).then(a.cmp(&b)));
     let mut out = vec![Difficulty::Medium; n];
     for (rank, &i) in order.iter().enumerate() {
         out[i] = if rank * 3 < n {
