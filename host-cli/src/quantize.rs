@@ -49,7 +49,7 @@ pub struct QuantizeOptions {
 
 impl Default for QuantizeOptions {
     /// GPTQ rounding, int16 activations, the largest value, 4x headroom (chosen by
-    /// measurement: see the `report` and `report_trained` tests of this module).
+    /// measurement: `cargo run --release -p sdftrack --example quantize_report`).
     fn default() -> Self {
         Self {
             rounding: WeightRounding::Gptq,

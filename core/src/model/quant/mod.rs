@@ -51,9 +51,9 @@
 //! df/dz is computed one of two ways ([`DzPath`]); see below for the choice.
 //!
 //! # Choices and the measurements behind them
-//! Measured by `cargo test -p sdftrack --release --lib quantize::tests::report -- --ignored
-//! --nocapture` on the golden random He-init model (64 / 128; no trained model existed
-//! yet), calibrated on 2048 points in `[-0.5, 0.5]^3` plus 1024 with `|f| < 0.05`, the mean
+//! Measured by `cargo run --release -p sdftrack --example quantize_report random` when it
+//! still ran on the golden random He-init model (64 / 128; no trained model existed yet; it
+//! now takes the shipped one), calibrated on 2048 points in `[-0.5, 0.5]^3` plus 1024 with `|f| < 0.05`, the mean
 //! code and 7 random codes; held out: 2000 cube points and 1000 points with `|f| < 0.02`,
 //! 5 other codes. Mean `|dp|` of the f32 model 0.218, mean `|dz|` entry 0.127.
 //!
@@ -66,7 +66,7 @@
 //! | int8 act, max, headroom 2    | 0.0521 / 0.01082         | 0.0859         | 0.0487         |
 //!
 //! On the shipped trained model (`core/models/default.sdfm`, 256 training shapes;
-//! `quantize::tests::report_trained`: calibrated on 4 training vehicles' DeepSDF samples with
+//! `quantize_report trained`: calibrated on 4 training vehicles' DeepSDF samples with
 //! their fitted codes and the mean code, or by the standard recipe of `sdftrack quantize`;
 //! measured on 5 held-out vehicles with their own fitted codes; mean `|dp|` 0.81, mean `|dz|`
 //! entry 0.044):
