@@ -558,17 +558,8 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
 
 /// The pose solve as an [`LmProblem`]: the current pose and candidate with their
 /// linearisations (a pose's loss and system come from one pass over the points).
-struct PoseFit<
-    't,
-    'm,
-    'd,
-    D: SdfDecoder<L>,
-    const L: usize,
-    const P: usize,
-    const N: usize,
-    const S: usize,
-> {
-    tracker: &'t mut Tracker<'m, D, L, P, N, S>,
+struct PoseFit<'t, 'd, T> {
+    tracker: &'t mut T,
     detection: Option<&'d BoundingBox>,
     terms: PoseTerms,
     current: (Pose, PoseLinearisation),
@@ -576,7 +567,7 @@ struct PoseFit<
 }
 
 impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: usize> LmProblem<4>
-    for PoseFit<'_, '_, '_, D, L, P, N, S>
+    for PoseFit<'_, '_, Tracker<'_, D, L, P, N, S>>
 {
     fn linearise(&mut self, ne: &mut NormalEquations<4>) {
         ne.clone_from(&self.current.1.ne);
@@ -598,24 +589,17 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
 }
 
 /// The code solve as an [`LmProblem`]: the tracker's code is the current estimate; the
-/// candidate keeps its prepared decoder input so an accepted step is not prepared twice.
-struct CodeFit<
-    't,
-    'm,
-    D: SdfDecoder<L>,
-    const L: usize,
-    const P: usize,
-    const N: usize,
-    const S: usize,
-> {
-    tracker: &'t mut Tracker<'m, D, L, P, N, S>,
+/// candidate `C` (the code and its prepared decoder input) is kept so an accepted step is not
+/// prepared twice.
+struct CodeFit<'t, T, C> {
+    tracker: &'t mut T,
     src: CodePoints,
     tf: ObjectTransform,
-    candidate: Option<([f32; L], D::Prepared)>,
+    candidate: Option<C>,
 }
 
 impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: usize> LmProblem<L>
-    for CodeFit<'_, '_, D, L, P, N, S>
+    for CodeFit<'_, Tracker<'_, D, L, P, N, S>, ([f32; L], D::Prepared)>
 {
     fn linearise(&mut self, ne: &mut NormalEquations<L>) {
         self.tracker.linearise_code(self.src, &self.tf, ne);
