@@ -41,7 +41,8 @@ impl Default for TrackOptions {
 pub enum TrackError {
     /// The log has no scans.
     NoScans,
-    /// No first box: none in the log for the first scan and no `--init`.
+    /// No first box: none in the log for the first scan and none given (each shell says how
+    /// its users give one).
     NoFirstBox,
     /// The requested track id has no box in the first scan.
     UnknownTrack(String),
@@ -55,10 +56,7 @@ impl fmt::Display for TrackError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::NoScans => write!(f, "the log has no point-cloud scans"),
-            Self::NoFirstBox => write!(
-                f,
-                "no box for the first scan: give one with --init x,y,z,yaw,l,w,h"
-            ),
+            Self::NoFirstBox => write!(f, "no box for the first scan and no first box given"),
             Self::UnknownTrack(id) => write!(f, "track id {id:?} has no box in the first scan"),
             Self::NoBoxOfTrack(id) => write!(f, "track id {id:?} has no box in any scan"),
             Self::BadFirstBox(id, why) => {

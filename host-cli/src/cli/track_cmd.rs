@@ -27,8 +27,8 @@ use sdftrack::log::{
 use sdftrack::model_io::blob_crc;
 use sdftrack::model_io::{parse_any_model, read_model_file, AnyModel};
 use sdftrack::pipeline::{
-    all_track_ids_of, track, track_span_of, FrameTally, Stepper, TrackOptions, TrackRun, TrackSpan,
-    TrackedFrame,
+    all_track_ids_of, track, track_span_of, FrameTally, Stepper, TrackError, TrackOptions,
+    TrackRun, TrackSpan, TrackedFrame,
 };
 use sdftrack::results::{frame_json, frame_record};
 use sdftrack::shape_log::{ShapeCadence, ShapeMesh};
@@ -275,6 +275,12 @@ fn spans_of(
     ids.into_iter()
         .map(|id| {
             track_span_of(scans, boxes, &track_options(a, config, id))
+                .map_err(|e| match e {
+                    TrackError::NoFirstBox => {
+                        anyhow::anyhow!("{e}: give one with --init x,y,z,yaw,l,w,h")
+                    }
+                    e => e.into(),
+                })
                 .with_context(|| a.input.display().to_string())
         })
         .collect()
