@@ -5,6 +5,7 @@
 //! (default both): `random` on the shipped model (or a random one) with random codes,
 //! `trained` on the shipped model with codes fitted to vehicles.
 
+use sdftrack::family::GeneratedVehicle;
 use sdftrack::quantize::*;
 use sdftrack_core::model::quant::{ActBits, DzPath, QMlp, QScratch};
 use sdftrack_core::model::{DefaultMlp, DefaultQMlp, Mlp, Scratch, SdfDecoder, SdfGrad};

@@ -16,6 +16,7 @@
 
 use crate::log::Tracklet;
 use crate::pipeline::{first_box, TrackError, TrackOptions, TrackRun, TrackedFrame};
+use crate::rigid::Rigid;
 use crate::shape::KdTree;
 use sdftrack_core::geometry::{wrap_angle, BoundingBox, Pose};
 use sdftrack_core::track::{FrameResult, Health};
@@ -68,34 +69,6 @@ impl Default for IcpConfig {
             relative_rmse: 1e-6,
             refit_translation: false,
         }
-    }
-}
-
-/// A rigid transform `p -> r p + t` (`r` row-major).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Rigid {
-    /// Rotation, row-major.
-    pub r: [[f64; 3]; 3],
-    /// Translation.
-    pub t: [f64; 3],
-}
-
-impl Rigid {
-    /// The identity.
-    pub const IDENTITY: Self = Self {
-        r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-        t: [0.0; 3],
-    };
-
-    /// `r p + t`.
-    pub fn apply(&self, p: [f64; 3]) -> [f64; 3] {
-        let m = mat_vec(&self.r, p);
-        [m[0] + self.t[0], m[1] + self.t[1], m[2] + self.t[2]]
-    }
-
-    /// The yaw of the rotated x axis in the xy plane (rad).
-    pub fn yaw(&self) -> f64 {
-        self.r[1][0].atan2(self.r[0][0])
     }
 }
 

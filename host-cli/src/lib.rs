@@ -12,6 +12,7 @@ pub mod family;
 pub mod kitti;
 pub mod outside;
 pub mod results;
+pub mod rigid;
 
 pub mod batch;
 pub mod bench;

@@ -5,7 +5,7 @@
 
 use sdftrack::core::model::SdfDecoder;
 use sdftrack::core::rng::SplitMix64;
-use sdftrack::family::Vehicle;
+use sdftrack::family::{GeneratedVehicle, Vehicle};
 use sdftrack::train::{fit_code, mean_abs_sdf, train, FitOptions, Progress, TrainOptions};
 use std::path::PathBuf;
 

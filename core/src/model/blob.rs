@@ -189,8 +189,21 @@ impl BlobHeader {
     }
 }
 
-/// Checks length and CRC of a blob of `expected_len` bytes; returns the payload.
-pub(crate) fn check_frame(bytes: &[u8], expected_len: usize) -> Result<&[u8], ModelError> {
+/// Checks a blob of `format` for a decoder of `latent` x `hidden` that is `expected_len` bytes
+/// long: its header (magic, version, format, dims), then its length and CRC; returns the
+/// payload.
+pub(crate) fn checked_payload(
+    bytes: &[u8],
+    format: u8,
+    latent: usize,
+    hidden: usize,
+    expected_len: usize,
+) -> Result<&[u8], ModelError> {
+    let header = BlobHeader::parse(bytes)?;
+    if header.format != format {
+        return Err(ModelError::UnsupportedFormat(header.format));
+    }
+    header.check_dims(latent, hidden)?;
     if bytes.len() < expected_len {
         return Err(ModelError::Truncated {
             needed: expected_len,
@@ -257,12 +270,7 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
     ///
     /// In place so a 233 KB model can live in a `static` on a microcontroller.
     pub fn load_blob(&mut self, bytes: &[u8]) -> Result<(), ModelError> {
-        let header = BlobHeader::parse(bytes)?;
-        if header.format != FORMAT_F32 {
-            return Err(ModelError::UnsupportedFormat(header.format));
-        }
-        header.check_dims(L, H)?;
-        let payload = check_frame(bytes, Self::BLOB_LEN)?;
+        let payload = checked_payload(bytes, FORMAT_F32, L, H, Self::BLOB_LEN)?;
         if let Some(index) = payload.chunks_exact(4).position(|c| !f32_le(c).is_finite()) {
             return Err(ModelError::NonFinite { index });
         }

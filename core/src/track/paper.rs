@@ -14,6 +14,7 @@
 //! tracker, to be kept in a `Box`. Random draws come from one seeded stream, so a run is
 //! reproducible bit for bit.
 
+use super::register::procrustes_step;
 use super::{FrameResult, Health, ObjectState, ObjectTransform, TrackerConfig};
 use crate::geometry::{wrap_angle, BoundingBox, Pose};
 use crate::model::{SdfDecoder, SdfGrad, BLOCK};
@@ -787,7 +788,6 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
         );
         let (mut theta, mut tau) = (0.0f32, [0.0f32; 3]);
         for gate in REG_GATES {
-            let g2 = gate * gate;
             for _ in 0..REG_ITERS {
                 let (s, c) = (libm::sinf(theta), libm::cosf(theta));
                 let at = |p: &[f32; 3]| {
@@ -797,47 +797,11 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
                         p[2] + tau[2],
                     ]
                 };
-                let dst = self.reg_dst.points();
-                let (mut cs, mut cd, mut n) = ([0.0f32; 3], [0.0f32; 3], 0usize);
-                for p in self.reg_src.points() {
-                    let x = at(p);
-                    if let Some((j, d2)) = nearest(dst, &x) {
-                        if d2 < g2 {
-                            if let Some(y) = dst.get(j) {
-                                for ((a, b), (&u, &v)) in
-                                    cs.iter_mut().zip(cd.iter_mut()).zip(x.iter().zip(y.iter()))
-                                {
-                                    *a += u;
-                                    *b += v;
-                                }
-                                n += 1;
-                            }
-                        }
-                    }
-                }
-                if n < MIN_SET {
+                let src = self.reg_src.points().iter().map(at);
+                let Some((d, cs, cd)) = procrustes_step(src, self.reg_dst.points(), gate, MIN_SET)
+                else {
                     break;
-                }
-                let inv = 1.0 / n as f32;
-                cs = cs.map(|v| v * inv);
-                cd = cd.map(|v| v * inv);
-                let (mut sxx, mut sxy, mut syx, mut syy) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
-                for p in self.reg_src.points() {
-                    let x = at(p);
-                    if let Some((j, d2)) = nearest(dst, &x) {
-                        if d2 < g2 {
-                            if let Some(y) = dst.get(j) {
-                                let (ax, ay) = (x[0] - cs[0], x[1] - cs[1]);
-                                let (bx, by) = (y[0] - cd[0], y[1] - cd[1]);
-                                sxx += ax * bx;
-                                sxy += ax * by;
-                                syx += ay * bx;
-                                syy += ay * by;
-                            }
-                        }
-                    }
-                }
-                let d = libm::atan2f(sxy - syx, sxx + syy);
+                };
                 let (sd, cdd) = (libm::sinf(d), libm::cosf(d));
                 let (dx, dy) = (tau[0] - cs[0], tau[1] - cs[1]);
                 theta += d;

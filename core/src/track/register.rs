@@ -19,7 +19,7 @@ const GATES: [f32; 4] = [2.0, 1.0, 0.5, 0.25];
 /// Iterations per stage.
 const ITERS: usize = 5;
 
-/// One registration step: the 4-DoF rigid motion that best maps `src` (world) onto their
+/// One registration step (this module's and the paper preset's): the 4-DoF rigid motion that best maps `src` (world) onto their
 /// nearest `dst` points within `gate`; `None` with fewer than `min_pairs` pairs.
 pub(crate) fn procrustes_step(
     src: impl Iterator<Item = [f32; 3]> + Clone,

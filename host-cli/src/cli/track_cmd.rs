@@ -296,19 +296,36 @@ fn track_options(a: &TrackArgs, config: TrackerConfig, id: Option<String>) -> Tr
     }
 }
 
-fn run_with<D>(
+/// A decoder the command tracks with: the host's kernels, with a prepared code and scratch
+/// the worker threads may hold.
+trait TrackDecoder: HostDecoder<Prepared: Sync + Send, Scratch: Send> {}
+impl<D: HostDecoder<Prepared: Sync + Send, Scratch: Send>> TrackDecoder for D {}
+
+/// What both tracking paths are given: the arguments, the staged output file, the model, the
+/// provenance and the output options.
+struct Job<'a, D> {
+    args: &'a TrackArgs,
+    staged: &'a Staged,
+    model: &'a D,
+    prov: &'a Provenance,
+    out: &'a OutputOptions,
+}
+
+impl<D> Clone for Job<'_, D> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<D> Copy for Job<'_, D> {}
+
+fn run_with<D: TrackDecoder>(
     a: &TrackArgs,
     staged: Staged,
     input: Input,
     model: &D,
     mut prov: Provenance,
     timing: Timing,
-) -> anyhow::Result<()>
-where
-    D: HostDecoder,
-    D::Prepared: Sync + Send,
-    D::Scratch: Send,
-{
+) -> anyhow::Result<()> {
     prov.settings = settings(a);
     let out = OutputOptions {
         copy_inputs: a.copy_inputs,
@@ -316,9 +333,16 @@ where
         ros2: a.ros2.then(|| a.ros2_distro.get()),
         mesh_threshold: a.mesh_threshold,
     };
+    let job = Job {
+        args: a,
+        staged: &staged,
+        model,
+        prov: &prov,
+        out: &out,
+    };
     let done = match input {
-        Input::Stream(reader) => run_streaming(a, &staged, reader, model, &prov, &out)?,
-        Input::Whole(log) => run_whole(a, &staged, &log, model, &prov, &out)?,
+        Input::Stream(reader) => job.streaming(reader)?,
+        Input::Whole(log) => job.whole(&log)?,
     };
     let written = std::fs::metadata(staged.temp_path(0)).map_or(0, |m| m.len());
     staged.commit()?;
@@ -449,225 +473,216 @@ impl Progress {
     }
 }
 
-/// The streaming path: one pass over the scans, every track stepped on the scans of its span.
-fn run_streaming<D>(
-    a: &TrackArgs,
-    staged: &Staged,
-    reader: LogReader<'static>,
-    model: &D,
-    prov: &Provenance,
-    oo: &OutputOptions,
-) -> anyhow::Result<Done>
-where
-    D: HostDecoder,
-    D::Prepared: Sync + Send,
-    D::Scratch: Send,
-{
-    let config = a.tracker.config();
-    let total = reader.len();
-    // Every track's first box is checked before any work.
-    let spans = spans_of(a, total, reader.boxes(), config)?;
-    check_output_budget(a, &spans, &config)?;
-    // The trackers run on the host's widest kernels (the same bits as the baseline ones).
-    let wide = model.wide();
-    let mut steppers: Vec<_> = spans
-        .iter()
-        .map(|s| {
-            let o = track_options(a, config, Some(s.track_id.clone()));
-            Stepper::new(&wide, s.track_id.clone(), s.first_box, &o).from_scan(s.scans.start)
-        })
-        .collect();
-    let mut spools = match a.json {
-        Some(_) => Some(
-            (0..steppers.len())
-                .map(|_| staged.scratch(0))
-                .collect::<anyhow::Result<Vec<_>>>()?,
-        ),
-        None => None,
-    };
-    let mut read_seconds = 0.0;
-    let mut write_seconds = 0.0;
-    let mut loop_seconds = 0.0;
-    // What the outputs need of the reader besides the scans (small: read at its opening).
-    let boxes = reader.boxes().to_vec();
-    let surface = reader.true_surface().map(<[_]>::to_vec);
-    let metadata = reader.metadata().clone();
-    let writer = LogWriter::to_file_with(staged.file(0)?, staged.target(0), oo.compression)?;
-    let mut tallies = vec![FrameTally::default(); steppers.len()];
-    let counts = std::thread::scope(|scope| -> anyhow::Result<Vec<usize>> {
-        // The next scans are read and decoded on a thread of their own while the trackers
-        // run, two at most ahead (memory stays flat); it stops at the first error, which
-        // comes in its place in the order, or when this side stops taking them.
-        let (scan_tx, scans) = mpsc::sync_channel::<Result<Scan, sdftrack::log::LogError>>(2);
-        scope.spawn(move || {
-            let mut reader = reader;
-            while let Some(s) = reader.next_scan() {
-                let failed = s.is_err();
-                if scan_tx.send(s).is_err() || failed {
-                    break;
-                }
-            }
-        });
-        let mut next_scan = || {
-            let clock = Instant::now();
-            let s = scans.recv().ok();
-            read_seconds += clock.elapsed().as_secs_f64();
-            s
+impl<D: TrackDecoder> Job<'_, D> {
+    /// The preset and every track's span, each first box checked and the output's size
+    /// bounded before any work.
+    fn spans(
+        &self,
+        scans: usize,
+        boxes: &[Vec<TrackBox>],
+    ) -> anyhow::Result<(TrackerConfig, Vec<TrackSpan>)> {
+        let config = self.args.tracker.config();
+        let spans = spans_of(self.args, scans, boxes, config)?;
+        check_output_budget(self.args, &spans, &config)?;
+        Ok((config, spans))
+    }
+
+    /// The streaming path: one pass over the scans, every track stepped on the scans of its span.
+    fn streaming(self, reader: LogReader<'static>) -> anyhow::Result<Done> {
+        let (a, staged, model, prov, oo) =
+            (self.args, self.staged, self.model, self.prov, self.out);
+        let total = reader.len();
+        let (config, spans) = self.spans(total, reader.boxes())?;
+        // The trackers run on the host's widest kernels (the same bits as the baseline ones).
+        let wide = model.wide();
+        let mut steppers: Vec<_> = spans
+            .iter()
+            .map(|s| {
+                let o = track_options(a, config, Some(s.track_id.clone()));
+                Stepper::new(&wide, s.track_id.clone(), s.first_box, &o).from_scan(s.scans.start)
+            })
+            .collect();
+        let mut spools = match a.json {
+            Some(_) => Some(
+                (0..steppers.len())
+                    .map(|_| staged.scratch(0))
+                    .collect::<anyhow::Result<Vec<_>>>()?,
+            ),
+            None => None,
         };
-        let Some(first) = next_scan() else {
-            bail!("{}: the log has no point-cloud scans", a.input.display());
-        };
-        let mut scan = first?;
-        let mut out = OutputLog::begin(scope, writer, model, &scan.frame_id, &spans, *oo);
-        if oo.copy_inputs {
-            out.true_surface(scan.time_ns, surface.as_deref())?;
-        }
-        let pb = bar(total as u64, "tracking");
-        let mut progress = Progress::new(total);
-        let mut i = 0usize;
-        loop {
-            let clock = Instant::now();
-            // Tracks are independent: stepping them on several threads gives the same bits.
-            let step = |(s, span): (&mut Stepper<'_, _>, &TrackSpan)| {
-                span.scans.contains(&i).then(|| s.step(&scan))
-            };
-            let frames: Vec<Option<TrackedFrame>> = if steppers.len() > 1 {
-                steppers.par_iter_mut().zip(&spans).map(step).collect()
-            } else {
-                steppers.iter_mut().zip(&spans).map(step).collect()
-            };
-            loop_seconds += clock.elapsed().as_secs_f64();
-            let clock = Instant::now();
-            let gt = boxes.get(i).map_or(&[][..], Vec::as_slice);
-            let refs: Vec<Option<&TrackedFrame>> = frames.iter().map(Option::as_ref).collect();
-            out.scan(i, &scan, gt, &refs)?;
-            if let Some(spools) = &mut spools {
-                for ((s, span), f) in spools.iter_mut().zip(&spans).zip(&frames) {
-                    if let Some(f) = f {
-                        writeln!(s.writer(), "{}", frame_record(&span.track_id, i, f))
-                            .context("cannot write the JSON lines' temporary file")?;
+        let mut read_seconds = 0.0;
+        let mut write_seconds = 0.0;
+        let mut loop_seconds = 0.0;
+        // What the outputs need of the reader besides the scans (small: read at its opening).
+        let boxes = reader.boxes().to_vec();
+        let surface = reader.true_surface().map(<[_]>::to_vec);
+        let metadata = reader.metadata().clone();
+        let writer = LogWriter::to_file_with(staged.file(0)?, staged.target(0), oo.compression)?;
+        let mut tallies = vec![FrameTally::default(); steppers.len()];
+        let counts = std::thread::scope(|scope| -> anyhow::Result<Vec<usize>> {
+            // The next scans are read and decoded on a thread of their own while the trackers
+            // run, two at most ahead (memory stays flat); it stops at the first error, which
+            // comes in its place in the order, or when this side stops taking them.
+            let (scan_tx, scans) = mpsc::sync_channel::<Result<Scan, sdftrack::log::LogError>>(2);
+            scope.spawn(move || {
+                let mut reader = reader;
+                while let Some(s) = reader.next_scan() {
+                    let failed = s.is_err();
+                    if scan_tx.send(s).is_err() || failed {
+                        break;
                     }
                 }
+            });
+            let mut next_scan = || {
+                let clock = Instant::now();
+                let s = scans.recv().ok();
+                read_seconds += clock.elapsed().as_secs_f64();
+                s
+            };
+            let Some(first) = next_scan() else {
+                bail!("{}: the log has no point-cloud scans", a.input.display());
+            };
+            let mut scan = first?;
+            let mut out = OutputLog::begin(scope, writer, model, &scan.frame_id, &spans, *oo);
+            if oo.copy_inputs {
+                out.true_surface(scan.time_ns, surface.as_deref())?;
             }
-            for (t, f) in tallies.iter_mut().zip(&frames) {
-                if let Some(f) = f {
-                    t.add(f);
+            let pb = bar(total as u64, "tracking");
+            let mut progress = Progress::new(total);
+            let mut i = 0usize;
+            loop {
+                let clock = Instant::now();
+                // Tracks are independent: stepping them on several threads gives the same bits.
+                let step = |(s, span): (&mut Stepper<'_, _>, &TrackSpan)| {
+                    span.scans.contains(&i).then(|| s.step(&scan))
+                };
+                let frames: Vec<Option<TrackedFrame>> = if steppers.len() > 1 {
+                    steppers.par_iter_mut().zip(&spans).map(step).collect()
+                } else {
+                    steppers.iter_mut().zip(&spans).map(step).collect()
+                };
+                loop_seconds += clock.elapsed().as_secs_f64();
+                let clock = Instant::now();
+                let gt = boxes.get(i).map_or(&[][..], Vec::as_slice);
+                let refs: Vec<Option<&TrackedFrame>> = frames.iter().map(Option::as_ref).collect();
+                out.scan(i, &scan, gt, &refs)?;
+                if let Some(spools) = &mut spools {
+                    for ((s, span), f) in spools.iter_mut().zip(&spans).zip(&frames) {
+                        if let Some(f) = f {
+                            writeln!(s.writer(), "{}", frame_record(&span.track_id, i, f))
+                                .context("cannot write the JSON lines' temporary file")?;
+                        }
+                    }
+                }
+                for (t, f) in tallies.iter_mut().zip(&frames) {
+                    if let Some(f) = f {
+                        t.add(f);
+                    }
+                }
+                write_seconds += clock.elapsed().as_secs_f64();
+                i += 1;
+                pb.inc(1);
+                progress.frame_done(i);
+                match next_scan() {
+                    Some(next) => scan = next?,
+                    None => break,
                 }
             }
+            pb.finish_and_clear();
+            if i < total {
+                bail!(
+                    "{}: the reader stopped after {i} of {total} scans",
+                    a.input.display()
+                );
+            }
+            let clock = Instant::now();
+            let counts = out.finish(oo.copy_inputs.then_some(&metadata), prov, &config)?;
             write_seconds += clock.elapsed().as_secs_f64();
-            i += 1;
-            pb.inc(1);
-            progress.frame_done(i);
-            match next_scan() {
-                Some(next) => scan = next?,
-                None => break,
-            }
-        }
-        pb.finish_and_clear();
-        if i < total {
-            bail!(
-                "{}: the reader stopped after {i} of {total} scans",
-                a.input.display()
-            );
-        }
+            Ok(counts)
+        })?;
         let clock = Instant::now();
-        let counts = out.finish(oo.copy_inputs.then_some(&metadata), prov, &config)?;
+        let json = finish_json(staged, spools)?;
         write_seconds += clock.elapsed().as_secs_f64();
-        Ok(counts)
-    })?;
-    let clock = Instant::now();
-    let json = finish_json(staged, spools)?;
-    write_seconds += clock.elapsed().as_secs_f64();
-    Ok(Done {
-        tracks: steppers
-            .iter()
-            .zip(tallies)
-            .zip(counts)
-            .map(|((s, tally), meshes)| TrackDone {
-                track_id: s.track_id().to_string(),
-                first_scan: s.first_scan(),
-                frames: s.frames(),
-                seconds: s.seconds(),
-                tally,
-                meshes,
-            })
-            .collect(),
-        json,
-        loop_seconds,
-        read_seconds,
-        write_seconds,
-    })
-}
-
-/// The in-memory path (`--whole-log`): the whole log read, each id tracked in turn over it.
-fn run_whole<D>(
-    a: &TrackArgs,
-    staged: &Staged,
-    log: &Tracklet,
-    model: &D,
-    prov: &Provenance,
-    oo: &OutputOptions,
-) -> anyhow::Result<Done>
-where
-    D: HostDecoder,
-    D::Prepared: Sync + Send,
-{
-    let config = a.tracker.config();
-    let spans = spans_of(a, log.scans.len(), &log.boxes, config)?;
-    check_output_budget(a, &spans, &config)?;
-    let pb = bar(spans.len() as u64, "tracking");
-    let mut runs = Vec::new();
-    for s in &spans {
-        let o = track_options(a, config, Some(s.track_id.clone()));
-        let run = track(model, log, &o).with_context(|| a.input.display().to_string())?;
-        runs.push(run);
-        pb.inc(1);
-    }
-    pb.finish_and_clear();
-    let loop_seconds = runs.iter().map(|r| r.seconds).sum();
-    let clock = Instant::now();
-    let writer = LogWriter::to_file_with(staged.file(0)?, staged.target(0), oo.compression)?;
-    let counts = write_output(writer, oo, log, &runs, model, prov, &config)?;
-    let spools = match a.json {
-        Some(_) => {
-            let mut spools = Vec::new();
-            for r in &runs {
-                let mut s = staged.scratch(0)?;
-                for j in 0..r.frames.len() {
-                    writeln!(s.writer(), "{}", frame_json(r, j))
-                        .context("cannot write the JSON lines' temporary file")?;
-                }
-                spools.push(s);
-            }
-            Some(spools)
-        }
-        None => None,
-    };
-    let json = finish_json(staged, spools)?;
-    Ok(Done {
-        tracks: runs
-            .iter()
-            .zip(counts)
-            .map(|(r, meshes)| {
-                let mut tally = FrameTally::default();
-                for f in &r.frames {
-                    tally.add(f);
-                }
-                TrackDone {
-                    track_id: r.track_id.clone(),
-                    first_scan: r.first_scan,
-                    frames: r.frames.len(),
-                    seconds: r.seconds,
+        Ok(Done {
+            tracks: steppers
+                .iter()
+                .zip(tallies)
+                .zip(counts)
+                .map(|((s, tally), meshes)| TrackDone {
+                    track_id: s.track_id().to_string(),
+                    first_scan: s.first_scan(),
+                    frames: s.frames(),
+                    seconds: s.seconds(),
                     tally,
                     meshes,
+                })
+                .collect(),
+            json,
+            loop_seconds,
+            read_seconds,
+            write_seconds,
+        })
+    }
+
+    /// The in-memory path (`--whole-log`): the whole log read, each id tracked in turn over it.
+    fn whole(self, log: &Tracklet) -> anyhow::Result<Done> {
+        let (a, staged, model, prov, oo) =
+            (self.args, self.staged, self.model, self.prov, self.out);
+        let (config, spans) = self.spans(log.scans.len(), &log.boxes)?;
+        let pb = bar(spans.len() as u64, "tracking");
+        let mut runs = Vec::new();
+        for s in &spans {
+            let o = track_options(a, config, Some(s.track_id.clone()));
+            let run = track(model, log, &o).with_context(|| a.input.display().to_string())?;
+            runs.push(run);
+            pb.inc(1);
+        }
+        pb.finish_and_clear();
+        let loop_seconds = runs.iter().map(|r| r.seconds).sum();
+        let clock = Instant::now();
+        let writer = LogWriter::to_file_with(staged.file(0)?, staged.target(0), oo.compression)?;
+        let counts = write_output(writer, oo, log, &runs, model, prov, &config)?;
+        let spools = match a.json {
+            Some(_) => {
+                let mut spools = Vec::new();
+                for r in &runs {
+                    let mut s = staged.scratch(0)?;
+                    for j in 0..r.frames.len() {
+                        writeln!(s.writer(), "{}", frame_json(r, j))
+                            .context("cannot write the JSON lines' temporary file")?;
+                    }
+                    spools.push(s);
                 }
-            })
-            .collect(),
-        json,
-        loop_seconds,
-        read_seconds: 0.0,
-        write_seconds: clock.elapsed().as_secs_f64(),
-    })
+                Some(spools)
+            }
+            None => None,
+        };
+        let json = finish_json(staged, spools)?;
+        Ok(Done {
+            tracks: runs
+                .iter()
+                .zip(counts)
+                .map(|(r, meshes)| {
+                    let mut tally = FrameTally::default();
+                    for f in &r.frames {
+                        tally.add(f);
+                    }
+                    TrackDone {
+                        track_id: r.track_id.clone(),
+                        first_scan: r.first_scan,
+                        frames: r.frames.len(),
+                        seconds: r.seconds,
+                        tally,
+                        meshes,
+                    }
+                })
+                .collect(),
+            json,
+            loop_seconds,
+            read_seconds: 0.0,
+            write_seconds: clock.elapsed().as_secs_f64(),
+        })
+    }
 }
 
 /// Refuses, before any tracking, an output log estimated above `--max-output-mb`: with many

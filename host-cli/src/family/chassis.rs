@@ -3,6 +3,8 @@
 //! (two axles, a tyre at each end, each in an arch carved from the body; each source builds
 //! them from its own cylinder primitive).
 
+use super::primitives::central_gradient;
+
 /// The tight box, body heights and wheels of a generated vehicle, in metres. Its object frame
 /// has the origin at the centre of the tight box, +x forward and z up; the tyres touch the
 /// ground at `z = -height / 2`.
@@ -43,6 +45,38 @@ impl Chassis {
     /// mirrored to `|y|`: both sources build symmetric vehicles.
     pub(crate) fn ground_frame(&self, p: [f32; 3]) -> [f32; 3] {
         [p[0], p[1].abs(), p[2] + 0.5 * self.height]
+    }
+}
+
+/// A generated vehicle, the family's or an outside one: its chassis and its field. The box,
+/// the model scale, the gradient and the model-frame field follow from those two.
+pub trait GeneratedVehicle {
+    /// The tight box, body heights and wheels.
+    fn chassis(&self) -> &Chassis;
+
+    /// Signed distance (m) at `p` in the object frame (m): negative inside (a lower bound of
+    /// the true distance where the source says so).
+    fn sdf(&self, p: [f32; 3]) -> f32;
+
+    /// The tight bounding box `(length, width, height)` (m).
+    fn size(&self) -> (f32, f32, f32) {
+        self.chassis().size()
+    }
+
+    /// Object-to-model scale `0.88 / max(l, w, h)` (`sdftrack_core::geometry::model_scale`).
+    fn model_scale(&self) -> f32 {
+        self.chassis().model_scale()
+    }
+
+    /// Gradient of [`sdf`](Self::sdf) at `p` by central differences (step 0.5 mm).
+    fn gradient(&self, p: [f32; 3]) -> [f32; 3] {
+        central_gradient(|q| self.sdf(q), p)
+    }
+
+    /// Signed distance in the model frame: `sdf(p_m / s) * s` with `s` the model scale.
+    fn sdf_model(&self, p_m: [f32; 3]) -> f32 {
+        let s = self.model_scale();
+        self.sdf(p_m.map(|c| c / s)) * s
     }
 }
 

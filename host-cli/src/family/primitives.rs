@@ -33,6 +33,20 @@ pub(crate) fn rounded_cylinder_y(
     d[0].max(d[1]).min(0.0) + (d[0].max(0.0).powi(2) + d[1].max(0.0).powi(2)).sqrt() - r_edge
 }
 
+/// Squared distance from `p` to the segment `a`-`b` (a point when `a == b`).
+pub(crate) fn segment_dist2(a: [f32; 2], b: [f32; 2], p: [f32; 2]) -> f32 {
+    let e = [b[0] - a[0], b[1] - a[1]];
+    let w = [p[0] - a[0], p[1] - a[1]];
+    let ee = e[0] * e[0] + e[1] * e[1];
+    let t = if ee > 0.0 {
+        ((w[0] * e[0] + w[1] * e[1]) / ee).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (dx, dy) = (w[0] - t * e[0], w[1] - t * e[1]);
+    dx * dx + dy * dy
+}
+
 /// Exact signed distance from `p` to a simple polygon `v` (any orientation, convex or not):
 /// nearest edge distance, sign from the even-odd crossing rule.
 pub(crate) fn polygon(v: &[[f32; 2]], p: [f32; 2]) -> f32 {
@@ -45,16 +59,8 @@ pub(crate) fn polygon(v: &[[f32; 2]], p: [f32; 2]) -> f32 {
     for i in 0..n {
         let a = v[i];
         let b = v[(i + n - 1) % n];
-        let e = [b[0] - a[0], b[1] - a[1]];
-        let w = [p[0] - a[0], p[1] - a[1]];
-        let ee = e[0] * e[0] + e[1] * e[1];
-        let t = if ee > 0.0 {
-            ((w[0] * e[0] + w[1] * e[1]) / ee).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let q = [w[0] - e[0] * t, w[1] - e[1] * t];
-        d = d.min(q[0] * q[0] + q[1] * q[1]);
+        let (e, w) = ([b[0] - a[0], b[1] - a[1]], [p[0] - a[0], p[1] - a[1]]);
+        d = d.min(segment_dist2(a, b, p));
         let c0 = p[1] >= a[1];
         let c1 = p[1] < b[1];
         let c2 = e[0] * w[1] > e[1] * w[0];

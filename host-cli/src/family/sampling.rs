@@ -14,6 +14,7 @@
 //! variance 0.0025 (std 0.05), 45% with variance 0.00025 (std 0.0158), 10% uniform in
 //! `[-0.5, 0.5]^3`.
 
+use super::chassis::GeneratedVehicle;
 use super::primitives::central_gradient;
 use super::vehicle::Vehicle;
 use sdftrack_core::rng::SplitMix64;

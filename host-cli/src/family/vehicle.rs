@@ -22,11 +22,11 @@
 //! So the field is a close lower bound of the distance: safe for sphere tracing and exact on
 //! the zero set, which is what the sampling and the LiDAR need.
 
-use super::chassis::{Chassis, Wheels};
+use super::chassis::{Chassis, GeneratedVehicle, Wheels};
 use super::class::{ClassSpec, VehicleClass};
 use super::draw::{draw, pick_weighted};
 use super::primitives::{
-    central_gradient, extrude, inset_convex, polygon, rounded_box, rounded_cylinder_y, smooth_min,
+    extrude, inset_convex, polygon, rounded_box, rounded_cylinder_y, smooth_min,
 };
 use sdftrack_core::rng::SplitMix64;
 
@@ -310,19 +310,14 @@ impl Vehicle {
             bed,
         }
     }
+}
 
-    /// The tight bounding box `(length, width, height)` (m).
-    pub fn size(&self) -> (f32, f32, f32) {
-        self.chassis.size()
+impl GeneratedVehicle for Vehicle {
+    fn chassis(&self) -> &Chassis {
+        &self.chassis
     }
 
-    /// Object-to-model scale `0.88 / max(l, w, h)` (`sdftrack_core::geometry::model_scale`).
-    pub fn model_scale(&self) -> f32 {
-        self.chassis.model_scale()
-    }
-
-    /// Signed distance (m) at `p` in the object frame (m): negative inside.
-    pub fn sdf(&self, p: [f32; 3]) -> f32 {
+    fn sdf(&self, p: [f32; 3]) -> f32 {
         // Every part is symmetric about the x-z plane.
         let g = self.chassis.ground_frame(p);
         let mut d = smooth_min(self.body.sdf(g), self.cabin.sdf(g), self.cabin_blend);
@@ -342,16 +337,5 @@ impl Vehicle {
         let d = c.wheels.add_to(d, g, rounded_cylinder_y);
         let clip = rounded_box(p, [0.0, 0.0, 0.0], c.half_extents(), 0.0);
         d.max(clip)
-    }
-
-    /// Gradient of [`sdf`](Self::sdf) at `p` by central differences (step 0.5 mm).
-    pub fn gradient(&self, p: [f32; 3]) -> [f32; 3] {
-        central_gradient(|q| self.sdf(q), p)
-    }
-
-    /// Signed distance in the model frame: `sdf(p_m / s) * s` with `s` the model scale.
-    pub fn sdf_model(&self, p_m: [f32; 3]) -> f32 {
-        let s = self.model_scale();
-        self.sdf([p_m[0] / s, p_m[1] / s, p_m[2] / s]) * s
     }
 }

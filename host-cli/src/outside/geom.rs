@@ -1,9 +1,12 @@
 //! The geometry the outside vehicles are built from, written independently of the family's
-//! primitives (so that a bug or bias there does not carry over): filleted 2D polygons and their
-//! exact signed distance, and exact 3D cylinders and boxes.
+//! primitives (so that a bug or bias there does not carry over; only the point-to-segment
+//! distance, [`segment_dist2`], is shared): filleted 2D polygons and their exact signed
+//! distance, and exact 3D cylinders and boxes.
 //!
 //! Every function here is 1-Lipschitz (an exact distance, or a min / max / polynomial smooth
 //! max of such), which is what makes the vehicle's field a lower bound of the true distance.
+
+use crate::family::primitives::segment_dist2;
 
 /// A closed simple polygon in a plane (any orientation, convex or not), with its exact
 /// signed distance: negative inside.
@@ -53,16 +56,7 @@ impl Polygon {
         let mut a = self.pts[n - 1];
         for &b in &self.pts {
             let e = [b[0] - a[0], b[1] - a[1]];
-            let w = [p[0] - a[0], p[1] - a[1]];
-            let ee = e[0] * e[0] + e[1] * e[1];
-            let t = if ee > 0.0 {
-                ((w[0] * e[0] + w[1] * e[1]) / ee).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let dx = w[0] - t * e[0];
-            let dy = w[1] - t * e[1];
-            best = best.min(dx * dx + dy * dy);
+            best = best.min(segment_dist2(a, b, p));
             // Crossing of the horizontal ray from p towards +x with the edge a-b.
             if (a[1] > p[1]) != (b[1] > p[1]) {
                 let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * e[0];

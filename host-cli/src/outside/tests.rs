@@ -2,6 +2,7 @@
 //! bound, determinism, body types and sizes.
 
 use super::*;
+use crate::family::GeneratedVehicle;
 use sdftrack_core::rng::SplitMix64;
 use std::collections::BTreeSet;
 

@@ -3,9 +3,8 @@
 use super::body::{BodySpec, BodyType, Rear};
 use super::geom::{aabb, cylinder_y, smooth_max, Polygon};
 use crate::family::draw::{draw, pick_weighted};
-use crate::family::primitives::central_gradient;
 use crate::family::sampling::surface_points;
-use crate::family::{Chassis, Wheels};
+use crate::family::{Chassis, GeneratedVehicle, Wheels};
 use sdftrack_core::rng::SplitMix64;
 
 /// The seed of the outside vehicles' stream (never used in training).
@@ -318,19 +317,24 @@ impl ExtrudedVehicle {
         self.body.name()
     }
 
-    /// The tight bounding box `(length, width, height)` (m).
-    pub fn size(&self) -> (f32, f32, f32) {
-        self.chassis.size()
+    /// `n` points on the surface (object frame, m), roughly uniform over its area: the family's
+    /// sampler ([`crate::family`]), with up to 10 Newton steps a candidate. Where the field is
+    /// exact the samples are uniform over the area; in the rounded edges' blends (|grad| < 1)
+    /// the band around the zero set is slightly thicker and those edges slightly over-sampled.
+    /// Deterministic for a given `rng` state; fewer than `n` only for a broken shape.
+    pub fn sample_surface(&self, n: usize, rng: &mut SplitMix64) -> Vec<[f32; 3]> {
+        surface_points(|p| self.sdf(p), self.size(), NEWTON_STEPS, n, rng)
     }
+}
 
-    /// Object-to-model scale `0.88 / max(l, w, h)` (`sdftrack_core::geometry::model_scale`).
-    pub fn model_scale(&self) -> f32 {
-        self.chassis.model_scale()
+impl GeneratedVehicle for ExtrudedVehicle {
+    fn chassis(&self) -> &Chassis {
+        &self.chassis
     }
 
     /// Signed distance (m) at `p` in the object frame (m), negative inside: a lower bound of
     /// the true distance, exact inside the body and on its faces (see the module notes).
-    pub fn sdf(&self, p: [f32; 3]) -> f32 {
+    fn sdf(&self, p: [f32; 3]) -> f32 {
         // The vehicle is symmetric about the x-z plane.
         let g = self.chassis.ground_frame(p);
         let side = self.profile.sdf([g[0], g[2]]);
@@ -341,25 +345,5 @@ impl ExtrudedVehicle {
             d = d.max(-aabb(g, lo, hi));
         }
         self.chassis.wheels.add_to(d, g, cylinder_y)
-    }
-
-    /// Gradient of [`sdf`](Self::sdf) at `p` by central differences (step 0.5 mm).
-    pub fn gradient(&self, p: [f32; 3]) -> [f32; 3] {
-        central_gradient(|q| self.sdf(q), p)
-    }
-
-    /// `n` points on the surface (object frame, m), roughly uniform over its area: the family's
-    /// sampler ([`crate::family`]), with up to 10 Newton steps a candidate. Where the field is
-    /// exact the samples are uniform over the area; in the rounded edges' blends (|grad| < 1)
-    /// the band around the zero set is slightly thicker and those edges slightly over-sampled.
-    /// Deterministic for a given `rng` state; fewer than `n` only for a broken shape.
-    pub fn sample_surface(&self, n: usize, rng: &mut SplitMix64) -> Vec<[f32; 3]> {
-        surface_points(|p| self.sdf(p), self.size(), NEWTON_STEPS, n, rng)
-    }
-
-    /// Signed distance in the model frame: `sdf(p_m / s) * s` with `s` the model scale.
-    pub fn sdf_model(&self, p_m: [f32; 3]) -> f32 {
-        let s = self.model_scale();
-        self.sdf(p_m.map(|c| c / s)) * s
     }
 }

@@ -2,7 +2,7 @@
 //! the box that bounds it (rays only test objects whose box they cross).
 
 use crate::family::primitives::rounded_box;
-use crate::family::Vehicle;
+use crate::family::{GeneratedVehicle, Vehicle};
 use crate::outside::ExtrudedVehicle;
 use sdftrack_core::geometry::Pose;
 use sdftrack_core::rng::SplitMix64;

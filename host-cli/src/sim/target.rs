@@ -3,7 +3,7 @@
 
 use super::objects::Shape;
 use super::spec::TargetSource;
-use crate::family::{Vehicle, HELDOUT_SEED};
+use crate::family::{GeneratedVehicle, Vehicle, HELDOUT_SEED};
 use crate::outside::{ExtrudedVehicle, OUTSIDE_SEED};
 use sdftrack_core::rng::SplitMix64;
 use std::sync::Arc;

@@ -2,7 +2,7 @@
 //! suites, the difficulty split and the files.
 
 use super::*;
-use crate::family::{HELDOUT_SEED, TRAIN_SEED};
+use crate::family::{GeneratedVehicle, HELDOUT_SEED, TRAIN_SEED};
 use sdftrack_core::rng::SplitMix64;
 
 fn spec(distance: f32, ego: EgoMode, maneuver: Maneuver, frames: usize) -> TrackletSpec {

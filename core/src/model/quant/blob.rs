@@ -21,7 +21,7 @@
 
 use super::fixed::{Requant, MAX_SHIFT};
 use super::qmlp::{QMlp, BIAS_MAX};
-use crate::model::blob::{check_frame, encode_frame, BlobHeader, ModelError, HEADER_LEN};
+use crate::model::blob::{checked_payload, encode_frame, ModelError, HEADER_LEN};
 
 /// Number-format byte of an int8 model.
 pub const FORMAT_INT8: u8 = 1;
@@ -169,12 +169,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
 
     /// Checks an int8 blob and, only if every check passes, loads it into `self` in place.
     pub fn load_blob(&mut self, bytes: &[u8]) -> Result<(), ModelError> {
-        let header = BlobHeader::parse(bytes)?;
-        if header.format != FORMAT_INT8 {
-            return Err(ModelError::UnsupportedFormat(header.format));
-        }
-        header.check_dims(L, H)?;
-        let payload = check_frame(bytes, Self::BLOB_LEN)?;
+        let payload = checked_payload(bytes, FORMAT_INT8, L, H, Self::BLOB_LEN)?;
         // Pass 1: check every value (the walk gives the kinds; `self` is not touched).
         let mut at = 0usize;
         let mut index = 0usize;
