@@ -273,15 +273,20 @@ pub enum Preset {
     Fast,
     /// SGD as the paper.
     Paper,
+    /// `fast` with about a third of its decoder work, for a microcontroller.
+    Embedded,
 }
 
 impl Preset {
-    /// Parses "fast" or "paper".
+    /// Parses "fast", "paper" or "embedded".
     pub fn parse(s: &str) -> Result<Self, String> {
         match s {
             "fast" => Ok(Self::Fast),
             "paper" => Ok(Self::Paper),
-            _ => Err(format!("preset {s:?}: expected \"fast\" or \"paper\"")),
+            "embedded" => Ok(Self::Embedded),
+            _ => Err(format!(
+                "preset {s:?}: expected \"fast\", \"paper\" or \"embedded\""
+            )),
         }
     }
 
@@ -290,6 +295,7 @@ impl Preset {
         match self {
             Self::Fast => "fast",
             Self::Paper => "paper",
+            Self::Embedded => "embedded",
         }
     }
 }
@@ -315,6 +321,7 @@ impl TrackerFlags {
         let mut c = match self.preset {
             Preset::Fast => TrackerConfig::fast(),
             Preset::Paper => TrackerConfig::paper(),
+            Preset::Embedded => TrackerConfig::embedded(),
         };
         c.use_shape_loss = !self.no_shape_loss;
         c.use_chamfer = !self.no_chamfer;

@@ -1,4 +1,4 @@
-//! `sdftrack bench`: the tracker's frames per second per object on one core, both presets,
+//! `sdftrack bench`: the tracker's frames per second per object on one core, every preset,
 //! on simulated tracklets of the mini suite (tracking loop only; decoding excluded).
 
 use crate::accel::Level;
@@ -41,6 +41,7 @@ pub fn measure(model: &DefaultMlp, frames: usize) -> Vec<BenchRow> {
     if best != Level::Baseline {
         wanted.push(("fast", TrackerConfig::fast(), Level::Baseline, frames));
     }
+    wanted.push(("embedded", TrackerConfig::embedded(), best, frames));
     wanted.push((
         "fast v1 (first release)",
         TrackerConfig::fast_v1(),

@@ -82,6 +82,7 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
     let fast = TrackerConfig::fast();
     let mut rows = vec![row("full (fast)", fast)];
     rows.push(row("fast v1 (first release)", TrackerConfig::fast_v1()));
+    rows.push(row("embedded preset", TrackerConfig::embedded()));
     // Each real-scan mechanism off in turn.
     let ablations: [Ablation; 7] = [
         ("w/o scan ground", |c| c.ground_from_scan = false),
@@ -149,6 +150,14 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
     let mut int8 = row("int8 model (fast)", fast);
     int8.int8 = true;
     rows.push(int8);
+    // What the microcontroller runs: the embedded preset, its capacities, the int8 model.
+    let mut device = row(
+        "embedded preset (int8 model + device capacities)",
+        TrackerConfig::embedded(),
+    );
+    device.embedded = true;
+    device.int8 = true;
+    rows.push(device);
     for n in [0u32, 1, 5, 10] {
         rows.push(row(
             &format!("adapt first {n}"),
@@ -444,4 +453,32 @@ pub fn run_config(
         .collect();
     scores.sort_by_key(|s| s.index);
     scores
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `eval --only` splits its list at commas and matches whole names: a row whose name holds
+    /// a comma could never be chosen, and two rows of one name would be chosen together.
+    #[test]
+    fn every_row_can_be_named_in_only() {
+        let rows = standard_configs(1);
+        let mut names: Vec<&str> = rows.iter().map(|c| c.name.as_str()).collect();
+        for n in &names {
+            assert!(!n.contains(','), "row {n:?} holds a comma");
+            assert_eq!(n.trim(), *n, "row {n:?} has outer spaces");
+        }
+        let count = names.len();
+        names.sort_unstable();
+        names.dedup();
+        assert_eq!(names.len(), count, "two rows share a name");
+        // What the device runs: the embedded preset, the int8 model, the device's capacities.
+        let device = rows
+            .iter()
+            .find(|c| c.name == "embedded preset (int8 model + device capacities)")
+            .expect("the device row");
+        assert!(device.int8 && device.embedded);
+        assert_eq!(device.config, TrackerConfig::embedded());
+    }
 }

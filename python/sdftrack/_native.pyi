@@ -85,8 +85,8 @@ class Tracker:
     """Tracks one object through scans while reconstructing its shape, as ``sdftrack track``.
 
     ``model``: None (the shipped model), a path to an .sdfm file or its bytes (f32, or int8
-    from :func:`quantize` to track with the int8 decoder). ``preset``: "fast" or "paper".
-    The keyword switches are ``sdftrack track``'s ablation flags.
+    from :func:`quantize` to track with the int8 decoder). ``preset``: "fast", "paper" or
+    "embedded". The keyword switches are ``sdftrack track``'s ablation flags.
     """
 
     def __init__(

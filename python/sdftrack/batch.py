@@ -200,7 +200,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     p.add_argument("-o", "--output", required=True, help="output folder (created if missing)")
     p.add_argument("--address", help="Ray cluster address (e.g. auto); default: start a local instance")
     p.add_argument("--num-cpus", type=int, help="CPUs of the local instance (default: all)")
-    p.add_argument("--preset", default="fast", choices=["fast", "paper"])
+    p.add_argument("--preset", default="fast", choices=["fast", "paper", "embedded"])
     p.add_argument("--model", help="a model file instead of the shipped one (f32 or int8)")
     p.add_argument("--mesh", action="store_true", help="also write NAME.ply, the final shape")
     p.add_argument("--points-topic")

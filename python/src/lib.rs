@@ -449,8 +449,8 @@ macro_rules! with_tracker {
 ///
 /// Tracks one object through a sequence of scans while reconstructing its shape, as
 /// `sdftrack track` does. `model`: None (the shipped model), a path to an .sdfm file or its
-/// bytes (f32, or int8 from `quantize` to track with the int8 decoder). `preset`: "fast" or
-/// "paper". The keyword switches are `sdftrack track`'s ablation flags.
+/// bytes (f32, or int8 from `quantize` to track with the int8 decoder). `preset`: "fast",
+/// "paper" or "embedded". The keyword switches are `sdftrack track`'s ablation flags.
 #[pyclass(module = "sdftrack._native")]
 struct Tracker {
     inner: Inner,

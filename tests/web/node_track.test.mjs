@@ -63,6 +63,7 @@ for (const [preset, model, limit] of [
   ['fast', 'f32', undefined],
   ['fast', 'int8', undefined],
   ['paper', 'f32', 8],
+  ['embedded', 'int8', undefined],
 ]) {
   test(`poses are the native ones bit for bit (${preset}, ${model}${limit ? `, ${limit} frames` : ''})`, async () => {
     const native = nativePoses(preset, model, limit);

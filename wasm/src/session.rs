@@ -16,11 +16,12 @@ use sdftrack_core::track::{FrameResult, Health, TrackerConfig};
 use sdftrack_log::pipeline::{ground_truth, track_span, Stepper, TrackOptions, TrackSpan};
 use sdftrack_log::{read_tracklet, ReadOptions, Scan, Tracklet};
 
-/// The tracker's presets, by the export's code: 0 fast, 1 paper.
+/// The tracker's presets, by the export's code: 0 fast, 1 paper, 2 embedded.
 pub fn preset(code: u32) -> Option<(TrackerConfig, &'static str)> {
     match code {
         0 => Some((TrackerConfig::fast(), "fast")),
         1 => Some((TrackerConfig::paper(), "paper")),
+        2 => Some((TrackerConfig::embedded(), "embedded")),
         _ => None,
     }
 }

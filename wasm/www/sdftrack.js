@@ -10,7 +10,7 @@ export const FIELD = Object.freeze({
 });
 
 /** Preset codes of sdftrack_configure. */
-export const PRESETS = Object.freeze({ fast: 0, paper: 1 });
+export const PRESETS = Object.freeze({ fast: 0, paper: 1, embedded: 2 });
 /** Decoder codes of sdftrack_configure. */
 export const PRECISIONS = Object.freeze({ f32: 0, int8: 1 });
 /** Health codes of a frame record. */
@@ -87,7 +87,7 @@ export class Sdftrack {
     this.#check(this.ex.sdftrack_use_embedded_model());
   }
 
-  /** preset: 'fast' | 'paper'; precision: 'f32' | 'int8'. The tracklet starts over. */
+  /** preset: 'fast' | 'paper' | 'embedded'; precision: 'f32' | 'int8'. The tracklet starts over. */
   configure(preset, precision) {
     if (!(preset in PRESETS)) throw new SdftrackError(`unknown preset ${preset}`);
     if (!(precision in PRECISIONS)) throw new SdftrackError(`unknown model form ${precision}`);

@@ -1,4 +1,5 @@
-//! Every weight, count and switch of the tracker, with the two presets.
+//! Every weight, count and switch of the tracker, and its presets: `fast`, `embedded`,
+//! `fast_v1` and `paper`.
 
 /// Which tracker a preset runs ([`Engine`](super::Engine) picks it).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -99,6 +100,9 @@ pub struct TrackerConfig {
     /// The code is adapted in the frames `1..=adapt_frames` only (0 = the initial code kept
     /// throughout; `u32::MAX` = every frame).
     pub adapt_frames: u32,
+    /// The code is adapted in every this-many-th frame only (frame indices divisible by it;
+    /// 0 or 1 = every frame): the code solve runs over the whole history, so this divides its cost.
+    pub adapt_every: u16,
     /// Fit the first frame's code (Eq. 3); off = start from the mean code.
     pub init_code: bool,
     /// Smooth-L1 threshold of the SDF residual (model units), the paper's delta.
@@ -179,6 +183,7 @@ impl TrackerConfig {
             use_chamfer: true,
             use_regulariser: true,
             adapt_frames: u32::MAX,
+            adapt_every: 1,
             init_code: true,
             sdf_delta: 0.05,
             sdf_outlier: 0.5,
@@ -197,6 +202,21 @@ impl TrackerConfig {
             init_code_iters: 6,
             lm_damping: 1e-3,
         }
+    }
+
+    /// `fast` for a microcontroller: about a third of its decoder work per frame. Half the
+    /// points (128: a car at 40 m returns about that many), two SDF-only and two full-loss
+    /// iterations instead of three and three, and the code adapted every fourth frame (the
+    /// code solve passes over the whole history, up to 1024 voxels on the device, where a
+    /// pose iteration passes over the frame's points). `docs/performance.md` has its cost and
+    /// accuracy beside `fast`.
+    pub const fn embedded() -> Self {
+        let mut c = Self::fast();
+        c.max_points = 128;
+        c.coarse_iters = 2;
+        c.pose_iters = 2;
+        c.adapt_every = 4;
+        c
     }
 
     /// The first release's `fast`: none of the real-scan mechanisms (ground tied to the

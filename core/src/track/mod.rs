@@ -391,7 +391,12 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             health: self.health_for(n),
         };
         let solved = n >= usize::from(cfg.min_points);
-        let adapt_allowed = self.frame_index <= cfg.adapt_frames && cfg.adapt_frames > 0;
+        let adapt_allowed = self.frame_index <= cfg.adapt_frames
+            && cfg.adapt_frames > 0
+            && self
+                .frame_index
+                .checked_rem(u32::from(cfg.adapt_every))
+                .is_none_or(|r| r == 0);
         if solved && adapt_allowed && cfg.code_before_pose && self.adaptation_trusted(n, None) {
             self.adapt_code();
             result.shape_updated = true;

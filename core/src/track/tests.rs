@@ -543,3 +543,31 @@ fn guarded_adaptation_holds_the_anchor() {
     assert!(!r.shape_updated, "loss {}", r.sdf_loss);
     assert_eq!(tr.state().code, code);
 }
+
+#[test]
+fn the_embedded_preset_adapts_every_fourth_frame_and_tracks() {
+    // The embedded preset: half the points, fewer iterations, the code adapted in frames
+    // 4, 8, ... only, and the code unchanged in between; the known motion is still followed.
+    let cfg = TrackerConfig::embedded();
+    assert_eq!(cfg.adapt_every, 4);
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut rng = SplitMix64::new(1);
+    let obj = surface_points([0.0; 3], 600, &mut rng);
+    let mut tr = T::new(&dec, cfg);
+    tr.init(&first_box(), &scan(true_pose(0), &obj));
+    for t in 1..30 {
+        let code = tr.state().code;
+        let truth = true_pose(t);
+        let r = tr.step(&scan(truth, &obj), None);
+        assert_eq!(r.shape_updated, t % 4 == 0, "frame {t}");
+        if !r.shape_updated {
+            assert_eq!(tr.state().code, code, "frame {t}: the code moved");
+        }
+        assert!(usize::from(r.points_used) <= 128);
+        let (dxy, dz, dyaw) = pose_error(r.pose, truth);
+        assert!(
+            dxy < 0.05 && dz < 0.05 && dyaw < 0.01,
+            "frame {t}: {dxy} m, {dz} m, {dyaw} rad"
+        );
+    }
+}

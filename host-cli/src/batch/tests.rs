@@ -88,7 +88,16 @@ fn flags_give_the_commands_configuration_and_label() {
     assert_eq!(TrackerFlags::default().label(), "fast");
     assert!(Preset::parse("slow")
         .unwrap_err()
-        .contains("\"fast\" or \"paper\""));
+        .contains("\"fast\", \"paper\" or \"embedded\""));
+    for p in [Preset::Fast, Preset::Paper, Preset::Embedded] {
+        assert_eq!(Preset::parse(p.name()), Ok(p));
+    }
+    let embedded = TrackerFlags {
+        preset: Preset::Embedded,
+        ..TrackerFlags::default()
+    };
+    assert_eq!(embedded.config(), TrackerConfig::embedded());
+    assert_eq!(embedded.label(), "embedded");
 }
 
 fn frame(x: f32, code: Vec<f32>) -> TrackedFrame {

@@ -47,7 +47,7 @@ pub enum Command {
     ShapeEval(ShapeEvalArgs),
     /// Quantise a model to int8 weights.
     Quantize(QuantizeArgs),
-    /// Measure the tracker's frames per second on one core, for both presets.
+    /// Measure the tracker's frames per second on one core, for every preset.
     Bench(BenchArgs),
     /// Track every tracklet of a manifest (or one shard of it) into a folder, resumably.
     Batch(BatchArgs),
@@ -102,6 +102,8 @@ pub enum Preset {
     Fast,
     /// SGD as the paper and its public code.
     Paper,
+    /// `fast` with about a third of its decoder work, for a microcontroller.
+    Embedded,
 }
 
 /// Tracker settings shared by the commands that track.
@@ -138,6 +140,7 @@ impl TrackerArgs {
             preset: match self.preset {
                 Preset::Fast => sdftrack::batch::Preset::Fast,
                 Preset::Paper => sdftrack::batch::Preset::Paper,
+                Preset::Embedded => sdftrack::batch::Preset::Embedded,
             },
             no_shape_loss: self.no_shape_loss,
             no_chamfer: self.no_chamfer,

@@ -3,7 +3,7 @@
 use super::args::BenchArgs;
 use super::model_arg::load_model;
 
-/// Tracks the mini suite with both presets on one thread and prints a table with the CPU.
+/// Tracks the mini suite with every preset on one thread and prints a table with the CPU.
 pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     let (model, _) = load_model(a.model.path())?;
     eprintln!("simulating the mini suite and tracking it on one thread...");

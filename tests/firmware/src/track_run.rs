@@ -1,5 +1,6 @@
 //! The tracker images' main loop: tracks the embedded tracklet with an [`EmbeddedTracker`]
-//! (256 points per frame, 1024 history voxels) and the `fast` preset, and streams the results
+//! (256 points per frame, 1024 history voxels) and a preset (`fast`; the int8 image then
+//! `embedded` as `track_int8_embedded`), and streams the results
 //! over semihosting in the golden-stream format (`case`/`end` markers, 8-hex-digit values):
 //!
 //! - `track_NAME`: per frame, the pose (x, y, z, yaw as f32 bits), the points used and the
@@ -75,11 +76,12 @@ fn emit_frame(out: &mut HexStream, r: &FrameResult) {
 // Not inlined, so the by-value tracker built here (and moved into its static) lives in this
 // frame only, not in the caller's frame for the whole run.
 #[inline(never)]
-fn build_tracker<D: SdfDecoder<64> + 'static>(
-    slot: &'static mut MaybeUninit<EmbeddedTracker<'static, D>>,
+fn build_tracker<'s, D: SdfDecoder<64> + 'static>(
+    slot: &'s mut MaybeUninit<EmbeddedTracker<'static, D>>,
     model: &'static D,
-) -> &'static mut EmbeddedTracker<'static, D> {
-    slot.write(Tracker::new(model, TrackerConfig::fast()))
+    config: TrackerConfig,
+) -> &'s mut EmbeddedTracker<'static, D> {
+    slot.write(Tracker::new(model, config))
 }
 
 // Not inlined, so the stack measured is the tracker's own and not mixed into the caller's.
@@ -128,13 +130,15 @@ fn kernel_ticks<D: SdfDecoder<64>>(model: &D) -> [u32; 3] {
     [fwd, bwd, bwd_dz]
 }
 
-/// Tracks `data` with `model`; `Ok` when every frame ran and every write succeeded.
-/// Returns `false` on any failure (reported in the stream where possible).
+/// Tracks `data` with `model` and `config`; `true` when every frame ran and every write
+/// succeeded, `false` on any failure (reported in the stream where possible). The slots may
+/// serve several runs in turn (each builds its tracker afresh).
 pub fn track_main<D: SdfDecoder<64> + 'static>(
     name: &str,
+    config: TrackerConfig,
     model: Option<&'static D>,
     data: &'static [u8],
-    slots: Option<TrackerSlots<D>>,
+    slots: Option<&mut TrackerSlots<D>>,
 ) -> bool {
     let Ok(mut out) = HexStream::open() else {
         return false;
@@ -148,13 +152,13 @@ pub fn track_main<D: SdfDecoder<64> + 'static>(
     let mut count = 0usize;
     match (model, TrackletData::parse(data), slots) {
         (Some(model), Ok(t), Some(slots)) => {
-            let tracker = build_tracker(slots.tracker, model);
+            let tracker = build_tracker(&mut *slots.tracker, model, config);
             // What start-up took (the model load and the tracker built by value, then moved
             // into its static), then a fresh paint for the tracking alone.
             setup_stack = measure::stack_used();
             measure::paint_stack();
             for i in 0..t.frames() {
-                let Ok(points) = t.frame_into(i, slots.frame) else {
+                let Ok(points) = t.frame_into(i, &mut *slots.frame) else {
                     ok = false;
                     break;
                 };

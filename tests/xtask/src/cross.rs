@@ -7,7 +7,7 @@ use crate::footprint::{self, Footprint, FootprintRow};
 use crate::golden_stream::{self, CaseValues};
 use crate::process::{capture, describe, run_inherit, tail};
 use crate::setup;
-use crate::tracker_check::{self, TRACK_IMAGES};
+use crate::tracker_check::{self, TRACK_IMAGES, TRACK_RUNS};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -102,16 +102,15 @@ pub fn run() -> Result<()> {
     let data_dir = firmware_dir.join("target/track-data");
     let prepared = tracker_check::prepare(&root, &data_dir)?;
     println!("  tracker data: {}", prepared.summary);
-    let track_native = [
-        (
-            "f32",
-            tracker_check::native(&*prepared.f32_model, &prepared.tracklet)?,
-        ),
-        (
-            "int8",
-            tracker_check::native(&*prepared.int8_model, &prepared.tracklet)?,
-        ),
-    ];
+    let mut track_native = Vec::new();
+    for run in TRACK_RUNS {
+        let v = if run.image == "track_f32" {
+            tracker_check::native(&*prepared.f32_model, &prepared.tracklet, run.config)?
+        } else {
+            tracker_check::native(&*prepared.int8_model, &prepared.tracklet, run.config)?
+        };
+        track_native.push((run.name, v));
+    }
     for (name, v) in &track_native {
         println!(
             "  track_{name}: {} frames tracked ({} values)",
@@ -244,8 +243,10 @@ pub fn run() -> Result<()> {
         });
     }
     let mut measured = Vec::new();
-    for (bin, what) in TRACK_IMAGES {
-        let name = bin.trim_start_matches("track_");
+    for &tracker_check::ImageRun {
+        name, image: bin, ..
+    } in TRACK_RUNS
+    {
         let m = match tracker_check::measured(&track_fw, name) {
             Ok(m) => m,
             Err(e) => {
@@ -253,6 +254,15 @@ pub fn run() -> Result<()> {
                 continue;
             }
         };
+        // One footprint row per image, with the deepest stack of its runs.
+        let Some((_, what)) = TRACK_IMAGES.iter().find(|(b, _)| *b == bin) else {
+            continue;
+        };
+        if let Some(r) = rows.iter_mut().find(|r| r.image == bin) {
+            r.stack = r.stack.max(Some(m.stack()));
+            measured.push((name, m));
+            continue;
+        }
         rows.push(FootprintRow {
             image: bin.to_string(),
             what: format!("EmbeddedTracker + {what}"),

@@ -1,4 +1,4 @@
-//! `cargo xtask track-json IN OUT [--preset fast|paper] [--model f32|int8] [--frames N]`:
+//! `cargo xtask track-json IN OUT [--preset fast|paper|embedded] [--model f32|int8] [--frames N]`:
 //! the native
 //! reference of the wasm tracker. Tracks the MCAP tracklet `IN` with
 //! `sdftrack::pipeline::track` and the embedded default model (int8: quantised by the same
@@ -16,7 +16,7 @@ use std::process::ExitCode;
 
 /// Usage line.
 pub const USAGE: &str =
-    "cargo xtask track-json IN.mcap OUT.jsonl [--preset fast|paper] [--model f32|int8]";
+    "cargo xtask track-json IN.mcap OUT.jsonl [--preset fast|paper|embedded] [--model f32|int8]";
 
 struct Args {
     input: PathBuf,
@@ -38,7 +38,8 @@ fn parse(args: &[String]) -> Result<Args> {
             "--preset" => match it.next().map(String::as_str) {
                 Some("fast") => config = TrackerConfig::fast(),
                 Some("paper") => config = TrackerConfig::paper(),
-                other => bail!("--preset takes fast or paper, not {other:?}"),
+                Some("embedded") => config = TrackerConfig::embedded(),
+                other => bail!("--preset takes fast, paper or embedded, not {other:?}"),
             },
             "--model" => match it.next().map(String::as_str) {
                 Some("f32") => int8 = false,

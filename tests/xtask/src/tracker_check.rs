@@ -14,6 +14,7 @@ use crate::track_data::{self, CroppedTracklet};
 use anyhow::{bail, Context, Result};
 use sdftrack::core::golden;
 use sdftrack::core::model::{DefaultMlp, DefaultQMlp};
+use sdftrack::core::track::TrackerConfig;
 use sdftrack::model_io::{encode_model, load_model_file};
 use sdftrack::pipeline::{track_embedded, TrackOptions};
 use std::path::Path;
@@ -40,6 +41,35 @@ pub const CPI: f64 = 1.25;
 pub const TRACK_IMAGES: &[(&str, &str)] = &[
     ("track_f32", "f32 model in flash (.rodata)"),
     ("track_int8", "int8 blob in flash, loaded into RAM"),
+];
+
+/// One tracked run of an image: its `track_NAME` cases.
+pub struct ImageRun {
+    /// `NAME`.
+    pub name: &'static str,
+    /// The image that runs it.
+    pub image: &'static str,
+    /// Its preset.
+    pub config: TrackerConfig,
+}
+
+/// The tracked runs. The int8 image runs the `embedded` preset after `fast`.
+pub const TRACK_RUNS: &[ImageRun] = &[
+    ImageRun {
+        name: "f32",
+        image: "track_f32",
+        config: TrackerConfig::fast(),
+    },
+    ImageRun {
+        name: "int8",
+        image: "track_int8",
+        config: TrackerConfig::fast(),
+    },
+    ImageRun {
+        name: "int8_embedded",
+        image: "track_int8",
+        config: TrackerConfig::embedded(),
+    },
 ];
 
 /// What the native side needs.
@@ -132,10 +162,18 @@ fn is_all_zero(m: &DefaultMlp) -> bool {
         && zero(&m.mean_code)
 }
 
-/// Tracks the tracklet on the host with `model` (on the widest kernels the CPU has); the
-/// values the images emit.
-pub fn native<D: sdftrack::accel::HostDecoder>(model: &D, t: &CroppedTracklet) -> Result<Vec<u32>> {
-    let run = track_embedded(model, &t.to_tracklet(), &TrackOptions::default())
+/// Tracks the tracklet on the host with `model` and `config` (on the widest kernels the CPU
+/// has); the values the images emit.
+pub fn native<D: sdftrack::accel::HostDecoder>(
+    model: &D,
+    t: &CroppedTracklet,
+    config: TrackerConfig,
+) -> Result<Vec<u32>> {
+    let opts = TrackOptions {
+        config,
+        ..TrackOptions::default()
+    };
+    let run = track_embedded(model, &t.to_tracklet(), &opts)
         .map_err(|e| anyhow::anyhow!("tracking natively: {e}"))?;
     let mut out = Vec::with_capacity(run.frames.len() * VALUES_PER_FRAME);
     for f in &run.frames {
@@ -222,7 +260,7 @@ pub fn measured(values: &CaseValues, name: &str) -> Result<Measured> {
 /// The speed table: instructions per frame and what they mean at [`CLOCK_HZ`] and [`CPI`].
 pub fn speed_table(rows: &[(&str, &Measured)]) -> String {
     let mut s = format!(
-        "  {:<10} {:>14} {:>14} {:>14} {:>11} {:>10}\n",
+        "  {:<14} {:>14} {:>14} {:>14} {:>11} {:>10}\n",
         "model", "init instr", "step mean", "step max", "ms/frame", "frames/s"
     );
     for (name, m) in rows {
@@ -235,7 +273,7 @@ pub fn speed_table(rows: &[(&str, &Measured)]) -> String {
         let max = steps.iter().max().copied().unwrap_or(0);
         let secs = mean * CPI / CLOCK_HZ;
         s += &format!(
-            "  {:<10} {:>14} {:>14.0} {:>14} {:>11.1} {:>10.2}\n",
+            "  {:<14} {:>14} {:>14.0} {:>14} {:>11.1} {:>10.2}\n",
             name,
             m.instructions.first().copied().unwrap_or(0),
             mean,
@@ -245,12 +283,12 @@ pub fn speed_table(rows: &[(&str, &Measured)]) -> String {
         );
     }
     s += &format!(
-        "  decoder, instructions per point (block of {DECODER_BLOCK}):\n  {:<10} {:>10} {:>10} {:>14}\n",
+        "  decoder, instructions per point (block of {DECODER_BLOCK}):\n  {:<14} {:>10} {:>10} {:>14}\n",
         "model", "forward", "backward", "backward+dz"
     );
     for (name, m) in rows {
         s += &format!(
-            "  {:<10} {:>10.0} {:>10.0} {:>14.0}\n",
+            "  {:<14} {:>10.0} {:>10.0} {:>14.0}\n",
             name, m.per_point[0], m.per_point[1], m.per_point[2]
         );
     }

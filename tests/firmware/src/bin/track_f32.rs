@@ -7,7 +7,7 @@
 use core::mem::MaybeUninit;
 use cortex_m_rt::entry;
 use sdftrack_core::model::DefaultMlp;
-use sdftrack_core::track::EmbeddedTracker;
+use sdftrack_core::track::{EmbeddedTracker, TrackerConfig};
 use sdftrack_firmware::take_once::TakeOnce;
 use sdftrack_firmware::track_run::{track_main, FrameBuffer, TrackerSlots};
 use sdftrack_firmware::tracklet::MAX_FRAME_POINTS;
@@ -23,11 +23,18 @@ static FRAME: TakeOnce<FrameBuffer> = TakeOnce::new([[0.0; 3]; MAX_FRAME_POINTS]
 #[entry]
 fn main() -> ! {
     measure::paint_stack();
-    let slots = match (TRACKER.take(), FRAME.take()) {
+    let mut slots = match (TRACKER.take(), FRAME.take()) {
         (Some(tracker), Some(frame)) => Some(TrackerSlots { tracker, frame }),
         _ => None,
     };
-    exit(track_main("f32", MODEL_F32, data::TRACKLET, slots))
+    let fast = TrackerConfig::fast();
+    exit(track_main(
+        "f32",
+        fast,
+        MODEL_F32,
+        data::TRACKLET,
+        slots.as_mut(),
+    ))
 }
 
 sdftrack_firmware::report_panics!();

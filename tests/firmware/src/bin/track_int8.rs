@@ -1,13 +1,14 @@
 //! The tracker image with the int8 decoder: the host-quantised model is embedded as a blob
 //! and parsed with `QMlp::load_blob` into a static at start-up; see
-//! [`sdftrack_firmware::track_run`] for what it runs and prints.
+//! [`sdftrack_firmware::track_run`] for what it runs and prints: the `fast` preset, then the
+//! `embedded` preset (`track_int8_embedded`).
 #![no_std]
 #![no_main]
 
 use core::mem::MaybeUninit;
 use cortex_m_rt::entry;
 use sdftrack_core::model::DefaultQMlp;
-use sdftrack_core::track::EmbeddedTracker;
+use sdftrack_core::track::{EmbeddedTracker, TrackerConfig};
 use sdftrack_firmware::take_once::TakeOnce;
 use sdftrack_firmware::track_run::{track_main, FrameBuffer, TrackerSlots};
 use sdftrack_firmware::tracklet::MAX_FRAME_POINTS;
@@ -25,11 +26,22 @@ static FRAME: TakeOnce<FrameBuffer> = TakeOnce::new([[0.0; 3]; MAX_FRAME_POINTS]
 fn main() -> ! {
     measure::paint_stack();
     let model = load_model();
-    let slots = match (TRACKER.take(), FRAME.take()) {
+    let mut slots = match (TRACKER.take(), FRAME.take()) {
         (Some(tracker), Some(frame)) => Some(TrackerSlots { tracker, frame }),
         _ => None,
     };
-    exit(track_main("int8", model, data::TRACKLET, slots))
+    let (fast, embedded) = (TrackerConfig::fast(), TrackerConfig::embedded());
+    let fast_ok = track_main("int8", fast, model, data::TRACKLET, slots.as_mut());
+    // The second run's start-up stack is its own (the first run's kernel timings are not).
+    measure::paint_stack();
+    let embedded_ok = track_main(
+        "int8_embedded",
+        embedded,
+        model,
+        data::TRACKLET,
+        slots.as_mut(),
+    );
+    exit(fast_ok && embedded_ok)
 }
 
 /// The int8 model from its blob; `None` if the blob is rejected.
