@@ -311,13 +311,6 @@ struct Job<'a, D> {
     out: &'a OutputOptions,
 }
 
-impl<D> Clone for Job<'_, D> {
-    fn clone(&self) -> Self {
-        *self
-    }
-}
-impl<D> Copy for Job<'_, D> {}
-
 fn run_with<D: TrackDecoder>(
     a: &TrackArgs,
     staged: Staged,
@@ -488,7 +481,7 @@ impl<D: TrackDecoder> Job<'_, D> {
     }
 
     /// The streaming path: one pass over the scans, every track stepped on the scans of its span.
-    fn streaming(self, reader: LogReader<'static>) -> anyhow::Result<Done> {
+    fn streaming(&self, reader: LogReader<'static>) -> anyhow::Result<Done> {
         let (a, staged, model, prov, oo) =
             (self.args, self.staged, self.model, self.prov, self.out);
         let total = reader.len();
@@ -625,7 +618,7 @@ impl<D: TrackDecoder> Job<'_, D> {
     }
 
     /// The in-memory path (`--whole-log`): the whole log read, each id tracked in turn over it.
-    fn whole(self, log: &Tracklet) -> anyhow::Result<Done> {
+    fn whole(&self, log: &Tracklet) -> anyhow::Result<Done> {
         let (a, staged, model, prov, oo) =
             (self.args, self.staged, self.model, self.prov, self.out);
         let (config, spans) = self.spans(log.scans.len(), &log.boxes)?;
