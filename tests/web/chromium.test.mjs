@@ -8,12 +8,10 @@
 
 import { test, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { spawn } from 'node:child_process';
-import { mkdtempSync, mkdirSync, rmSync, existsSync } from 'node:fs';
-import { tmpdir } from 'node:os';
+import { mkdirSync, existsSync } from 'node:fs';
 import { join, dirname } from 'node:path';
 import { fileURLToPath } from 'node:url';
-import { chromium } from 'playwright-core';
+import { executablePath, serve, launch } from './page.mjs';
 
 /** The demo must be tracked with at least this mean IoU (the running Accuracy shown). */
 export const MIN_MEAN_IOU = 0.5;
@@ -23,43 +21,18 @@ const PLAY_TIMEOUT_MS = 240_000;
 const here = dirname(fileURLToPath(import.meta.url));
 const root = join(here, '..', '..');
 const outDir = join(here, 'out');
-const executablePath = process.env.CHROMIUM || '/usr/bin/chromium';
-
-/** Starts `cargo xtask serve --port 0`; resolves to { url, child } once it listens. */
-function serve() {
-  return new Promise((resolve, reject) => {
-    const child = spawn('cargo', ['xtask', 'serve', '--port', '0'], { cwd: root, stdio: ['ignore', 'pipe', 'pipe'] });
-    let out = '', err = '';
-    const timer = setTimeout(() => reject(new Error(`xtask serve did not start:\n${err}`)), 120_000);
-    child.stdout.on('data', (d) => {
-      out += d;
-      const m = out.match(/serving (http:\/\/127\.0\.0\.1:\d+\/)/);
-      if (m) { clearTimeout(timer); resolve({ url: m[1], child }); }
-    });
-    child.stderr.on('data', (d) => { err += d; });
-    child.on('exit', (code) => { clearTimeout(timer); reject(new Error(`xtask serve exited (${code}):\n${err}`)); });
-  });
-}
-
-let server = null, context = null, profile = null;
+let server = null, browser = null;
 after(async () => {
-  if (context) await context.close();
+  if (browser) await browser.close();
   if (server) server.child.kill('SIGTERM');
-  if (profile) rmSync(profile, { recursive: true, force: true });
 });
 
 test('the page tracks the demo in Chromium', { timeout: PLAY_TIMEOUT_MS + 180_000 }, async () => {
   assert.ok(existsSync(executablePath), `${executablePath} is missing (apt-get install -y chromium)`);
   assert.ok(existsSync(join(root, 'wasm/www/sdftrack.wasm')), 'run `cargo xtask web` first');
-  server = await serve();
-  profile = mkdtempSync(join(tmpdir(), 'sdftrack-chromium-'));
-  context = await chromium.launchPersistentContext(profile, {
-    executablePath,
-    headless: true,
-    args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking',
-      '--disable-component-update', '--disable-sync', '--no-first-run'],
-    viewport: { width: 1440, height: 860 },
-  });
+  server = await serve(root);
+  browser = await launch();
+  const { context } = browser;
   const page = context.pages()[0] || (await context.newPage());
   const problems = [];
   page.on('console', (m) => { if (m.type() === 'error') problems.push(`console: ${m.text()}`); });

@@ -10,6 +10,8 @@
 //!   the int8 model loaded from its blob, print every frame's pose bits for the host to
 //!   compare, and measure their stack (painted, [`measure`]) and instructions per frame
 //!   (QEMU `-icount`).
+//! - Built with the `profile` feature, the tracker images also sample the addresses the
+//!   tracker executes ([`profile`]) for `cargo xtask m4-cycles`.
 //! - `panic_check` links the public decoder API and `Tracker::new`/`init`/`step` (f32 and
 //!   int8 decoders) with `panic-never`: a panic path left anywhere in those functions makes
 //!   the link fail.
@@ -25,6 +27,8 @@ pub mod golden_run;
 pub mod hex_stream;
 pub mod measure;
 pub mod model_cell;
+#[cfg(feature = "profile")]
+pub mod profile;
 pub mod take_once;
 pub mod track_run;
 pub mod tracklet;

@@ -8,6 +8,8 @@
 //! - `track_NAME.ticks`: per frame, timer ticks of `init` / `step` ([`crate::measure`]);
 //! - `track_NAME.kernels`: timer ticks of one decoder call on `BLOCK` points: forward,
 //!   backward (df/dp), backward with df/dz;
+//! - with the `profile` feature, `track_NAME.pcs` and `track_NAME.samples`: the sampled
+//!   addresses of `init` and `step` ([`crate::profile`]);
 //! - `track_NAME.meta`: the stack high-water marks (bytes) of the start-up (model load,
 //!   tracker construction) and of the tracking (painted afresh after start-up), the
 //!   calibration loop's ticks for
@@ -102,6 +104,17 @@ fn step<D: SdfDecoder<64> + 'static>(
     tracker.step(points, None)
 }
 
+/// Timer ticks of a tracker call; with the `profile` feature, the call is also sampled
+/// ([`crate::profile`]).
+fn timed<R>(f: impl FnOnce() -> R) -> (R, u32) {
+    #[cfg(feature = "profile")]
+    crate::profile::start();
+    let r = measure::ticks(f);
+    #[cfg(feature = "profile")]
+    crate::profile::stop();
+    r
+}
+
 /// Timer ticks of one decoder call on [`BLOCK`] points at the mean code: forward, backward
 /// (df/dp), backward with df/dz; the cost of a point pass, to explain the per-frame count.
 #[inline(never)]
@@ -164,9 +177,9 @@ pub fn track_main<D: SdfDecoder<64> + 'static>(
                 };
                 let (r, dt) = if i == 0 {
                     let first = t.first_box();
-                    measure::ticks(|| init(tracker, &first, points))
+                    timed(|| init(tracker, &first, points))
                 } else {
-                    measure::ticks(|| step(tracker, points))
+                    timed(|| step(tracker, points))
                 };
                 emit_frame(&mut out, &r);
                 count += VALUES_PER_FRAME;
@@ -192,6 +205,9 @@ pub fn track_main<D: SdfDecoder<64> + 'static>(
         out.value(v);
     }
     close_case(&mut out, name, ".meta", true, 5);
+
+    #[cfg(feature = "profile")]
+    crate::profile::emit(&mut out, name);
 
     // After the stack measurement: the kernel timings put a scratch on the stack.
     open_case(&mut out, name, ".kernels");

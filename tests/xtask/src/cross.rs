@@ -25,7 +25,7 @@ const GOLDEN_IMAGES: &[(&str, &str)] = &[
 
 /// QEMU's instruction counting for the tracker images: the virtual clock advances exactly
 /// 1 ns per instruction (`tests/firmware/src/measure.rs`).
-const ICOUNT_ARGS: &[&str] = &["-icount", "shift=0"];
+pub const ICOUNT_ARGS: &[&str] = &["-icount", "shift=0"];
 
 /// Limit for one Node or QEMU run of all cases (a few seconds normally).
 const RUN_LIMIT: Duration = Duration::from_secs(300);
@@ -41,7 +41,7 @@ const QEMU_ARGS: &[&str] = &[
     "enable=on,target=native",
 ];
 
-fn workspace_root() -> PathBuf {
+pub fn workspace_root() -> PathBuf {
     // tests/xtask -> the workspace root.
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .ancestors()
@@ -62,7 +62,7 @@ fn cargo(dir: &Path) -> Command {
 
 /// `cargo` in `tests/firmware`, building into `tests/firmware/target`, with the tracker
 /// images' data folder (set for every firmware build, so switching images rebuilds nothing).
-fn firmware_cargo(dir: &Path, data: &Path) -> Command {
+pub fn firmware_cargo(dir: &Path, data: &Path) -> Command {
     let mut cmd = cargo(dir);
     cmd.env_remove("CARGO_TARGET_DIR")
         .env("SDFTRACK_FIRMWARE_DATA", data);
@@ -340,7 +340,7 @@ fn wasm_values(root: &Path) -> Result<CaseValues> {
     golden_stream::parse(&out.stdout, "wasm32")
 }
 
-fn firmware_values(elf: &Path, extra: &[&str]) -> Result<CaseValues> {
+pub fn firmware_values(elf: &Path, extra: &[&str]) -> Result<CaseValues> {
     let mut cmd = Command::new("qemu-system-arm");
     cmd.args(QEMU_ARGS).args(extra).arg("-kernel").arg(elf);
     let out = capture(&mut cmd, RUN_LIMIT)?;

@@ -9,6 +9,11 @@
 //!   instructions per frame. Installs the rustup targets and QEMU it needs when they are
 //!   missing.
 //!
+//! - `m4-cycles`: the Cortex-M4F tracker images profiled (a sampled instruction mix) and
+//!   priced with the Cortex-M4 instruction timings: cycles per instruction and frames/s at
+//!   168 MHz with bounds; `--target-cpu cortex-m4` builds for LLVM's Cortex-M4 model (see
+//!   `m4_cycles`, `m4_timing`).
+//!
 //! - `validate`: simulated and tracked MCAP logs through the independent Python reader and the
 //!   Foxglove JSON schemas.
 //!
@@ -37,6 +42,8 @@ mod fetch_scans;
 mod footprint;
 mod fuzz;
 mod golden_stream;
+mod m4_cycles;
+mod m4_timing;
 mod process;
 mod serve;
 mod setup;
@@ -70,15 +77,16 @@ fn main() -> ExitCode {
         Some("fetch-scans") => fetch_scans::main(&args[1..]),
         Some("soak") => soak::main(&args[1..]),
         Some("fuzz") => fuzz::main(&args[1..]),
+        Some("m4-cycles") => m4_cycles::main(&args[1..]),
         Some("-h" | "--help") => {
             println!(
-                "usage: cargo xtask cross | validate | soak [--frames N] [--keep] | fetch-scans | fuzz [--seconds S | --iterations N] [--seed S] [--target NAME] | web | serve [--port N] | track-json IN OUT"
+                "usage: cargo xtask cross | m4-cycles [--target-cpu CPU] | validate | soak [--frames N] [--keep] | fetch-scans | fuzz [--seconds S | --iterations N] [--seed S] [--target NAME] | web | serve [--port N] | track-json IN OUT"
             );
             ExitCode::SUCCESS
         }
         _ => {
             eprintln!(
-                "usage: cargo xtask cross | validate | soak [--frames N] [--keep] | fetch-scans | fuzz [--seconds S | --iterations N] [--seed S] [--target NAME] | web | serve [--port N] | track-json IN OUT"
+                "usage: cargo xtask cross | m4-cycles [--target-cpu CPU] | validate | soak [--frames N] [--keep] | fetch-scans | fuzz [--seconds S | --iterations N] [--seed S] [--target NAME] | web | serve [--port N] | track-json IN OUT"
             );
             ExitCode::from(2)
         }

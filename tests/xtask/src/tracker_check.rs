@@ -35,6 +35,8 @@ pub const GOAL_FPS: f64 = 5.0;
 pub const CLOCK_HZ: f64 = 168e6;
 /// Cycles per instruction assumed for the M4F running from flash with wait states (the ART
 /// accelerator hides most of them; FPU and MAC instructions are single-cycle, loads two).
+/// One round figure for the quick table of `cross`; `cargo xtask m4-cycles` prices each
+/// image's measured instruction mix instead (see `m4_timing`).
 pub const CPI: f64 = 1.25;
 
 /// The tracker images and their models.
@@ -309,7 +311,8 @@ pub fn speed_table(rows: &[(&str, &Measured)]) -> String {
         "  instructions counted by QEMU -icount shift=0 (1 ns of virtual time per instruction, \
          read through the CMSDK timer at 25 MHz: 40-instruction resolution; DWT CYCCNT is not \
          modelled by QEMU and reads 0); frames/s = {:.0} MHz / ({CPI} CPI x mean step \
-         instructions)",
+         instructions), an assumed CPI: `cargo xtask m4-cycles` prices the measured \
+         instruction mix",
         CLOCK_HZ / 1e6
     );
     s
