@@ -152,6 +152,14 @@ impl<const L: usize> ObjectState<L> {
     pub fn bbox(&self) -> BoundingBox {
         BoundingBox::new(self.pose, self.size[0], self.size[1], self.size[2])
     }
+
+    /// Moves the state onto a tracklet's first box: its pose, its size (fixed from then on)
+    /// and the model scale of that size. The code is left as it is.
+    pub(crate) fn place_on(&mut self, first_box: &BoundingBox) {
+        self.size = [first_box.l, first_box.w, first_box.h];
+        self.scale = first_box.model_scale();
+        self.pose = first_box.pose;
+    }
 }
 
 /// The tracker of one object: decoder `D` with latent `L`, `P` points per frame, a history of
@@ -297,9 +305,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
     /// Starts the tracklet: frame 0 with its given box. Fits the initial code to the points in
     /// the box (Eq. 3) and seeds the history.
     pub fn init(&mut self, first_box: &BoundingBox, points: &[[f32; 3]]) -> FrameResult {
-        self.state.size = [first_box.l, first_box.w, first_box.h];
-        self.state.scale = first_box.model_scale();
-        self.state.pose = first_box.pose;
+        self.state.place_on(first_box);
         self.last_motion = [0.0; 4];
         self.motion_sum = [0.0; 4];
         self.measured = 0;

@@ -447,9 +447,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
 
     /// Frame 0 with its given box: the first code is fitted to the points in the box.
     pub fn init(&mut self, first_box: &BoundingBox, points: &[[f32; 3]]) -> FrameResult {
-        self.state.size = [first_box.l, first_box.w, first_box.h];
-        self.state.scale = first_box.model_scale();
-        self.state.pose = first_box.pose;
+        self.state.place_on(first_box);
         self.frame_index = 0;
         self.rng = SplitMix64::new(SEED);
         self.motion_sum = [0.0; 4];
