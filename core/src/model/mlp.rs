@@ -20,6 +20,38 @@ use crate::rng::SplitMix64;
 /// Points processed together by the batched kernels (weights are loaded once per block).
 pub const BLOCK: usize = 8;
 
+/// Walks a batch the backward passes take in blocks of [`BLOCK`] points: the first `n`
+/// points, `n` the shortest of `points`, `out` and (when given) `dz`. For each block,
+/// `block(pts, outs, dzs)` gets the block's part of each (`dzs` is `None` where `dz` is).
+/// Shared by [`Mlp::backward_inline`] and the int8 decoder's.
+#[inline(always)]
+pub(crate) fn for_each_grad_block<const L: usize>(
+    points: &[[f32; 3]],
+    out: &mut [SdfGrad],
+    mut dz: Option<&mut [[f32; L]]>,
+    mut block: impl FnMut(&[[f32; 3]], &mut [SdfGrad], Option<&mut [[f32; L]]>),
+) {
+    let n_all = points.len().min(out.len());
+    let n_all = match dz.as_deref() {
+        Some(d) => n_all.min(d.len()),
+        None => n_all,
+    };
+    let mut start = 0;
+    while start < n_all {
+        let n = (n_all - start).min(BLOCK);
+        let end = start + n;
+        let (Some(pts), Some(outs)) = (points.get(start..end), out.get_mut(start..end)) else {
+            return;
+        };
+        block(
+            pts,
+            outs,
+            dz.as_deref_mut().and_then(|d| d.get_mut(start..end)),
+        );
+        start = end;
+    }
+}
+
 /// Number of linear layers of the decoder.
 pub const LAYERS: usize = 5;
 
@@ -255,22 +287,12 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
         cb: &CodeBias<H>,
         points: &[[f32; 3]],
         out: &mut [SdfGrad],
-        mut dz: Option<&mut [[f32; L]]>,
+        dz: Option<&mut [[f32; L]]>,
         scratch: &mut Scratch<H>,
     ) {
-        let n_all = points.len().min(out.len());
-        let n_all = match dz.as_deref() {
-            Some(d) => n_all.min(d.len()),
-            None => n_all,
-        };
         let mut x = [[0.0f32; BLOCK]; H];
-        let mut start = 0;
-        while start < n_all {
-            let n = (n_all - start).min(BLOCK);
-            let end = start + n;
-            let (Some(pts), Some(outs)) = (points.get(start..end), out.get_mut(start..end)) else {
-                return;
-            };
+        for_each_grad_block(points, out, dz, |pts, outs, dzs| {
+            let n = pts.len();
             self.layer1_block(cb, pts, &mut x);
             let mut vals = [0.0f32; BLOCK];
             self.forward_block::<T>(&mut x, n, Some(&mut scratch.act), &mut vals);
@@ -306,11 +328,10 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
                     dp: [gx, gy, gz],
                 };
             }
-            if let Some(dzs) = dz.as_deref_mut().and_then(|d| d.get_mut(start..end)) {
+            if let Some(dzs) = dzs {
                 self.code_grad_block::<T>(scratch, dzs);
             }
-            start = end;
-        }
+        });
     }
 
     /// df/dz = W1z g for the block's points: the transposed product over the code rows.

@@ -3,6 +3,7 @@
 
 use super::fixed::Requant;
 use super::kernels::{dot_block, matvec_block, relu_block, requant_block, requant_masked_block};
+use crate::model::mlp::for_each_grad_block;
 use crate::model::{SdfDecoder, SdfGrad, BLOCK};
 
 /// Largest |bias| (in accumulator units) a valid model holds: `2^30`. With
@@ -285,22 +286,12 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         cb: &QCodeBias<H>,
         points: &[[f32; 3]],
         out: &mut [SdfGrad],
-        mut dz: Option<&mut [[f32; L]]>,
+        dz: Option<&mut [[f32; L]]>,
         scratch: &mut QScratch<H>,
         path: DzPath,
     ) {
-        let n_all = points.len().min(out.len());
-        let n_all = match dz.as_deref() {
-            Some(d) => n_all.min(d.len()),
-            None => n_all,
-        };
-        let mut start = 0;
-        while start < n_all {
-            let n = (n_all - start).min(BLOCK);
-            let end = start + n;
-            let (Some(pts), Some(outs)) = (points.get(start..end), out.get_mut(start..end)) else {
-                return;
-            };
+        for_each_grad_block(points, out, dz, |pts, outs, dzs| {
+            let n = pts.len();
             let mut vals = [0.0f32; BLOCK];
             self.forward_block(cb, pts, n, Some(&mut scratch.y), &mut vals);
             self.backward_block(scratch, n);
@@ -314,14 +305,13 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
                     dp: d.map(|a| a as f32 * s1),
                 };
             }
-            if let Some(dzs) = dz.as_deref_mut().and_then(|d| d.get_mut(start..end)) {
+            if let Some(dzs) = dzs {
                 match path {
                     DzPath::Integer => self.code_grad_int(scratch, n, dzs),
                     DzPath::Dequantised => self.code_grad_f32(scratch, dzs),
                 }
             }
-            start = end;
-        }
+        });
     }
 
     /// Integer df/dz: the layer-1 gradient requantised for `s1z`, then `W1z` in `i32`.
