@@ -1,8 +1,7 @@
-//! The golden cases, by name, with their native (in-process) implementations.
+//! The golden cases, by name, with their native (in-process) implementations: the browser
+//! build's own case functions ([`sdftrack_wasm::golden`]), compiled for the host.
 
-use sdftrack_core::golden;
-use sdftrack_core::model::quant::QScratch;
-use sdftrack_core::model::{DefaultMlp, DefaultQMlp, Scratch};
+use sdftrack_wasm::golden::{f32_case, int8_case};
 
 /// A golden case every target runs.
 #[derive(Debug)]
@@ -17,31 +16,10 @@ pub struct GoldenCase {
 pub const CASES: &[GoldenCase] = &[
     GoldenCase {
         name: "f32",
-        native: f32_native,
+        native: f32_case,
     },
     GoldenCase {
         name: "int8",
-        native: int8_native,
+        native: int8_case,
     },
 ];
-
-fn f32_native() -> Vec<u32> {
-    // 233 KB model: on the heap, not the main thread's stack.
-    let mut mlp = Box::new(DefaultMlp::zeroed());
-    golden::golden_model(&mut mlp);
-    let mut scratch = Box::new(Scratch::new());
-    let mut out = Vec::with_capacity(golden::TOTAL_VALUES);
-    golden::run_f32(&mlp, &mut scratch, |v| out.push(v));
-    out
-}
-
-fn int8_native() -> Vec<u32> {
-    let mut mlp = Box::new(DefaultMlp::zeroed());
-    golden::golden_model(&mut mlp);
-    let mut q = Box::new(DefaultQMlp::zeroed());
-    golden::golden_qmodel(&mlp, &mut q);
-    let mut scratch = Box::new(QScratch::new());
-    let mut out = Vec::with_capacity(golden::TOTAL_VALUES);
-    golden::run_int8(&q, &mut scratch, |v| out.push(v));
-    out
-}

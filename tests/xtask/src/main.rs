@@ -25,7 +25,8 @@
 //! - `fetch-scans`: real KITTI HDL-64E and Ouster OS1-64 scans for the real-world test bench,
 //!   cached under `target/scans/` (see `fetch_scans`).
 //!
-//! Adding a golden case: an entry in [`cases::CASES`] here, in `wasm/src/golden.rs` and in
+//! Adding a golden case: its function and an entry in `wasm/src/golden.rs` (the host runs
+//! that same function), an entry in [`cases::CASES`] here and in
 //! `tests/firmware/src/cases.rs`, under the same name, and a `golden_NAME` image in
 //! `tests/firmware/src/bin` listed in `cross::GOLDEN_IMAGES`.
 
