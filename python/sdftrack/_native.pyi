@@ -5,6 +5,7 @@ from typing import Dict, Iterator, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
+from typing_extensions import TypedDict, Unpack
 
 __version__: str
 RESULT_FORMAT: str
@@ -232,6 +233,28 @@ class Metrics:
 
 Entry = Dict[str, Union[int, str]]
 
+class BatchSettings(TypedDict, total=False):
+    """The keyword arguments that decide a batch's outputs (``sdftrack batch``'s flags), which
+    ``batch_pending``, ``batch_entry`` and ``batch_describe`` all take; each may be left out."""
+
+    #: "fast" (the default), "paper" or "embedded".
+    preset: str
+    #: The model file (.sdfm); None (the default) for the shipped model.
+    model: Union[None, str, "os.PathLike[str]"]
+    #: Also write each tracklet's final shape as a .ply file (default False).
+    mesh: bool
+    #: Point-cloud topic (default None: the only point-cloud channel).
+    points_topic: Optional[str]
+    #: Box topic (default None: the only SceneUpdate channel with cubes).
+    boxes_topic: Optional[str]
+    #: The ablation switches (default False).
+    no_shape_loss: bool
+    no_chamfer: bool
+    no_regulariser: bool
+    #: Adapt the shape in the first N frames only (0: keep the initial shape; default None:
+    #: the preset's).
+    adapt_frames: Optional[int]
+
 def read_manifest(path: Union[str, "os.PathLike[str]"]) -> List[Entry]:
     """The entries of a batch manifest, as ``sdftrack batch`` reads it."""
 
@@ -239,15 +262,7 @@ def batch_pending(
     manifest: Union[str, "os.PathLike[str]"],
     outdir: Union[str, "os.PathLike[str]"],
     shard: Tuple[int, int] = (0, 1),
-    preset: str = "fast",
-    model: Union[None, str, "os.PathLike[str]"] = None,
-    mesh: bool = False,
-    points_topic: Optional[str] = None,
-    boxes_topic: Optional[str] = None,
-    no_shape_loss: bool = False,
-    no_chamfer: bool = False,
-    no_regulariser: bool = False,
-    adapt_frames: Optional[int] = None,
+    **settings: Unpack[BatchSettings],
 ) -> Tuple[List[Entry], int]:
     """The entries of a shard still to track, and how many are complete."""
 
@@ -256,29 +271,11 @@ def batch_entry(
     outdir: Union[str, "os.PathLike[str]"],
     entries: int,
     threads: int = 1,
-    preset: str = "fast",
-    model: Union[None, str, "os.PathLike[str]"] = None,
-    mesh: bool = False,
-    points_topic: Optional[str] = None,
-    boxes_topic: Optional[str] = None,
-    no_shape_loss: bool = False,
-    no_chamfer: bool = False,
-    no_regulariser: bool = False,
-    adapt_frames: Optional[int] = None,
+    **settings: Unpack[BatchSettings],
 ) -> Dict[str, object]:
     """Tracks one manifest entry and writes its outputs exactly as ``sdftrack batch`` does."""
 
-def batch_describe(
-    preset: str = "fast",
-    model: Union[None, str, "os.PathLike[str]"] = None,
-    mesh: bool = False,
-    points_topic: Optional[str] = None,
-    boxes_topic: Optional[str] = None,
-    no_shape_loss: bool = False,
-    no_chamfer: bool = False,
-    no_regulariser: bool = False,
-    adapt_frames: Optional[int] = None,
-) -> Dict[str, object]:
+def batch_describe(**settings: Unpack[BatchSettings]) -> Dict[str, object]:
     """What a batch's files record of its settings."""
 
 def write_summary(outdir: Union[str, "os.PathLike[str]"], name: str, text: str) -> str:

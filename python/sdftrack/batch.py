@@ -30,7 +30,8 @@ from typing import Any, Callable, Dict, List, Optional
 
 from . import _native
 
-#: The keyword arguments that decide a batch's outputs (``sdftrack batch``'s flags).
+#: The keyword arguments that decide a batch's outputs (``sdftrack batch``'s flags; typed as
+#: ``BatchSettings`` in the native module's stub).
 SETTINGS = (
     "preset",
     "model",
