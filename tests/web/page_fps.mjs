@@ -1,7 +1,8 @@
-// node tests/web/page_fps.mjs [--root DIR] [--runs N]
+// node tests/web/page_fps.mjs [--root DIR] [--runs N] [--presets fast,embedded,paper]
 //
 // The page's tracker speed in headless Chromium: plays the demo tracklet to the end with each
-// preset and model (`?autoplay&preset=P&model=M`) and prints the frames/s the page shows (the
+// preset and model (`?autoplay&preset=P&model=M`; fast and embedded by default, paper takes
+// minutes a load) and prints the frames/s the page shows (the
 // mean time of its `step` calls, frame 0 left out), the median of N page loads (3 by
 // default). `--root` serves another checkout's page (built there with `cargo xtask web`), to
 // compare builds on the same machine. A measurement, not a test: it asserts only that every
@@ -14,7 +15,6 @@ import { executablePath, serve, launch } from './page.mjs';
 
 const here = dirname(fileURLToPath(import.meta.url));
 const PLAY_TIMEOUT_MS = 300_000;
-const PRESETS = ['fast', 'embedded', 'paper'];
 const MODELS = ['f32', 'int8'];
 
 function option(name, fallback) {
@@ -24,6 +24,7 @@ function option(name, fallback) {
 
 const root = resolve(option('--root', join(here, '..', '..')));
 const runs = Math.max(1, Number(option('--runs', '3')) || 3);
+const PRESETS = option('--presets', 'fast,embedded').split(',').filter(Boolean);
 if (!existsSync(executablePath)) throw new Error(`${executablePath} is missing (apt-get install -y chromium)`);
 if (!existsSync(join(root, 'wasm/www/sdftrack.wasm'))) throw new Error(`no ${root}/wasm/www/sdftrack.wasm: run \`cargo xtask web\` there first`);
 
