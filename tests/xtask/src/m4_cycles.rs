@@ -123,7 +123,12 @@ fn run(cpu: Option<&str>) -> Result<()> {
     println!("== summary: the mean step at {:.0} MHz", CLOCK_HZ / 1e6);
     println!(
         "  {:<14} {:>12} {:>18} {:>10} {:>20} {:>14}",
-        "run", "instr/step", "CPI (bounds)", "M cycles", "frames/s (bounds)", "at 1.25 CPI"
+        "run",
+        "instr/step",
+        "CPI (bounds)",
+        "M cycles",
+        "frames/s (bounds)",
+        format!("at {CPI} CPI")
     );
     for (name, step, mix) in &summary {
         let fps = |cpi: f64| CLOCK_HZ / (step * cpi);
