@@ -31,8 +31,8 @@ const TOP_FUNCTIONS: usize = 8;
 
 const USAGE: &str = "usage: cargo xtask m4-cycles [--target-cpu CPU]";
 
-/// `cargo xtask m4-cycles [--target-cpu CPU]`: `--target-cpu` builds the images for an LLVM
-/// CPU model (e.g. `cortex-m4`) instead of the target's generic one.
+/// `cargo xtask m4-cycles [--target-cpu CPU]`: `--target-cpu` builds the images for another
+/// LLVM CPU model (e.g. `generic`) than the one `tests/firmware/.cargo/config.toml` names.
 pub fn main(args: &[String]) -> ExitCode {
     let cpu = match args {
         [] => None,
@@ -65,7 +65,7 @@ fn run(cpu: Option<&str>) -> Result<()> {
     println!("  tracker data: {}", prepared.summary);
     // Its own target folder (one per CPU model): the profiled images must not replace the
     // ones `cross` measures.
-    let target_dir = firmware_dir.join(format!("target/profile-{}", cpu.unwrap_or("generic")));
+    let target_dir = firmware_dir.join(format!("target/profile-{}", cpu.unwrap_or("config")));
     let mut build = firmware_cargo(&firmware_dir, &data_dir);
     build
         .args([
@@ -88,7 +88,7 @@ fn run(cpu: Option<&str>) -> Result<()> {
     run_inherit(&mut build, "building the profiled tracker firmware")?;
     println!(
         "  LLVM CPU model: {}",
-        cpu.unwrap_or("generic (thumbv7em-none-eabihf's default)")
+        cpu.unwrap_or("as tests/firmware/.cargo/config.toml sets it")
     );
     let elf_dir = target_dir.join("thumbv7em-none-eabihf/release");
 

@@ -11,8 +11,8 @@
 //!
 //! - `m4-cycles`: the Cortex-M4F tracker images profiled (a sampled instruction mix) and
 //!   priced with the Cortex-M4 instruction timings: cycles per instruction and frames/s at
-//!   168 MHz with bounds; `--target-cpu cortex-m4` builds for LLVM's Cortex-M4 model (see
-//!   `m4_cycles`, `m4_timing`).
+//!   168 MHz with bounds; `--target-cpu generic` builds for another LLVM CPU model than
+//!   the firmware's `cortex-m4` (see `m4_cycles`, `m4_timing`).
 //!
 //! - `validate`: simulated and tracked MCAP logs through the independent Python reader and the
 //!   Foxglove JSON schemas.

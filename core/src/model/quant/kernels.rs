@@ -41,7 +41,14 @@ pub fn matvec_block<const N: usize, const H: usize>(
 
 /// Lanes of the dot-product kernel: separate partial sums let LLVM keep them in vector
 /// registers (`pmaddwd` even on baseline SSE2); without them it keeps the loop scalar.
+#[cfg(not(target_arch = "arm"))]
 const LANES: usize = 16;
+/// On 32-bit Arm (the Cortex-M4F) there are no vector registers and 13 general ones: 16
+/// partial sums spill to the stack on every other multiply-add (seen in the profile of
+/// `cargo xtask m4-cycles`), 4 stay in registers: 1.11x fewer cycles for the `embedded`
+/// run. Integer sums are exact, so the lane count changes no bit.
+#[cfg(target_arch = "arm")]
+const LANES: usize = 4;
 
 /// `sum_j a[j] * b[j]` in `i32`, as [`LANES`] interleaved partial sums added at the end.
 #[inline(always)]
