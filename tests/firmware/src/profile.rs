@@ -21,7 +21,7 @@ use crate::hex_stream::HexStream;
 use core::ptr;
 use core::sync::atomic::{AtomicU32, Ordering::Relaxed};
 
-/// Histogram bins: one per halfword of `.text`, so 1 MiB of code (4 MiB of RAM for the bins).
+/// Histogram bins: one per halfword of `.text`, so 1 MiB of code (2 MiB of RAM for the bins).
 pub const BINS: usize = 512 * 1024;
 /// Mean ticks between samples (x 40 instructions): about 100,000 instructions.
 pub const BASE_INTERVAL: u32 = 2_500;
