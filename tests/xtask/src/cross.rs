@@ -5,7 +5,7 @@ use crate::cases::CASES;
 use crate::compare::diff;
 use crate::footprint::{self, Footprint, FootprintRow};
 use crate::golden_stream::{self, CaseValues};
-use crate::process::{capture, describe, run_inherit, tail};
+use crate::process::{capture, capture_ok, describe, run_inherit, tail};
 use crate::setup;
 use crate::tracker_check::{self, TRACK_IMAGES, TRACK_RUNS};
 use anyhow::{bail, Context, Result};
@@ -104,12 +104,7 @@ pub fn run() -> Result<()> {
     println!("  tracker data: {}", prepared.summary);
     let mut track_native = Vec::new();
     for run in TRACK_RUNS {
-        let v = if run.image == "track_f32" {
-            tracker_check::native(&*prepared.f32_model, &prepared.tracklet, run.config)?
-        } else {
-            tracker_check::native(&*prepared.int8_model, &prepared.tracklet, run.config)?
-        };
-        track_native.push((run.name, v));
+        track_native.push((run.name, prepared.native_run(run)?));
     }
     for (name, v) in &track_native {
         println!(
@@ -328,15 +323,7 @@ fn wasm_values(root: &Path) -> Result<CaseValues> {
     let module = target_dir.join("wasm32-unknown-unknown/release/sdftrack_wasm.wasm");
     let mut cmd = Command::new("node");
     cmd.arg(root.join("tests/node/golden.mjs")).arg(&module);
-    let out = capture(&mut cmd, RUN_LIMIT)?;
-    if out.code != Some(0) {
-        bail!(
-            "`{}` exited with {:?}:\n{}",
-            describe(&cmd),
-            out.code,
-            tail(&out.stderr, 20)
-        );
-    }
+    let out = capture_ok(&mut cmd, RUN_LIMIT, 20)?;
     golden_stream::parse(&out.stdout, "wasm32")
 }
 

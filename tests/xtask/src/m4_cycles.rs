@@ -17,7 +17,7 @@ use crate::compare::diff;
 use crate::cross::{firmware_cargo, firmware_values, workspace_root, ICOUNT_ARGS};
 use crate::golden_stream::CaseValues;
 use crate::m4_timing::{self, Listing, Mix};
-use crate::process::{capture, describe, run_inherit, tail};
+use crate::process::{capture_ok, describe, run_inherit};
 use crate::setup;
 use crate::tracker_check::{self, CLOCK_HZ, CPI, GOAL_FPS, TRACK_IMAGES, TRACK_RUNS};
 use anyhow::{bail, Context, Result};
@@ -100,11 +100,7 @@ fn run(cpu: Option<&str>) -> Result<()> {
         let listing = disassemble(&elf)?;
         for run in TRACK_RUNS.iter().filter(|r| r.image == *image) {
             let name = run.name;
-            let native = if *image == "track_f32" {
-                tracker_check::native(&*prepared.f32_model, &prepared.tracklet, run.config)?
-            } else {
-                tracker_check::native(&*prepared.int8_model, &prepared.tracklet, run.config)?
-            };
+            let native = prepared.native_run(run)?;
             let case = format!("track_{name}");
             let got = values.get(&case).map(Vec::as_slice).unwrap_or(&[]);
             if let Some(report) = diff(&case, ("native", &native), ("profiled thumbv7em", got)) {
@@ -159,15 +155,7 @@ fn run(cpu: Option<&str>) -> Result<()> {
 fn disassemble(elf: &Path) -> Result<Listing> {
     let mut cmd = Command::new("llvm-objdump");
     cmd.args(["-d", "--no-show-raw-insn", "-C"]).arg(elf);
-    let out = capture(&mut cmd, Duration::from_secs(120))?;
-    if out.code != Some(0) {
-        bail!(
-            "`{}` exited with {:?}:\n{}",
-            describe(&cmd),
-            out.code,
-            tail(&out.stderr, 10)
-        );
-    }
+    let out = capture_ok(&mut cmd, Duration::from_secs(120), 10)?;
     let listing = m4_timing::parse_listing(&out.stdout);
     if listing.insns.is_empty() {
         bail!("`{}` listed no instructions", describe(&cmd));

@@ -27,6 +27,21 @@ pub fn describe(cmd: &Command) -> String {
     s
 }
 
+/// [`capture`], and an error (with the last `stderr_lines` of its stderr) unless `cmd`
+/// exits with status 0.
+pub fn capture_ok(cmd: &mut Command, limit: Duration, stderr_lines: usize) -> Result<Output> {
+    let out = capture(cmd, limit)?;
+    if out.code != Some(0) {
+        anyhow::bail!(
+            "`{}` exited with {:?}:\n{}",
+            describe(cmd),
+            out.code,
+            tail(&out.stderr, stderr_lines)
+        );
+    }
+    Ok(out)
+}
+
 /// Runs `cmd` to completion with captured output; kills it after `limit`.
 pub fn capture(cmd: &mut Command, limit: Duration) -> Result<Output> {
     let line = describe(cmd);

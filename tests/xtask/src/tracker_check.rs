@@ -187,6 +187,17 @@ pub fn native<D: sdftrack::accel::HostDecoder>(
     Ok(out)
 }
 
+impl Prepared {
+    /// [`native`] for `run`, with the model its image holds.
+    pub fn native_run(&self, run: &ImageRun) -> Result<Vec<u32>> {
+        if run.image == "track_f32" {
+            native(&*self.f32_model, &self.tracklet, run.config)
+        } else {
+            native(&*self.int8_model, &self.tracklet, run.config)
+        }
+    }
+}
+
 /// An image's measurements.
 #[derive(Debug, Clone)]
 pub struct Measured {
