@@ -10,6 +10,7 @@
 //! the bytes of a file, so both are checked here first and refused as a corrupted file.
 
 use super::error::LogError;
+use mcap::records::op;
 use std::collections::BTreeMap;
 
 /// One record the reader uses; every other opcode is `Other`.
@@ -109,15 +110,6 @@ impl<'a> Body<'a> {
     }
 }
 
-const OP_SCHEMA: u8 = 0x03;
-const OP_CHANNEL: u8 = 0x04;
-const OP_MESSAGE: u8 = 0x05;
-const OP_METADATA: u8 = 0x0C;
-const OP_MESSAGE_INDEX: u8 = 0x07;
-const OP_CHUNK_INDEX: u8 = 0x08;
-const OP_STATISTICS: u8 = 0x0B;
-const OP_METADATA_INDEX: u8 = 0x0D;
-
 /// One index record of the summary section (or a chunk's message index); every other opcode
 /// is `Other`. Only the fields the streaming reader uses are kept.
 #[derive(Debug, PartialEq, Eq)]
@@ -151,15 +143,15 @@ pub(crate) enum IndexRecord {
 /// Parses one index record body (the bytes after opcode and length).
 pub(crate) fn parse_index(opcode: u8, data: &[u8]) -> Result<IndexRecord, LogError> {
     let what = match opcode {
-        OP_MESSAGE_INDEX => "message index",
-        OP_CHUNK_INDEX => "chunk index",
-        OP_STATISTICS => "statistics",
-        OP_METADATA_INDEX => "metadata index",
+        op::MESSAGE_INDEX => "message index",
+        op::CHUNK_INDEX => "chunk index",
+        op::STATISTICS => "statistics",
+        op::METADATA_INDEX => "metadata index",
         _ => return Ok(IndexRecord::Other),
     };
     let mut r = Body::new(data, what);
     Ok(match opcode {
-        OP_MESSAGE_INDEX => {
+        op::MESSAGE_INDEX => {
             let channel_id = r.u16("channel id")?;
             let n = r.u32("records")? as usize;
             let b = r.take(n, "records")?;
@@ -183,7 +175,7 @@ pub(crate) fn parse_index(opcode: u8, data: &[u8]) -> Result<IndexRecord, LogErr
                 records,
             }
         }
-        OP_CHUNK_INDEX => {
+        op::CHUNK_INDEX => {
             let _start_time = r.u64("message start time")?;
             let _end_time = r.u64("message end time")?;
             let chunk_start_offset = r.u64("chunk start offset")?;
@@ -199,7 +191,7 @@ pub(crate) fn parse_index(opcode: u8, data: &[u8]) -> Result<IndexRecord, LogErr
                 message_index_offsets,
             }
         }
-        OP_STATISTICS => {
+        op::STATISTICS => {
             let _messages = r.u64("message count")?;
             let _schemas = r.u16("schema count")?;
             let channel_count = r.u32("channel count")?;
@@ -228,15 +220,15 @@ pub(crate) fn parse_index(opcode: u8, data: &[u8]) -> Result<IndexRecord, LogErr
 /// Parses one record body (the bytes after opcode and length).
 pub(crate) fn parse(opcode: u8, data: &[u8]) -> Result<Record<'_>, LogError> {
     let what = match opcode {
-        OP_SCHEMA => "schema",
-        OP_CHANNEL => "channel",
-        OP_MESSAGE => "message",
-        OP_METADATA => "metadata",
+        op::SCHEMA => "schema",
+        op::CHANNEL => "channel",
+        op::MESSAGE => "message",
+        op::METADATA => "metadata",
         _ => return Ok(Record::Other),
     };
     let mut r = Body::new(data, what);
     Ok(match opcode {
-        OP_SCHEMA => {
+        op::SCHEMA => {
             let id = r.u16("id")?;
             let name = r.string("name")?;
             r.string("encoding")?;
@@ -244,7 +236,7 @@ pub(crate) fn parse(opcode: u8, data: &[u8]) -> Result<Record<'_>, LogError> {
             r.take(n, "data")?;
             Record::Schema { id, name }
         }
-        OP_CHANNEL => {
+        op::CHANNEL => {
             let id = r.u16("id")?;
             let schema_id = r.u16("schema id")?;
             let topic = r.string("topic")?;
@@ -257,7 +249,7 @@ pub(crate) fn parse(opcode: u8, data: &[u8]) -> Result<Record<'_>, LogError> {
                 message_encoding,
             }
         }
-        OP_MESSAGE => {
+        op::MESSAGE => {
             let channel_id = r.u16("channel id")?;
             let _sequence = r.u32("sequence")?;
             let log_time = r.u64("log time")?;
@@ -334,7 +326,7 @@ mod tests {
     fn a_string_longer_than_its_record_is_refused_before_any_allocation() {
         // A schema record claiming a 0x2E312E30-byte (775 MB) name in 10 bytes.
         let body = [1, 0, 0x30, 0x2E, 0x31, 0x2E, b'a', b'b', b'c', b'd'];
-        let e = parse(OP_SCHEMA, &body).unwrap_err();
+        let e = parse(op::SCHEMA, &body).unwrap_err();
         assert!(
             e.to_string().contains(
                 "schema record: name needs 774975024 bytes at byte 6, but the record has 10"
@@ -350,7 +342,7 @@ mod tests {
         ];
         m[6] = 42;
         m.extend_from_slice(b"xyz");
-        match parse(OP_MESSAGE, &m).unwrap() {
+        match parse(op::MESSAGE, &m).unwrap() {
             Record::Message {
                 channel_id,
                 log_time,
@@ -370,7 +362,7 @@ mod tests {
         }
         meta.extend_from_slice(&(entries.len() as u32).to_le_bytes());
         meta.extend_from_slice(&entries);
-        match parse(OP_METADATA, &meta).unwrap() {
+        match parse(op::METADATA, &meta).unwrap() {
             Record::Metadata { name, metadata } => {
                 assert_eq!(name, "name");
                 assert_eq!(metadata.get("k").map(String::as_str), Some("v"));
@@ -489,7 +481,7 @@ mod tests {
         ci.extend_from_slice(&0u64.to_le_bytes());
         ci.extend_from_slice(&0x7FFF_FFFFu32.to_le_bytes());
         ci.extend_from_slice(&[0u8; 22]);
-        let e = parse_index(OP_CHUNK_INDEX, &ci).unwrap_err();
+        let e = parse_index(op::CHUNK_INDEX, &ci).unwrap_err();
         assert!(
             e.to_string().contains(
                 "chunk index record: compression needs 2147483647 bytes at byte 48, but the record has 70"
@@ -500,7 +492,7 @@ mod tests {
         let mut st = vec![0u8; 42];
         st.extend_from_slice(&1000u32.to_le_bytes());
         st.extend_from_slice(&[0u8; 10]);
-        let e = parse_index(OP_STATISTICS, &st).unwrap_err();
+        let e = parse_index(op::STATISTICS, &st).unwrap_err();
         assert!(
             e.to_string()
                 .contains("statistics record: channel message counts needs 1000 bytes"),
@@ -510,10 +502,10 @@ mod tests {
         let mut mi = vec![1u8, 0];
         mi.extend_from_slice(&8u32.to_le_bytes());
         mi.extend_from_slice(&[0u8; 8]);
-        let e = parse_index(OP_MESSAGE_INDEX, &mi).unwrap_err();
+        let e = parse_index(op::MESSAGE_INDEX, &mi).unwrap_err();
         assert!(e.to_string().contains("not a multiple of 16"), "{e}");
         assert_eq!(
-            parse_index(OP_MESSAGE, &[0xFF; 3]).unwrap(),
+            parse_index(op::MESSAGE, &[0xFF; 3]).unwrap(),
             IndexRecord::Other
         );
     }

@@ -86,68 +86,29 @@ MeshFile mesh_file
 bool mesh_use_embedded_materials
 ";
 
-const HEADER: &str = "\
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-";
-const TIME: &str = "\
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-";
-const DURATION: &str = "\
-MSG: builtin_interfaces/Duration
-int32 sec
-uint32 nanosec
-";
-const POSE: &str = "\
-MSG: geometry_msgs/Pose
-Point position
-Quaternion orientation
-";
-const POINT: &str = "\
-MSG: geometry_msgs/Point
-float64 x
-float64 y
-float64 z
-";
-const QUATERNION: &str = "\
-MSG: geometry_msgs/Quaternion
-float64 x 0
-float64 y 0
-float64 z 0
-float64 w 1
-";
-const VECTOR3: &str = "\
-MSG: geometry_msgs/Vector3
-float64 x
-float64 y
-float64 z
-";
-const COLOR: &str = "\
-MSG: std_msgs/ColorRGBA
-float32 r
-float32 g
-float32 b
-float32 a
-";
-const COMPRESSED_IMAGE: &str = "\
-MSG: sensor_msgs/CompressedImage
-std_msgs/Header header
-string format
-uint8[] data
-";
-const UV: &str = "\
-MSG: visualization_msgs/UVCoordinate
-float32 u
-float32 v
-";
-const MESH_FILE: &str = "\
-MSG: visualization_msgs/MeshFile
-string filename
-uint8[] data
-";
+/// One dependency's definition: its `MSG:` line, then a line per field.
+macro_rules! msg {
+    ($name:literal: $($field:literal),+) => {
+        concat!("MSG: ", $name, "\n", $($field, "\n"),+)
+    };
+}
+const HEADER: &str = msg!("std_msgs/Header": "builtin_interfaces/Time stamp", "string frame_id");
+const TIME: &str = msg!("builtin_interfaces/Time": "int32 sec", "uint32 nanosec");
+const DURATION: &str = msg!("builtin_interfaces/Duration": "int32 sec", "uint32 nanosec");
+const POSE: &str = msg!("geometry_msgs/Pose": "Point position", "Quaternion orientation");
+const POINT: &str = msg!("geometry_msgs/Point": "float64 x", "float64 y", "float64 z");
+const QUATERNION: &str =
+    msg!("geometry_msgs/Quaternion": "float64 x 0", "float64 y 0", "float64 z 0", "float64 w 1");
+const VECTOR3: &str = msg!("geometry_msgs/Vector3": "float64 x", "float64 y", "float64 z");
+const COLOR: &str = msg!("std_msgs/ColorRGBA": "float32 r", "float32 g", "float32 b", "float32 a");
+const COMPRESSED_IMAGE: &str =
+    msg!("sensor_msgs/CompressedImage": "std_msgs/Header header", "string format", "uint8[] data");
+const TRANSFORM_STAMPED: &str = msg!("geometry_msgs/TransformStamped":
+    "std_msgs/Header header", "string child_frame_id", "Transform transform");
+const TRANSFORM: &str =
+    msg!("geometry_msgs/Transform": "Vector3 translation", "Quaternion rotation");
+const UV: &str = msg!("visualization_msgs/UVCoordinate": "float32 u", "float32 v");
+const MESH_FILE: &str = msg!("visualization_msgs/MeshFile": "string filename", "uint8[] data");
 
 fn concatenated(main: &str, deps: &[&str]) -> String {
     let mut s = main.to_string();
@@ -181,10 +142,10 @@ pub fn tf_message_schema() -> String {
     concatenated(
         "geometry_msgs/TransformStamped[] transforms\n",
         &[
-            "MSG: geometry_msgs/TransformStamped\nstd_msgs/Header header\nstring child_frame_id\nTransform transform\n",
+            TRANSFORM_STAMPED,
             HEADER,
             TIME,
-            "MSG: geometry_msgs/Transform\nVector3 translation\nQuaternion rotation\n",
+            TRANSFORM,
             VECTOR3,
             QUATERNION,
         ],

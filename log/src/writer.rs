@@ -38,6 +38,32 @@ pub const POINT_CLOUD_NAME: &str = "foxglove.PointCloud";
 /// Schema name of Foxglove scene updates.
 pub const SCENE_UPDATE_NAME: &str = "foxglove.SceneUpdate";
 
+/// The Foxglove JSON schemas the writer writes messages in.
+#[derive(Debug, Clone, Copy)]
+enum Foxglove {
+    PointCloud,
+    SceneUpdate,
+    FrameTransform,
+}
+
+impl Foxglove {
+    fn name(self) -> &'static str {
+        match self {
+            Foxglove::PointCloud => POINT_CLOUD_NAME,
+            Foxglove::SceneUpdate => SCENE_UPDATE_NAME,
+            Foxglove::FrameTransform => FRAME_TRANSFORM_NAME,
+        }
+    }
+
+    fn text(self) -> &'static str {
+        match self {
+            Foxglove::PointCloud => POINT_CLOUD_SCHEMA,
+            Foxglove::SceneUpdate => SCENE_UPDATE_SCHEMA,
+            Foxglove::FrameTransform => FRAME_TRANSFORM_SCHEMA,
+        }
+    }
+}
+
 /// Topic of the input scans in a tracklet file.
 pub const TOPIC_POINTS: &str = "/lidar/points";
 /// Topic of the ground-truth boxes in a tracklet file.
@@ -540,9 +566,8 @@ impl LogWriter {
     fn json_message(
         &mut self,
         topic: &str,
-        schema_name: &str,
-        schema: &str,
         time_ns: u64,
+        schema: Foxglove,
         value: &Value,
     ) -> Result<(), LogError> {
         let data = serde_json::to_vec(value).map_err(|e| {
@@ -554,9 +579,9 @@ impl LogWriter {
         })?;
         self.raw_message(
             topic,
-            schema_name,
+            schema.name(),
             "jsonschema",
-            schema.as_bytes(),
+            schema.text().as_bytes(),
             "json",
             time_ns,
             &data,
@@ -572,10 +597,31 @@ impl LogWriter {
         points: &[[f32; 3]],
     ) -> Result<(), LogError> {
         let v = point_cloud_json(time_ns, frame_id, points);
-        self.json_message(topic, POINT_CLOUD_NAME, POINT_CLOUD_SCHEMA, time_ns, &v)
+        self.json_message(topic, time_ns, Foxglove::PointCloud, &v)
     }
 
-    /// Writes a `foxglove.SceneUpdate` with one cube entity per box (id = track id).
+    /// Writes a CDR `sensor_msgs/msg/PointCloud2` (e.g. from [`encode_pointcloud2`]) on a
+    /// channel with the `ros2msg` schema, as ROS 2 recordings carry them.
+    ///
+    /// [`encode_pointcloud2`]: super::encode_pointcloud2
+    pub fn pointcloud2(&mut self, topic: &str, time_ns: u64, cdr: &[u8]) -> Result<(), LogError> {
+        self.cdr_message(topic, POINT_CLOUD2_NAME, POINT_CLOUD2_SCHEMA, time_ns, cdr)
+    }
+
+    /// Writes a [`BoxUpdate`] as a `foxglove.SceneUpdate`.
+    pub fn box_update(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        frame_id: &str,
+        update: &BoxUpdate<'_>,
+    ) -> Result<(), LogError> {
+        let v = box_update_json(time_ns, frame_id, update);
+        self.json_message(topic, time_ns, Foxglove::SceneUpdate, &v)
+    }
+
+    /// Writes a `foxglove.SceneUpdate` with one cube entity per box (id = track id), all in
+    /// `color`: the [`BoxUpdate`] of `boxes` with no metadata and no deletions.
     pub fn boxes(
         &mut self,
         topic: &str,
@@ -601,7 +647,7 @@ impl LogWriter {
         color: [f32; 4],
     ) -> Result<(), LogError> {
         let v = triangle_mesh_json(time_ns, frame_id, entity_id, &pose, triangles, color);
-        self.json_message(topic, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, time_ns, &v)
+        self.json_message(topic, time_ns, Foxglove::SceneUpdate, &v)
     }
 
     /// Writes a `foxglove.SceneUpdate` with one indexed `TriangleListPrimitive` (see
@@ -644,41 +690,11 @@ impl LogWriter {
             color,
             frame_locked,
         );
-        self.json_message(topic, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, time_ns, &v)
+        self.json_message(topic, time_ns, Foxglove::SceneUpdate, &v)
     }
 
-    /// Writes a [`BoxUpdate`] as a `foxglove.SceneUpdate`.
-    pub fn box_update(
-        &mut self,
-        topic: &str,
-        time_ns: u64,
-        frame_id: &str,
-        update: &BoxUpdate<'_>,
-    ) -> Result<(), LogError> {
-        let v = box_update_json(time_ns, frame_id, update);
-        self.json_message(topic, SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, time_ns, &v)
-    }
-
-    /// Writes a `foxglove.FrameTransform`: `child`'s origin and yaw in `parent`.
-    pub fn frame_transform(
-        &mut self,
-        topic: &str,
-        time_ns: u64,
-        parent: &str,
-        child: &str,
-        pose: &Pose,
-    ) -> Result<(), LogError> {
-        let v = frame_transform_json(time_ns, parent, child, pose);
-        self.json_message(
-            topic,
-            FRAME_TRANSFORM_NAME,
-            FRAME_TRANSFORM_SCHEMA,
-            time_ns,
-            &v,
-        )
-    }
-
-    /// Writes a CDR `visualization_msgs/msg/MarkerArray` in `distro`'s layout.
+    /// Writes a CDR `visualization_msgs/msg/MarkerArray` in `distro`'s layout, under the schema
+    /// text of the same distro (Humble's marker has no texture, UV or mesh-file fields).
     pub fn marker_array(
         &mut self,
         topic: &str,
@@ -691,7 +707,22 @@ impl LogWriter {
         self.cdr_message(topic, MARKER_ARRAY_NAME, &schema, time_ns, &data)
     }
 
-    /// Writes a CDR `tf2_msgs/msg/TFMessage`.
+    /// Writes a `foxglove.FrameTransform`: `child`'s origin and yaw in `parent`.
+    pub fn frame_transform(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        parent: &str,
+        child: &str,
+        pose: &Pose,
+    ) -> Result<(), LogError> {
+        let v = frame_transform_json(time_ns, parent, child, pose);
+        self.json_message(topic, time_ns, Foxglove::FrameTransform, &v)
+    }
+
+    /// Writes a CDR `tf2_msgs/msg/TFMessage`: one `geometry_msgs/TransformStamped` per
+    /// transform, each stamped `time_ns` with its parent as the header's frame and yaw only in
+    /// its rotation.
     pub fn tf_message(
         &mut self,
         topic: &str,
@@ -700,14 +731,6 @@ impl LogWriter {
     ) -> Result<(), LogError> {
         let data = encode_tf_message(time_ns, transforms);
         self.cdr_message(topic, TF_MESSAGE_NAME, &tf_message_schema(), time_ns, &data)
-    }
-
-    /// Writes a CDR `sensor_msgs/msg/PointCloud2` (e.g. from [`encode_pointcloud2`]) on a
-    /// channel with the `ros2msg` schema, as ROS 2 recordings carry them.
-    ///
-    /// [`encode_pointcloud2`]: super::encode_pointcloud2
-    pub fn pointcloud2(&mut self, topic: &str, time_ns: u64, cdr: &[u8]) -> Result<(), LogError> {
-        self.cdr_message(topic, POINT_CLOUD2_NAME, POINT_CLOUD2_SCHEMA, time_ns, cdr)
     }
 
     /// Writes a CDR message on a channel whose schema is the `ros2msg` text `schema`.

@@ -10,14 +10,10 @@ use crate::model::SdfDecoder;
 /// The tracker of a preset. Its size is the larger of the two (488,080 bytes with the
 /// paper's sets): keep it in a `Box`.
 #[allow(clippy::large_enum_variant)]
-pub enum Engine<
-    'm,
+pub enum Engine<'m, D, const L: usize, const P: usize, const N: usize, const S: usize>
+where
     D: SdfDecoder<L>,
-    const L: usize,
-    const P: usize,
-    const N: usize,
-    const S: usize,
-> {
+{
     /// sdftrack's tracker.
     Own(Tracker<'m, D, L, P, N, S>),
     /// The paper's loop.

@@ -164,14 +164,10 @@ impl<const L: usize> ObjectState<L> {
 
 /// The tracker of one object: decoder `D` with latent `L`, `P` points per frame, a history of
 /// `N` voxels in `S = 2 N` slots.
-pub struct Tracker<
-    'm,
+pub struct Tracker<'m, D, const L: usize, const P: usize, const N: usize, const S: usize>
+where
     D: SdfDecoder<L>,
-    const L: usize,
-    const P: usize,
-    const N: usize,
-    const S: usize,
-> {
+{
     model: &'m D,
     cfg: TrackerConfig,
     state: ObjectState<L>,

@@ -408,14 +408,14 @@ impl<'m, D: SdfDecoder<L>, const L: usize> PaperTracker<'m, D, L> {
     /// (`use_shape_loss`, `use_chamfer`, `use_regulariser`, `adapt_frames`, `init_code`,
     /// `motion_model`); every number is the public code's.
     pub fn new(model: &'m D, cfg: TrackerConfig) -> Self {
-        let code = model.mean_code();
+        let code0 = model.mean_code();
         Self {
+            state: ObjectState::new(code0),
+            code0,
+            prepared: model.prepare(&code0),
             model,
             cfg,
-            state: ObjectState::new(code),
             frame_index: 0,
-            code0: code,
-            prepared: model.prepare(&code),
             rng: SplitMix64::new(SEED),
             motion_sum: [0.0; 4],
             motion_last: [0.0; 4],

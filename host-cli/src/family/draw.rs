@@ -25,3 +25,19 @@ pub(crate) fn pick_weighted<T: Copy>(
     }
     all[0]
 }
+
+/// Shape `index` of the stream `seed`: its generator seeded with `mix(seed, index)`, its kind
+/// (a class, a body type) picked from `kinds` by `weight`, then `build` from the kind and the
+/// same generator.
+pub(crate) fn generate<K: Copy, V>(
+    seed: u64,
+    index: u32,
+    mix: fn(u64, u32) -> u64,
+    kinds: &[K],
+    weight: fn(K) -> f32,
+    build: fn(K, u64, u32, &mut SplitMix64) -> V,
+) -> V {
+    let mut rng = SplitMix64::new(mix(seed, index));
+    let kind = pick_weighted(&mut rng, kinds, weight);
+    build(kind, seed, index, &mut rng)
+}

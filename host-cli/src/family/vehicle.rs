@@ -24,7 +24,7 @@
 
 use super::chassis::{Chassis, GeneratedVehicle, Wheels};
 use super::class::{ClassSpec, VehicleClass};
-use super::draw::{draw, pick_weighted};
+use super::draw::{draw, generate};
 use super::primitives::{
     extrude, inset_convex, polygon, rounded_box, rounded_cylinder_y, smooth_min,
 };
@@ -137,9 +137,14 @@ fn shape_seed(seed: u64, index: u32) -> u64 {
 impl Vehicle {
     /// Shape `index` of the stream `seed` (deterministic: same arguments, same vehicle).
     pub fn generate(seed: u64, index: u32) -> Vehicle {
-        let mut rng = SplitMix64::new(shape_seed(seed, index));
-        let class = pick_weighted(&mut rng, &VehicleClass::ALL, VehicleClass::weight);
-        Self::build(class, seed, index, &mut rng)
+        generate(
+            seed,
+            index,
+            shape_seed,
+            &VehicleClass::ALL,
+            VehicleClass::weight,
+            Self::build,
+        )
     }
 
     /// Training shape `i` (stream [`TRAIN_SEED`]).
@@ -154,9 +159,7 @@ impl Vehicle {
 
     fn build(class: VehicleClass, seed: u64, index: u32, rng: &mut SplitMix64) -> Vehicle {
         let s: ClassSpec = class.spec();
-        let l = draw(rng, s.length);
-        let w = draw(rng, s.width);
-        let h = draw(rng, s.height);
+        let [l, w, h] = [s.length, s.width, s.height].map(|r| draw(rng, r));
         let (hl, hw) = (0.5 * l, 0.5 * w);
 
         // Roof box first: it takes its height off the cabin.

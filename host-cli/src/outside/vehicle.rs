@@ -2,7 +2,7 @@
 
 use super::body::{BodySpec, BodyType, Rear};
 use super::geom::{aabb, cylinder_y, smooth_max, Polygon};
-use crate::family::draw::{draw, pick_weighted};
+use crate::family::draw::{draw, generate};
 use crate::family::sampling::surface_points;
 use crate::family::{Chassis, GeneratedVehicle, Wheels};
 use sdftrack_core::rng::SplitMix64;
@@ -93,23 +93,26 @@ fn bulge(
 }
 
 impl ExtrudedVehicle {
-    /// Shape `index` of the stream `seed` (deterministic: same arguments, same vehicle).
-    pub fn generate(seed: u64, index: u32) -> Self {
-        let mut rng = SplitMix64::new(shape_seed(seed, index));
-        let body = pick_weighted(&mut rng, &BodyType::ALL, BodyType::weight);
-        Self::build(body, seed, index, &mut rng)
-    }
-
     /// Outside shape `i` (stream [`OUTSIDE_SEED`]).
     pub fn outside(i: u32) -> Self {
         Self::generate(OUTSIDE_SEED, i)
     }
 
+    /// Shape `index` of the stream `seed` (deterministic: same arguments, same vehicle).
+    pub fn generate(seed: u64, index: u32) -> Self {
+        generate(
+            seed,
+            index,
+            shape_seed,
+            &BodyType::ALL,
+            BodyType::weight,
+            Self::build,
+        )
+    }
+
     fn build(body: BodyType, seed: u64, index: u32, rng: &mut SplitMix64) -> Self {
         let s: BodySpec = body.spec();
-        let l = draw(rng, s.length);
-        let w = draw(rng, s.width);
-        let h = draw(rng, s.height);
+        let [l, w, h] = [s.length, s.width, s.height].map(|r| draw(rng, r));
         let (hl, hw) = (0.5 * l, 0.5 * w);
         let wheel_r = draw(rng, s.wheel_radius);
         let c = draw(rng, s.clearance);

@@ -10,69 +10,107 @@ pub const GLYPH_H: u32 = 7;
 /// Horizontal advance per character (glyph plus one column of spacing).
 pub const ADVANCE: u32 = GLYPH_W + 1;
 
-/// The seven rows of `c`, top first; bit 4 of each row is the leftmost pixel.
-pub fn glyph(c: char) -> [u8; 7] {
-    match c.to_ascii_uppercase() {
-        '0' => [0x0E, 0x11, 0x13, 0x15, 0x19, 0x11, 0x0E],
-        '1' => [0x04, 0x0C, 0x04, 0x04, 0x04, 0x04, 0x0E],
-        '2' => [0x0E, 0x11, 0x01, 0x02, 0x04, 0x08, 0x1F],
-        '3' => [0x1F, 0x02, 0x04, 0x02, 0x01, 0x11, 0x0E],
-        '4' => [0x02, 0x06, 0x0A, 0x12, 0x1F, 0x02, 0x02],
-        '5' => [0x1F, 0x10, 0x1E, 0x01, 0x01, 0x11, 0x0E],
-        '6' => [0x06, 0x08, 0x10, 0x1E, 0x11, 0x11, 0x0E],
-        '7' => [0x1F, 0x01, 0x02, 0x04, 0x08, 0x08, 0x08],
-        '8' => [0x0E, 0x11, 0x11, 0x0E, 0x11, 0x11, 0x0E],
-        '9' => [0x0E, 0x11, 0x11, 0x0F, 0x01, 0x02, 0x0C],
-        'A' => [0x0E, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11],
-        'B' => [0x1E, 0x11, 0x11, 0x1E, 0x11, 0x11, 0x1E],
-        'C' => [0x0E, 0x11, 0x10, 0x10, 0x10, 0x11, 0x0E],
-        'D' => [0x1C, 0x12, 0x11, 0x11, 0x11, 0x12, 0x1C],
-        'E' => [0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x1F],
-        'F' => [0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x10],
-        'G' => [0x0E, 0x11, 0x10, 0x17, 0x11, 0x11, 0x0F],
-        'H' => [0x11, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11],
-        'I' => [0x0E, 0x04, 0x04, 0x04, 0x04, 0x04, 0x0E],
-        'J' => [0x07, 0x02, 0x02, 0x02, 0x02, 0x12, 0x0C],
-        'K' => [0x11, 0x12, 0x14, 0x18, 0x14, 0x12, 0x11],
-        'L' => [0x10, 0x10, 0x10, 0x10, 0x10, 0x10, 0x1F],
-        'M' => [0x11, 0x1B, 0x15, 0x15, 0x11, 0x11, 0x11],
-        'N' => [0x11, 0x11, 0x19, 0x15, 0x13, 0x11, 0x11],
-        'O' => [0x0E, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E],
-        'P' => [0x1E, 0x11, 0x11, 0x1E, 0x10, 0x10, 0x10],
-        'Q' => [0x0E, 0x11, 0x11, 0x11, 0x15, 0x12, 0x0D],
-        'R' => [0x1E, 0x11, 0x11, 0x1E, 0x14, 0x12, 0x11],
-        'S' => [0x0F, 0x10, 0x10, 0x0E, 0x01, 0x01, 0x1E],
-        'T' => [0x1F, 0x04, 0x04, 0x04, 0x04, 0x04, 0x04],
-        'U' => [0x11, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E],
-        'V' => [0x11, 0x11, 0x11, 0x11, 0x11, 0x0A, 0x04],
-        'W' => [0x11, 0x11, 0x11, 0x15, 0x15, 0x15, 0x0A],
-        'X' => [0x11, 0x11, 0x0A, 0x04, 0x0A, 0x11, 0x11],
-        'Y' => [0x11, 0x11, 0x0A, 0x04, 0x04, 0x04, 0x04],
-        'Z' => [0x1F, 0x01, 0x02, 0x04, 0x08, 0x10, 0x1F],
-        ' ' => [0; 7],
-        '.' => [0, 0, 0, 0, 0, 0x0C, 0x0C],
-        ',' => [0, 0, 0, 0, 0x0C, 0x04, 0x08],
-        '-' => [0, 0, 0, 0x1F, 0, 0, 0],
-        '+' => [0, 0x04, 0x04, 0x1F, 0x04, 0x04, 0],
-        ':' => [0, 0x0C, 0x0C, 0, 0x0C, 0x0C, 0],
-        '(' => [0x02, 0x04, 0x08, 0x08, 0x08, 0x04, 0x02],
-        ')' => [0x08, 0x04, 0x02, 0x02, 0x02, 0x04, 0x08],
-        '[' => [0x0E, 0x08, 0x08, 0x08, 0x08, 0x08, 0x0E],
-        ']' => [0x0E, 0x02, 0x02, 0x02, 0x02, 0x02, 0x0E],
-        '/' => [0x01, 0x01, 0x02, 0x04, 0x08, 0x10, 0x10],
-        '%' => [0x18, 0x19, 0x02, 0x04, 0x08, 0x13, 0x03],
-        '=' => [0, 0, 0x1F, 0, 0x1F, 0, 0],
-        '_' => [0, 0, 0, 0, 0, 0, 0x1F],
-        '<' => [0x02, 0x04, 0x08, 0x10, 0x08, 0x04, 0x02],
-        '>' => [0x08, 0x04, 0x02, 0x01, 0x02, 0x04, 0x08],
-        '*' => [0, 0x04, 0x15, 0x0E, 0x15, 0x04, 0],
-        '\'' => [0x04, 0x04, 0x08, 0, 0, 0, 0],
-        '!' => [0x04, 0x04, 0x04, 0x04, 0x04, 0, 0x04],
-        '^' => [0x04, 0x0A, 0x11, 0, 0, 0, 0],
-        '|' => [0x04; 7],
-        '#' => [0x0A, 0x0A, 0x1F, 0x0A, 0x1F, 0x0A, 0x0A],
-        _ => [0x0E, 0x11, 0x01, 0x02, 0x04, 0, 0x04],
+/// The font's bitmaps (`font.txt`): a line with the character (`space` for the blank), then
+/// seven rows of five pixels, top first, `#` set and `.` clear; lines starting `# ` are
+/// comments, and blank lines part glyphs. It is parsed at compile time: a malformed
+/// file fails the build.
+const FONT: &[u8] = include_bytes!("font.txt");
+/// How many glyphs `font.txt` holds.
+const GLYPHS: usize = parse(FONT, None).0;
+/// The glyphs, in the file's order, each with its seven rows (bit 4 the leftmost pixel).
+const TABLE: [(u8, [u8; 7]); GLYPHS] = table();
+
+/// Walks the font: the number of glyphs, and glyph `want`'s character and rows if asked.
+const fn parse(f: &[u8], want: Option<usize>) -> (usize, u8, [u8; 7]) {
+    let mut at = 0;
+    let mut n = 0;
+    let mut found = (0, [0; 7]);
+    while at < f.len() {
+        let end = line_end(f, at);
+        let len = end - at;
+        if len == 0 || len >= 2 && f[at] == b'#' && f[at + 1] == b' ' {
+            // A blank line, or a comment (no glyph line holds a space).
+            at = end + 1;
+            continue;
+        }
+        let c = if len == 5 && is_word(f, at, b"space") {
+            b' '
+        } else if len == 1 {
+            f[at]
+        } else {
+            panic!("font.txt: a glyph must start with its character on a line of its own");
+        };
+        at = end + 1;
+        let mut rows = [0u8; 7];
+        let mut r = 0;
+        while r < 7 {
+            let end = line_end(f, at);
+            assert!(end - at == 5, "font.txt: a glyph row is five pixels");
+            let mut i = 0;
+            while i < 5 {
+                rows[r] = rows[r] << 1
+                    | match f[at + i] {
+                        b'#' => 1,
+                        b'.' => 0,
+                        _ => panic!("font.txt: a pixel is `#` or `.`"),
+                    };
+                i += 1;
+            }
+            at = end + 1;
+            r += 1;
+        }
+        if let Some(w) = want {
+            if w == n {
+                found = (c, rows);
+            }
+        }
+        n += 1;
     }
+    (n, found.0, found.1)
+}
+
+/// The end of the line starting at `at` (the index of its newline, or the file's length).
+const fn line_end(f: &[u8], mut at: usize) -> usize {
+    while at < f.len() && f[at] != b'\n' {
+        at += 1;
+    }
+    at
+}
+
+/// Whether `f` holds `word` at `at`.
+const fn is_word(f: &[u8], at: usize, word: &[u8]) -> bool {
+    let mut i = 0;
+    while i < word.len() {
+        if at + i >= f.len() || f[at + i] != word[i] {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+
+const fn table() -> [(u8, [u8; 7]); GLYPHS] {
+    let mut t = [(0, [0; 7]); GLYPHS];
+    let mut i = 0;
+    while i < GLYPHS {
+        let (_, c, rows) = parse(FONT, Some(i));
+        t[i] = (c, rows);
+        i += 1;
+    }
+    t
+}
+
+/// The seven rows of `c`, top first; bit 4 of each row is the leftmost pixel. Lower-case
+/// letters are their capitals; a character the font lacks is drawn as `?`.
+pub fn glyph(c: char) -> [u8; 7] {
+    let c = c.to_ascii_uppercase();
+    let find = |c: char| {
+        TABLE
+            .iter()
+            .find(|(g, _)| char::from(*g) == c)
+            .map(|(_, r)| *r)
+    };
+    find(c).or_else(|| find('?')).unwrap_or([0; 7])
 }
 
 /// Width in pixels of `s` drawn at `scale` (no trailing spacing).
@@ -106,6 +144,13 @@ mod tests {
         }
         assert_eq!(glyph('a'), glyph('A'));
         assert_eq!(glyph(' '), [0; 7]);
+        assert_eq!(
+            glyph('~'),
+            glyph('?'),
+            "a missing character is drawn as `?`"
+        );
+        assert_eq!(glyph('0'), [0x0E, 0x11, 0x13, 0x15, 0x19, 0x11, 0x0E]);
+        assert_eq!(GLYPHS, 59);
         assert_eq!(text_width("AB", 2), 22);
         assert_eq!(text_width("", 1), 0);
     }
