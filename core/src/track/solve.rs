@@ -451,8 +451,8 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
     }
 
     fn code_prior(&self, z: &[f32; L]) -> f32 {
-        if self.cfg.use_regulariser && self.cfg.guarded_adaptation && L > 0 {
-            let anchor = self.anchor_weight();
+        if self.anchored_prior() {
+            let anchor = self.cfg.code_reg_anchor;
             let mut sum = 0.0f32;
             for (&v, &v0) in z.iter().zip(self.first_code.iter()) {
                 sum += self.cfg.code_reg_abs * smooth_l1(v, CODE_L1_DELTA).0;
@@ -501,9 +501,9 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             }
             start += m;
         }
-        if self.cfg.use_regulariser && self.cfg.guarded_adaptation && L > 0 {
+        if self.anchored_prior() {
             // IRLS of the smooth absolute values: each component its own weighted residual.
-            let anchor = self.anchor_weight();
+            let anchor = self.cfg.code_reg_anchor;
             let inv_l = 1.0 / L as f32;
             for k in 0..L {
                 let v = self.state.code.get(k).copied().unwrap_or(0.0);
@@ -536,13 +536,12 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         levenberg_marquardt(&mut fit, loss, damping, lm_iters);
     }
 
-    /// The anchor term's weight: none before the first frame's code exists.
-    fn anchor_weight(&self) -> f32 {
-        if self.frame_index == 0 {
-            0.0
-        } else {
-            self.cfg.code_reg_anchor
-        }
+    /// Whether the code prior is the guarded adaptation's (anchored to the first frame's
+    /// code) rather than `code_reg mean(z^2)`. The first frame's fit (Eq. 3) always takes the
+    /// latter: there is no anchor yet, and the guarded prior's `mean|z|` alone would hold the
+    /// first code near zero, the mean shape, however many points say otherwise.
+    fn anchored_prior(&self) -> bool {
+        self.cfg.use_regulariser && self.cfg.guarded_adaptation && self.frame_index > 0 && L > 0
     }
 
     /// Eq. 3: the first frame's code from the scan's points in the given box.

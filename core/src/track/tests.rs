@@ -298,7 +298,7 @@ fn poses_match_their_checked_in_hash() {
 }
 
 /// CRC-32 of the poses of [`poses_match_their_checked_in_hash`].
-const POSES_CRC: u32 = 0x1982_cba2;
+const POSES_CRC: u32 = 0x434713fc;
 
 /// The sizes the module docs give, exactly (a 64-bit host: the borrowed model is one
 /// pointer; on a 32-bit target each tracker is a few bytes smaller).
@@ -570,4 +570,24 @@ fn the_embedded_preset_adapts_every_fourth_frame_and_tracks() {
             "frame {t}: {dxy} m, {dz} m, {dyaw} rad"
         );
     }
+}
+
+#[test]
+fn the_first_code_fits_the_first_frame_without_the_anchored_prior() {
+    // Frame 0's fit (Eq. 3) takes the plain `code_reg mean(z^2)` prior even with the guarded
+    // adaptation on: the guarded prior's `mean|z|` would hold the code near zero (the mean
+    // shape) and leave a box the size of the mean shape on a larger car.
+    let truth = [0.04, -0.03, 0.03];
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut rng = SplitMix64::new(21);
+    let obj = surface_points(truth, 600, &mut rng);
+    let cfg = TrackerConfig::fast();
+    assert!(cfg.guarded_adaptation);
+    let mut tr = T::new(&dec, cfg);
+    tr.init(&first_box(), &scan(true_pose(0), &obj));
+    // Six LM steps from zero go most of the way (the guarded prior held it near zero).
+    let code = tr.state().code;
+    let norm = |v: [f32; 3]| libm::sqrtf(v.iter().map(|x| x * x).sum());
+    let err = norm(core::array::from_fn(|i| code[i] - truth[i]));
+    assert!(err < 0.5 * norm(truth), "code {code:?}, shape {truth:?}");
 }
