@@ -808,6 +808,7 @@ fn frame_of(
         Some("FewPoints") => Health::FewPoints,
         Some("NoPoints") => Health::NoPoints,
         Some("Lost") | Some("NonFinite") => Health::Lost,
+        Some("Unexplained") => Health::Unexplained,
         other => return Err(format!("health {other:?} is not one the tracker reports")),
     };
     Ok(TrackedFrame {

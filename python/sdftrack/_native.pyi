@@ -72,7 +72,7 @@ class FrameResult:
         """Whether the shape code was updated in this frame."""
     @property
     def health(self) -> str:
-        """"Ok", "FewPoints", "NoPoints", "Lost", or "NonFinite"."""
+        """"Ok", "FewPoints", "NoPoints", "Lost", "Unexplained", or "NonFinite"."""
     @property
     def code(self) -> npt.NDArray[np.float32]:
         """The shape code after this frame (64 float32)."""

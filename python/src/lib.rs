@@ -382,7 +382,7 @@ pymethods_with_getters! {
         shape_updated: bool,
     }
     {
-        /// "Ok", "FewPoints", "NoPoints", "Lost", or "NonFinite" (a result with non-finite values).
+        /// "Ok", "FewPoints", "NoPoints", "Lost", "Unexplained", or "NonFinite" (a result with non-finite values).
         #[getter]
         fn health(&self) -> String {
             if self.tracked.non_finite().is_empty() {

@@ -282,6 +282,7 @@ impl Session {
             Health::FewPoints => 1.0,
             Health::NoPoints => 2.0,
             Health::Lost => 3.0,
+            Health::Unexplained => 4.0,
         };
         f[SHAPE_UPDATED] = if r.shape_updated { 1.0 } else { 0.0 };
         f[ITERATIONS] = f32::from(r.iterations);

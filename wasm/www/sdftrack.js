@@ -14,7 +14,7 @@ export const PRESETS = Object.freeze({ fast: 0, paper: 1, embedded: 2 });
 /** Decoder codes of sdftrack_configure. */
 export const PRECISIONS = Object.freeze({ f32: 0, int8: 1 });
 /** Health codes of a frame record. */
-export const HEALTH = Object.freeze(['ok', 'few points', 'no points', 'lost']);
+export const HEALTH = Object.freeze(['ok', 'few points', 'no points', 'lost', 'unexplained']);
 
 const utf8 = new TextDecoder();
 

@@ -45,8 +45,9 @@ pub struct TrackerConfig {
     /// The ground footprint reaches this far (m) beyond the crop on each side, so road around
     /// the car outnumbers the car's own cells.
     pub ground_margin: f32,
-    /// Recovery: frames without a pose solve coast on translation only (no z velocity, no
-    /// yaw rate), the motion model counts measured motions only, the crop widens with every
+    /// Recovery: frames without a pose solve coast on translation only, along the box's
+    /// heading (no sideways slide, no z velocity, no yaw rate), the motion model counts
+    /// measured motions only, the crop widens with every
     /// starved frame (up to [`Self::recovery_max_scale`]) and z follows the scan's ground.
     /// Off: the motion model extrapolates all four components forever.
     pub recovery: bool,

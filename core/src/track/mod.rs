@@ -96,6 +96,10 @@ pub enum Health {
     NoPoints,
     /// No usable points for several frames: the target has probably left the view.
     Lost,
+    /// Points in the crop, but on a frame that could not confirm the track (the first after
+    /// coasting, or fewer than `guard_min_points`) no pose explained them (SDF loss above
+    /// `multi_start_loss`): the predicted pose was kept.
+    Unexplained,
 }
 
 /// What [`Tracker::step`] reports for a frame.
@@ -392,7 +396,8 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             shape_updated: false,
             health: self.health_for(n),
         };
-        let solved = n >= usize::from(cfg.min_points);
+        let mut solved = n >= usize::from(cfg.min_points);
+        let mut unexplained = false;
         let adapt_allowed = self.frame_index <= cfg.adapt_frames
             && cfg.adapt_frames > 0
             && self
@@ -406,7 +411,6 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         // The residuals left by the solve, with the pose they belong to (skips a forward pass).
         let mut residuals_at: Option<(Pose, f32)> = None;
         let new_pose = if solved {
-            self.starved = 0;
             let start = if cfg.centroid_init {
                 self.centroid_aligned(predicted)
             } else {
@@ -415,8 +419,26 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             let (pose, iters, chamfer, sdf) = self.solve_pose(start, predicted, detection);
             result.iterations = iters;
             result.chamfer_loss = chamfer;
-            residuals_at = sdf.map(|l| (pose, l));
+            let sdf = match sdf {
+                Some(l) => l,
+                None => self.update_residuals(&ObjectTransform::new(pose, self.state.scale)),
+            };
+            residuals_at = Some((pose, sdf));
+            let weak = coasting || n < usize::from(cfg.guard_min_points);
+            if cfg.recovery && weak && sdf > cfg.multi_start_loss {
+                // Few points, or the first points after the target was lost, and no start
+                // explains them: another object, or a sliver of the target the solve slid
+                // along. The frame coasts rather than teach the motion model a wrong pose.
+                solved = false;
+                unexplained = true;
+            }
             pose
+        } else {
+            predicted
+        };
+        let new_pose = if solved {
+            self.starved = 0;
+            new_pose
         } else {
             self.starved = self.starved.saturating_add(1);
             predicted
@@ -425,7 +447,10 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         self.state.pose = new_pose;
         result.pose = new_pose;
         result.bbox = self.state.bbox();
-        result.health = self.health_for(n);
+        result.health = match self.health_for(n) {
+            Health::Ok if unexplained => Health::Unexplained,
+            h => h,
+        };
         if solved {
             let tf = ObjectTransform::new(self.state.pose, self.state.scale);
             result.sdf_loss = match residuals_at {
@@ -507,8 +532,21 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
     /// The previous pose moved by the motion model's translation only (z from the ground when
     /// the scan shows it): where a target without usable points is assumed to be.
     fn coasted(&self) -> Pose {
+        self.on_ground(self.state.pose.offset(self.coast_step()))
+    }
+
+    /// One coasted frame's step: the motion model's translation along the box's heading axis
+    /// only. A vehicle does not slide sideways; the sideways part of a motion measured while
+    /// the target was going out of view (fewer points each frame, the solve sliding along what
+    /// is left) would otherwise be extrapolated for as long as it stays hidden.
+    fn coast_step(&self) -> [f32; 4] {
         let d = self.motion();
-        self.on_ground(self.state.pose.offset([d[0], d[1], 0.0, 0.0]))
+        let (s, c) = (
+            libm::sinf(self.state.pose.yaw),
+            libm::cosf(self.state.pose.yaw),
+        );
+        let along = d[0] * c + d[1] * s;
+        [along * c, along * s, 0.0, 0.0]
     }
 
     /// `pose` with z set so the box bottom rests on the scan's ground (unchanged without one).
@@ -585,16 +623,16 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
     }
 
     /// The public code's motion model: previous pose plus the mean of 0.5 * average motion
-    /// and 0.5 * last motion. While coasting (recovery on) only the translation is applied.
+    /// and 0.5 * last motion. While coasting (recovery on) only the translation along the
+    /// heading is applied.
     fn predict(&self) -> Pose {
         if !self.cfg.motion_model || self.frame_index <= 1 {
             return self.state.pose;
         }
-        let d = self.motion();
         if self.cfg.recovery && self.starved > 0 {
-            return self.state.pose.offset([d[0], d[1], 0.0, 0.0]);
+            return self.state.pose.offset(self.coast_step());
         }
-        self.state.pose.offset(d)
+        self.state.pose.offset(self.motion())
     }
 
     /// The motion model's step: 0.5 * mean motion + 0.5 * last motion, over the measured

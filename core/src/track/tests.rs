@@ -476,6 +476,98 @@ fn an_occluded_target_coasts_and_is_reacquired() {
 }
 
 #[test]
+fn a_wall_beside_a_hidden_target_does_not_capture_it() {
+    // Frames 6-15 hide the target; a wall stands 2.2 m beside its lane from frame 4 on (8 m
+    // long, 2.5 m high: a fence or a building front), inside the crop that widens while the
+    // track coasts. No pose of a car explains a wall: the track keeps coasting beside it and
+    // takes the target back when it reappears.
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut rng = SplitMix64::new(16);
+    let obj = surface_points([0.0; 3], 500, &mut rng);
+    let wall_y = road_pose(0, 1.0).y + 2.2;
+    let wall: Vec<[f32; 3]> = (0..600)
+        .map(|_| {
+            let x = road_pose(11, 1.0).x + rng.uniform(-4.0, 4.0);
+            let g = road(x, wall_y, f32::INFINITY);
+            [x, wall_y, g + rng.uniform(0.0, 2.5)]
+        })
+        .collect();
+    let mut tr = T::new(&dec, TrackerConfig::fast());
+    let first = BoundingBox::new(road_pose(0, 1.0), 4.4, 2.0, 1.6);
+    let mut frame_points = |t: usize, visible: bool| {
+        let truth = road_pose(t, 1.0);
+        let mut pts = if visible {
+            scan(truth, &obj)
+        } else {
+            Vec::new()
+        };
+        if t >= 4 {
+            pts.extend(wall.iter().copied());
+        }
+        pts.extend(road_points(truth, f32::INFINITY, 1500, &mut rng));
+        pts
+    };
+    let p0 = frame_points(0, true);
+    tr.init(&first, &p0);
+    let mut unexplained = 0;
+    for t in 1..=25 {
+        let visible = !(6..=15).contains(&t);
+        let truth = road_pose(t, 1.0);
+        let r = tr.step(&frame_points(t, visible), None);
+        let (dxy, dz, dyaw) = pose_error(r.pose, truth);
+        unexplained += usize::from(r.health == Health::Unexplained);
+        if !visible {
+            assert!(
+                dxy < 0.5 && dz < 0.05 && dyaw < 0.02,
+                "frame {t}: {dxy} m, dz {dz} m, {dyaw} rad (pulled onto the wall?)"
+            );
+        }
+        if t >= 17 {
+            assert!(
+                dxy < 0.1 && dz < 0.05 && dyaw < 0.02,
+                "frame {t}: {dxy} m, dz {dz} m, {dyaw} rad"
+            );
+        }
+        if t >= 23 {
+            // The wall is behind the crop again: the points are the target's alone.
+            assert_eq!(r.health, Health::Ok, "frame {t}");
+        }
+    }
+    // While the wall was in the widened crop the solves were pulled onto it and turned down,
+    // and the frames say so.
+    assert!(unexplained > 0, "no frame reported its points unexplained");
+}
+
+#[test]
+fn a_coasting_track_moves_along_its_heading() {
+    // The last measured motions slid sideways (the solve following what was left of a target
+    // going out of view): coasting keeps the motion along the heading and drops the slide.
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut tr = T::new(&dec, TrackerConfig::fast());
+    tr.state.pose = Pose::new(10.0, 5.0, -0.9, 0.5);
+    tr.frame_index = 20;
+    tr.measured = 10;
+    // Mean motion 1 m a frame along the heading; the last one has 0.3 m sideways in it.
+    let (c, s) = (libm::cosf(0.5), libm::sinf(0.5));
+    tr.motion_sum = [10.0 * c, 10.0 * s, 0.0, 0.0];
+    tr.last_motion = [c - 0.3 * s, s + 0.3 * c, 0.05, 0.1];
+    tr.starved = 0;
+    let tracking = tr.predict();
+    let lateral = |p: Pose| -(p.x - 10.0) * s + (p.y - 5.0) * c;
+    assert!((lateral(tracking) - 0.15).abs() < 1e-5, "{tracking:?}");
+    tr.starved = 1;
+    let coasting = tr.predict();
+    let along = (coasting.x - 10.0) * c + (coasting.y - 5.0) * s;
+    assert!(lateral(coasting).abs() < 1e-5, "{coasting:?}");
+    assert!((along - 1.0).abs() < 1e-5, "{coasting:?}");
+    assert_eq!(
+        (coasting.z, coasting.yaw),
+        (-0.9, 0.5),
+        "no z velocity, no yaw rate"
+    );
+}
+
+#[test]
 fn a_target_moving_two_metres_a_frame_from_frame_zero() {
     // No velocity is known at frame 1: the registration must find the 2 m jump.
     let dec = BoxDecoder { mean: [0.0; 3] };

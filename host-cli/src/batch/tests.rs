@@ -133,6 +133,17 @@ fn a_result_file_reads_back_to_the_same_bits() {
         model_scale: 0.88 / 4.1,
         seconds: 0.5,
     };
+    // Every health the tracker reports reads back as itself.
+    let healths = [
+        Health::Unexplained,
+        Health::Ok,
+        Health::Lost,
+        Health::NoPoints,
+    ];
+    let mut run = run;
+    for (f, h) in run.frames.iter_mut().zip(healths) {
+        f.result.health = h;
+    }
     let entry = Entry::new(7, 9, "a.mcap", "car", Path::new("d")).unwrap();
     let settings = Settings::default();
     let v = result_json(
