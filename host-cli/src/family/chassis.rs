@@ -4,6 +4,7 @@
 //! them from its own cylinder primitive).
 
 use super::primitives::central_gradient;
+use sdftrack_core::rng::SplitMix64;
 
 /// The tight box, body heights and wheels of a generated vehicle, in metres. Its object frame
 /// has the origin at the centre of the tight box, +x forward and z up; the tyres touch the
@@ -102,10 +103,69 @@ pub struct Wheels {
     pub(crate) arch_y: (f32, f32),
 }
 
+/// The ranges a vehicle family draws its wheels from (each `(low, high)` uniform), beside the
+/// geometry its body fixes.
+pub(crate) struct WheelRanges {
+    /// Tyre width for a body `width_reference` wide (m); scaled by the body's width.
+    pub width: (f32, f32),
+    /// The body width (m) at which `width` holds.
+    pub width_reference: f32,
+    /// How far the tyre's outer face sits inside the body side (m).
+    pub inset: (f32, f32),
+    /// Clearance between the tyre's inner face and the arch's inner end (m).
+    pub arch_inner_gap: f32,
+    /// How far the arch cut reaches past the body side (m).
+    pub arch_outer_reach: f32,
+    /// Hub recess radius as a fraction of the tyre radius.
+    pub hub_radius: (f32, f32),
+    /// Hub recess depth (m).
+    pub hub_depth: (f32, f32),
+    /// The body's own blend radius (m): drawn here, between the hub and the tyre's rim, since
+    /// the order of the draws is part of every generated shape (and every suite's bits).
+    pub body_blend: (f32, f32),
+    /// Rounding of the tyre's rims (m).
+    pub tyre_edge: (f32, f32),
+}
+
 impl Wheels {
     /// The arches' span across `|y|` (centre, half-width) from its inner and outer ends.
     pub(crate) fn arch_span(inner: f32, outer: f32) -> (f32, f32) {
         (0.5 * (inner + outer), 0.5 * (outer - inner))
+    }
+
+    /// Draws the wheels of a body `width` wide (half-width `hw`) with tyres of `radius` on
+    /// `axles`, arches `arch_gap` larger than the tyre; returns them with the body blend drawn
+    /// among them (see [`WheelRanges::body_blend`]).
+    pub(crate) fn draw(
+        rng: &mut SplitMix64,
+        ranges: &WheelRanges,
+        radius: f32,
+        arch_gap: f32,
+        axles: [f32; 2],
+        (width, hw): (f32, f32),
+    ) -> (Self, f32) {
+        let uniform = |rng: &mut SplitMix64, (lo, hi): (f32, f32)| rng.uniform(lo, hi);
+        let tyre_width = uniform(rng, ranges.width) * (width / ranges.width_reference);
+        let inset = uniform(rng, ranges.inset);
+        let tyre_y = hw - inset - 0.5 * tyre_width;
+        let arch_inner = tyre_y - 0.5 * tyre_width - ranges.arch_inner_gap;
+        let arch_outer = hw + ranges.arch_outer_reach;
+        let hub = (
+            radius * uniform(rng, ranges.hub_radius),
+            uniform(rng, ranges.hub_depth),
+        );
+        let body_blend = uniform(rng, ranges.body_blend);
+        let wheels = Wheels {
+            radius,
+            width: tyre_width,
+            axles,
+            tyre_y,
+            tyre_edge: uniform(rng, ranges.tyre_edge),
+            hub,
+            arch_radius: radius + arch_gap,
+            arch_y: Wheels::arch_span(arch_inner, arch_outer),
+        };
+        (wheels, body_blend)
     }
 
     /// The field `d` (at the ground-frame point `g`, mirrored to `|y|`) with the arches carved

@@ -17,6 +17,7 @@ pub(crate) mod primitives;
 pub(crate) mod sampling;
 mod vehicle;
 
+pub(crate) use chassis::WheelRanges;
 pub use chassis::{Chassis, GeneratedVehicle, Wheels};
 pub use class::VehicleClass;
 pub use vehicle::{Vehicle, HELDOUT_SEED, TRAIN_SEED};

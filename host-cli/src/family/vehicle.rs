@@ -22,7 +22,7 @@
 //! So the field is a close lower bound of the distance: safe for sphere tracing and exact on
 //! the zero set, which is what the sampling and the LiDAR need.
 
-use super::chassis::{Chassis, GeneratedVehicle, Wheels};
+use super::chassis::{Chassis, GeneratedVehicle, WheelRanges, Wheels};
 use super::class::{ClassSpec, VehicleClass};
 use super::draw::{draw, generate};
 use super::primitives::{
@@ -34,6 +34,20 @@ use sdftrack_core::rng::SplitMix64;
 pub const TRAIN_SEED: u64 = 0x5D0F_7A11_0000_0001;
 /// The seed of the held-out shapes' stream (the simulator's targets come from here only).
 pub const HELDOUT_SEED: u64 = 0x5D0F_7A11_0000_0002;
+
+/// The family's wheels (every class alike), with the cabin's blend into the body drawn among
+/// them.
+const WHEELS: WheelRanges = WheelRanges {
+    width: (0.19, 0.28),
+    width_reference: 1.9,
+    inset: (0.0, 0.03),
+    arch_inner_gap: 0.05,
+    arch_outer_reach: 0.3,
+    hub_radius: (0.55, 0.7),
+    hub_depth: (0.015, 0.04),
+    body_blend: (0.04, 0.08),
+    tyre_edge: (0.03, 0.06),
+};
 
 /// A rounded prism: a convex x-z profile (already inset by `radius`) extruded over `|y| <= half_y`.
 #[derive(Debug, Clone, PartialEq)]
@@ -273,23 +287,7 @@ impl Vehicle {
         let oh_f = (draw(rng, s.overhang) * l).max(wheel_r + arch_gap + 0.15);
         let oh_r = (1.1 * draw(rng, s.overhang) * l).max(wheel_r + arch_gap + 0.15);
         let axles = [hl - oh_f, -hl + oh_r];
-        let wheel_width = rng.uniform(0.19, 0.28) * (w / 1.9);
-        let inset = rng.uniform(0.0, 0.03);
-        let wheel_y = hw - inset - 0.5 * wheel_width;
-        let arch_inner = wheel_y - 0.5 * wheel_width - 0.05;
-        let arch_outer = hw + 0.3;
-        let hub = (wheel_r * rng.uniform(0.55, 0.7), rng.uniform(0.015, 0.04));
-        let cabin_blend = rng.uniform(0.04, 0.08);
-        let wheels = Wheels {
-            radius: wheel_r,
-            width: wheel_width,
-            axles,
-            tyre_y: wheel_y,
-            tyre_edge: rng.uniform(0.03, 0.06),
-            hub,
-            arch_radius: wheel_r + arch_gap,
-            arch_y: Wheels::arch_span(arch_inner, arch_outer),
-        };
+        let (wheels, cabin_blend) = Wheels::draw(rng, &WHEELS, wheel_r, arch_gap, axles, (w, hw));
 
         Vehicle {
             class,

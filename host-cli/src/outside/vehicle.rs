@@ -4,7 +4,7 @@ use super::body::{BodySpec, BodyType, Rear};
 use super::geom::{aabb, cylinder_y, smooth_max, Polygon};
 use crate::family::draw::{draw, generate};
 use crate::family::sampling::surface_points;
-use crate::family::{Chassis, GeneratedVehicle, Wheels};
+use crate::family::{Chassis, GeneratedVehicle, WheelRanges, Wheels};
 use sdftrack_core::rng::SplitMix64;
 
 /// The seed of the outside vehicles' stream (never used in training).
@@ -12,6 +12,20 @@ pub const OUTSIDE_SEED: u64 = 0x0075_1DE0_CA25_0001;
 
 /// Straight pieces per fillet arc.
 const FILLET_SEGMENTS: usize = 4;
+
+/// The outside vehicles' wheels: a little narrower and further in than the family's, arches cut
+/// wider, and the body's edge blend drawn among them.
+const WHEELS: WheelRanges = WheelRanges {
+    width: (0.19, 0.27),
+    width_reference: 1.85,
+    inset: (0.0, 0.04),
+    arch_inner_gap: 0.04,
+    arch_outer_reach: 0.5,
+    hub_radius: (0.60, 0.72),
+    hub_depth: (0.015, 0.035),
+    body_blend: (0.06, 0.12),
+    tyre_edge: (0.03, 0.05),
+};
 /// Newton steps before a surface-sample candidate is given up.
 const NEWTON_STEPS: usize = 10;
 
@@ -277,23 +291,8 @@ impl ExtrudedVehicle {
         });
 
         // --- Wheels and arches. ---
-        let wheel_width = rng.uniform(0.19, 0.27) * (w / 1.85);
-        let inset = rng.uniform(0.0, 0.04);
-        let tyre_y = hw - inset - 0.5 * wheel_width;
-        let arch_in = tyre_y - 0.5 * wheel_width - 0.04;
-        let arch_out = hw + 0.5;
-        let recess = (wheel_r * rng.uniform(0.60, 0.72), rng.uniform(0.015, 0.035));
-        let edge_blend = rng.uniform(0.06, 0.12);
-        let wheels = Wheels {
-            radius: wheel_r,
-            width: wheel_width,
-            axles: [x_front_axle, x_rear_axle],
-            tyre_y,
-            tyre_edge: rng.uniform(0.03, 0.05),
-            hub: recess,
-            arch_radius: wheel_r + gap,
-            arch_y: Wheels::arch_span(arch_in, arch_out),
-        };
+        let axles = [x_front_axle, x_rear_axle];
+        let (wheels, edge_blend) = Wheels::draw(rng, &WHEELS, wheel_r, gap, axles, (w, hw));
 
         ExtrudedVehicle {
             body,
