@@ -396,21 +396,21 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             shape_updated: false,
             health: self.health_for(n),
         };
-        let mut solved = n >= usize::from(cfg.min_points);
-        let mut unexplained = false;
+        let attempted = n >= usize::from(cfg.min_points);
         let adapt_allowed = self.frame_index <= cfg.adapt_frames
             && cfg.adapt_frames > 0
             && self
                 .frame_index
                 .checked_rem(u32::from(cfg.adapt_every))
                 .is_none_or(|r| r == 0);
-        if solved && adapt_allowed && cfg.code_before_pose && self.adaptation_trusted(n, None) {
+        if attempted && adapt_allowed && cfg.code_before_pose && self.adaptation_trusted(n, None) {
             self.adapt_code();
             result.shape_updated = true;
         }
-        // The residuals left by the solve, with the pose they belong to (skips a forward pass).
-        let mut residuals_at: Option<(Pose, f32)> = None;
-        let new_pose = if solved {
+        let mut unexplained = false;
+        // The solve the frame takes: its pose and mean SDF loss (`self.residuals` hold that
+        // pose's residuals).
+        let taken = if attempted {
             let start = if cfg.centroid_init {
                 self.centroid_aligned(predicted)
             } else {
@@ -423,25 +423,25 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
                 Some(l) => l,
                 None => self.update_residuals(&ObjectTransform::new(pose, self.state.scale)),
             };
-            residuals_at = Some((pose, sdf));
             let weak = coasting || n < usize::from(cfg.guard_min_points);
-            if cfg.recovery && weak && sdf > cfg.multi_start_loss {
-                // Few points, or the first points after the target was lost, and no start
-                // explains them: another object, or a sliver of the target the solve slid
-                // along. The frame coasts rather than teach the motion model a wrong pose.
-                solved = false;
-                unexplained = true;
-            }
-            pose
+            // Few points, or the first points after the target was lost, and no start explains
+            // them: another object, or a sliver of the target the solve slid along. The frame
+            // coasts rather than teach the motion model a wrong pose.
+            unexplained = cfg.recovery && weak && sdf > cfg.multi_start_loss;
+            (!unexplained).then_some((pose, sdf))
         } else {
-            predicted
+            None
         };
-        let new_pose = if solved {
-            self.starved = 0;
-            new_pose
-        } else {
-            self.starved = self.starved.saturating_add(1);
-            predicted
+        let solved = taken.is_some();
+        let new_pose = match taken {
+            Some((pose, _)) => {
+                self.starved = 0;
+                pose
+            }
+            None => {
+                self.starved = self.starved.saturating_add(1);
+                predicted
+            }
         };
         self.advance_motion(new_pose, solved);
         self.state.pose = new_pose;
@@ -451,12 +451,9 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             Health::Ok if unexplained => Health::Unexplained,
             h => h,
         };
-        if solved {
+        if let Some((_, sdf)) = taken {
             let tf = ObjectTransform::new(self.state.pose, self.state.scale);
-            result.sdf_loss = match residuals_at {
-                Some((p, l)) if p == self.state.pose => l,
-                _ => self.update_residuals(&tf),
-            };
+            result.sdf_loss = sdf;
             let trusted = self.adaptation_trusted(n, Some(result.sdf_loss));
             if trusted || !cfg.guarded_adaptation {
                 self.add_to_history(&tf);

@@ -434,6 +434,28 @@ fn a_parked_car_beside_the_target_does_not_capture_it() {
     }
 }
 
+/// Frames 6-15 of the occlusion tests hide the target.
+const HIDDEN: core::ops::RangeInclusive<usize> = 6..=15;
+
+/// Frame `t` of a target driving 1 m a frame down the road, hidden over [`HIDDEN`]: its points
+/// (when visible), then `clutter`, then the road around it.
+fn occluded_frame(
+    t: usize,
+    obj: &[[f32; 3]],
+    clutter: &[[f32; 3]],
+    rng: &mut SplitMix64,
+) -> Vec<[f32; 3]> {
+    let truth = road_pose(t, 1.0);
+    let mut pts = if HIDDEN.contains(&t) {
+        Vec::new()
+    } else {
+        scan(truth, obj)
+    };
+    pts.extend_from_slice(clutter);
+    pts.extend(road_points(truth, f32::INFINITY, 1500, rng));
+    pts
+}
+
 #[test]
 fn an_occluded_target_coasts_and_is_reacquired() {
     // Frames 6-15 carry only the road (the target is hidden); it comes back at frame 16.
@@ -442,22 +464,11 @@ fn an_occluded_target_coasts_and_is_reacquired() {
     let obj = surface_points([0.0; 3], 500, &mut rng);
     let mut tr = T::new(&dec, TrackerConfig::fast());
     let first = BoundingBox::new(road_pose(0, 1.0), 4.4, 2.0, 1.6);
-    let mut frame_points = |t: usize, visible: bool| {
-        let truth = road_pose(t, 1.0);
-        let mut pts = if visible {
-            scan(truth, &obj)
-        } else {
-            Vec::new()
-        };
-        pts.extend(road_points(truth, f32::INFINITY, 1500, &mut rng));
-        pts
-    };
-    let p0 = frame_points(0, true);
-    tr.init(&first, &p0);
+    tr.init(&first, &occluded_frame(0, &obj, &[], &mut rng));
     for t in 1..=25 {
-        let visible = !(6..=15).contains(&t);
+        let visible = !HIDDEN.contains(&t);
         let truth = road_pose(t, 1.0);
-        let r = tr.step(&frame_points(t, visible), None);
+        let r = tr.step(&occluded_frame(t, &obj, &[], &mut rng), None);
         let (dxy, dz, dyaw) = pose_error(r.pose, truth);
         if visible {
             assert_eq!(r.health, Health::Ok, "frame {t}");
@@ -494,26 +505,13 @@ fn a_wall_beside_a_hidden_target_does_not_capture_it() {
         .collect();
     let mut tr = T::new(&dec, TrackerConfig::fast());
     let first = BoundingBox::new(road_pose(0, 1.0), 4.4, 2.0, 1.6);
-    let mut frame_points = |t: usize, visible: bool| {
-        let truth = road_pose(t, 1.0);
-        let mut pts = if visible {
-            scan(truth, &obj)
-        } else {
-            Vec::new()
-        };
-        if t >= 4 {
-            pts.extend(wall.iter().copied());
-        }
-        pts.extend(road_points(truth, f32::INFINITY, 1500, &mut rng));
-        pts
-    };
-    let p0 = frame_points(0, true);
-    tr.init(&first, &p0);
+    let clutter = |t: usize| if t >= 4 { &wall[..] } else { &[] };
+    tr.init(&first, &occluded_frame(0, &obj, clutter(0), &mut rng));
     let mut unexplained = 0;
     for t in 1..=25 {
-        let visible = !(6..=15).contains(&t);
+        let visible = !HIDDEN.contains(&t);
         let truth = road_pose(t, 1.0);
-        let r = tr.step(&frame_points(t, visible), None);
+        let r = tr.step(&occluded_frame(t, &obj, clutter(t), &mut rng), None);
         let (dxy, dz, dyaw) = pose_error(r.pose, truth);
         unexplained += usize::from(r.health == Health::Unexplained);
         if !visible {
