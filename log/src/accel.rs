@@ -131,7 +131,11 @@ wide_kernels!(
 );
 
 #[cfg(target_arch = "x86_64")]
+mod int8;
+
+#[cfg(target_arch = "x86_64")]
 mod avx2 {
+    use super::int8::Avx2Int;
     use super::*;
     use sdftrack_core::model::quant::DEFAULT_DZ_PATH;
     use sdftrack_core::model::WIDE_TILE;
@@ -155,7 +159,8 @@ mod avx2 {
 
     #[target_feature(enable = "avx2")]
     pub(super) fn q_forward(m: &DefaultQMlp, cb: &QCodeBias<128>, p: &[[f32; 3]], out: &mut [f32]) {
-        m.forward_inline(cb, p, out);
+        // Running here means the CPU has AVX2.
+        m.forward_with(&Avx2Int(Avx2(())), cb, p, out);
     }
 
     #[target_feature(enable = "avx2")]
@@ -167,7 +172,7 @@ mod avx2 {
         dz: Option<&mut [[f32; 64]]>,
         scratch: &mut QScratch<128>,
     ) {
-        m.backward_inline(cb, p, out, dz, scratch, DEFAULT_DZ_PATH);
+        m.backward_with(&Avx2Int(Avx2(())), cb, p, out, dz, scratch, DEFAULT_DZ_PATH);
     }
 }
 

@@ -6,8 +6,13 @@ use super::model_arg::load_model;
 /// Tracks the mini suite with every preset on one thread and prints a table with the CPU.
 pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     let (model, _) = load_model(a.model.path())?;
+    // The int8 rows run the shipped int8 model, or the given model quantised as `eval` does.
+    let qmodel = match a.model.path() {
+        None => sdftrack::model_io::load_default_qmodel(),
+        Some(_) => super::quantize_cmd::quantize_model(&model)?,
+    };
     eprintln!("simulating the mini suite and tracking it on one thread...");
-    let rows = sdftrack::bench::measure(&model, a.frames);
+    let rows = sdftrack::bench::measure(&model, &qmodel, a.frames);
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {
@@ -29,6 +34,9 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             r.fps()
         );
     }
-    println!("\none core of: {cpu}; tracking loop only (decoding excluded)");
+    println!(
+        "\none core of: {cpu}; tracking loop only (decoding excluded); the fastest of {} passes",
+        sdftrack::bench::PASSES
+    );
     Ok(())
 }

@@ -2,7 +2,7 @@
 
 use super::*;
 use crate::model_io::{load_default, load_default_qmodel};
-use sdftrack_core::model::DefaultMlp;
+use sdftrack_core::model::{DefaultMlp, BLOCK};
 use sdftrack_core::rng::SplitMix64;
 
 /// Points inside, on and far outside the model's unit box, plus exact zeros and huge values.
@@ -126,4 +126,72 @@ fn int8_avx2_kernels_give_the_baseline_bits() {
     let wide = run_all(&Wide::at(&*q, Level::Avx2), &cs, &pts);
     let differ = base.iter().zip(&wide).filter(|(a, b)| a != b).count();
     assert_eq!(differ, 0, "{differ} of {} values differ", base.len());
+}
+
+/// One product's operands: weights, bias, forward inputs, backward gradients.
+#[cfg(target_arch = "x86_64")]
+struct IntCase<const N: usize, const H: usize> {
+    w: Box<[[i8; H]; N]>,
+    bias: [i32; H],
+    x: [[i16; N]; BLOCK],
+    g: [[i16; H]; BLOCK],
+}
+
+/// Random int8 weights and int16 inputs, the extremes (+-127, +-32767) among them.
+#[cfg(target_arch = "x86_64")]
+fn int_case<const N: usize, const H: usize>(seed: u64) -> IntCase<N, H> {
+    let mut rng = SplitMix64::new(seed);
+    let mut w = Box::new([[0i8; H]; N]);
+    for v in w.iter_mut().flatten() {
+        *v = match rng.next_u64() % 8 {
+            0 => 127,
+            1 => -127,
+            _ => (rng.next_u64() % 255) as i8,
+        };
+    }
+    let mut act = || match rng.next_u64() % 8 {
+        0 => 32767,
+        1 => -32767,
+        2 => 0,
+        _ => (rng.next_u64() % 65535) as i16 / 2,
+    };
+    let x = core::array::from_fn(|_| core::array::from_fn(|_| act()));
+    let g = core::array::from_fn(|_| core::array::from_fn(|_| act()));
+    let bias = core::array::from_fn(|_| act() as i32 * 1000);
+    IntCase { w, bias, x, g }
+}
+
+/// Both AVX2 products against the portable ones, for every block length, odd and even fan-ins
+/// and both shapes the decoder uses (3 x 128 point weights, 128 x 128 hidden layers, 64 x 128
+/// code weights).
+#[cfg(target_arch = "x86_64")]
+fn int_kernels_agree<const N: usize, const H: usize>(seed: u64) {
+    use sdftrack_core::model::quant::{IntKernels, Portable};
+    let fast = super::int8::Avx2Int(Avx2(()));
+    let IntCase { w, bias, x, g } = int_case::<N, H>(seed);
+    for n in 1..=BLOCK {
+        let (mut a, mut b) = ([[7i32; H]; BLOCK], [[7i32; H]; BLOCK]);
+        Portable.matvec_block(&w, &bias, &x, n, &mut a);
+        fast.matvec_block(&w, &bias, &x, n, &mut b);
+        assert_eq!(a, b, "matvec {N} x {H}, n = {n}");
+        let (mut a, mut b) = ([[7i32; N]; BLOCK], [[7i32; N]; BLOCK]);
+        Portable.dot_block(&w, &g, n, &mut a);
+        fast.dot_block(&w, &g, n, &mut b);
+        assert_eq!(a, b, "dot {N} x {H}, n = {n}");
+    }
+}
+
+#[test]
+#[cfg(target_arch = "x86_64")]
+fn int8_avx2_products_equal_the_portable_ones() {
+    if !avx2_or_skip("int8_avx2_products_equal_the_portable_ones") {
+        return;
+    }
+    for seed in 0..4 {
+        int_kernels_agree::<3, 128>(seed);
+        int_kernels_agree::<128, 128>(seed);
+        int_kernels_agree::<64, 128>(seed);
+        int_kernels_agree::<5, 16>(seed);
+        int_kernels_agree::<4, 12>(seed);
+    }
 }

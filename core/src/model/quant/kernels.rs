@@ -10,6 +10,60 @@
 use super::fixed::{requant_clamp, Requant};
 use crate::model::BLOCK;
 
+/// The two integer products the int8 decoder spends its time in, as a shell may replace them
+/// (the host's AVX2 multiply-add kernels, `sdftrack_log::accel`). Integer sums are exact, so
+/// any implementation that adds the same products gives the same bits; each must equal
+/// [`Portable`] for every block length `n <= BLOCK`, the tests of the shell check that.
+pub trait IntKernels {
+    /// `acc[p][j] = bias[j] + sum_i x[p][i] * w[i][j]` for the first `n` points (the forward
+    /// layers, [`matvec_block`]).
+    fn matvec_block<const N: usize, const H: usize>(
+        &self,
+        w: &[[i8; H]; N],
+        bias: &[i32; H],
+        x: &[[i16; N]; BLOCK],
+        n: usize,
+        acc: &mut [[i32; H]; BLOCK],
+    );
+    /// `out[p][i] = sum_j w[i][j] * g[p][j]` for the first `n` points (the backward pass's
+    /// transposed products, [`dot_block`]).
+    fn dot_block<const N: usize, const H: usize>(
+        &self,
+        w: &[[i8; H]; N],
+        g: &[[i16; H]; BLOCK],
+        n: usize,
+        out: &mut [[i32; N]; BLOCK],
+    );
+}
+
+/// The kernels of this module, portable Rust that the compiler vectorises for its target.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Portable;
+
+impl IntKernels for Portable {
+    #[inline(always)]
+    fn matvec_block<const N: usize, const H: usize>(
+        &self,
+        w: &[[i8; H]; N],
+        bias: &[i32; H],
+        x: &[[i16; N]; BLOCK],
+        n: usize,
+        acc: &mut [[i32; H]; BLOCK],
+    ) {
+        matvec_block(w, bias, x, n, acc);
+    }
+    #[inline(always)]
+    fn dot_block<const N: usize, const H: usize>(
+        &self,
+        w: &[[i8; H]; N],
+        g: &[[i16; H]; BLOCK],
+        n: usize,
+        out: &mut [[i32; N]; BLOCK],
+    ) {
+        dot_block(w, g, n, out);
+    }
+}
+
 /// `acc[p][j] = bias[j] + sum_i x[p][i] * w[i][j]` for the first `n` points of a block.
 ///
 /// `w` is input-major (`w[i][j]`: input `i`, output `j`), so row `i` is read once per block

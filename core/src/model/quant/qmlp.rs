@@ -2,7 +2,7 @@
 //! backward passes.
 
 use super::fixed::Requant;
-use super::kernels::{dot_block, matvec_block, relu_block, requant_block, requant_masked_block};
+use super::kernels::{relu_block, requant_block, requant_masked_block, IntKernels, Portable};
 use crate::model::mlp::for_each_grad_block;
 use crate::model::{SdfDecoder, SdfGrad, BLOCK};
 
@@ -218,8 +218,9 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
     /// The integer forward pass for the first `n <= BLOCK` points of `pts`; with `keep`, the
     /// quantised pre-activations of the four hidden layers are stored for the backward pass.
     #[inline(always)]
-    fn forward_block(
+    fn forward_block<K: IntKernels>(
         &self,
+        k: &K,
         cb: &QCodeBias<H>,
         pts: &[[f32; 3]],
         n: usize,
@@ -233,7 +234,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         let mut acc = [[0i32; H]; BLOCK];
         let mut y = [[0i16; H]; BLOCK];
         let mut x = [[0i16; H]; BLOCK];
-        matvec_block(&self.w1p, &cb.0, &xq, n, &mut acc);
+        k.matvec_block(&self.w1p, &cb.0, &xq, n, &mut acc);
         requant_block(&acc, &self.req1, self.qmax, n, &mut y);
         if let Some(slot) = keep.as_deref_mut().and_then(|k| k.get_mut(0)) {
             *slot = y;
@@ -246,7 +247,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
             .zip(1..)
         {
             relu_block(&y, n, &mut x);
-            matvec_block(w, b, &x, n, &mut acc);
+            k.matvec_block(w, b, &x, n, &mut acc);
             requant_block(&acc, r, self.qmax, n, &mut y);
             if let Some(slot) = keep.as_deref_mut().and_then(|k| k.get_mut(layer)) {
                 *slot = y;
@@ -268,10 +269,22 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
     /// (`#[target_feature]`) to dispatch at run time. The same bits.
     #[inline(always)]
     pub fn forward_inline(&self, cb: &QCodeBias<H>, points: &[[f32; 3]], out: &mut [f32]) {
+        self.forward_with(&Portable, cb, points, out);
+    }
+
+    /// [`QMlp::forward_inline`] on the integer kernels `k` (the same bits for any `k`).
+    #[inline(always)]
+    pub fn forward_with<K: IntKernels>(
+        &self,
+        k: &K,
+        cb: &QCodeBias<H>,
+        points: &[[f32; 3]],
+        out: &mut [f32],
+    ) {
         let mut vals = [0.0f32; BLOCK];
         for (pts, outs) in points.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
             let n = pts.len().min(outs.len());
-            self.forward_block(cb, pts, n, None, &mut vals);
+            self.forward_block(k, cb, pts, n, None, &mut vals);
             outs.iter_mut().zip(vals.iter()).for_each(|(o, &v)| *o = v);
         }
     }
@@ -290,14 +303,30 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         scratch: &mut QScratch<H>,
         path: DzPath,
     ) {
+        self.backward_with(&Portable, cb, points, out, dz, scratch, path);
+    }
+
+    /// [`QMlp::backward_inline`] on the integer kernels `k` (the same bits for any `k`).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward_with<K: IntKernels>(
+        &self,
+        k: &K,
+        cb: &QCodeBias<H>,
+        points: &[[f32; 3]],
+        out: &mut [SdfGrad],
+        dz: Option<&mut [[f32; L]]>,
+        scratch: &mut QScratch<H>,
+        path: DzPath,
+    ) {
         for_each_grad_block(points, out, dz, |pts, outs, dzs| {
             let n = pts.len();
             let mut vals = [0.0f32; BLOCK];
-            self.forward_block(cb, pts, n, Some(&mut scratch.y), &mut vals);
-            self.backward_block(scratch, n);
+            self.forward_block(k, cb, pts, n, Some(&mut scratch.y), &mut vals);
+            self.backward_block(k, scratch, n);
             // scratch.g: layer-1 gradient at sigma_1 / s1p; scratch.acc: at sigma_2.
             let mut dpa = [[0i32; 3]; BLOCK];
-            dot_block(&self.w1p, &scratch.g, n, &mut dpa);
+            k.dot_block(&self.w1p, &scratch.g, n, &mut dpa);
             let s1 = self.grad_scale[0];
             for ((o, &v), d) in outs.iter_mut().zip(vals.iter()).zip(dpa.iter()) {
                 *o = SdfGrad {
@@ -307,7 +336,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
             }
             if let Some(dzs) = dzs {
                 match path {
-                    DzPath::Integer => self.code_grad_int(scratch, n, dzs),
+                    DzPath::Integer => self.code_grad_int(k, scratch, n, dzs),
                     DzPath::Dequantised => self.code_grad_f32(scratch, dzs),
                 }
             }
@@ -316,12 +345,18 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
 
     /// Integer df/dz: the layer-1 gradient requantised for `s1z`, then `W1z` in `i32`.
     #[inline(always)]
-    fn code_grad_int(&self, scratch: &mut QScratch<H>, n: usize, dzs: &mut [[f32; L]]) {
+    fn code_grad_int<K: IntKernels>(
+        &self,
+        k: &K,
+        scratch: &mut QScratch<H>,
+        n: usize,
+        dzs: &mut [[f32; L]],
+    ) {
         let QScratch { y, g2, acc, .. } = scratch;
         let [y1, ..] = &*y;
         requant_masked_block(acc, &self.dz_req, self.qmax, y1, n, g2);
         let mut dza = [[0i32; L]; BLOCK];
-        dot_block(&self.w1z, g2, n, &mut dza);
+        k.dot_block(&self.w1z, g2, n, &mut dza);
         for (d, a) in dzs.iter_mut().zip(dza.iter()) {
             for (dk, &ak) in d.iter_mut().zip(a.iter()) {
                 *dk = ak as f32 * self.dz_scale;
@@ -374,7 +409,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
     /// `scratch.g` (scale `sigma_1 / s1p`) and layer 2's transposed accumulators in
     /// `scratch.acc` (scale `sigma_2`).
     #[inline(always)]
-    fn backward_block(&self, scratch: &mut QScratch<H>, n: usize) {
+    fn backward_block<K: IntKernels>(&self, k: &K, scratch: &mut QScratch<H>, n: usize) {
         let QScratch { y, g, g2, acc } = scratch;
         let [y1, y2, y3, y4] = &*y;
         for (gp, yp) in g.iter_mut().zip(y4.iter()).take(n) {
@@ -385,7 +420,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         let [w2, w3, w4] = &self.w;
         let [r3, r2, r1] = &self.bwd_req;
         for (w, mask, r) in [(w4, y3, r3), (w3, y2, r2), (w2, y1, r1)] {
-            dot_block(w, g, n, acc);
+            k.dot_block(w, g, n, acc);
             requant_masked_block(acc, r, self.qmax, mask, n, g2);
             core::mem::swap(g, g2);
         }
