@@ -9,6 +9,7 @@
 
 use super::Avx2;
 use core::arch::x86_64::*;
+use sdftrack_core::model::quant::fixed::Requant;
 use sdftrack_core::model::quant::{IntKernels, Portable};
 use sdftrack_core::model::BLOCK;
 
@@ -51,6 +52,45 @@ impl IntKernels for Avx2Int {
         #[allow(unsafe_code)]
         unsafe {
             dot(w, g, n, out)
+        }
+    }
+
+    #[inline(always)]
+    fn requant_block<const H: usize>(
+        &self,
+        acc: &[[i32; H]; BLOCK],
+        req: &[Requant; H],
+        qmax: i16,
+        n: usize,
+        y: &mut [[i16; H]; BLOCK],
+    ) {
+        if !H.is_multiple_of(16) {
+            return Portable.requant_block(acc, req, qmax, n, y);
+        }
+        // SAFETY: as in `matvec_block`.
+        #[allow(unsafe_code)]
+        unsafe {
+            requant(acc, req, qmax, None, n, y)
+        }
+    }
+
+    #[inline(always)]
+    fn requant_masked_block<const H: usize>(
+        &self,
+        acc: &[[i32; H]; BLOCK],
+        req: &[Requant; H],
+        qmax: i16,
+        mask: &[[i16; H]; BLOCK],
+        n: usize,
+        y: &mut [[i16; H]; BLOCK],
+    ) {
+        if !H.is_multiple_of(16) {
+            return Portable.requant_masked_block(acc, req, qmax, mask, n, y);
+        }
+        // SAFETY: as in `matvec_block`.
+        #[allow(unsafe_code)]
+        unsafe {
+            requant(acc, req, qmax, Some(mask), n, y)
         }
     }
 }
@@ -131,6 +171,87 @@ unsafe fn dot<const N: usize, const H: usize>(
         _mm256_storeu_si256(s.as_mut_ptr().cast(), sums);
         for (o, &v) in out.iter_mut().zip(s.iter()).take(n) {
             o[i] = v;
+        }
+    }
+}
+
+/// [`Requant::apply`] on eight lanes (`fixed.rs`'s two steps, lane for lane), clamped to
+/// `[-q, q]`.
+///
+/// The doubling high multiply `(x * m + 2^30) >> 31` runs in 64 bits on the even and the
+/// odd lanes apart (`vpmuldq` multiplies lanes 0, 2, 4, 6); the low 32 bits of an arithmetic
+/// and of a logical right shift by 31 are the same, and AVX2 has only the logical one.
+#[target_feature(enable = "avx2")]
+#[allow(unsafe_code)]
+unsafe fn requant8(x: __m256i, mult: __m256i, shift: __m256i, q: __m256i) -> __m256i {
+    let round = _mm256_set1_epi64x(1 << 30);
+    let even = _mm256_add_epi64(_mm256_mul_epi32(x, mult), round);
+    let odd = _mm256_add_epi64(
+        _mm256_mul_epi32(_mm256_srli_epi64(x, 32), _mm256_srli_epi64(mult, 32)),
+        round,
+    );
+    // Even lanes: (even >> 31) in the low halves; odd lanes: (odd << 1) holds odd >> 31 in
+    // its high halves.
+    let high = _mm256_blend_epi32(_mm256_srli_epi64(even, 31), _mm256_slli_epi64(odd, 1), 0xAA);
+    // The one product that does not fit: i32::MIN * i32::MIN gives i32::MAX.
+    let min = _mm256_set1_epi32(i32::MIN);
+    let both_min = _mm256_and_si256(_mm256_cmpeq_epi32(x, min), _mm256_cmpeq_epi32(mult, min));
+    let high = _mm256_blendv_epi8(high, _mm256_set1_epi32(i32::MAX), both_min);
+    // Rounding divide by 2^shift, ties away from zero.
+    let zero = _mm256_setzero_si256();
+    let mask = _mm256_sub_epi32(
+        _mm256_sllv_epi32(_mm256_set1_epi32(1), shift),
+        _mm256_set1_epi32(1),
+    );
+    let remainder = _mm256_and_si256(high, mask);
+    let threshold = _mm256_sub_epi32(_mm256_srai_epi32(mask, 1), _mm256_cmpgt_epi32(zero, high));
+    let r = _mm256_sub_epi32(
+        _mm256_srav_epi32(high, shift),
+        _mm256_cmpgt_epi32(remainder, threshold),
+    );
+    _mm256_min_epi32(_mm256_max_epi32(r, _mm256_sub_epi32(zero, q)), q)
+}
+
+/// [`requant8`] over the first `n` points, sixteen units at a time (two lanes of eight packed
+/// to int16), zeroed where `mask` (the forward pre-activation) is not positive.
+#[target_feature(enable = "avx2")]
+#[allow(unsafe_code)]
+unsafe fn requant<const H: usize>(
+    acc: &[[i32; H]; BLOCK],
+    req: &[Requant; H],
+    qmax: i16,
+    mask: Option<&[[i16; H]; BLOCK]>,
+    n: usize,
+    y: &mut [[i16; H]; BLOCK],
+) {
+    let mut mult = [0i32; H];
+    let mut shift = [0i32; H];
+    for ((m, s), r) in mult.iter_mut().zip(shift.iter_mut()).zip(req.iter()) {
+        *m = r.multiplier;
+        // `rdbpot` takes the exponent mod 32.
+        *s = i32::from(r.shift & 31);
+    }
+    // max/min in `requant_clamp`: a negative qmax clamps every value to -qmax.
+    let q = _mm256_set1_epi32(i32::from(qmax));
+    let zero = _mm256_setzero_si256();
+    for p in 0..n.min(BLOCK) {
+        // SAFETY: `j + 16 <= H`, so every load and store is inside its row.
+        for j in (0..H).step_by(16) {
+            let (a, m, s) = (acc[p].as_ptr(), mult.as_ptr(), shift.as_ptr());
+            let load = |ptr: *const i32, k: usize| _mm256_loadu_si256(ptr.add(j + k).cast());
+            let lo = requant8(load(a, 0), load(m, 0), load(s, 0), q);
+            let hi = requant8(load(a, 8), load(m, 8), load(s, 8), q);
+            // packs interleaves the 128-bit halves; the permute puts units back in order.
+            let packed = _mm256_permute4x64_epi64(_mm256_packs_epi32(lo, hi), 0xD8);
+            let out = match mask {
+                Some(m) => {
+                    let on =
+                        _mm256_cmpgt_epi16(_mm256_loadu_si256(m[p].as_ptr().add(j).cast()), zero);
+                    _mm256_and_si256(packed, on)
+                }
+                None => packed,
+            };
+            _mm256_storeu_si256(y[p].as_mut_ptr().add(j).cast(), out);
         }
     }
 }

@@ -195,3 +195,48 @@ fn int8_avx2_products_equal_the_portable_ones() {
         int_kernels_agree::<4, 12>(seed);
     }
 }
+
+/// The AVX2 requantisation against the portable one: random and extreme accumulators
+/// (`i32::MIN`, `i32::MAX`, 0), multipliers (the saturating `i32::MIN * i32::MIN` among them),
+/// every shift, both activation widths, with and without the ReLU mask.
+#[test]
+#[cfg(target_arch = "x86_64")]
+fn int8_avx2_requantisation_equals_the_portable_one() {
+    use sdftrack_core::model::quant::fixed::Requant;
+    use sdftrack_core::model::quant::{IntKernels, Portable};
+    if !avx2_or_skip("int8_avx2_requantisation_equals_the_portable_one") {
+        return;
+    }
+    let fast = super::int8::Avx2Int(Avx2(()));
+    const H: usize = 128;
+    let mut rng = SplitMix64::new(77);
+    for round in 0..8 {
+        let mut pick = |extremes: [i32; 3]| match rng.next_u64() % 6 {
+            k @ 0..=2 => extremes[k as usize],
+            _ => rng.next_u64() as i32 >> (rng.next_u64() % 24),
+        };
+        let acc: [[i32; H]; BLOCK] =
+            core::array::from_fn(|_| core::array::from_fn(|_| pick([i32::MIN, i32::MAX, 0])));
+        let req: [Requant; H] = core::array::from_fn(|j| Requant {
+            multiplier: match j % 5 {
+                0 => i32::MIN,
+                1 => i32::MAX,
+                _ => (rng.next_u64() as i32).wrapping_abs(),
+            },
+            shift: (j % 32) as u8 + if round % 2 == 0 { 0 } else { 32 },
+        });
+        let mask: [[i16; H]; BLOCK] =
+            core::array::from_fn(|_| core::array::from_fn(|_| (rng.next_u64() % 3) as i16 - 1));
+        for qmax in [i16::MAX, 127] {
+            for n in 1..=BLOCK {
+                let (mut a, mut b) = ([[5i16; H]; BLOCK], [[5i16; H]; BLOCK]);
+                Portable.requant_block(&acc, &req, qmax, n, &mut a);
+                fast.requant_block(&acc, &req, qmax, n, &mut b);
+                assert_eq!(a, b, "requant, qmax {qmax}, n = {n}, round {round}");
+                Portable.requant_masked_block(&acc, &req, qmax, &mask, n, &mut a);
+                fast.requant_masked_block(&acc, &req, qmax, &mask, n, &mut b);
+                assert_eq!(a, b, "masked requant, qmax {qmax}, n = {n}, round {round}");
+            }
+        }
+    }
+}

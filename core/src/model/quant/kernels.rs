@@ -10,7 +10,7 @@
 use super::fixed::{requant_clamp, Requant};
 use crate::model::BLOCK;
 
-/// The two integer products the int8 decoder spends its time in, as a shell may replace them
+/// The integer kernels the int8 decoder spends its time in, as a shell may replace them
 /// (the host's AVX2 multiply-add kernels, `sdftrack_log::accel`). Integer sums are exact, so
 /// any implementation that adds the same products gives the same bits; each must equal
 /// [`Portable`] for every block length `n <= BLOCK`, the tests of the shell check that.
@@ -33,6 +33,26 @@ pub trait IntKernels {
         g: &[[i16; H]; BLOCK],
         n: usize,
         out: &mut [[i32; N]; BLOCK],
+    );
+    /// [`requant_block`]: each accumulator requantised and clamped to `+-qmax`.
+    fn requant_block<const H: usize>(
+        &self,
+        acc: &[[i32; H]; BLOCK],
+        req: &[Requant; H],
+        qmax: i16,
+        n: usize,
+        y: &mut [[i16; H]; BLOCK],
+    );
+    /// [`requant_masked_block`]: the same, zero where the forward pre-activation was not
+    /// positive.
+    fn requant_masked_block<const H: usize>(
+        &self,
+        acc: &[[i32; H]; BLOCK],
+        req: &[Requant; H],
+        qmax: i16,
+        mask: &[[i16; H]; BLOCK],
+        n: usize,
+        y: &mut [[i16; H]; BLOCK],
     );
 }
 
@@ -61,6 +81,29 @@ impl IntKernels for Portable {
         out: &mut [[i32; N]; BLOCK],
     ) {
         dot_block(w, g, n, out);
+    }
+    #[inline(always)]
+    fn requant_block<const H: usize>(
+        &self,
+        acc: &[[i32; H]; BLOCK],
+        req: &[Requant; H],
+        qmax: i16,
+        n: usize,
+        y: &mut [[i16; H]; BLOCK],
+    ) {
+        requant_block(acc, req, qmax, n, y);
+    }
+    #[inline(always)]
+    fn requant_masked_block<const H: usize>(
+        &self,
+        acc: &[[i32; H]; BLOCK],
+        req: &[Requant; H],
+        qmax: i16,
+        mask: &[[i16; H]; BLOCK],
+        n: usize,
+        y: &mut [[i16; H]; BLOCK],
+    ) {
+        requant_masked_block(acc, req, qmax, mask, n, y);
     }
 }
 
