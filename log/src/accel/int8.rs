@@ -93,6 +93,23 @@ impl IntKernels for Avx2Int {
             requant(acc, req, qmax, Some(mask), n, y)
         }
     }
+
+    #[inline(always)]
+    fn dz_product<const L: usize, const H: usize>(
+        &self,
+        w1z: &[[i8; H]; L],
+        h: &[[f32; BLOCK]; H],
+        dz: &mut [[f32; L]],
+    ) {
+        if !H.is_multiple_of(8) || !L.is_multiple_of(8) {
+            return Portable.dz_product(w1z, h, dz);
+        }
+        // SAFETY: as in `matvec_block`.
+        #[allow(unsafe_code)]
+        unsafe {
+            dz_product(w1z, h, dz)
+        }
+    }
 }
 
 /// Eight outputs at a time, for all eight points of the block (eight accumulators), over
@@ -252,6 +269,46 @@ unsafe fn requant<const H: usize>(
                 None => packed,
             };
             _mm256_storeu_si256(y[p].as_mut_ptr().add(j).cast(), out);
+        }
+    }
+}
+
+/// The f32 df/dz product, eight code rows at a time (eight accumulator chains of the eight
+/// points' lanes): for every eight units the rows' int8 weights are converted to f32 with two
+/// vector instructions into a small table, and each is then broadcast from it into one
+/// multiply and one add (never fused), `j` ascending, as the portable product adds.
+#[target_feature(enable = "avx2")]
+#[allow(unsafe_code)]
+unsafe fn dz_product<const L: usize, const H: usize>(
+    w1z: &[[i8; H]; L],
+    h: &[[f32; BLOCK]; H],
+    dz: &mut [[f32; L]],
+) {
+    const ROWS: usize = 8;
+    for k0 in (0..L).step_by(ROWS) {
+        let mut acc = [_mm256_setzero_ps(); ROWS];
+        let mut table = [[0.0f32; 8]; ROWS];
+        for j0 in (0..H).step_by(8) {
+            // SAFETY: `k0 + r < L` and `j0 + 8 <= H`: the loads and stores stay in their rows.
+            for (r, t) in table.iter_mut().enumerate() {
+                let q = _mm_loadl_epi64(w1z[k0 + r].as_ptr().add(j0).cast());
+                _mm256_storeu_ps(t.as_mut_ptr(), _mm256_cvtepi32_ps(_mm256_cvtepi8_epi32(q)));
+            }
+            for t in 0..8 {
+                let hj = _mm256_loadu_ps(h[j0 + t].as_ptr());
+                for (a, row) in acc.iter_mut().zip(table.iter()) {
+                    *a = _mm256_add_ps(*a, _mm256_mul_ps(_mm256_set1_ps(row[t]), hj));
+                }
+            }
+        }
+        let mut out = [[0.0f32; BLOCK]; ROWS];
+        for (o, a) in out.iter_mut().zip(acc.iter()) {
+            _mm256_storeu_ps(o.as_mut_ptr(), *a);
+        }
+        for (p, d) in dz.iter_mut().enumerate().take(BLOCK) {
+            for (r, o) in out.iter().enumerate() {
+                d[k0 + r] = o[p];
+            }
         }
     }
 }

@@ -178,6 +178,15 @@ fn int_kernels_agree<const N: usize, const H: usize>(seed: u64) {
         Portable.dot_block(&w, &g, n, &mut a);
         fast.dot_block(&w, &g, n, &mut b);
         assert_eq!(a, b, "dot {N} x {H}, n = {n}");
+        // The f32 df/dz product on the same weights (N code rows), bit for bit.
+        let mut rng = SplitMix64::new(seed ^ 0xD2);
+        let h: [[f32; BLOCK]; H] =
+            core::array::from_fn(|_| core::array::from_fn(|_| rng.uniform(-3.0, 3.0)));
+        let (mut a, mut b) = (vec![[1.5f32; N]; n], vec![[1.5f32; N]; n]);
+        Portable.dz_product(&w, &h, &mut a);
+        fast.dz_product(&w, &h, &mut b);
+        let bits = |v: &[[f32; N]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a), bits(&b), "dz product {N} x {H}, n = {n}");
     }
 }
 
@@ -192,6 +201,7 @@ fn int8_avx2_products_equal_the_portable_ones() {
         int_kernels_agree::<128, 128>(seed);
         int_kernels_agree::<64, 128>(seed);
         int_kernels_agree::<5, 16>(seed);
+        int_kernels_agree::<16, 8>(seed);
         int_kernels_agree::<4, 12>(seed);
     }
 }

@@ -54,6 +54,15 @@ pub trait IntKernels {
         n: usize,
         y: &mut [[i16; H]; BLOCK],
     );
+    /// [`dz_product_block`]: the f32 product of the dequantised df/dz path. Not an integer
+    /// kernel, but the int8 decoder's: the same bits need the same order, each sum from 0
+    /// over `j` ascending, a multiply and then an add (no FMA).
+    fn dz_product<const L: usize, const H: usize>(
+        &self,
+        w1z: &[[i8; H]; L],
+        h: &[[f32; BLOCK]; H],
+        dz: &mut [[f32; L]],
+    );
 }
 
 /// The kernels of this module, portable Rust that the compiler vectorises for its target.
@@ -104,6 +113,15 @@ impl IntKernels for Portable {
         y: &mut [[i16; H]; BLOCK],
     ) {
         requant_masked_block(acc, req, qmax, mask, n, y);
+    }
+    #[inline(always)]
+    fn dz_product<const L: usize, const H: usize>(
+        &self,
+        w1z: &[[i8; H]; L],
+        h: &[[f32; BLOCK]; H],
+        dz: &mut [[f32; L]],
+    ) {
+        dz_product_block(w1z, h, dz);
     }
 }
 
@@ -227,6 +245,40 @@ pub fn relu_block<const H: usize>(y: &[[i16; H]; BLOCK], n: usize, x: &mut [[i16
     for (xp, yp) in x.iter_mut().zip(y.iter()).take(n) {
         for (xj, &yj) in xp.iter_mut().zip(yp.iter()) {
             *xj = yj.max(0);
+        }
+    }
+}
+
+/// Code rows of the f32 df/dz product computed together (independent accumulator chains).
+const DZ_ROWS: usize = 4;
+
+/// `dz[p][k] = sum_j f32(w1z[k][j]) * h[j][p]` for the first `dz.len()` points: `h` is
+/// unit-major (`h[unit][point]`) so the inner loop runs over the block's points; each sum
+/// starts at 0 and adds `j` ascending.
+#[inline]
+pub fn dz_product_block<const L: usize, const H: usize>(
+    w1z: &[[i8; H]; L],
+    h: &[[f32; BLOCK]; H],
+    dz: &mut [[f32; L]],
+) {
+    // Four code rows at a time: independent accumulator chains, so the adds pipeline.
+    for (c, rows) in w1z.chunks(DZ_ROWS).enumerate() {
+        let k0 = c * DZ_ROWS;
+        let mut acc = [[0.0f32; BLOCK]; DZ_ROWS];
+        for (j, hj) in h.iter().enumerate() {
+            for (a, row) in acc.iter_mut().zip(rows.iter()) {
+                let wf = f32::from(row.get(j).copied().unwrap_or(0));
+                for (av, &hv) in a.iter_mut().zip(hj.iter()) {
+                    *av += wf * hv;
+                }
+            }
+        }
+        for (k, a) in (k0..).zip(acc.iter().take(rows.len())) {
+            for (d, &v) in dz.iter_mut().zip(a.iter()) {
+                if let Some(slot) = d.get_mut(k) {
+                    *slot = v;
+                }
+            }
         }
     }
 }

@@ -24,9 +24,6 @@ pub enum DzPath {
     Dequantised,
 }
 
-/// Code rows of the f32 df/dz product computed together (independent accumulator chains).
-const DZ_ROWS: usize = 4;
-
 /// The df/dz path [`SdfDecoder::eval_grad`] uses (chosen by measurement, see the module docs).
 pub const DEFAULT_DZ_PATH: DzPath = DzPath::Dequantised;
 
@@ -337,7 +334,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
             if let Some(dzs) = dzs {
                 match path {
                     DzPath::Integer => self.code_grad_int(k, scratch, n, dzs),
-                    DzPath::Dequantised => self.code_grad_f32(scratch, dzs),
+                    DzPath::Dequantised => self.code_grad_f32(k, scratch, dzs),
                 }
             }
         });
@@ -367,7 +364,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
     /// f32 df/dz: `h[p][j] = (acc[p][j] * sigma_2) * s1z[j]` where the unit is on, then
     /// `dz[p][k] = sum_j w1z[k][j] * h[p][j]`, `j` ascending, vectorised across the points.
     #[inline(always)]
-    fn code_grad_f32(&self, scratch: &QScratch<H>, dzs: &mut [[f32; L]]) {
+    fn code_grad_f32<K: IntKernels>(&self, k: &K, scratch: &QScratch<H>, dzs: &mut [[f32; L]]) {
         let s2 = self.grad_scale[1];
         let [y1, ..] = &scratch.y;
         // Unit-major so the inner loop runs over the block's points.
@@ -383,26 +380,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
                 }
             }
         }
-        // Four code rows at a time: independent accumulator chains, so the adds pipeline.
-        for (c, rows) in self.w1z.chunks(DZ_ROWS).enumerate() {
-            let k0 = c * DZ_ROWS;
-            let mut acc = [[0.0f32; BLOCK]; DZ_ROWS];
-            for (j, hj) in h.iter().enumerate() {
-                for (a, row) in acc.iter_mut().zip(rows.iter()) {
-                    let wf = f32::from(row.get(j).copied().unwrap_or(0));
-                    for (av, &hv) in a.iter_mut().zip(hj.iter()) {
-                        *av += wf * hv;
-                    }
-                }
-            }
-            for (k, a) in (k0..).zip(acc.iter().take(rows.len())) {
-                for (d, &v) in dzs.iter_mut().zip(a.iter()) {
-                    if let Some(slot) = d.get_mut(k) {
-                        *slot = v;
-                    }
-                }
-            }
-        }
+        k.dz_product(&self.w1z, &h, dzs);
     }
 
     /// Back-propagates from the output to layer 1: leaves the requantised layer-1 gradient in
