@@ -89,6 +89,21 @@ impl<'a, M> Wide<'a, M> {
 macro_rules! wide_kernels {
     ($model:ty, $prepared:ty, $scratch:ty, $forward:ident, $backward:ident) => {
         impl HostDecoder for $model {
+            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+            fn eval_baseline(&self, code: &$prepared, p: &[[f32; 3]], out: &mut [f32]) {
+                wasm_simd::$forward(self, code, p, out)
+            }
+            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+            fn eval_grad_baseline(
+                &self,
+                code: &$prepared,
+                p: &[[f32; 3]],
+                out: &mut [SdfGrad],
+                dz: Option<&mut [[f32; 64]]>,
+                scratch: &mut $scratch,
+            ) {
+                wasm_simd::$backward(self, code, p, out, dz, scratch)
+            }
             fn eval_avx2(&self, _cpu: Avx2, code: &$prepared, p: &[[f32; 3]], out: &mut [f32]) {
                 #[cfg(target_arch = "x86_64")]
                 // SAFETY: an `Avx2` exists only where the CPU reported AVX2 (`Wide::at`).
@@ -132,6 +147,47 @@ wide_kernels!(
 
 #[cfg(target_arch = "x86_64")]
 mod int8;
+#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+mod simd128;
+
+/// The baseline kernels in the browser build with `simd128`: the core's, except the int8
+/// model's products ([`simd128::Simd128Int`]).
+#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+mod wasm_simd {
+    use super::*;
+    use sdftrack_core::model::quant::DEFAULT_DZ_PATH;
+
+    pub(super) fn forward(m: &DefaultMlp, cb: &CodeBias<128>, p: &[[f32; 3]], out: &mut [f32]) {
+        m.eval(cb, p, out);
+    }
+
+    pub(super) fn backward(
+        m: &DefaultMlp,
+        cb: &CodeBias<128>,
+        p: &[[f32; 3]],
+        out: &mut [SdfGrad],
+        dz: Option<&mut [[f32; 64]]>,
+        scratch: &mut Scratch<128>,
+    ) {
+        m.eval_grad(cb, p, out, dz, scratch);
+    }
+
+    pub(super) fn q_forward(m: &DefaultQMlp, cb: &QCodeBias<128>, p: &[[f32; 3]], out: &mut [f32]) {
+        m.forward_with(&super::simd128::Simd128Int, cb, p, out);
+    }
+
+    pub(super) fn q_backward(
+        m: &DefaultQMlp,
+        cb: &QCodeBias<128>,
+        p: &[[f32; 3]],
+        out: &mut [SdfGrad],
+        dz: Option<&mut [[f32; 64]]>,
+        scratch: &mut QScratch<128>,
+    ) {
+        let k = super::simd128::Simd128Int;
+        m.backward_with(&k, cb, p, out, dz, scratch, DEFAULT_DZ_PATH);
+    }
+}
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
@@ -183,6 +239,20 @@ pub struct Avx2(());
 /// A decoder the host can run at its widest level (the f32 and int8 models): its batched
 /// calls compiled for AVX2, and the [`Wide`] wrapper that dispatches to them.
 pub trait HostDecoder: SdfDecoder<64> + Sync {
+    /// [`SdfDecoder::eval`] on the baseline level of the browser build with `simd128` (the
+    /// int8 model's products in wasm SIMD; the same bits).
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    fn eval_baseline(&self, code: &Self::Prepared, points: &[[f32; 3]], out: &mut [f32]);
+    /// [`SdfDecoder::eval_grad`] on the same.
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    fn eval_grad_baseline(
+        &self,
+        code: &Self::Prepared,
+        points: &[[f32; 3]],
+        out: &mut [SdfGrad],
+        dz: Option<&mut [[f32; 64]]>,
+        scratch: &mut Self::Scratch,
+    );
     /// [`SdfDecoder::eval`] with AVX2 enabled.
     fn eval_avx2(&self, cpu: Avx2, code: &Self::Prepared, points: &[[f32; 3]], out: &mut [f32]);
     /// [`SdfDecoder::eval_grad`] with AVX2 enabled.
@@ -224,6 +294,9 @@ impl<M: HostDecoder> SdfDecoder<64> for Wide<'_, M> {
     fn eval(&self, code: &M::Prepared, points: &[[f32; 3]], out: &mut [f32]) {
         match self.avx2 {
             Some(cpu) => self.model.eval_avx2(cpu, code, points, out),
+            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+            None => self.model.eval_baseline(code, points, out),
+            #[cfg(not(all(target_arch = "wasm32", target_feature = "simd128")))]
             None => self.model.eval(code, points, out),
         }
     }
@@ -239,6 +312,11 @@ impl<M: HostDecoder> SdfDecoder<64> for Wide<'_, M> {
             Some(cpu) => self
                 .model
                 .eval_grad_avx2(cpu, code, points, out, dz, scratch),
+            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+            None => self
+                .model
+                .eval_grad_baseline(code, points, out, dz, scratch),
+            #[cfg(not(all(target_arch = "wasm32", target_feature = "simd128")))]
             None => self.model.eval_grad(code, points, out, dz, scratch),
         }
     }

@@ -4,6 +4,7 @@
 use sdftrack_core::crc32::crc32;
 use sdftrack_core::model::quant::{SeededCalibration, FORMAT_INT8};
 use sdftrack_core::model::{BlobHeader, DefaultMlp, DefaultQMlp, FORMAT_F32};
+use sdftrack_log::accel::{HostDecoder, Wide};
 use std::sync::OnceLock;
 
 /// The default model (`core/models/default.sdfm`), embedded once, by the log crate.
@@ -59,8 +60,12 @@ impl Precision {
 pub struct Models {
     /// The f32 decoder, when the blob was f32.
     pub f32: Option<Box<DefaultMlp>>,
-    /// The int8 decoder.
-    pub int8: Box<DefaultQMlp>,
+    /// The int8 decoder (leaked: a model lives as long as the page, and the tracker borrows it
+    /// through `int8_kernels`).
+    pub int8: &'static DefaultQMlp,
+    /// The int8 decoder on the page's fastest kernels (wasm SIMD where the build enables it;
+    /// the same bits).
+    pub int8_kernels: Wide<'static, DefaultQMlp>,
     /// CRC-32 of the whole blob (shown by the page to name the model).
     pub crc: u32,
     /// Blob length in bytes.
@@ -94,9 +99,11 @@ pub fn load(bytes: &[u8]) -> Result<Models, String> {
         }
         other => return Err(format!("model: unknown number format {other}")),
     };
+    let int8: &'static DefaultQMlp = Box::leak(int8);
     Ok(Models {
         f32,
         int8,
+        int8_kernels: int8.wide(),
         crc: crc32(bytes),
         len: bytes.len(),
     })
@@ -110,9 +117,11 @@ fn load_embedded() -> Result<Models, String> {
     let mut int8 = Box::new(DefaultQMlp::zeroed());
     int8.load_blob(EMBEDDED_INT8)
         .map_err(|e| format!("embedded int8 model: {e}"))?;
+    let int8: &'static DefaultQMlp = Box::leak(int8);
     Ok(Models {
         f32: Some(f32),
         int8,
+        int8_kernels: int8.wide(),
         crc: crc32(EMBEDDED),
         len: EMBEDDED.len(),
     })

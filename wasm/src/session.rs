@@ -13,6 +13,7 @@ use sdftrack_core::geometry::BoundingBox;
 use sdftrack_core::metrics::TrackingMetrics;
 use sdftrack_core::model::{DefaultMlp, DefaultQMlp};
 use sdftrack_core::track::{FrameResult, Health, TrackerConfig};
+use sdftrack_log::accel::Wide;
 use sdftrack_log::pipeline::{ground_truth, track_span, Stepper, TrackOptions, TrackSpan};
 use sdftrack_log::{read_tracklet, ReadOptions, Scan, Tracklet};
 
@@ -78,7 +79,10 @@ pub mod field {
 /// The native stepper over the decoder chosen.
 enum AnyStepper {
     F32(&'static DefaultMlp, Stepper<'static, DefaultMlp>),
-    Int8(&'static DefaultQMlp, Stepper<'static, DefaultQMlp>),
+    Int8(
+        &'static DefaultQMlp,
+        Stepper<'static, Wide<'static, DefaultQMlp>>,
+    ),
 }
 
 /// An opened tracklet and the tracking state.
@@ -129,8 +133,8 @@ fn new_stepper(
             AnyStepper::F32(m, Stepper::new(m, id, first, opts))
         }
         Precision::Int8 => {
-            let m = &*models.int8;
-            AnyStepper::Int8(m, Stepper::new(m, id, first, opts))
+            let m = models.int8;
+            AnyStepper::Int8(m, Stepper::new(&models.int8_kernels, id, first, opts))
         }
     })
 }
