@@ -82,7 +82,7 @@ fn run(args: &[String]) -> Result<usize> {
         ..TrackOptions::default()
     };
     let run = if a.int8 {
-        track(&*models.int8, &t, &opts)?
+        track(models.int8, &t, &opts)?
     } else {
         let m = models
             .f32
