@@ -8,6 +8,11 @@
 //! vector width changes the speed and never a bit: the tests here compare both paths bit for
 //! bit, and `cargo xtask cross` checks the baseline path against wasm32 and the Cortex-M4F.
 //!
+//! The int8 model's AVX2 path also replaces the core's portable integer kernels with its own
+//! (`int8.rs`: `vpmaddwd` products, vectorised requantisation), and the browser build's
+//! baseline (wasm32 with `simd128`) does the same with wasm's dot product (`simd128.rs`);
+//! integer sums are exact, so these give the same bits too.
+//!
 //! `SDFTRACK_SIMD=baseline` in the environment forces the baseline kernels (for comparisons).
 
 use sdftrack_core::model::quant::{QCodeBias, QScratch};
