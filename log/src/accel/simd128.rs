@@ -9,7 +9,6 @@
 //! for bit.
 
 use core::arch::wasm32::*;
-use sdftrack_core::model::quant::fixed::Requant;
 use sdftrack_core::model::quant::{IntKernels, Portable};
 use sdftrack_core::model::BLOCK;
 
@@ -118,40 +117,5 @@ impl IntKernels for Simd128Int {
             }
         }
     }
-
-    #[inline(always)]
-    fn requant_block<const H: usize>(
-        &self,
-        acc: &[[i32; H]; BLOCK],
-        req: &[Requant; H],
-        qmax: i16,
-        n: usize,
-        y: &mut [[i16; H]; BLOCK],
-    ) {
-        Portable.requant_block(acc, req, qmax, n, y);
-    }
-
-    #[inline(always)]
-    fn requant_masked_block<const H: usize>(
-        &self,
-        acc: &[[i32; H]; BLOCK],
-        req: &[Requant; H],
-        qmax: i16,
-        mask: &[[i16; H]; BLOCK],
-        n: usize,
-        y: &mut [[i16; H]; BLOCK],
-    ) {
-        Portable.requant_masked_block(acc, req, qmax, mask, n, y);
-    }
-
-    #[inline(always)]
-    fn dz_product<const L: usize, const H: usize>(
-        &self,
-        w1z: &[[i8; H]; L],
-        h: &[[f32; BLOCK]; H],
-        dz: &mut [[f32; L]],
-    ) {
-        // The portable product is already vectorised across the block's points.
-        Portable.dz_product(w1z, h, dz);
-    }
+    // The requantisation and the f32 df/dz product: the portable defaults.
 }

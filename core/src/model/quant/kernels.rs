@@ -11,65 +11,14 @@ use super::fixed::{requant_clamp, Requant};
 use crate::model::BLOCK;
 
 /// The integer kernels the int8 decoder spends its time in, as a shell may replace them
-/// (the host's AVX2 multiply-add kernels, `sdftrack_log::accel`). Integer sums are exact, so
-/// any implementation that adds the same products gives the same bits; each must equal
-/// [`Portable`] for every block length `n <= BLOCK`, the tests of the shell check that.
+/// (the host's AVX2 kernels and the browser's wasm SIMD ones, `sdftrack_log::accel`). Each
+/// method's default is the portable kernel of this module ([`Portable`] takes them all).
+/// Integer sums are exact, so any implementation that adds the same products gives the same
+/// bits; each must equal the default for every block length `n <= BLOCK`, the tests of the
+/// shell check that.
 pub trait IntKernels {
     /// `acc[p][j] = bias[j] + sum_i x[p][i] * w[i][j]` for the first `n` points (the forward
     /// layers, [`matvec_block`]).
-    fn matvec_block<const N: usize, const H: usize>(
-        &self,
-        w: &[[i8; H]; N],
-        bias: &[i32; H],
-        x: &[[i16; N]; BLOCK],
-        n: usize,
-        acc: &mut [[i32; H]; BLOCK],
-    );
-    /// `out[p][i] = sum_j w[i][j] * g[p][j]` for the first `n` points (the backward pass's
-    /// transposed products, [`dot_block`]).
-    fn dot_block<const N: usize, const H: usize>(
-        &self,
-        w: &[[i8; H]; N],
-        g: &[[i16; H]; BLOCK],
-        n: usize,
-        out: &mut [[i32; N]; BLOCK],
-    );
-    /// [`requant_block`]: each accumulator requantised and clamped to `+-qmax`.
-    fn requant_block<const H: usize>(
-        &self,
-        acc: &[[i32; H]; BLOCK],
-        req: &[Requant; H],
-        qmax: i16,
-        n: usize,
-        y: &mut [[i16; H]; BLOCK],
-    );
-    /// [`requant_masked_block`]: the same, zero where the forward pre-activation was not
-    /// positive.
-    fn requant_masked_block<const H: usize>(
-        &self,
-        acc: &[[i32; H]; BLOCK],
-        req: &[Requant; H],
-        qmax: i16,
-        mask: &[[i16; H]; BLOCK],
-        n: usize,
-        y: &mut [[i16; H]; BLOCK],
-    );
-    /// [`dz_product_block`]: the f32 product of the dequantised df/dz path. Not an integer
-    /// kernel, but the int8 decoder's: the same bits need the same order, each sum from 0
-    /// over `j` ascending, a multiply and then an add (no FMA).
-    fn dz_product<const L: usize, const H: usize>(
-        &self,
-        w1z: &[[i8; H]; L],
-        h: &[[f32; BLOCK]; H],
-        dz: &mut [[f32; L]],
-    );
-}
-
-/// The kernels of this module, portable Rust that the compiler vectorises for its target.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Portable;
-
-impl IntKernels for Portable {
     #[inline(always)]
     fn matvec_block<const N: usize, const H: usize>(
         &self,
@@ -81,6 +30,8 @@ impl IntKernels for Portable {
     ) {
         matvec_block(w, bias, x, n, acc);
     }
+    /// `out[p][i] = sum_j w[i][j] * g[p][j]` for the first `n` points (the backward pass's
+    /// transposed products, [`dot_block`]).
     #[inline(always)]
     fn dot_block<const N: usize, const H: usize>(
         &self,
@@ -91,6 +42,7 @@ impl IntKernels for Portable {
     ) {
         dot_block(w, g, n, out);
     }
+    /// [`requant_block`]: each accumulator requantised and clamped to `+-qmax`.
     #[inline(always)]
     fn requant_block<const H: usize>(
         &self,
@@ -102,6 +54,8 @@ impl IntKernels for Portable {
     ) {
         requant_block(acc, req, qmax, n, y);
     }
+    /// [`requant_masked_block`]: the same, zero where the forward pre-activation was not
+    /// positive.
     #[inline(always)]
     fn requant_masked_block<const H: usize>(
         &self,
@@ -114,6 +68,9 @@ impl IntKernels for Portable {
     ) {
         requant_masked_block(acc, req, qmax, mask, n, y);
     }
+    /// [`dz_product_block`]: the f32 product of the dequantised df/dz path. Not an integer
+    /// kernel, but the int8 decoder's: the same bits need the same order, each sum from 0
+    /// over `j` ascending, a multiply and then an add (no FMA).
     #[inline(always)]
     fn dz_product<const L: usize, const H: usize>(
         &self,
@@ -124,6 +81,12 @@ impl IntKernels for Portable {
         dz_product_block(w1z, h, dz);
     }
 }
+
+/// The kernels of this module, portable Rust that the compiler vectorises for its target.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Portable;
+
+impl IntKernels for Portable {}
 
 /// `acc[p][j] = bias[j] + sum_i x[p][i] * w[i][j]` for the first `n` points of a block.
 ///
