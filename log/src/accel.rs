@@ -90,25 +90,12 @@ impl<'a, M> Wide<'a, M> {
 }
 
 /// Implements [`HostDecoder`] for a model by naming its two kernels in `mod avx2` (on other
-/// architectures no [`Avx2`] is ever made, and the baseline runs).
+/// architectures no [`Avx2`] is ever made, and the baseline runs); the braces hold further
+/// methods of the impl.
 macro_rules! wide_kernels {
-    ($model:ty, $prepared:ty, $scratch:ty, $forward:ident, $backward:ident) => {
+    ($model:ty, $prepared:ty, $scratch:ty, $forward:ident, $backward:ident $(, { $($extra:tt)* })?) => {
         impl HostDecoder for $model {
-            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-            fn eval_baseline(&self, code: &$prepared, p: &[[f32; 3]], out: &mut [f32]) {
-                wasm_simd::$forward(self, code, p, out)
-            }
-            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-            fn eval_grad_baseline(
-                &self,
-                code: &$prepared,
-                p: &[[f32; 3]],
-                out: &mut [SdfGrad],
-                dz: Option<&mut [[f32; 64]]>,
-                scratch: &mut $scratch,
-            ) {
-                wasm_simd::$backward(self, code, p, out, dz, scratch)
-            }
+            $($($extra)*)?
             fn eval_avx2(&self, _cpu: Avx2, code: &$prepared, p: &[[f32; 3]], out: &mut [f32]) {
                 #[cfg(target_arch = "x86_64")]
                 // SAFETY: an `Avx2` exists only where the CPU reported AVX2 (`Wide::at`).
@@ -147,52 +134,33 @@ wide_kernels!(
     QCodeBias<128>,
     QScratch<128>,
     q_forward,
-    q_backward
+    q_backward,
+    {
+        // The browser build's baseline: the int8 products in wasm SIMD (`simd128.rs`).
+        #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+        fn eval_baseline(&self, code: &QCodeBias<128>, p: &[[f32; 3]], out: &mut [f32]) {
+            self.forward_with(&simd128::Simd128Int, code, p, out);
+        }
+        #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+        fn eval_grad_baseline(
+            &self,
+            code: &QCodeBias<128>,
+            p: &[[f32; 3]],
+            out: &mut [SdfGrad],
+            dz: Option<&mut [[f32; 64]]>,
+            scratch: &mut QScratch<128>,
+        ) {
+            let k = simd128::Simd128Int;
+            let path = sdftrack_core::model::quant::DEFAULT_DZ_PATH;
+            self.backward_with(&k, code, p, out, dz, scratch, path);
+        }
+    }
 );
 
 #[cfg(target_arch = "x86_64")]
 mod int8;
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 mod simd128;
-
-/// The baseline kernels in the browser build with `simd128`: the core's, except the int8
-/// model's products ([`simd128::Simd128Int`]).
-#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-mod wasm_simd {
-    use super::*;
-    use sdftrack_core::model::quant::DEFAULT_DZ_PATH;
-
-    pub(super) fn forward(m: &DefaultMlp, cb: &CodeBias<128>, p: &[[f32; 3]], out: &mut [f32]) {
-        m.eval(cb, p, out);
-    }
-
-    pub(super) fn backward(
-        m: &DefaultMlp,
-        cb: &CodeBias<128>,
-        p: &[[f32; 3]],
-        out: &mut [SdfGrad],
-        dz: Option<&mut [[f32; 64]]>,
-        scratch: &mut Scratch<128>,
-    ) {
-        m.eval_grad(cb, p, out, dz, scratch);
-    }
-
-    pub(super) fn q_forward(m: &DefaultQMlp, cb: &QCodeBias<128>, p: &[[f32; 3]], out: &mut [f32]) {
-        m.forward_with(&super::simd128::Simd128Int, cb, p, out);
-    }
-
-    pub(super) fn q_backward(
-        m: &DefaultQMlp,
-        cb: &QCodeBias<128>,
-        p: &[[f32; 3]],
-        out: &mut [SdfGrad],
-        dz: Option<&mut [[f32; 64]]>,
-        scratch: &mut QScratch<128>,
-    ) {
-        let k = super::simd128::Simd128Int;
-        m.backward_with(&k, cb, p, out, dz, scratch, DEFAULT_DZ_PATH);
-    }
-}
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
@@ -247,7 +215,9 @@ pub trait HostDecoder: SdfDecoder<64> + Sync {
     /// [`SdfDecoder::eval`] on the baseline level of the browser build with `simd128` (the
     /// int8 model's products in wasm SIMD; the same bits).
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-    fn eval_baseline(&self, code: &Self::Prepared, points: &[[f32; 3]], out: &mut [f32]);
+    fn eval_baseline(&self, code: &Self::Prepared, points: &[[f32; 3]], out: &mut [f32]) {
+        self.eval(code, points, out);
+    }
     /// [`SdfDecoder::eval_grad`] on the same.
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
     fn eval_grad_baseline(
@@ -257,7 +227,9 @@ pub trait HostDecoder: SdfDecoder<64> + Sync {
         out: &mut [SdfGrad],
         dz: Option<&mut [[f32; 64]]>,
         scratch: &mut Self::Scratch,
-    );
+    ) {
+        self.eval_grad(code, points, out, dz, scratch);
+    }
     /// [`SdfDecoder::eval`] with AVX2 enabled.
     fn eval_avx2(&self, cpu: Avx2, code: &Self::Prepared, points: &[[f32; 3]], out: &mut [f32]);
     /// [`SdfDecoder::eval_grad`] with AVX2 enabled.
