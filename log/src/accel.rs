@@ -161,6 +161,10 @@ wide_kernels!(
 mod int8;
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 mod simd128;
+/// The browser build's integer kernels (public for the page's self-check,
+/// `sdftrack_check_int_kernels`).
+#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+pub use simd128::Simd128Int;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {

@@ -173,3 +173,24 @@ test('lz4 and zstd logs from the Python mcap writer track like the original', as
     rmSync(dir, { recursive: true, force: true });
   }
 });
+
+// The page's int8 kernels (wasm simd128) against the portable ones, on operands the tracker
+// never produces: extreme weights and activations, the saturating requantisation, every shift.
+// The check is not in the page's module: this builds one with it, with the page's flags.
+test('the simd128 integer kernels give the portable kernels\' bits', () => {
+  // As `cargo xtask web` builds: only the wasm target's flags (RUSTFLAGS would override them).
+  const env = { ...process.env, CARGO_PROFILE_RELEASE_DEBUG: '0' };
+  delete env.RUSTFLAGS;
+  delete env.CARGO_ENCODED_RUSTFLAGS;
+  env.CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUSTFLAGS = '-Ctarget-feature=+simd128';
+  const r = spawnSync(
+    'cargo',
+    ['build', '--release', '-p', 'sdftrack-wasm', '--features', 'kernel-check',
+      '--target', 'wasm32-unknown-unknown', '--target-dir', 'target/web-check'],
+    { cwd: root, encoding: 'utf8', env },
+  );
+  assert.equal(r.status, 0, `building the kernel-check module failed:\n${r.stderr}`);
+  const path = join(root, 'target/web-check/wasm32-unknown-unknown/release/sdftrack_wasm.wasm');
+  const { exports } = new WebAssembly.Instance(new WebAssembly.Module(readFileSync(path)), {});
+  assert.equal(exports.sdftrack_check_int_kernels(), 0);
+});

@@ -25,6 +25,9 @@
 pub mod buffers;
 pub mod exports;
 pub mod golden;
+/// The integer kernels' self-check, in test builds only (`--features kernel-check`).
+#[cfg(feature = "kernel-check")]
+pub mod kernel_check;
 pub mod model;
 pub mod session;
 pub mod shape;

@@ -61,36 +61,17 @@ impl IntKernels for Avx2Int {
         acc: &[[i32; H]; BLOCK],
         req: &[Requant; H],
         qmax: i16,
+        mask: Option<&[[i16; H]; BLOCK]>,
         n: usize,
         y: &mut [[i16; H]; BLOCK],
     ) {
         if !H.is_multiple_of(16) {
-            return Portable.requant_block(acc, req, qmax, n, y);
+            return Portable.requant_block(acc, req, qmax, mask, n, y);
         }
         // SAFETY: as in `matvec_block`.
         #[allow(unsafe_code)]
         unsafe {
-            requant(acc, req, qmax, None, n, y)
-        }
-    }
-
-    #[inline(always)]
-    fn requant_masked_block<const H: usize>(
-        &self,
-        acc: &[[i32; H]; BLOCK],
-        req: &[Requant; H],
-        qmax: i16,
-        mask: &[[i16; H]; BLOCK],
-        n: usize,
-        y: &mut [[i16; H]; BLOCK],
-    ) {
-        if !H.is_multiple_of(16) {
-            return Portable.requant_masked_block(acc, req, qmax, mask, n, y);
-        }
-        // SAFETY: as in `matvec_block`.
-        #[allow(unsafe_code)]
-        unsafe {
-            requant(acc, req, qmax, Some(mask), n, y)
+            requant(acc, req, qmax, mask, n, y)
         }
     }
 

@@ -3,36 +3,21 @@
 //! compiler's vectorisation of the portable forward product multiplies 32-bit lanes.
 //!
 //! As on AVX2 (`int8.rs`): integer sums are exact and bounded inside `i32`, so the order
-//! cannot change a bit. The requantisation stays portable (it shifts every channel by its own
-//! amount, and wasm's SIMD shifts all lanes alike), and so does the f32 df/dz product (already
-//! vectorised across the block's points). The web tests compare the page's int8 poses with the native ones bit
-//! for bit.
+//! cannot change a bit. The requantisation is integer too, lane for lane the portable rule
+//! (`Channels`: each channel's shift becomes a multiply, since wasm's SIMD shifts all lanes
+//! alike). The f32 df/dz product stays portable (already vectorised across the block's
+//! points). The kernels are checked against the portable ones under WASI (`tests.rs`, run by
+//! `cargo xtask wasi-test`), and the web tests compare the page's int8 poses with the native
+//! ones bit for bit.
 
 use core::arch::wasm32::*;
+use sdftrack_core::model::quant::fixed::Requant;
 use sdftrack_core::model::quant::{IntKernels, Portable};
 use sdftrack_core::model::BLOCK;
 
 /// The simd128 kernels (only compiled where `simd128` is enabled, so always valid to run).
 #[derive(Debug, Clone, Copy)]
 pub struct Simd128Int;
-
-/// Four int8 weights at `row[j..j + 4]` and four of `next[j..j + 4]`, interleaved and widened
-/// to eight int16: the pairs of four outputs.
-#[inline(always)]
-fn pairs(row: &[i8], next: &[i8], j: usize) -> v128 {
-    let a: [i8; 4] = core::array::from_fn(|t| row.get(j + t).copied().unwrap_or(0));
-    let b: [i8; 4] = core::array::from_fn(|t| next.get(j + t).copied().unwrap_or(0));
-    i16x8(
-        a[0].into(),
-        b[0].into(),
-        a[1].into(),
-        b[1].into(),
-        a[2].into(),
-        b[2].into(),
-        a[3].into(),
-        b[3].into(),
-    )
-}
 
 impl IntKernels for Simd128Int {
     #[inline(always)]
@@ -47,25 +32,34 @@ impl IntKernels for Simd128Int {
         if !H.is_multiple_of(4) {
             return Portable.matvec_block(w, bias, x, n, acc);
         }
-        let zero = [0i8; H];
-        for jc in (0..H).step_by(4) {
-            let b = i32x4(bias[jc], bias[jc + 1], bias[jc + 2], bias[jc + 3]);
-            let mut a = [b; BLOCK];
-            for k in (0..N).step_by(2) {
-                let next = w.get(k + 1).unwrap_or(&zero);
-                let wv = pairs(&w[k], next, jc);
-                for (ap, xp) in a.iter_mut().zip(x.iter()) {
-                    let x0 = xp[k];
-                    let x1 = xp.get(k + 1).copied().unwrap_or(0);
-                    let pair = i16x8(x0, x1, x0, x1, x0, x1, x0, x1);
-                    *ap = i32x4_add(*ap, i32x4_dot_i16x8(pair, wv));
+        // SAFETY (every load and store): `jc + 4 <= H` and `k + 1 < N` where row `k + 1` is
+        // read, so each stays inside its array; wasm's loads and stores are unaligned.
+        #[allow(unsafe_code)]
+        unsafe {
+            for jc in (0..H).step_by(4) {
+                let mut a = [v128_load(bias.as_ptr().add(jc).cast()); BLOCK];
+                for k in (0..N).step_by(2) {
+                    // Four outputs' weights of inputs k and k + 1, widened and interleaved (an
+                    // odd last input pairs with zero weights and a zero activation).
+                    let row = |i: usize| {
+                        let r = v128_load32_zero(w[i].as_ptr().add(jc).cast());
+                        i16x8_extend_low_i8x16(r)
+                    };
+                    let odd = k + 1 == N;
+                    let w1 = if odd { i16x8_splat(0) } else { row(k + 1) };
+                    let wv = i16x8_shuffle::<0, 8, 1, 9, 2, 10, 3, 11>(row(k), w1);
+                    for (ap, xp) in a.iter_mut().zip(x.iter()) {
+                        let pair = if odd {
+                            i32x4_splat(i32::from(xp[k] as u16))
+                        } else {
+                            i32x4_splat(xp.as_ptr().add(k).cast::<i32>().read_unaligned())
+                        };
+                        *ap = i32x4_add(*ap, i32x4_dot_i16x8(pair, wv));
+                    }
                 }
-            }
-            for (ap, out) in a.iter().zip(acc.iter_mut()).take(n) {
-                out[jc] = i32x4_extract_lane::<0>(*ap);
-                out[jc + 1] = i32x4_extract_lane::<1>(*ap);
-                out[jc + 2] = i32x4_extract_lane::<2>(*ap);
-                out[jc + 3] = i32x4_extract_lane::<3>(*ap);
+                for (ap, out) in a.iter().zip(acc.iter_mut()).take(n) {
+                    v128_store(out.as_mut_ptr().add(jc).cast(), *ap);
+                }
             }
         }
     }
@@ -84,29 +78,15 @@ impl IntKernels for Simd128Int {
         for (i, row) in w.iter().enumerate() {
             let mut a = [i32x4_splat(0); BLOCK];
             for jc in (0..H).step_by(8) {
-                let r: [i8; 8] = core::array::from_fn(|t| row[jc + t]);
-                let wv = i16x8(
-                    r[0].into(),
-                    r[1].into(),
-                    r[2].into(),
-                    r[3].into(),
-                    r[4].into(),
-                    r[5].into(),
-                    r[6].into(),
-                    r[7].into(),
-                );
-                for (ap, gp) in a.iter_mut().zip(g.iter()) {
-                    let gv = i16x8(
-                        gp[jc],
-                        gp[jc + 1],
-                        gp[jc + 2],
-                        gp[jc + 3],
-                        gp[jc + 4],
-                        gp[jc + 5],
-                        gp[jc + 6],
-                        gp[jc + 7],
-                    );
-                    *ap = i32x4_add(*ap, i32x4_dot_i16x8(wv, gv));
+                // SAFETY: `jc + 8 <= H`: the loads stay inside the weight row and each
+                // point's gradient row.
+                #[allow(unsafe_code)]
+                unsafe {
+                    let wv = i16x8_extend_low_i8x16(v128_load64_zero(row.as_ptr().add(jc).cast()));
+                    for (ap, gp) in a.iter_mut().zip(g.iter()) {
+                        let gv = v128_load(gp.as_ptr().add(jc).cast());
+                        *ap = i32x4_add(*ap, i32x4_dot_i16x8(wv, gv));
+                    }
                 }
             }
             for (o, ap) in out.iter_mut().zip(a.iter()).take(n) {
@@ -117,5 +97,113 @@ impl IntKernels for Simd128Int {
             }
         }
     }
-    // The requantisation and the f32 df/dz product: the portable defaults.
+
+    #[inline(always)]
+    fn requant_block<const H: usize>(
+        &self,
+        acc: &[[i32; H]; BLOCK],
+        req: &[Requant; H],
+        qmax: i16,
+        mask: Option<&[[i16; H]; BLOCK]>,
+        n: usize,
+        y: &mut [[i16; H]; BLOCK],
+    ) {
+        if !H.is_multiple_of(8) {
+            return Portable.requant_block(acc, req, qmax, mask, n, y);
+        }
+        // max/min as `requant_clamp` does: a negative qmax clamps every value to qmax.
+        let (lo, hi) = (i32x4_splat(-i32::from(qmax)), i32x4_splat(i32::from(qmax)));
+        let clamped = |ch: &Channels, x: v128| i32x4_min(i32x4_max(ch.apply(x), lo), hi);
+        for jc in (0..H).step_by(8) {
+            let (c0, c1) = (
+                Channels::new(&req[jc..jc + 4]),
+                Channels::new(&req[jc + 4..jc + 8]),
+            );
+            for p in 0..n.min(BLOCK) {
+                // SAFETY (the loads and stores): `jc + 8 <= H`, so each reads or writes inside
+                // row `p` of its array; they are the unaligned forms.
+                #[allow(unsafe_code)]
+                unsafe {
+                    let a = acc[p].as_ptr().add(jc);
+                    let r0 = clamped(&c0, v128_load(a.cast()));
+                    let r1 = clamped(&c1, v128_load(a.add(4).cast()));
+                    // The clamped values fit in i16: the saturating narrow is exact.
+                    let mut r = i16x8_narrow_i32x4(r0, r1);
+                    if let Some(m) = mask {
+                        let on = v128_load(m[p].as_ptr().add(jc).cast());
+                        r = v128_and(r, i16x8_gt(on, i16x8_splat(0)));
+                    }
+                    v128_store(y[p].as_mut_ptr().add(jc).cast(), r);
+                }
+            }
+        }
+    }
+    // The f32 df/dz product: the portable default (already vectorised across the points).
+}
+
+/// Four channels' requantisation steps as lane constants: wasm's SIMD shifts every lane by
+/// the same amount, so the per-channel right shift of `rdbpot` is a multiply by
+/// `2^(31 - shift)` in 64-bit lanes followed by one common shift by 31 (exact: the product
+/// is below `2^62` in magnitude and the arithmetic shift floors, as `>>` does).
+struct Channels {
+    multiplier: v128,
+    /// Lanes whose multiplier is `i32::MIN` (the one product `srdhm` saturates).
+    multiplier_min: v128,
+    /// `2^(31 - shift)`, and 1 where the shift is 0 (those lanes take `x` unshifted).
+    pow: v128,
+    shift_zero: v128,
+    /// `rdbpot`'s `(1 << shift) - 1` and its half.
+    mask: v128,
+    half: v128,
+}
+
+impl Channels {
+    #[inline(always)]
+    fn new(req: &[Requant]) -> Self {
+        let lane = |f: fn(Requant) -> i32| {
+            let v: [i32; 4] = core::array::from_fn(|t| req.get(t).map_or(0, |&r| f(r)));
+            i32x4(v[0], v[1], v[2], v[3])
+        };
+        // `rdbpot` takes the shift mod 32.
+        fn e(r: Requant) -> u32 {
+            u32::from(r.shift & 31)
+        }
+        let multiplier = lane(|r| r.multiplier);
+        let mask = lane(|r| ((1u64 << e(r)) - 1) as i32);
+        Self {
+            multiplier,
+            multiplier_min: i32x4_eq(multiplier, i32x4_splat(i32::MIN)),
+            pow: lane(|r| if e(r) == 0 { 1 } else { 1i32 << (31 - e(r)) }),
+            shift_zero: i32x4_eq(mask, i32x4_splat(0)),
+            half: i32x4_shr(mask, 1),
+            mask,
+        }
+    }
+
+    /// [`Requant::apply`] on four lanes: `rdbpot(srdhm(x, multiplier), shift)`.
+    #[inline(always)]
+    fn apply(&self, x: v128) -> v128 {
+        // srdhm: (x * m + 2^30) >> 31 in 64 bits, i32::MIN * i32::MIN saturated.
+        let round = i64x2_splat(1 << 30);
+        let l = i64x2_add(i64x2_extmul_low_i32x4(x, self.multiplier), round);
+        let h = i64x2_add(i64x2_extmul_high_i32x4(x, self.multiplier), round);
+        let high = bits_31_to_62(l, h);
+        let both_min = v128_and(i32x4_eq(x, i32x4_splat(i32::MIN)), self.multiplier_min);
+        let high = v128_bitselect(i32x4_splat(i32::MAX), high, both_min);
+        // rdbpot: floor(high / 2^shift), plus one where the remainder passes the threshold.
+        let l = i64x2_extmul_low_i32x4(high, self.pow);
+        let h = i64x2_extmul_high_i32x4(high, self.pow);
+        let floor = v128_bitselect(high, bits_31_to_62(l, h), self.shift_zero);
+        let remainder = v128_and(high, self.mask);
+        let threshold = i32x4_sub(self.half, i32x4_lt(high, i32x4_splat(0)));
+        i32x4_sub(floor, i32x4_gt(remainder, threshold))
+    }
+}
+
+/// The low 32 bits of `v >> 31` (arithmetic) for the four 64-bit lanes of `l` then `h`: the
+/// high halves of `v << 1`, since x86 has no 64-bit arithmetic shift below AVX-512 and the
+/// browser would emulate one.
+#[inline(always)]
+fn bits_31_to_62(l: v128, h: v128) -> v128 {
+    i32x4_shuffle::<1, 3, 5, 7>(i64x2_shl(l, 1), i64x2_shl(h, 1))
 }

@@ -240,11 +240,11 @@ fn int8_avx2_requantisation_equals_the_portable_one() {
         for qmax in [i16::MAX, 127] {
             for n in 1..=BLOCK {
                 let (mut a, mut b) = ([[5i16; H]; BLOCK], [[5i16; H]; BLOCK]);
-                Portable.requant_block(&acc, &req, qmax, n, &mut a);
-                fast.requant_block(&acc, &req, qmax, n, &mut b);
+                Portable.requant_block(&acc, &req, qmax, None, n, &mut a);
+                fast.requant_block(&acc, &req, qmax, None, n, &mut b);
                 assert_eq!(a, b, "requant, qmax {qmax}, n = {n}, round {round}");
-                Portable.requant_masked_block(&acc, &req, qmax, &mask, n, &mut a);
-                fast.requant_masked_block(&acc, &req, qmax, &mask, n, &mut b);
+                Portable.requant_block(&acc, &req, qmax, Some(&mask), n, &mut a);
+                fast.requant_block(&acc, &req, qmax, Some(&mask), n, &mut b);
                 assert_eq!(a, b, "masked requant, qmax {qmax}, n = {n}, round {round}");
             }
         }

@@ -42,31 +42,23 @@ pub trait IntKernels {
     ) {
         dot_block(w, g, n, out);
     }
-    /// [`requant_block`]: each accumulator requantised and clamped to `+-qmax`.
+    /// [`requant_block`]: each accumulator requantised and clamped to `+-qmax`; with a `mask`
+    /// (the backward pass), [`requant_masked_block`]: zero where the forward pre-activation
+    /// was not positive.
     #[inline(always)]
     fn requant_block<const H: usize>(
         &self,
         acc: &[[i32; H]; BLOCK],
         req: &[Requant; H],
         qmax: i16,
+        mask: Option<&[[i16; H]; BLOCK]>,
         n: usize,
         y: &mut [[i16; H]; BLOCK],
     ) {
-        requant_block(acc, req, qmax, n, y);
-    }
-    /// [`requant_masked_block`]: the same, zero where the forward pre-activation was not
-    /// positive.
-    #[inline(always)]
-    fn requant_masked_block<const H: usize>(
-        &self,
-        acc: &[[i32; H]; BLOCK],
-        req: &[Requant; H],
-        qmax: i16,
-        mask: &[[i16; H]; BLOCK],
-        n: usize,
-        y: &mut [[i16; H]; BLOCK],
-    ) {
-        requant_masked_block(acc, req, qmax, mask, n, y);
+        match mask {
+            None => requant_block(acc, req, qmax, n, y),
+            Some(m) => requant_masked_block(acc, req, qmax, m, n, y),
+        }
     }
     /// [`dz_product_block`]: the f32 product of the dequantised df/dz path. Not an integer
     /// kernel, but the int8 decoder's: the same bits need the same order, each sum from 0

@@ -232,7 +232,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         let mut y = [[0i16; H]; BLOCK];
         let mut x = [[0i16; H]; BLOCK];
         k.matvec_block(&self.w1p, &cb.0, &xq, n, &mut acc);
-        k.requant_block(&acc, &self.req1, self.qmax, n, &mut y);
+        k.requant_block(&acc, &self.req1, self.qmax, None, n, &mut y);
         if let Some(slot) = keep.as_deref_mut().and_then(|k| k.get_mut(0)) {
             *slot = y;
         }
@@ -245,7 +245,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         {
             relu_block(&y, n, &mut x);
             k.matvec_block(w, b, &x, n, &mut acc);
-            k.requant_block(&acc, r, self.qmax, n, &mut y);
+            k.requant_block(&acc, r, self.qmax, None, n, &mut y);
             if let Some(slot) = keep.as_deref_mut().and_then(|k| k.get_mut(layer)) {
                 *slot = y;
             }
@@ -351,7 +351,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
     ) {
         let QScratch { y, g2, acc, .. } = scratch;
         let [y1, ..] = &*y;
-        k.requant_masked_block(acc, &self.dz_req, self.qmax, y1, n, g2);
+        k.requant_block(acc, &self.dz_req, self.qmax, Some(y1), n, g2);
         let mut dza = [[0i32; L]; BLOCK];
         k.dot_block(&self.w1z, g2, n, &mut dza);
         for (d, a) in dzs.iter_mut().zip(dza.iter()) {
@@ -399,7 +399,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         let [r3, r2, r1] = &self.bwd_req;
         for (w, mask, r) in [(w4, y3, r3), (w3, y2, r2), (w2, y1, r1)] {
             k.dot_block(w, g, n, acc);
-            k.requant_masked_block(acc, r, self.qmax, mask, n, g2);
+            k.requant_block(acc, r, self.qmax, Some(mask), n, g2);
             core::mem::swap(g, g2);
         }
     }
