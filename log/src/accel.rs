@@ -9,9 +9,10 @@
 //! bit, and `cargo xtask cross` checks the baseline path against wasm32 and the Cortex-M4F.
 //!
 //! The int8 model's AVX2 path also replaces the core's portable integer kernels with its own
-//! (`int8.rs`: `vpmaddwd` products, vectorised requantisation), and the browser build's
-//! baseline (wasm32 with `simd128`) does the same with wasm's dot product (`simd128.rs`);
-//! integer sums are exact, so these give the same bits too.
+//! (`int8.rs`: `vpmaddwd` products, vectorised requantisation); its baseline does the same
+//! with SSE2's `pmaddwd` on x86-64 (`sse2.rs`, the products only) and with wasm's dot product
+//! in the browser build (`simd128.rs`); integer sums are exact, so these give the same bits
+//! too, and the core's portable kernels stay the reference the tests compare them with.
 //!
 //! `SDFTRACK_SIMD=baseline` in the environment forces the baseline kernels (for comparisons).
 
@@ -136,12 +137,19 @@ wide_kernels!(
     q_forward,
     q_backward,
     {
-        // The browser build's baseline: the int8 products in wasm SIMD (`simd128.rs`).
-        #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+        // The baseline's int8 products: SSE2 on x86-64 (`sse2.rs`), wasm SIMD in the browser
+        // build (`simd128.rs`).
+        #[cfg(any(
+            target_arch = "x86_64",
+            all(target_arch = "wasm32", target_feature = "simd128")
+        ))]
         fn eval_baseline(&self, code: &QCodeBias<128>, p: &[[f32; 3]], out: &mut [f32]) {
-            self.forward_with(&simd128::Simd128Int, code, p, out);
+            self.forward_with(&BaselineInt::default(), code, p, out);
         }
-        #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+        #[cfg(any(
+            target_arch = "x86_64",
+            all(target_arch = "wasm32", target_feature = "simd128")
+        ))]
         fn eval_grad_baseline(
             &self,
             code: &QCodeBias<128>,
@@ -150,7 +158,7 @@ wide_kernels!(
             dz: Option<&mut [[f32; 64]]>,
             scratch: &mut QScratch<128>,
         ) {
-            let k = simd128::Simd128Int;
+            let k = BaselineInt::default();
             let path = sdftrack_core::model::quant::DEFAULT_DZ_PATH;
             self.backward_with(&k, code, p, out, dz, scratch, path);
         }
@@ -161,6 +169,16 @@ wide_kernels!(
 mod int8;
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 mod simd128;
+#[cfg(target_arch = "x86_64")]
+mod sse2;
+
+/// The int8 model's integer kernels on the baseline level, where the target has wider ones
+/// than the core's portable kernels: SSE2's `pmaddwd` on x86-64, wasm's dot product in the
+/// browser build.
+#[cfg(target_arch = "x86_64")]
+type BaselineInt = sse2::Sse2Int;
+#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+type BaselineInt = simd128::Simd128Int;
 /// The browser build's integer kernels (public for the page's self-check,
 /// `sdftrack_check_int_kernels`).
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
@@ -216,14 +234,20 @@ pub struct Avx2(());
 /// A decoder the host can run at its widest level (the f32 and int8 models): its batched
 /// calls compiled for AVX2, and the [`Wide`] wrapper that dispatches to them.
 pub trait HostDecoder: SdfDecoder<64> + Sync {
-    /// [`SdfDecoder::eval`] on the baseline level of the browser build with `simd128` (the
-    /// int8 model's products in wasm SIMD; the same bits).
-    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    /// [`SdfDecoder::eval`] on the baseline level of x86-64 and of the browser build with
+    /// `simd128` (the int8 model's products in SSE2 or wasm SIMD; the same bits).
+    #[cfg(any(
+        target_arch = "x86_64",
+        all(target_arch = "wasm32", target_feature = "simd128")
+    ))]
     fn eval_baseline(&self, code: &Self::Prepared, points: &[[f32; 3]], out: &mut [f32]) {
         self.eval(code, points, out);
     }
     /// [`SdfDecoder::eval_grad`] on the same.
-    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    #[cfg(any(
+        target_arch = "x86_64",
+        all(target_arch = "wasm32", target_feature = "simd128")
+    ))]
     fn eval_grad_baseline(
         &self,
         code: &Self::Prepared,
@@ -275,9 +299,15 @@ impl<M: HostDecoder> SdfDecoder<64> for Wide<'_, M> {
     fn eval(&self, code: &M::Prepared, points: &[[f32; 3]], out: &mut [f32]) {
         match self.avx2 {
             Some(cpu) => self.model.eval_avx2(cpu, code, points, out),
-            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+            #[cfg(any(
+                target_arch = "x86_64",
+                all(target_arch = "wasm32", target_feature = "simd128")
+            ))]
             None => self.model.eval_baseline(code, points, out),
-            #[cfg(not(all(target_arch = "wasm32", target_feature = "simd128")))]
+            #[cfg(not(any(
+                target_arch = "x86_64",
+                all(target_arch = "wasm32", target_feature = "simd128")
+            )))]
             None => self.model.eval(code, points, out),
         }
     }
@@ -293,11 +323,17 @@ impl<M: HostDecoder> SdfDecoder<64> for Wide<'_, M> {
             Some(cpu) => self
                 .model
                 .eval_grad_avx2(cpu, code, points, out, dz, scratch),
-            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+            #[cfg(any(
+                target_arch = "x86_64",
+                all(target_arch = "wasm32", target_feature = "simd128")
+            ))]
             None => self
                 .model
                 .eval_grad_baseline(code, points, out, dz, scratch),
-            #[cfg(not(all(target_arch = "wasm32", target_feature = "simd128")))]
+            #[cfg(not(any(
+                target_arch = "x86_64",
+                all(target_arch = "wasm32", target_feature = "simd128")
+            )))]
             None => self.model.eval_grad(code, points, out, dz, scratch),
         }
     }

@@ -16,7 +16,7 @@ use sdftrack_core::model::quant::{IntKernels, Portable};
 use sdftrack_core::model::BLOCK;
 
 /// The simd128 kernels (only compiled where `simd128` is enabled, so always valid to run).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 pub struct Simd128Int;
 
 impl IntKernels for Simd128Int {

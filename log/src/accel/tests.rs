@@ -114,18 +114,29 @@ fn f32_avx2_kernels_give_the_baseline_bits() {
     }
 }
 
+/// The shipped int8 model through `Wide` against the core's own decoder (the portable
+/// kernels): the baseline level (on x86-64 the SSE2 products) and, where the CPU has it, AVX2.
 #[test]
-fn int8_avx2_kernels_give_the_baseline_bits() {
-    if !avx2_or_skip("int8_avx2_kernels_give_the_baseline_bits") {
-        return;
-    }
+fn int8_wide_kernels_give_the_portable_bits() {
     let q = load_default_qmodel();
     let pts = points(301, 6);
     let cs = codes(10, &SdfDecoder::mean_code(&*q));
-    let base = run_all(&*q, &cs, &pts);
-    let wide = run_all(&Wide::at(&*q, Level::Avx2), &cs, &pts);
-    let differ = base.iter().zip(&wide).filter(|(a, b)| a != b).count();
-    assert_eq!(differ, 0, "{differ} of {} values differ", base.len());
+    let portable = run_all(&*q, &cs, &pts);
+    let mut levels = vec![Level::Baseline];
+    if avx2_or_skip("int8_wide_kernels_give_the_portable_bits (AVX2 level)") {
+        levels.push(Level::Avx2);
+    }
+    for level in levels {
+        let wide = run_all(&Wide::at(&*q, level), &cs, &pts);
+        let differ = portable.iter().zip(&wide).filter(|(a, b)| a != b).count();
+        assert_eq!(
+            differ,
+            0,
+            "{}: {differ} of {} values differ",
+            level.name(),
+            portable.len()
+        );
+    }
 }
 
 /// One product's operands: weights, bias, forward inputs, backward gradients.
@@ -161,13 +172,15 @@ fn int_case<const N: usize, const H: usize>(seed: u64) -> IntCase<N, H> {
     IntCase { w, bias, x, g }
 }
 
-/// Both AVX2 products against the portable ones, for every block length, odd and even fan-ins
-/// and both shapes the decoder uses (3 x 128 point weights, 128 x 128 hidden layers, 64 x 128
-/// code weights).
+/// Both products of `fast` against the portable ones, for every block length, odd and even
+/// fan-ins and the shapes the decoder uses (3 x 128 point weights, 128 x 128 hidden layers,
+/// 64 x 128 code weights).
 #[cfg(target_arch = "x86_64")]
-fn int_kernels_agree<const N: usize, const H: usize>(seed: u64) {
+fn int_kernels_agree<const N: usize, const H: usize>(
+    fast: &impl sdftrack_core::model::quant::IntKernels,
+    seed: u64,
+) {
     use sdftrack_core::model::quant::{IntKernels, Portable};
-    let fast = super::int8::Avx2Int(Avx2(()));
     let IntCase { w, bias, x, g } = int_case::<N, H>(seed);
     for n in 1..=BLOCK {
         let (mut a, mut b) = ([[7i32; H]; BLOCK], [[7i32; H]; BLOCK]);
@@ -190,20 +203,32 @@ fn int_kernels_agree<const N: usize, const H: usize>(seed: u64) {
     }
 }
 
+/// Every shape of [`int_kernels_agree`], four seeds.
+#[cfg(target_arch = "x86_64")]
+fn int_kernels_agree_on_every_shape(fast: &impl sdftrack_core::model::quant::IntKernels) {
+    for seed in 0..4 {
+        int_kernels_agree::<3, 128>(fast, seed);
+        int_kernels_agree::<128, 128>(fast, seed);
+        int_kernels_agree::<64, 128>(fast, seed);
+        int_kernels_agree::<5, 16>(fast, seed);
+        int_kernels_agree::<16, 8>(fast, seed);
+        int_kernels_agree::<4, 12>(fast, seed);
+    }
+}
+
 #[test]
 #[cfg(target_arch = "x86_64")]
 fn int8_avx2_products_equal_the_portable_ones() {
     if !avx2_or_skip("int8_avx2_products_equal_the_portable_ones") {
         return;
     }
-    for seed in 0..4 {
-        int_kernels_agree::<3, 128>(seed);
-        int_kernels_agree::<128, 128>(seed);
-        int_kernels_agree::<64, 128>(seed);
-        int_kernels_agree::<5, 16>(seed);
-        int_kernels_agree::<16, 8>(seed);
-        int_kernels_agree::<4, 12>(seed);
-    }
+    int_kernels_agree_on_every_shape(&super::int8::Avx2Int(Avx2(())));
+}
+
+#[test]
+#[cfg(target_arch = "x86_64")]
+fn int8_sse2_products_equal_the_portable_ones() {
+    int_kernels_agree_on_every_shape(&super::sse2::Sse2Int);
 }
 
 /// The AVX2 requantisation against the portable one: random and extreme accumulators
