@@ -100,9 +100,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     if let Some(why) = replace_problem(path) {
         return Err(std::io::Error::other(why));
     }
-    let (tmp, mut f) = create_sibling(path, "tmp")?;
-    let written = f.write_all(bytes).and_then(|()| f.sync_all());
-    drop(f);
+    // The file is closed at the end of the block, before the rename.
+    let (tmp, written) = {
+        let (tmp, mut f) = create_sibling(path, "tmp")?;
+        let written = f.write_all(bytes).and_then(|()| f.sync_all());
+        (tmp, written)
+    };
     let mut temps = TempFiles::lock();
     let result = written.and_then(|()| std::fs::rename(&tmp, path));
     if result.is_err() {

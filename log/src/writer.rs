@@ -814,11 +814,11 @@ impl LogWriter {
         let target = self.target.clone();
         let result = self.finish_sink().and_then(|sink| match (sink, &target) {
             (Sink::File(bw), target) => {
-                let file = bw
-                    .into_inner()
-                    .map_err(|e| LogError::Io(e.error().to_string()))?;
-                file.sync_all()?;
-                drop(file);
+                // Synced, and closed at the end of this statement (the file is a temporary),
+                // before the rename.
+                bw.into_inner()
+                    .map_err(|e| LogError::Io(e.error().to_string()))?
+                    .sync_all()?;
                 if let Some((path, temp)) = target {
                     // Checked again here: the path may have changed since `create`. The
                     // registry stays locked over the rename so an interrupt cannot remove the
