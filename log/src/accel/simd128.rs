@@ -6,9 +6,10 @@
 //! cannot change a bit. The requantisation is integer too, lane for lane the portable rule
 //! (`Channels`: each channel's shift becomes a multiply, since wasm's SIMD shifts all lanes
 //! alike). The f32 df/dz product stays portable (already vectorised across the block's
-//! points). The kernels are checked against the portable ones under WASI (`tests.rs`, run by
-//! `cargo xtask wasi-test`), and the web tests compare the page's int8 poses with the native
-//! ones bit for bit.
+//! points). The kernels are checked against the portable ones on extreme operands by
+//! `sdftrack_check_int_kernels` (`wasm/src/kernel_check.rs`, in a module built with the
+//! `kernel-check` feature by `tests/web/node_track.test.mjs`), and the web tests compare the
+//! page's int8 poses with the native ones bit for bit.
 
 use core::arch::wasm32::*;
 use sdftrack_core::model::quant::fixed::Requant;
@@ -143,8 +144,8 @@ impl IntKernels for Simd128Int {
 
 /// Four channels' requantisation steps as lane constants: wasm's SIMD shifts every lane by
 /// the same amount, so the per-channel right shift of `rdbpot` is a multiply by
-/// `2^(31 - shift)` in 64-bit lanes followed by one common shift by 31 (exact: the product
-/// is below `2^62` in magnitude and the arithmetic shift floors, as `>>` does).
+/// `2^(31 - shift)` in 64-bit lanes of which bits 31..62 are kept (exact: the product is
+/// below `2^62` in magnitude, and taking those bits floors, as `>>` does).
 struct Channels {
     multiplier: v128,
     /// Lanes whose multiplier is `i32::MIN` (the one product `srdhm` saturates).
