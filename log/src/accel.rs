@@ -234,20 +234,13 @@ pub struct Avx2(());
 /// A decoder the host can run at its widest level (the f32 and int8 models): its batched
 /// calls compiled for AVX2, and the [`Wide`] wrapper that dispatches to them.
 pub trait HostDecoder: SdfDecoder<64> + Sync {
-    /// [`SdfDecoder::eval`] on the baseline level of x86-64 and of the browser build with
-    /// `simd128` (the int8 model's products in SSE2 or wasm SIMD; the same bits).
-    #[cfg(any(
-        target_arch = "x86_64",
-        all(target_arch = "wasm32", target_feature = "simd128")
-    ))]
+    /// [`SdfDecoder::eval`] on the baseline level: the model's own, unless the model has
+    /// wider baseline kernels (the int8 model's products in SSE2 on x86-64 and in wasm SIMD
+    /// in the browser build; the same bits).
     fn eval_baseline(&self, code: &Self::Prepared, points: &[[f32; 3]], out: &mut [f32]) {
         self.eval(code, points, out);
     }
     /// [`SdfDecoder::eval_grad`] on the same.
-    #[cfg(any(
-        target_arch = "x86_64",
-        all(target_arch = "wasm32", target_feature = "simd128")
-    ))]
     fn eval_grad_baseline(
         &self,
         code: &Self::Prepared,
@@ -299,16 +292,7 @@ impl<M: HostDecoder> SdfDecoder<64> for Wide<'_, M> {
     fn eval(&self, code: &M::Prepared, points: &[[f32; 3]], out: &mut [f32]) {
         match self.avx2 {
             Some(cpu) => self.model.eval_avx2(cpu, code, points, out),
-            #[cfg(any(
-                target_arch = "x86_64",
-                all(target_arch = "wasm32", target_feature = "simd128")
-            ))]
             None => self.model.eval_baseline(code, points, out),
-            #[cfg(not(any(
-                target_arch = "x86_64",
-                all(target_arch = "wasm32", target_feature = "simd128")
-            )))]
-            None => self.model.eval(code, points, out),
         }
     }
     fn eval_grad(
@@ -323,18 +307,9 @@ impl<M: HostDecoder> SdfDecoder<64> for Wide<'_, M> {
             Some(cpu) => self
                 .model
                 .eval_grad_avx2(cpu, code, points, out, dz, scratch),
-            #[cfg(any(
-                target_arch = "x86_64",
-                all(target_arch = "wasm32", target_feature = "simd128")
-            ))]
             None => self
                 .model
                 .eval_grad_baseline(code, points, out, dz, scratch),
-            #[cfg(not(any(
-                target_arch = "x86_64",
-                all(target_arch = "wasm32", target_feature = "simd128")
-            )))]
-            None => self.model.eval_grad(code, points, out, dz, scratch),
         }
     }
     fn mean_code(&self) -> [f32; 64] {
