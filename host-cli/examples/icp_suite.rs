@@ -5,7 +5,7 @@
 use sdftrack::core::model::DefaultMlp;
 use sdftrack::icp::{track_icp_with, IcpConfig};
 use sdftrack::log::Tracklet;
-use sdftrack::pipeline::{ground_truth, track, TrackOptions, TrackRun};
+use sdftrack::pipeline::{scored_frames, track, TrackOptions, TrackRun};
 use sdftrack::sim::{simulate, suite, SuiteKind};
 
 /// Totals of one method over the suite.
@@ -20,16 +20,8 @@ struct Totals {
 impl Totals {
     /// Adds a run; returns its mean IoU (frames after the first with a ground-truth box).
     fn add(&mut self, t: &Tracklet, run: &TrackRun) -> f64 {
-        let gt = ground_truth(t, &run.track_id);
-        let ious: Vec<f64> = run
-            .frames
-            .iter()
-            .zip(gt.iter())
-            .skip(1)
-            .filter_map(|(f, g)| {
-                g.as_ref()
-                    .map(|g| f64::from(sdftrack::core::metrics::iou_3d(g, &f.result.bbox)))
-            })
+        let ious: Vec<f64> = scored_frames(t, run)
+            .map(|(g, f)| f64::from(sdftrack::core::metrics::iou_3d(&g, &f.result.bbox)))
             .collect();
         self.frames += run.frames.len();
         self.seconds += run.seconds;

@@ -7,7 +7,7 @@
 
 use sdftrack::family::GeneratedVehicle;
 use sdftrack::quantize::*;
-use sdftrack_core::model::quant::{ActBits, DzPath, QMlp, QScratch};
+use sdftrack_core::model::quant::{ActBits, DzPath, Portable, QMlp, QScratch};
 use sdftrack_core::model::{DefaultMlp, DefaultQMlp, Mlp, Scratch, SdfDecoder, SdfGrad};
 use sdftrack_core::rng::SplitMix64;
 use std::time::Instant;
@@ -65,7 +65,7 @@ fn measure<const L: usize, const H: usize>(
         {
             let mut o = vec![blank; pts.len()];
             let mut oz = vec![[0.0f32; L]; pts.len()];
-            q.backward_inline(&qcb, pts, &mut o, Some(&mut oz), &mut qs, path);
+            q.backward_with(&Portable, path, &mut qs, &qcb, pts, &mut o, Some(&mut oz));
             for i in 0..pts.len() {
                 let dzd: f64 = (0..L).map(|j| f64::from((oz[i][j] - rz[i][j]).abs())).sum();
                 s.dz_sum[k] += dzd / L as f64;
@@ -227,16 +227,26 @@ fn report() {
     let tfb = best_of(|| m.eval_grad(&cb, &pts, &mut g, None, &mut fs));
     let tqb = best_of(|| q.eval_grad(&qcb, &pts, &mut g, None, &mut qs));
     let tfz = best_of(|| m.eval_grad(&cb, &pts, &mut g, Some(&mut dz), &mut fs));
-    let tqz =
-        best_of(|| q.backward_inline(&qcb, &pts, &mut g, Some(&mut dz), &mut qs, DzPath::Integer));
-    let tqzf = best_of(|| {
-        q.backward_inline(
+    let tqz = best_of(|| {
+        q.backward_with(
+            &Portable,
+            DzPath::Integer,
+            &mut qs,
             &qcb,
             &pts,
             &mut g,
             Some(&mut dz),
-            &mut qs,
+        )
+    });
+    let tqzf = best_of(|| {
+        q.backward_with(
+            &Portable,
             DzPath::Dequantised,
+            &mut qs,
+            &qcb,
+            &pts,
+            &mut g,
+            Some(&mut dz),
         )
     });
     let us = |t: f64| t * 1e6 / pts.len() as f64;

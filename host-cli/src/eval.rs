@@ -6,7 +6,7 @@
 //! frames, thirds), not taken from the simulator, so any directory of logs can be scored.
 
 use crate::log::Tracklet;
-use crate::pipeline::{ground_truth, track, track_embedded, TrackOptions, TrackRun};
+use crate::pipeline::{ground_truth, scored_frames, track, track_embedded, TrackOptions, TrackRun};
 use crate::shape_eval::ScoredShape;
 use crate::sim::{split_by_points, Difficulty, DIFFICULTY_FRAMES, SIM_METADATA};
 use rayon::prelude::*;
@@ -319,16 +319,13 @@ where
     D: SdfDecoder<64> + Sync,
     D::Prepared: Sync,
 {
-    let gt = ground_truth(t, &run.track_id);
     let mut ious = Vec::new();
     let mut dists = Vec::new();
     let mut iterations = 0u64;
-    for (f, g) in run.frames.iter().zip(gt.iter()).skip(1) {
-        if let Some(g) = g {
-            ious.push(sdftrack_core::metrics::iou_3d(g, &f.result.bbox));
-            dists.push(sdftrack_core::metrics::center_distance(g, &f.result.bbox));
-            iterations += u64::from(f.result.iterations);
-        }
+    for (g, f) in scored_frames(t, run) {
+        ious.push(sdftrack_core::metrics::iou_3d(&g, &f.result.bbox));
+        dists.push(sdftrack_core::metrics::center_distance(&g, &f.result.bbox));
+        iterations += u64::from(f.result.iterations);
     }
     let shape = match shape {
         Some(source) => crate::shape_eval::score_tracklet_shape(t, run, model, source),

@@ -144,7 +144,7 @@ wide_kernels!(
             all(target_arch = "wasm32", target_feature = "simd128")
         ))]
         fn eval_baseline(&self, code: &QCodeBias<128>, p: &[[f32; 3]], out: &mut [f32]) {
-            self.forward_with(&BaselineInt::default(), code, p, out);
+            self.forward_with(&BaselineInt, code, p, out);
         }
         #[cfg(any(
             target_arch = "x86_64",
@@ -158,15 +158,20 @@ wide_kernels!(
             dz: Option<&mut [[f32; 64]]>,
             scratch: &mut QScratch<128>,
         ) {
-            let k = BaselineInt::default();
+            let k = BaselineInt;
             let path = sdftrack_core::model::quant::DEFAULT_DZ_PATH;
-            self.backward_with(&k, code, p, out, dz, scratch, path);
+            self.backward_with(&k, path, scratch, code, p, out, dz);
         }
     }
 );
 
 #[cfg(target_arch = "x86_64")]
 mod int8;
+#[cfg(any(
+    target_arch = "x86_64",
+    all(target_arch = "wasm32", target_feature = "simd128")
+))]
+mod pair_madd;
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 mod simd128;
 #[cfg(target_arch = "x86_64")]
@@ -174,15 +179,12 @@ mod sse2;
 
 /// The int8 model's integer kernels on the baseline level, where the target has wider ones
 /// than the core's portable kernels: SSE2's `pmaddwd` on x86-64, wasm's dot product in the
-/// browser build.
-#[cfg(target_arch = "x86_64")]
-type BaselineInt = sse2::Sse2Int;
-#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-type BaselineInt = simd128::Simd128Int;
-/// The browser build's integer kernels (public for the page's self-check,
-/// `sdftrack_check_int_kernels`).
-#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-pub use simd128::Simd128Int;
+/// browser build (public there for the page's self-check, `sdftrack_check_int_kernels`).
+#[cfg(any(
+    target_arch = "x86_64",
+    all(target_arch = "wasm32", target_feature = "simd128")
+))]
+pub use pair_madd::BaselineInt;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
@@ -223,7 +225,7 @@ mod avx2 {
         dz: Option<&mut [[f32; 64]]>,
         scratch: &mut QScratch<128>,
     ) {
-        m.backward_with(&Avx2Int(Avx2(())), cb, p, out, dz, scratch, DEFAULT_DZ_PATH);
+        m.backward_with(&Avx2Int(Avx2(())), DEFAULT_DZ_PATH, scratch, cb, p, out, dz);
     }
 }
 

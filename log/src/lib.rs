@@ -14,7 +14,7 @@
 //! (the wasm build) logs are read in pure Rust and written uncompressed.
 //!
 //! - Writing: [`LogWriter`] (a file, renamed into place by `finish`, or memory) with
-//!   `point_cloud`, `boxes`, `triangle_mesh`, `pointcloud2`, `metadata`, `raw_message`;
+//!   `point_cloud`, `boxes`, `indexed_mesh`, `pointcloud2`, `metadata`, `raw_message`;
 //!   [`write_tracklet_file`] / [`write_tracklet_to_vec`] for a whole [`Tracklet`]. Files are
 //!   chunked (zstd by default, lz4 or none: [`Compression`]) with indexes, statistics and
 //!   CRCs.
@@ -68,8 +68,8 @@ pub use temp::{
 pub use types::{Scan, TrackBox, Tracklet};
 pub use writer::{
     box_update_json, boxes_json, frame_transform_json, indexed_mesh_json, point_cloud_json,
-    timestamp_json, triangle_mesh_json, write_tracklet_file, write_tracklet_file_with,
-    write_tracklet_to_vec, write_tracklet_to_vec_with, BoxUpdate, LogWriter, FRAME_TRANSFORM_NAME,
-    FRAME_TRANSFORM_SCHEMA, GT_BOX_COLOR, OBJECT_FRAME, POINT_CLOUD_NAME, POINT_CLOUD_SCHEMA,
-    SCENE_UPDATE_NAME, SCENE_UPDATE_SCHEMA, TOPIC_GT_BOXES, TOPIC_GT_SHAPE, TOPIC_POINTS,
+    timestamp_json, write_tracklet_file, write_tracklet_file_with, write_tracklet_to_vec,
+    write_tracklet_to_vec_with, BoxUpdate, LogWriter, FRAME_TRANSFORM_NAME, FRAME_TRANSFORM_SCHEMA,
+    GT_BOX_COLOR, OBJECT_FRAME, POINT_CLOUD_NAME, POINT_CLOUD_SCHEMA, SCENE_UPDATE_NAME,
+    SCENE_UPDATE_SCHEMA, TOPIC_GT_BOXES, TOPIC_GT_SHAPE, TOPIC_POINTS,
 };

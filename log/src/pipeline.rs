@@ -549,6 +549,20 @@ pub fn ground_truth(t: &Tracklet, track_id: &str) -> Vec<Option<BoundingBox>> {
         .collect()
 }
 
+/// The frames a run is scored on, each with its ground truth: every frame after the first
+/// (whose box is given) where the log has a box for the run's track.
+pub fn scored_frames<'a>(
+    t: &Tracklet,
+    run: &'a TrackRun,
+) -> impl Iterator<Item = (BoundingBox, &'a TrackedFrame)> + 'a {
+    let gt = ground_truth(t, &run.track_id);
+    run.frames
+        .iter()
+        .zip(gt)
+        .skip(1)
+        .filter_map(|(f, g)| g.map(|g| (g, f)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

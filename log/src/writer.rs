@@ -322,23 +322,6 @@ pub fn frame_transform_json(time_ns: u64, parent: &str, child: &str, pose: &Pose
     })
 }
 
-/// The JSON of a `foxglove.SceneUpdate` with one entity holding one triangle list.
-pub fn triangle_mesh_json(
-    time_ns: u64,
-    frame_id: &str,
-    entity_id: &str,
-    pose: &Pose,
-    triangles: &[[f32; 3]],
-    color: [f32; 4],
-) -> Value {
-    let points: Vec<Value> = triangles
-        .iter()
-        .map(|p| json!({ "x": p[0], "y": p[1], "z": p[2] }))
-        .collect();
-    let e = entity_json(time_ns, frame_id, entity_id);
-    triangle_list_update(e, pose, points, color, &[])
-}
-
 /// A `foxglove.SceneUpdate` of the one entity `e`, given one `TriangleListPrimitive`:
 /// `points` placed by `pose`, in triangles by `indices` (none: every three points one).
 fn triangle_list_update(
@@ -368,8 +351,8 @@ fn mesh_coordinate(v: f32) -> f64 {
 }
 
 /// The JSON of a `foxglove.SceneUpdate` with one entity holding one indexed triangle list:
-/// each vertex once in `points`, three `indices` per triangle. Several times smaller than
-/// [`triangle_mesh_json`], where every triangle repeats its corners.
+/// each vertex once in `points`, three `indices` per triangle (several times smaller than a
+/// list in which every triangle repeats its corners).
 ///
 /// `frame_locked`: the entity follows `frame_id` as that frame moves (a mesh in an object's
 /// own frame, written once and carried along by the frame's transforms).
@@ -633,23 +616,6 @@ impl LogWriter {
         self.box_update(topic, time_ns, frame_id, &BoxUpdate::new(boxes, color))
     }
 
-    /// Writes a `foxglove.SceneUpdate` with one `TriangleListPrimitive`: `triangles` holds
-    /// three object-frame points per triangle, placed by `pose`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn triangle_mesh(
-        &mut self,
-        topic: &str,
-        time_ns: u64,
-        frame_id: &str,
-        entity_id: &str,
-        pose: Pose,
-        triangles: &[[f32; 3]],
-        color: [f32; 4],
-    ) -> Result<(), LogError> {
-        let v = triangle_mesh_json(time_ns, frame_id, entity_id, &pose, triangles, color);
-        self.json_message(topic, time_ns, Foxglove::SceneUpdate, &v)
-    }
-
     /// Writes a `foxglove.SceneUpdate` with one indexed `TriangleListPrimitive` (see
     /// [`indexed_mesh_json`]): object-frame `vertices`, `triangles` indexing them, placed by
     /// `pose`, following `frame_id` when `frame_locked`. Fails on an index outside `vertices`.
@@ -693,6 +659,19 @@ impl LogWriter {
         self.json_message(topic, time_ns, Foxglove::SceneUpdate, &v)
     }
 
+    /// Writes a `foxglove.FrameTransform`: `child`'s origin and yaw in `parent`.
+    pub fn frame_transform(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        parent: &str,
+        child: &str,
+        pose: &Pose,
+    ) -> Result<(), LogError> {
+        let v = frame_transform_json(time_ns, parent, child, pose);
+        self.json_message(topic, time_ns, Foxglove::FrameTransform, &v)
+    }
+
     /// Writes a CDR `visualization_msgs/msg/MarkerArray` in `distro`'s layout, under the schema
     /// text of the same distro (Humble's marker has no texture, UV or mesh-file fields).
     pub fn marker_array(
@@ -705,19 +684,6 @@ impl LogWriter {
         let data = encode_marker_array(time_ns, markers, distro);
         let schema = marker_array_schema(distro);
         self.cdr_message(topic, MARKER_ARRAY_NAME, &schema, time_ns, &data)
-    }
-
-    /// Writes a `foxglove.FrameTransform`: `child`'s origin and yaw in `parent`.
-    pub fn frame_transform(
-        &mut self,
-        topic: &str,
-        time_ns: u64,
-        parent: &str,
-        child: &str,
-        pose: &Pose,
-    ) -> Result<(), LogError> {
-        let v = frame_transform_json(time_ns, parent, child, pose);
-        self.json_message(topic, time_ns, Foxglove::FrameTransform, &v)
     }
 
     /// Writes a CDR `tf2_msgs/msg/TFMessage`: one `geometry_msgs/TransformStamped` per

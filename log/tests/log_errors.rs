@@ -176,14 +176,16 @@ fn two_box_candidates() {
     w.boxes("/sdftrack/boxes", 10, "f", &t.boxes[0], [1.0; 4])
         .unwrap();
     // A SceneUpdate channel without cubes (a mesh) is not a candidate.
-    w.triangle_mesh(
+    w.indexed_mesh(
         "/sdftrack/shape",
         10,
         "f",
         "s",
         Pose::default(),
         &[[0.0; 3]; 3],
+        &[[0, 1, 2]],
         [1.0; 4],
+        false,
     )
     .unwrap();
     let bytes = w.finish_to_vec().unwrap();

@@ -179,25 +179,26 @@ fn json_messages(bytes: &[u8]) -> Vec<(String, u64, Value)> {
         .collect()
 }
 
-const ENTITY_FIELDS: [&str; 14] = [
-    "timestamp",
-    "frame_id",
-    "id",
-    "lifetime",
-    "frame_locked",
-    "metadata",
-    "arrows",
-    "cubes",
-    "spheres",
-    "cylinders",
-    "lines",
-    "triangles",
-    "texts",
-    "models",
-];
+/// The fields a `foxglove.SceneEntity` must have, read from the schema the writer embeds.
+fn entity_required_fields() -> Vec<String> {
+    let schema: Value =
+        serde_json::from_str(include_str!("../src/schemas/SceneUpdate.json")).unwrap();
+    let required = schema["properties"]["entities"]["items"]["required"]
+        .as_array()
+        .unwrap();
+    assert!(
+        required.len() >= 14,
+        "the schema names {} fields",
+        required.len()
+    );
+    required
+        .iter()
+        .map(|k| k.as_str().unwrap().to_owned())
+        .collect()
+}
 
 #[test]
-fn triangle_mesh_and_boxes_carry_every_required_field() {
+fn indexed_mesh_and_boxes_carry_every_required_field() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("mesh.mcap");
     let mut w = LogWriter::create(&path).unwrap();
@@ -215,14 +216,16 @@ fn triangle_mesh_and_boxes_carry_every_required_field() {
         z: 0.5,
         yaw: std::f32::consts::FRAC_PI_2,
     };
-    w.triangle_mesh(
+    w.indexed_mesh(
         "/sdftrack/shape",
         2_500_000_001,
         "world",
         "shape",
         pose,
         &tris,
+        &[[0, 1, 2], [3, 4, 5]],
         [0.2, 0.4, 0.6, 0.8],
+        false,
     )
     .unwrap();
     w.boxes(
@@ -237,11 +240,12 @@ fn triangle_mesh_and_boxes_carry_every_required_field() {
     let bytes = std::fs::read(&path).unwrap();
     let msgs = json_messages(&bytes);
     assert_eq!(msgs.len(), 2);
+    let required = entity_required_fields();
     for (_, t, v) in &msgs {
         assert_eq!(*t, 2_500_000_001);
         assert_eq!(v["deletions"], json!([]));
         let e = &v["entities"][0];
-        for k in ENTITY_FIELDS {
+        for k in &required {
             assert!(e.get(k).is_some(), "entity lacks {k}: {e}");
         }
         assert_eq!(e["timestamp"], json!({"sec": 2, "nsec": 500_000_001}));
@@ -269,7 +273,7 @@ fn triangle_mesh_and_boxes_carry_every_required_field() {
     let qw = mesh["pose"]["orientation"]["w"].as_f64().unwrap();
     assert!((qz - 0.5f64.sqrt()).abs() < 1e-7 && (qw - 0.5f64.sqrt()).abs() < 1e-7);
     assert_eq!(mesh["colors"], json!([]));
-    assert_eq!(mesh["indices"], json!([]));
+    assert_eq!(mesh["indices"], json!([0, 1, 2, 3, 4, 5]));
     assert!((mesh["color"]["a"].as_f64().unwrap() - 0.8).abs() < 1e-7);
     let cube = &msgs[1].2["entities"][0]["cubes"][0];
     assert_eq!(msgs[1].2["entities"][0]["id"], "car");

@@ -37,10 +37,10 @@ pub extern "C" fn sdftrack_check_int_kernels() -> i32 {
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 mod simd {
     use sdftrack_core::model::quant::fixed::Requant;
-    use sdftrack_core::model::quant::{IntKernels, Portable};
+    use sdftrack_core::model::quant::{Dot, IntKernels, Matvec, Portable, Requantise};
     use sdftrack_core::model::BLOCK;
     use sdftrack_core::rng::SplitMix64;
-    use sdftrack_log::accel::Simd128Int;
+    use sdftrack_log::accel::BaselineInt;
 
     fn count<T: PartialEq>(a: &[T], b: &[T]) -> usize {
         a.iter().zip(b).filter(|(x, y)| x != y).count()
@@ -71,12 +71,12 @@ mod simd {
         let mut differ = 0;
         for n in 1..=BLOCK {
             let (mut a, mut b) = (Box::new([[7i32; H]; BLOCK]), Box::new([[7i32; H]; BLOCK]));
-            Portable.matvec_block(&w, &bias, &x, n, &mut a);
-            Simd128Int.matvec_block(&w, &bias, &x, n, &mut b);
+            Portable.matvec_block(Matvec::new(&w, &bias, &x, n, &mut a));
+            BaselineInt.matvec_block(Matvec::new(&w, &bias, &x, n, &mut b));
             differ += count(a.as_flattened(), b.as_flattened());
             let (mut a, mut b) = (Box::new([[7i32; N]; BLOCK]), Box::new([[7i32; N]; BLOCK]));
-            Portable.dot_block(&w, &g, n, &mut a);
-            Simd128Int.dot_block(&w, &g, n, &mut b);
+            Portable.dot_block(Dot::new(&w, &g, n, &mut a));
+            BaselineInt.dot_block(Dot::new(&w, &g, n, &mut b));
             differ += count(a.as_flattened(), b.as_flattened());
         }
         differ
@@ -111,8 +111,8 @@ mod simd {
                 for n in 1..=BLOCK {
                     for m in [None, Some(&*mask)] {
                         let (mut a, mut b) = ([[5i16; H]; BLOCK], [[5i16; H]; BLOCK]);
-                        Portable.requant_block(&acc, &req, qmax, m, n, &mut a);
-                        Simd128Int.requant_block(&acc, &req, qmax, m, n, &mut b);
+                        Portable.requant_block(Requantise::new(&acc, &req, qmax, m, n, &mut a));
+                        BaselineInt.requant_block(Requantise::new(&acc, &req, qmax, m, n, &mut b));
                         differ += count(a.as_flattened(), b.as_flattened());
                     }
                 }

@@ -466,16 +466,8 @@ fn simulated_mini_tracklet_mean_iou_and_determinism() {
     let spec = &crate::sim::suite(crate::sim::SuiteKind::Mini, 1)[0];
     let t = crate::sim::simulate(spec);
     let run = track_icp(&t, &TrackOptions::default()).unwrap();
-    let gt = crate::pipeline::ground_truth(&t, &run.track_id);
-    let ious: Vec<f32> = run
-        .frames
-        .iter()
-        .zip(gt.iter())
-        .skip(1)
-        .filter_map(|(f, g)| {
-            g.as_ref()
-                .map(|g| sdftrack_core::metrics::iou_3d(g, &f.result.bbox))
-        })
+    let ious: Vec<f32> = crate::pipeline::scored_frames(&t, &run)
+        .map(|(g, f)| sdftrack_core::metrics::iou_3d(&g, &f.result.bbox))
         .collect();
     let mean = ious.iter().map(|&v| f64::from(v)).sum::<f64>() / ious.len() as f64;
     eprintln!(

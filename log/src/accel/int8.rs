@@ -9,8 +9,7 @@
 
 use super::Avx2;
 use core::arch::x86_64::*;
-use sdftrack_core::model::quant::fixed::Requant;
-use sdftrack_core::model::quant::{IntKernels, Portable};
+use sdftrack_core::model::quant::{Dot, DzProduct, IntKernels, Matvec, Portable, Requantise};
 use sdftrack_core::model::BLOCK;
 
 /// The AVX2 kernels, usable only with the proof that the CPU has AVX2.
@@ -18,77 +17,55 @@ use sdftrack_core::model::BLOCK;
 pub(super) struct Avx2Int(pub(super) Avx2);
 
 impl IntKernels for Avx2Int {
+    /// Eight outputs a `vpmaddwd`; widths not a multiple of 8 take the portable kernel.
     #[inline(always)]
-    fn matvec_block<const N: usize, const H: usize>(
-        &self,
-        w: &[[i8; H]; N],
-        bias: &[i32; H],
-        x: &[[i16; N]; BLOCK],
-        n: usize,
-        acc: &mut [[i32; H]; BLOCK],
-    ) {
+    fn matvec_block<const N: usize, const H: usize>(&self, op: Matvec<'_, N, H>) {
         if !H.is_multiple_of(8) {
-            return Portable.matvec_block(w, bias, x, n, acc);
+            return Portable.matvec_block(op);
         }
         // SAFETY: an `Avx2` exists only where the CPU reported AVX2.
         #[allow(unsafe_code)]
         unsafe {
-            matvec(w, bias, x, n, acc)
+            matvec(op)
         }
     }
 
+    /// Sixteen products a `vpmaddwd` (rows a multiple of 16 long, else portable).
     #[inline(always)]
-    fn dot_block<const N: usize, const H: usize>(
-        &self,
-        w: &[[i8; H]; N],
-        g: &[[i16; H]; BLOCK],
-        n: usize,
-        out: &mut [[i32; N]; BLOCK],
-    ) {
+    fn dot_block<const N: usize, const H: usize>(&self, op: Dot<'_, N, H>) {
         if !H.is_multiple_of(16) {
-            return Portable.dot_block(w, g, n, out);
+            return Portable.dot_block(op);
         }
         // SAFETY: as in `matvec_block`.
         #[allow(unsafe_code)]
         unsafe {
-            dot(w, g, n, out)
+            dot(op)
         }
     }
 
+    /// Sixteen channels at a time, packed to int16 (a multiple of 16, else portable).
     #[inline(always)]
-    fn requant_block<const H: usize>(
-        &self,
-        acc: &[[i32; H]; BLOCK],
-        req: &[Requant; H],
-        qmax: i16,
-        mask: Option<&[[i16; H]; BLOCK]>,
-        n: usize,
-        y: &mut [[i16; H]; BLOCK],
-    ) {
+    fn requant_block<const H: usize>(&self, op: Requantise<'_, H>) {
         if !H.is_multiple_of(16) {
-            return Portable.requant_block(acc, req, qmax, mask, n, y);
+            return Portable.requant_block(op);
         }
         // SAFETY: as in `matvec_block`.
         #[allow(unsafe_code)]
         unsafe {
-            requant(acc, req, qmax, mask, n, y)
+            requant(op)
         }
     }
 
+    /// Eight code rows and eight units at a time (both a multiple of 8, else portable).
     #[inline(always)]
-    fn dz_product<const L: usize, const H: usize>(
-        &self,
-        w1z: &[[i8; H]; L],
-        h: &[[f32; BLOCK]; H],
-        dz: &mut [[f32; L]],
-    ) {
-        if !H.is_multiple_of(8) || !L.is_multiple_of(8) {
-            return Portable.dz_product(w1z, h, dz);
+    fn dz_product<const L: usize, const H: usize>(&self, op: DzProduct<'_, L, H>) {
+        if !(H.is_multiple_of(8) && L.is_multiple_of(8)) {
+            return Portable.dz_product(op);
         }
         // SAFETY: as in `matvec_block`.
         #[allow(unsafe_code)]
         unsafe {
-            dz_product(w1z, h, dz)
+            dz_product(op)
         }
     }
 }
@@ -101,13 +78,8 @@ impl IntKernels for Avx2Int {
 /// Points `n..BLOCK` are computed from whatever their rows hold and not stored.
 #[target_feature(enable = "avx2")]
 #[allow(unsafe_code)]
-unsafe fn matvec<const N: usize, const H: usize>(
-    w: &[[i8; H]; N],
-    bias: &[i32; H],
-    x: &[[i16; N]; BLOCK],
-    n: usize,
-    acc: &mut [[i32; H]; BLOCK],
-) {
+unsafe fn matvec<const N: usize, const H: usize>(op: Matvec<'_, N, H>) {
+    let Matvec { w, bias, x, n, acc } = op;
     // SAFETY (every load and store below): `jc + 8 <= H` and `2 k + 1 < N`, so each reads
     // or writes inside its array; the loads and stores are the unaligned forms.
     for jc in (0..H).step_by(8) {
@@ -142,12 +114,8 @@ unsafe fn matvec<const N: usize, const H: usize>(
 /// together (two rounds of `vphaddd` and a cross-lane add).
 #[target_feature(enable = "avx2")]
 #[allow(unsafe_code)]
-unsafe fn dot<const N: usize, const H: usize>(
-    w: &[[i8; H]; N],
-    g: &[[i16; H]; BLOCK],
-    n: usize,
-    out: &mut [[i32; N]; BLOCK],
-) {
+unsafe fn dot<const N: usize, const H: usize>(op: Dot<'_, N, H>) {
+    let Dot { w, g, n, out } = op;
     for (i, row) in w.iter().enumerate() {
         let mut a = [_mm256_setzero_si256(); BLOCK];
         // SAFETY: `jc + 16 <= H`, so both loads read inside their rows.
@@ -214,14 +182,8 @@ unsafe fn requant8(x: __m256i, mult: __m256i, shift: __m256i, q: __m256i) -> __m
 /// to int16), zeroed where `mask` (the forward pre-activation) is not positive.
 #[target_feature(enable = "avx2")]
 #[allow(unsafe_code)]
-unsafe fn requant<const H: usize>(
-    acc: &[[i32; H]; BLOCK],
-    req: &[Requant; H],
-    qmax: i16,
-    mask: Option<&[[i16; H]; BLOCK]>,
-    n: usize,
-    y: &mut [[i16; H]; BLOCK],
-) {
+unsafe fn requant<const H: usize>(op: Requantise<'_, H>) {
+    let (acc, req, mask, y) = (op.acc, op.req, op.mask, op.y);
     let mut mult = [0i32; H];
     let mut shift = [0i32; H];
     for ((m, s), r) in mult.iter_mut().zip(shift.iter_mut()).zip(req.iter()) {
@@ -230,9 +192,9 @@ unsafe fn requant<const H: usize>(
         *s = i32::from(r.shift & 31);
     }
     // max/min in `requant_clamp`: a negative qmax clamps every value to -qmax.
-    let q = _mm256_set1_epi32(i32::from(qmax));
+    let q = _mm256_set1_epi32(i32::from(op.qmax));
     let zero = _mm256_setzero_si256();
-    for p in 0..n.min(BLOCK) {
+    for p in 0..op.n.min(BLOCK) {
         // SAFETY: `j + 16 <= H`, so every load and store is inside its row.
         for j in (0..H).step_by(16) {
             let (a, m, s) = (acc[p].as_ptr(), mult.as_ptr(), shift.as_ptr());
@@ -260,11 +222,8 @@ unsafe fn requant<const H: usize>(
 /// multiply and one add (never fused), `j` ascending, as the portable product adds.
 #[target_feature(enable = "avx2")]
 #[allow(unsafe_code)]
-unsafe fn dz_product<const L: usize, const H: usize>(
-    w1z: &[[i8; H]; L],
-    h: &[[f32; BLOCK]; H],
-    dz: &mut [[f32; L]],
-) {
+unsafe fn dz_product<const L: usize, const H: usize>(op: DzProduct<'_, L, H>) {
+    let DzProduct { w1z, h, dz } = op;
     const ROWS: usize = 8;
     for k0 in (0..L).step_by(ROWS) {
         let mut acc = [_mm256_setzero_ps(); ROWS];

@@ -1,6 +1,7 @@
-//! The int8 decoder's products in wasm's 128-bit SIMD (the browser build enables `simd128`):
-//! `i32x4.dot_i16x8_s` (two int16 x int16 products summed into one int32 lane) where the
-//! compiler's vectorisation of the portable forward product multiplies 32-bit lanes.
+//! The int8 decoder's kernels in wasm's 128-bit SIMD (the browser build enables `simd128`):
+//! the products of `pair_madd.rs` on `i32x4.dot_i16x8_s` (two int16 x int16 products summed
+//! into one int32 lane), where the compiler's vectorisation of the portable forward product
+//! multiplies 32-bit lanes.
 //!
 //! As on AVX2 (`int8.rs`): integer sums are exact and bounded inside `i32`, so the order
 //! cannot change a bit. The requantisation is integer too, lane for lane the portable rule
@@ -13,133 +14,82 @@
 
 use core::arch::wasm32::*;
 use sdftrack_core::model::quant::fixed::Requant;
-use sdftrack_core::model::quant::{IntKernels, Portable};
+use sdftrack_core::model::quant::{IntKernels, Portable, Requantise};
 use sdftrack_core::model::BLOCK;
 
-/// The simd128 kernels (only compiled where `simd128` is enabled, so always valid to run).
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Simd128Int;
+/// `n` int8 from `p` (`n` = 4 or 8), sign-extended to int16 lanes, the others zero.
+///
+/// # Safety
+/// `p` must be valid for reading `n` bytes.
+#[inline(always)]
+#[allow(unsafe_code)]
+pub(super) unsafe fn widen_i8(p: *const i8, n: usize) -> v128 {
+    let v = if n == 4 {
+        v128_load32_zero(p.cast())
+    } else {
+        v128_load64_zero(p.cast())
+    };
+    i16x8_extend_low_i8x16(v)
+}
 
-impl IntKernels for Simd128Int {
-    #[inline(always)]
-    fn matvec_block<const N: usize, const H: usize>(
-        &self,
-        w: &[[i8; H]; N],
-        bias: &[i32; H],
-        x: &[[i16; N]; BLOCK],
-        n: usize,
-        acc: &mut [[i32; H]; BLOCK],
-    ) {
-        if !H.is_multiple_of(4) {
-            return Portable.matvec_block(w, bias, x, n, acc);
-        }
-        // SAFETY (every load and store): `jc + 4 <= H` and `k + 1 < N` where row `k + 1` is
-        // read, so each stays inside its array; wasm's loads and stores are unaligned.
-        #[allow(unsafe_code)]
-        unsafe {
-            for jc in (0..H).step_by(4) {
-                let mut a = [v128_load(bias.as_ptr().add(jc).cast()); BLOCK];
-                for k in (0..N).step_by(2) {
-                    // Four outputs' weights of inputs k and k + 1, widened and interleaved (an
-                    // odd last input pairs with zero weights and a zero activation).
-                    let row = |i: usize| {
-                        let r = v128_load32_zero(w[i].as_ptr().add(jc).cast());
-                        i16x8_extend_low_i8x16(r)
-                    };
-                    let odd = k + 1 == N;
-                    let w1 = if odd { i16x8_splat(0) } else { row(k + 1) };
-                    let wv = i16x8_shuffle::<0, 8, 1, 9, 2, 10, 3, 11>(row(k), w1);
-                    for (ap, xp) in a.iter_mut().zip(x.iter()) {
-                        let pair = if odd {
-                            i32x4_splat(i32::from(xp[k] as u16))
-                        } else {
-                            i32x4_splat(xp.as_ptr().add(k).cast::<i32>().read_unaligned())
-                        };
-                        *ap = i32x4_add(*ap, i32x4_dot_i16x8(pair, wv));
-                    }
+/// Every lane zero.
+#[inline(always)]
+pub(super) fn zero() -> v128 {
+    i32x4_splat(0)
+}
+
+/// The low four int16 lanes of `a` and `b`, interleaved: `a0 b0 a1 b1 a2 b2 a3 b3`.
+#[inline(always)]
+pub(super) fn interleave_low_i16(a: v128, b: v128) -> v128 {
+    i16x8_shuffle::<0, 8, 1, 9, 2, 10, 3, 11>(a, b)
+}
+
+/// The wrapping sum of the four int32 lanes.
+#[inline(always)]
+pub(super) fn sum_i32x4(v: v128) -> i32 {
+    i32x4_extract_lane::<0>(v)
+        .wrapping_add(i32x4_extract_lane::<1>(v))
+        .wrapping_add(i32x4_extract_lane::<2>(v))
+        .wrapping_add(i32x4_extract_lane::<3>(v))
+}
+
+/// The requantisation, eight channels at a time, each channel's shift a multiply (`H` a
+/// multiple of 8, else the portable kernel).
+#[inline(always)]
+pub(super) fn requant<const H: usize>(op: Requantise<'_, H>) {
+    if !H.is_multiple_of(8) {
+        return Portable.requant_block(op);
+    }
+    let (acc, req, mask, y) = (op.acc, op.req, op.mask, op.y);
+    // max/min as `requant_clamp` does: a negative qmax clamps every value to qmax.
+    let (lo, hi) = (
+        i32x4_splat(-i32::from(op.qmax)),
+        i32x4_splat(i32::from(op.qmax)),
+    );
+    let clamped = |ch: &Channels, x: v128| i32x4_min(i32x4_max(ch.apply(x), lo), hi);
+    for jc in (0..H).step_by(8) {
+        let (c0, c1) = (
+            Channels::new(&req[jc..jc + 4]),
+            Channels::new(&req[jc + 4..jc + 8]),
+        );
+        for p in 0..op.n.min(BLOCK) {
+            // SAFETY (the loads and stores): `jc + 8 <= H`, so each reads or writes inside
+            // row `p` of its array; they are the unaligned forms.
+            #[allow(unsafe_code)]
+            unsafe {
+                let a = acc[p].as_ptr().add(jc);
+                let r0 = clamped(&c0, v128_load(a.cast()));
+                let r1 = clamped(&c1, v128_load(a.add(4).cast()));
+                // The clamped values fit in i16: the saturating narrow is exact.
+                let mut r = i16x8_narrow_i32x4(r0, r1);
+                if let Some(m) = mask {
+                    let on = v128_load(m[p].as_ptr().add(jc).cast());
+                    r = v128_and(r, i16x8_gt(on, i16x8_splat(0)));
                 }
-                for (ap, out) in a.iter().zip(acc.iter_mut()).take(n) {
-                    v128_store(out.as_mut_ptr().add(jc).cast(), *ap);
-                }
+                v128_store(y[p].as_mut_ptr().add(jc).cast(), r);
             }
         }
     }
-
-    #[inline(always)]
-    fn dot_block<const N: usize, const H: usize>(
-        &self,
-        w: &[[i8; H]; N],
-        g: &[[i16; H]; BLOCK],
-        n: usize,
-        out: &mut [[i32; N]; BLOCK],
-    ) {
-        if !H.is_multiple_of(8) {
-            return Portable.dot_block(w, g, n, out);
-        }
-        for (i, row) in w.iter().enumerate() {
-            let mut a = [i32x4_splat(0); BLOCK];
-            for jc in (0..H).step_by(8) {
-                // SAFETY: `jc + 8 <= H`: the loads stay inside the weight row and each
-                // point's gradient row.
-                #[allow(unsafe_code)]
-                unsafe {
-                    let wv = i16x8_extend_low_i8x16(v128_load64_zero(row.as_ptr().add(jc).cast()));
-                    for (ap, gp) in a.iter_mut().zip(g.iter()) {
-                        let gv = v128_load(gp.as_ptr().add(jc).cast());
-                        *ap = i32x4_add(*ap, i32x4_dot_i16x8(wv, gv));
-                    }
-                }
-            }
-            for (o, ap) in out.iter_mut().zip(a.iter()).take(n) {
-                o[i] = i32x4_extract_lane::<0>(*ap)
-                    .wrapping_add(i32x4_extract_lane::<1>(*ap))
-                    .wrapping_add(i32x4_extract_lane::<2>(*ap))
-                    .wrapping_add(i32x4_extract_lane::<3>(*ap));
-            }
-        }
-    }
-
-    #[inline(always)]
-    fn requant_block<const H: usize>(
-        &self,
-        acc: &[[i32; H]; BLOCK],
-        req: &[Requant; H],
-        qmax: i16,
-        mask: Option<&[[i16; H]; BLOCK]>,
-        n: usize,
-        y: &mut [[i16; H]; BLOCK],
-    ) {
-        if !H.is_multiple_of(8) {
-            return Portable.requant_block(acc, req, qmax, mask, n, y);
-        }
-        // max/min as `requant_clamp` does: a negative qmax clamps every value to qmax.
-        let (lo, hi) = (i32x4_splat(-i32::from(qmax)), i32x4_splat(i32::from(qmax)));
-        let clamped = |ch: &Channels, x: v128| i32x4_min(i32x4_max(ch.apply(x), lo), hi);
-        for jc in (0..H).step_by(8) {
-            let (c0, c1) = (
-                Channels::new(&req[jc..jc + 4]),
-                Channels::new(&req[jc + 4..jc + 8]),
-            );
-            for p in 0..n.min(BLOCK) {
-                // SAFETY (the loads and stores): `jc + 8 <= H`, so each reads or writes inside
-                // row `p` of its array; they are the unaligned forms.
-                #[allow(unsafe_code)]
-                unsafe {
-                    let a = acc[p].as_ptr().add(jc);
-                    let r0 = clamped(&c0, v128_load(a.cast()));
-                    let r1 = clamped(&c1, v128_load(a.add(4).cast()));
-                    // The clamped values fit in i16: the saturating narrow is exact.
-                    let mut r = i16x8_narrow_i32x4(r0, r1);
-                    if let Some(m) = mask {
-                        let on = v128_load(m[p].as_ptr().add(jc).cast());
-                        r = v128_and(r, i16x8_gt(on, i16x8_splat(0)));
-                    }
-                    v128_store(y[p].as_mut_ptr().add(jc).cast(), r);
-                }
-            }
-        }
-    }
-    // The f32 df/dz product: the portable default (already vectorised across the points).
 }
 
 /// Four channels' requantisation steps as lane constants: wasm's SIMD shifts every lane by

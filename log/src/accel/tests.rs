@@ -180,24 +180,24 @@ fn int_kernels_agree<const N: usize, const H: usize>(
     fast: &impl sdftrack_core::model::quant::IntKernels,
     seed: u64,
 ) {
-    use sdftrack_core::model::quant::{IntKernels, Portable};
+    use sdftrack_core::model::quant::{Dot, DzProduct, IntKernels, Matvec, Portable};
     let IntCase { w, bias, x, g } = int_case::<N, H>(seed);
     for n in 1..=BLOCK {
         let (mut a, mut b) = ([[7i32; H]; BLOCK], [[7i32; H]; BLOCK]);
-        Portable.matvec_block(&w, &bias, &x, n, &mut a);
-        fast.matvec_block(&w, &bias, &x, n, &mut b);
+        Portable.matvec_block(Matvec::new(&w, &bias, &x, n, &mut a));
+        fast.matvec_block(Matvec::new(&w, &bias, &x, n, &mut b));
         assert_eq!(a, b, "matvec {N} x {H}, n = {n}");
         let (mut a, mut b) = ([[7i32; N]; BLOCK], [[7i32; N]; BLOCK]);
-        Portable.dot_block(&w, &g, n, &mut a);
-        fast.dot_block(&w, &g, n, &mut b);
+        Portable.dot_block(Dot::new(&w, &g, n, &mut a));
+        fast.dot_block(Dot::new(&w, &g, n, &mut b));
         assert_eq!(a, b, "dot {N} x {H}, n = {n}");
         // The f32 df/dz product on the same weights (N code rows), bit for bit.
         let mut rng = SplitMix64::new(seed ^ 0xD2);
         let h: [[f32; BLOCK]; H] =
             core::array::from_fn(|_| core::array::from_fn(|_| rng.uniform(-3.0, 3.0)));
         let (mut a, mut b) = (vec![[1.5f32; N]; n], vec![[1.5f32; N]; n]);
-        Portable.dz_product(&w, &h, &mut a);
-        fast.dz_product(&w, &h, &mut b);
+        Portable.dz_product(DzProduct::new(&w, &h, &mut a));
+        fast.dz_product(DzProduct::new(&w, &h, &mut b));
         let bits = |v: &[[f32; N]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&a), bits(&b), "dz product {N} x {H}, n = {n}");
     }
@@ -228,7 +228,7 @@ fn int8_avx2_products_equal_the_portable_ones() {
 #[test]
 #[cfg(target_arch = "x86_64")]
 fn int8_sse2_products_equal_the_portable_ones() {
-    int_kernels_agree_on_every_shape(&super::sse2::Sse2Int);
+    int_kernels_agree_on_every_shape(&BaselineInt);
 }
 
 /// The AVX2 requantisation against the portable one: random and extreme accumulators
@@ -238,7 +238,7 @@ fn int8_sse2_products_equal_the_portable_ones() {
 #[cfg(target_arch = "x86_64")]
 fn int8_avx2_requantisation_equals_the_portable_one() {
     use sdftrack_core::model::quant::fixed::Requant;
-    use sdftrack_core::model::quant::{IntKernels, Portable};
+    use sdftrack_core::model::quant::{IntKernels, Portable, Requantise};
     if !avx2_or_skip("int8_avx2_requantisation_equals_the_portable_one") {
         return;
     }
@@ -265,11 +265,11 @@ fn int8_avx2_requantisation_equals_the_portable_one() {
         for qmax in [i16::MAX, 127] {
             for n in 1..=BLOCK {
                 let (mut a, mut b) = ([[5i16; H]; BLOCK], [[5i16; H]; BLOCK]);
-                Portable.requant_block(&acc, &req, qmax, None, n, &mut a);
-                fast.requant_block(&acc, &req, qmax, None, n, &mut b);
+                Portable.requant_block(Requantise::new(&acc, &req, qmax, None, n, &mut a));
+                fast.requant_block(Requantise::new(&acc, &req, qmax, None, n, &mut b));
                 assert_eq!(a, b, "requant, qmax {qmax}, n = {n}, round {round}");
-                Portable.requant_block(&acc, &req, qmax, Some(&mask), n, &mut a);
-                fast.requant_block(&acc, &req, qmax, Some(&mask), n, &mut b);
+                Portable.requant_block(Requantise::new(&acc, &req, qmax, Some(&mask), n, &mut a));
+                fast.requant_block(Requantise::new(&acc, &req, qmax, Some(&mask), n, &mut b));
                 assert_eq!(a, b, "masked requant, qmax {qmax}, n = {n}, round {round}");
             }
         }

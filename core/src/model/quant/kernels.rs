@@ -10,67 +10,151 @@
 use super::fixed::{requant_clamp, Requant};
 use crate::model::BLOCK;
 
-/// The integer kernels the int8 decoder spends its time in, as a shell may replace them
-/// (the host's AVX2 kernels and the browser's wasm SIMD ones, `sdftrack_log::accel`). Each
-/// method's default is the portable kernel of this module ([`Portable`] takes them all).
-/// Integer sums are exact, so any implementation that adds the same products gives the same
-/// bits; each must equal the default for every block length `n <= BLOCK`, the tests of the
-/// shell check that.
-pub trait IntKernels {
-    /// `acc[p][j] = bias[j] + sum_i x[p][i] * w[i][j]` for the first `n` points (the forward
-    /// layers, [`matvec_block`]).
+/// One row per point of a block.
+pub type Rows<T, const W: usize> = [[T; W]; BLOCK];
+
+/// The operands of a forward product ([`matvec_block`]):
+/// `acc[p][j] = bias[j] + sum_i x[p][i] * w[i][j]` for the first `n` points.
+pub struct Matvec<'a, const N: usize, const H: usize> {
+    /// Input-major: `w[i][j]` weighs input `i` into output `j`.
+    pub w: &'a [[i8; H]; N],
+    /// The layer's bias, at the accumulators' scale.
+    pub bias: &'a [i32; H],
+    /// The quantised inputs, one row per point.
+    pub x: &'a Rows<i16, N>,
+    /// The points of the block in use (`<= BLOCK`).
+    pub n: usize,
+    /// The accumulators written.
+    pub acc: &'a mut Rows<i32, H>,
+}
+
+impl<'a, const N: usize, const H: usize> Matvec<'a, N, H> {
+    /// The operands in the order of the formula.
     #[inline(always)]
-    fn matvec_block<const N: usize, const H: usize>(
-        &self,
-        w: &[[i8; H]; N],
-        bias: &[i32; H],
-        x: &[[i16; N]; BLOCK],
+    pub fn new(
+        w: &'a [[i8; H]; N],
+        bias: &'a [i32; H],
+        x: &'a Rows<i16, N>,
         n: usize,
-        acc: &mut [[i32; H]; BLOCK],
-    ) {
-        matvec_block(w, bias, x, n, acc);
+        acc: &'a mut Rows<i32, H>,
+    ) -> Self {
+        Self { w, bias, x, n, acc }
     }
-    /// `out[p][i] = sum_j w[i][j] * g[p][j]` for the first `n` points (the backward pass's
-    /// transposed products, [`dot_block`]).
+}
+
+/// The operands of a transposed product ([`dot_block`], the backward pass):
+/// `out[p][i] = sum_j w[i][j] * g[p][j]` for the first `n` points.
+pub struct Dot<'a, const N: usize, const H: usize> {
+    /// The layer's weights, input-major as in [`Matvec`].
+    pub w: &'a [[i8; H]; N],
+    /// The gradient at the layer's outputs, one row per point.
+    pub g: &'a Rows<i16, H>,
+    /// The points of the block in use.
+    pub n: usize,
+    /// The gradient at the layer's inputs, unscaled.
+    pub out: &'a mut Rows<i32, N>,
+}
+
+impl<'a, const N: usize, const H: usize> Dot<'a, N, H> {
+    /// The operands in the order of the formula.
     #[inline(always)]
-    fn dot_block<const N: usize, const H: usize>(
-        &self,
-        w: &[[i8; H]; N],
-        g: &[[i16; H]; BLOCK],
+    pub fn new(
+        w: &'a [[i8; H]; N],
+        g: &'a Rows<i16, H>,
         n: usize,
-        out: &mut [[i32; N]; BLOCK],
-    ) {
-        dot_block(w, g, n, out);
+        out: &'a mut Rows<i32, N>,
+    ) -> Self {
+        Self { w, g, n, out }
     }
-    /// [`requant_block`]: each accumulator requantised and clamped to `+-qmax`; with a `mask`
-    /// (the backward pass), [`requant_masked_block`]: zero where the forward pre-activation
-    /// was not positive.
+}
+
+/// The operands of a requantisation ([`requant_block`]): each accumulator requantised by its
+/// channel's `req` and clamped to `+-qmax`, for the first `n` points.
+pub struct Requantise<'a, const H: usize> {
+    /// The accumulators.
+    pub acc: &'a Rows<i32, H>,
+    /// Each output channel's multiplier and shift.
+    pub req: &'a [Requant; H],
+    /// The activations' bound (a negative one clamps every value to it).
+    pub qmax: i16,
+    /// The backward pass's ReLU derivative: with it, zero where `mask[p][j]` (the forward
+    /// pre-activation) is not positive.
+    pub mask: Option<&'a Rows<i16, H>>,
+    /// The points of the block in use.
+    pub n: usize,
+    /// The requantised activations written.
+    pub y: &'a mut Rows<i16, H>,
+}
+
+impl<'a, const H: usize> Requantise<'a, H> {
+    /// The operands in the order of the formula, `mask` before the point count.
     #[inline(always)]
-    fn requant_block<const H: usize>(
-        &self,
-        acc: &[[i32; H]; BLOCK],
-        req: &[Requant; H],
+    pub fn new(
+        acc: &'a Rows<i32, H>,
+        req: &'a [Requant; H],
         qmax: i16,
-        mask: Option<&[[i16; H]; BLOCK]>,
+        mask: Option<&'a Rows<i16, H>>,
         n: usize,
-        y: &mut [[i16; H]; BLOCK],
-    ) {
-        match mask {
-            None => requant_block(acc, req, qmax, n, y),
-            Some(m) => requant_masked_block(acc, req, qmax, m, n, y),
+        y: &'a mut Rows<i16, H>,
+    ) -> Self {
+        Self {
+            acc,
+            req,
+            qmax,
+            mask,
+            n,
+            y,
         }
     }
-    /// [`dz_product_block`]: the f32 product of the dequantised df/dz path. Not an integer
-    /// kernel, but the int8 decoder's: the same bits need the same order, each sum from 0
-    /// over `j` ascending, a multiply and then an add (no FMA).
+}
+
+/// The operands of the f32 product of the dequantised df/dz path ([`dz_product_block`]):
+/// `dz[p][k] = sum_j f32(w1z[k][j]) * h[j][p]` for the first `dz.len()` points.
+pub struct DzProduct<'a, const L: usize, const H: usize> {
+    /// The first layer's code weights, code-major (`w1z[k][j]`).
+    pub w1z: &'a [[i8; H]; L],
+    /// Unit-major (`h[unit][point]`), so the inner loop runs over the block's points.
+    pub h: &'a [[f32; BLOCK]; H],
+    /// df/dz of each point, written.
+    pub dz: &'a mut [[f32; L]],
+}
+
+impl<'a, const L: usize, const H: usize> DzProduct<'a, L, H> {
+    /// The operands in the order of the formula.
     #[inline(always)]
-    fn dz_product<const L: usize, const H: usize>(
-        &self,
-        w1z: &[[i8; H]; L],
-        h: &[[f32; BLOCK]; H],
-        dz: &mut [[f32; L]],
-    ) {
-        dz_product_block(w1z, h, dz);
+    pub fn new(w1z: &'a [[i8; H]; L], h: &'a [[f32; BLOCK]; H], dz: &'a mut [[f32; L]]) -> Self {
+        Self { w1z, h, dz }
+    }
+}
+
+/// The integer kernels the int8 decoder spends its time in, as a shell may replace them
+/// (the host's AVX2 and SSE2 kernels and the browser's wasm SIMD ones,
+/// `sdftrack_log::accel`). Each method's default is the portable kernel of this module
+/// ([`Portable`] takes them all). Integer sums are exact, so any implementation that adds
+/// the same products gives the same bits; each must equal the default for every block
+/// length `n <= BLOCK`, the tests of the shell check that.
+pub trait IntKernels {
+    /// The forward layers' product, [`matvec_block`].
+    #[inline(always)]
+    fn matvec_block<const N: usize, const H: usize>(&self, op: Matvec<'_, N, H>) {
+        matvec_block(op);
+    }
+    /// The backward pass's transposed products, [`dot_block`].
+    #[inline(always)]
+    fn dot_block<const N: usize, const H: usize>(&self, op: Dot<'_, N, H>) {
+        dot_block(op);
+    }
+    /// The requantisation of a layer's accumulators, [`requant_block`].
+    #[inline(always)]
+    fn requant_block<const H: usize>(&self, op: Requantise<'_, H>) {
+        requant_block(op);
+    }
+    /// [`dz_product_block`]: not an integer kernel, but the int8 decoder's: the same bits
+    /// need the same order, each sum from 0 over `j` ascending, a multiply and then an add
+    /// (no FMA).
+    #[inline(always)]
+    fn dz_product<const L: usize, const H: usize>(&self, op: DzProduct<'_, L, H>) {
+        dz_product_block(op);
     }
 }
 
@@ -80,19 +164,14 @@ pub struct Portable;
 
 impl IntKernels for Portable {}
 
-/// `acc[p][j] = bias[j] + sum_i x[p][i] * w[i][j]` for the first `n` points of a block.
+/// [`Matvec`]: `acc[p][j] = bias[j] + sum_i x[p][i] * w[i][j]` for the first `n` points.
 ///
-/// `w` is input-major (`w[i][j]`: input `i`, output `j`), so row `i` is read once per block
-/// and the inner loop is a widening multiply-add over `j`. Zero inputs (most of them after a
-/// ReLU) are skipped, which changes nothing in exact integer arithmetic.
+/// `w` is input-major, so row `i` is read once per block and the inner loop is a widening
+/// multiply-add over `j`. Zero inputs (most of them after a ReLU) are skipped, which changes
+/// nothing in exact integer arithmetic.
 #[inline]
-pub fn matvec_block<const N: usize, const H: usize>(
-    w: &[[i8; H]; N],
-    bias: &[i32; H],
-    x: &[[i16; N]; BLOCK],
-    n: usize,
-    acc: &mut [[i32; H]; BLOCK],
-) {
+pub fn matvec_block<const N: usize, const H: usize>(op: Matvec<'_, N, H>) {
+    let Matvec { w, bias, x, n, acc } = op;
     for a in acc.iter_mut().take(n) {
         *a = *bias;
     }
@@ -142,15 +221,11 @@ fn dot<const H: usize>(a: &[i8; H], b: &[i16; H]) -> i32 {
     acc.iter().fold(tail, |s, &v| s.wrapping_add(v))
 }
 
-/// `out[p][i] = sum_j w[i][j] * g[p][j]`: the transposed product of the backward pass, one
-/// dot product per (input, point) over a contiguous weight row.
+/// [`Dot`]: `out[p][i] = sum_j w[i][j] * g[p][j]`, the transposed product of the backward
+/// pass, one dot product per (input, point) over a contiguous weight row.
 #[inline]
-pub fn dot_block<const N: usize, const H: usize>(
-    w: &[[i8; H]; N],
-    g: &[[i16; H]; BLOCK],
-    n: usize,
-    out: &mut [[i32; N]; BLOCK],
-) {
+pub fn dot_block<const N: usize, const H: usize>(op: Dot<'_, N, H>) {
+    let Dot { w, g, n, out } = op;
     for (i, row) in w.iter().enumerate() {
         for (o, gp) in out.iter_mut().zip(g.iter()).take(n) {
             if let Some(slot) = o.get_mut(i) {
@@ -160,43 +235,34 @@ pub fn dot_block<const N: usize, const H: usize>(
     }
 }
 
-/// `y[p][j] = clamp(requant(acc[p][j], req[j]), -qmax, qmax)` for the first `n` points.
+/// [`Requantise`]: `y[p][j] = clamp(requant(acc[p][j], req[j]), -qmax, qmax)` for the
+/// first `n` points; with a mask, 0 where `mask[p][j] <= 0`.
 #[inline]
-pub fn requant_block<const H: usize>(
-    acc: &[[i32; H]; BLOCK],
-    req: &[Requant; H],
-    qmax: i16,
-    n: usize,
-    y: &mut [[i16; H]; BLOCK],
-) {
-    for (yp, ap) in y.iter_mut().zip(acc.iter()).take(n) {
-        for ((yj, &aj), &r) in yp.iter_mut().zip(ap.iter()).zip(req.iter()) {
-            *yj = requant_clamp(aj, r, qmax);
+pub fn requant_block<const H: usize>(op: Requantise<'_, H>) {
+    let (req, qmax) = (op.req, op.qmax);
+    let rows = op.y.iter_mut().zip(op.acc.iter()).take(op.n);
+    match op.mask {
+        None => {
+            for (yp, ap) in rows {
+                for ((yj, &aj), &r) in yp.iter_mut().zip(ap.iter()).zip(req.iter()) {
+                    *yj = requant_clamp(aj, r, qmax);
+                }
+            }
         }
-    }
-}
-
-/// Like [`requant_block`], but zero where the forward pre-activation `mask[p][j]` was not
-/// positive (the ReLU's derivative), for the backward pass.
-#[inline]
-pub fn requant_masked_block<const H: usize>(
-    acc: &[[i32; H]; BLOCK],
-    req: &[Requant; H],
-    qmax: i16,
-    mask: &[[i16; H]; BLOCK],
-    n: usize,
-    y: &mut [[i16; H]; BLOCK],
-) {
-    for ((yp, ap), mp) in y.iter_mut().zip(acc.iter()).zip(mask.iter()).take(n) {
-        for (((yj, &aj), &r), &m) in yp.iter_mut().zip(ap.iter()).zip(req.iter()).zip(mp.iter()) {
-            *yj = if m > 0 { requant_clamp(aj, r, qmax) } else { 0 };
+        Some(mask) => {
+            for ((yp, ap), mp) in rows.zip(mask.iter()) {
+                let units = yp.iter_mut().zip(ap.iter()).zip(req.iter()).zip(mp.iter());
+                for (((yj, &aj), &r), &m) in units {
+                    *yj = if m > 0 { requant_clamp(aj, r, qmax) } else { 0 };
+                }
+            }
         }
     }
 }
 
 /// `x[p][j] = max(y[p][j], 0)`: the ReLU on quantised pre-activations.
 #[inline]
-pub fn relu_block<const H: usize>(y: &[[i16; H]; BLOCK], n: usize, x: &mut [[i16; H]; BLOCK]) {
+pub fn relu_block<const H: usize>(y: &Rows<i16, H>, n: usize, x: &mut Rows<i16, H>) {
     for (xp, yp) in x.iter_mut().zip(y.iter()).take(n) {
         for (xj, &yj) in xp.iter_mut().zip(yp.iter()) {
             *xj = yj.max(0);
@@ -207,15 +273,11 @@ pub fn relu_block<const H: usize>(y: &[[i16; H]; BLOCK], n: usize, x: &mut [[i16
 /// Code rows of the f32 df/dz product computed together (independent accumulator chains).
 const DZ_ROWS: usize = 4;
 
-/// `dz[p][k] = sum_j f32(w1z[k][j]) * h[j][p]` for the first `dz.len()` points: `h` is
-/// unit-major (`h[unit][point]`) so the inner loop runs over the block's points; each sum
-/// starts at 0 and adds `j` ascending.
+/// [`DzProduct`]: `dz[p][k] = sum_j f32(w1z[k][j]) * h[j][p]` for the first `dz.len()`
+/// points, each sum from 0 and `j` ascending.
 #[inline]
-pub fn dz_product_block<const L: usize, const H: usize>(
-    w1z: &[[i8; H]; L],
-    h: &[[f32; BLOCK]; H],
-    dz: &mut [[f32; L]],
-) {
+pub fn dz_product_block<const L: usize, const H: usize>(op: DzProduct<'_, L, H>) {
+    let DzProduct { w1z, h, dz } = op;
     // Four code rows at a time: independent accumulator chains, so the adds pipeline.
     for (c, rows) in w1z.chunks(DZ_ROWS).enumerate() {
         let k0 = c * DZ_ROWS;

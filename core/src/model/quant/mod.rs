@@ -126,7 +126,7 @@ pub use calibrate::{
     ActBits, Nearest, Ranges, Rounding, SeededCalibration, WeightLayer, WeightScales,
     INPUT_RANGE_MIN,
 };
-pub use kernels::{IntKernels, Portable};
+pub use kernels::{Dot, DzProduct, IntKernels, Matvec, Portable, Requantise, Rows};
 pub use qmlp::{DzPath, QCodeBias, QMlp, QScratch, BIAS_MAX, DEFAULT_DZ_PATH, MAX_FAN_IN};
 
 #[cfg(test)]

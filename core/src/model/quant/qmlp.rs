@@ -2,7 +2,7 @@
 //! backward passes.
 
 use super::fixed::Requant;
-use super::kernels::{relu_block, IntKernels, Portable};
+use super::kernels::{relu_block, Dot, DzProduct, IntKernels, Matvec, Portable, Requantise};
 use crate::model::mlp::for_each_grad_block;
 use crate::model::{SdfDecoder, SdfGrad, BLOCK};
 
@@ -231,8 +231,10 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         let mut acc = [[0i32; H]; BLOCK];
         let mut y = [[0i16; H]; BLOCK];
         let mut x = [[0i16; H]; BLOCK];
-        k.matvec_block(&self.w1p, &cb.0, &xq, n, &mut acc);
-        k.requant_block(&acc, &self.req1, self.qmax, None, n, &mut y);
+        k.matvec_block(Matvec::new(&self.w1p, &cb.0, &xq, n, &mut acc));
+        k.requant_block(Requantise::new(
+            &acc, &self.req1, self.qmax, None, n, &mut y,
+        ));
         if let Some(slot) = keep.as_deref_mut().and_then(|k| k.get_mut(0)) {
             *slot = y;
         }
@@ -244,8 +246,8 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
             .zip(1..)
         {
             relu_block(&y, n, &mut x);
-            k.matvec_block(w, b, &x, n, &mut acc);
-            k.requant_block(&acc, r, self.qmax, None, n, &mut y);
+            k.matvec_block(Matvec::new(w, b, &x, n, &mut acc));
+            k.requant_block(Requantise::new(&acc, r, self.qmax, None, n, &mut y));
             if let Some(slot) = keep.as_deref_mut().and_then(|k| k.get_mut(layer)) {
                 *slot = y;
             }
@@ -259,17 +261,12 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         }
     }
 
-    /// SDF values for a batch of points sharing one code:
+    /// SDF values for a batch of points sharing one code, on the integer kernels `k` (the
+    /// same bits for any `k`; [`SdfDecoder::eval`] takes [`Portable`]):
     /// `out[i] = f(points[i])` for `i < min(points.len(), out.len())`.
     ///
     /// Always inlined: a shell compiles it inside a function with wider vector units enabled
-    /// (`#[target_feature]`) to dispatch at run time. The same bits.
-    #[inline(always)]
-    pub fn forward_inline(&self, cb: &QCodeBias<H>, points: &[[f32; 3]], out: &mut [f32]) {
-        self.forward_with(&Portable, cb, points, out);
-    }
-
-    /// [`QMlp::forward_inline`] on the integer kernels `k` (the same bits for any `k`).
+    /// (`#[target_feature]`) to dispatch at run time.
     #[inline(always)]
     pub fn forward_with<K: IntKernels>(
         &self,
@@ -286,35 +283,22 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         }
     }
 
-    /// Values and gradients for a batch of points sharing one code, df/dz (when asked for)
-    /// by the given path ([`SdfDecoder::eval_grad`] takes [`DEFAULT_DZ_PATH`]). For each
-    /// `i < n` (the shortest slice): `out[i]` gets `f` and `df/dp`, `dz[i]` gets `df/dz`.
-    /// Always inlined, like [`QMlp::forward_inline`].
-    #[inline(always)]
-    pub fn backward_inline(
-        &self,
-        cb: &QCodeBias<H>,
-        points: &[[f32; 3]],
-        out: &mut [SdfGrad],
-        dz: Option<&mut [[f32; L]]>,
-        scratch: &mut QScratch<H>,
-        path: DzPath,
-    ) {
-        self.backward_with(&Portable, cb, points, out, dz, scratch, path);
-    }
-
-    /// [`QMlp::backward_inline`] on the integer kernels `k` (the same bits for any `k`).
+    /// Values and gradients for a batch of points sharing one code, on the integer kernels
+    /// `k`, df/dz (when asked for) by the given path ([`SdfDecoder::eval_grad`] takes
+    /// [`Portable`] and [`DEFAULT_DZ_PATH`]). For each `i < n` (the shortest slice): `out[i]`
+    /// gets `f` and `df/dp`, `dz[i]` gets `df/dz`. Always inlined, like
+    /// [`QMlp::forward_with`].
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     pub fn backward_with<K: IntKernels>(
         &self,
         k: &K,
+        path: DzPath,
+        scratch: &mut QScratch<H>,
         cb: &QCodeBias<H>,
         points: &[[f32; 3]],
         out: &mut [SdfGrad],
         dz: Option<&mut [[f32; L]]>,
-        scratch: &mut QScratch<H>,
-        path: DzPath,
     ) {
         for_each_grad_block(points, out, dz, |pts, outs, dzs| {
             let n = pts.len();
@@ -323,7 +307,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
             self.backward_block(k, scratch, n);
             // scratch.g: layer-1 gradient at sigma_1 / s1p; scratch.acc: at sigma_2.
             let mut dpa = [[0i32; 3]; BLOCK];
-            k.dot_block(&self.w1p, &scratch.g, n, &mut dpa);
+            k.dot_block(Dot::new(&self.w1p, &scratch.g, n, &mut dpa));
             let s1 = self.grad_scale[0];
             for ((o, &v), d) in outs.iter_mut().zip(vals.iter()).zip(dpa.iter()) {
                 *o = SdfGrad {
@@ -351,9 +335,16 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
     ) {
         let QScratch { y, g2, acc, .. } = scratch;
         let [y1, ..] = &*y;
-        k.requant_block(acc, &self.dz_req, self.qmax, Some(y1), n, g2);
+        k.requant_block(Requantise::new(
+            acc,
+            &self.dz_req,
+            self.qmax,
+            Some(y1),
+            n,
+            g2,
+        ));
         let mut dza = [[0i32; L]; BLOCK];
-        k.dot_block(&self.w1z, g2, n, &mut dza);
+        k.dot_block(Dot::new(&self.w1z, g2, n, &mut dza));
         for (d, a) in dzs.iter_mut().zip(dza.iter()) {
             for (dk, &ak) in d.iter_mut().zip(a.iter()) {
                 *dk = ak as f32 * self.dz_scale;
@@ -380,7 +371,7 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
                 }
             }
         }
-        k.dz_product(&self.w1z, &h, dzs);
+        k.dz_product(DzProduct::new(&self.w1z, &h, dzs));
     }
 
     /// Back-propagates from the output to layer 1: leaves the requantised layer-1 gradient in
@@ -398,8 +389,8 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         let [w2, w3, w4] = &self.w;
         let [r3, r2, r1] = &self.bwd_req;
         for (w, mask, r) in [(w4, y3, r3), (w3, y2, r2), (w2, y1, r1)] {
-            k.dot_block(w, g, n, acc);
-            k.requant_block(acc, r, self.qmax, Some(mask), n, g2);
+            k.dot_block(Dot::new(w, g, n, acc));
+            k.requant_block(Requantise::new(acc, r, self.qmax, Some(mask), n, g2));
             core::mem::swap(g, g2);
         }
     }
@@ -416,7 +407,7 @@ impl<const L: usize, const H: usize> SdfDecoder<L> for QMlp<L, H> {
         self.code_bias(z)
     }
     fn eval(&self, code: &QCodeBias<H>, points: &[[f32; 3]], out: &mut [f32]) {
-        self.forward_inline(code, points, out);
+        self.forward_with(&Portable, code, points, out);
     }
     fn eval_grad(
         &self,
@@ -426,7 +417,7 @@ impl<const L: usize, const H: usize> SdfDecoder<L> for QMlp<L, H> {
         dz: Option<&mut [[f32; L]]>,
         scratch: &mut QScratch<H>,
     ) {
-        self.backward_inline(code, points, out, dz, scratch, DEFAULT_DZ_PATH);
+        self.backward_with(&Portable, DEFAULT_DZ_PATH, scratch, code, points, out, dz);
     }
     fn mean_code(&self) -> [f32; L] {
         self.mean_code

@@ -3,7 +3,7 @@
 //! batch independence, accuracy against the f32 model, and one test per blob error.
 
 use super::fixed::{rdbpot, requant_clamp, srdhm, Requant};
-use super::kernels::{dot_block, matvec_block, requant_block};
+use super::kernels::{dot_block, matvec_block, requant_block, Dot, Matvec, Requantise};
 use super::reference::{
     dot_ref, matvec_ref, point_ref, rdbpot_ref, requant_ref, srdhm_ref, MAX_ACC,
 };
@@ -218,13 +218,13 @@ fn check_matvec<const N: usize>(rng: &mut SplitMix64, extreme: bool) {
     let x = random_x::<N>(rng, extreme, qmax);
     let n = 1 + rng.below(BLOCK as u32) as usize;
     let mut acc = [[0i32; H]; BLOCK];
-    matvec_block(&w, &b, &x, n, &mut acc);
+    matvec_block(Matvec::new(&w, &b, &x, n, &mut acc));
     let mut req = [Requant::default(); H];
     for r in req.iter_mut() {
         *r = Requant::from_real(libm::exp2(-30.0 * f64::from(rng.next_f32())) * 0.999);
     }
     let mut y = [[0i16; H]; BLOCK];
-    requant_block(&acc, &req, qmax, n, &mut y);
+    requant_block(Requantise::new(&acc, &req, qmax, None, n, &mut y));
     let wv: Vec<Vec<i8>> = w.iter().map(|r| r.to_vec()).collect();
     for p in 0..n {
         let r = matvec_ref(&wv, &b, &x[p]);
@@ -246,7 +246,7 @@ fn check_matvec<const N: usize>(rng: &mut SplitMix64, extreme: bool) {
         }
     }
     let mut out = [[0i32; N]; BLOCK];
-    dot_block(&w, &g, n, &mut out);
+    dot_block(Dot::new(&w, &g, n, &mut out));
     for p in 0..n {
         let r = dot_ref(&wv, &g[p]);
         for i in 0..N {
@@ -272,7 +272,8 @@ fn accumulators_reach_near_the_proven_bound_without_overflow() {
     let w = Box::new([[127i8; 4]; N]);
     let x = [[i16::MAX; N]; BLOCK];
     let mut acc = [[0i32; 4]; BLOCK];
-    matvec_block(&w, &[BIAS_MAX; 4], &x, BLOCK, &mut acc);
+    let bias = [BIAS_MAX; 4];
+    matvec_block(Matvec::new(&w, &bias, &x, BLOCK, &mut acc));
     let exact = i64::from(BIAS_MAX) + N as i64 * 127 * 32767;
     assert!(exact < i64::from(i32::MAX));
     assert_eq!(i64::from(acc[0][0]), exact);
@@ -339,22 +340,24 @@ fn integer_pass_matches_reference_bit_for_bit() {
                 pts.len()
             ];
             let mut dz = vec![[0.0f32; L]; pts.len()];
-            q.backward_inline(
+            q.backward_with(
+                &Portable,
+                DzPath::Integer,
+                &mut scratch,
                 &cb,
                 &pts,
                 &mut out,
                 Some(&mut dz),
-                &mut scratch,
-                DzPath::Integer,
             );
             let mut dzf = vec![[0.0f32; L]; pts.len()];
-            q.backward_inline(
+            q.backward_with(
+                &Portable,
+                DzPath::Dequantised,
+                &mut scratch,
                 &cb,
                 &pts,
                 &mut out,
                 Some(&mut dzf),
-                &mut scratch,
-                DzPath::Dequantised,
             );
             let mut vals = vec![0.0f32; pts.len()];
             q.eval(&cb, &pts, &mut vals);
@@ -394,7 +397,15 @@ fn results_do_not_depend_on_batch_size() {
             pts.len()
         ];
         let mut all_dz = vec![[0.0f32; L]; pts.len()];
-        q.backward_inline(&cb, &pts, &mut all, Some(&mut all_dz), &mut scratch, path);
+        q.backward_with(
+            &Portable,
+            path,
+            &mut scratch,
+            &cb,
+            &pts,
+            &mut all,
+            Some(&mut all_dz),
+        );
         for chunk in [1usize, 3, 7, 8, 13] {
             for (k, c) in pts.chunks(chunk).enumerate() {
                 let mut o = vec![
@@ -405,7 +416,7 @@ fn results_do_not_depend_on_batch_size() {
                     c.len()
                 ];
                 let mut d = vec![[0.0f32; L]; c.len()];
-                q.backward_inline(&cb, c, &mut o, Some(&mut d), &mut scratch, path);
+                q.backward_with(&Portable, path, &mut scratch, &cb, c, &mut o, Some(&mut d));
                 for i in 0..c.len() {
                     let g = k * chunk + i;
                     assert_eq!(o[i].sdf.to_bits(), all[g].sdf.to_bits());
@@ -490,7 +501,15 @@ fn dz_paths_agree_with_the_f32_model() {
                 dp: [0.0; 3],
             }];
             let mut d = [[0.0f32; L]];
-            q.backward_inline(&qcb, &[p], &mut o, Some(&mut d), &mut scratch, path);
+            q.backward_with(
+                &Portable,
+                path,
+                &mut scratch,
+                &qcb,
+                &[p],
+                &mut o,
+                Some(&mut d),
+            );
             for k in 0..L {
                 *e += (d[0][k] - dzr[k]).abs() / (L * n) as f32;
             }
