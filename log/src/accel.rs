@@ -167,6 +167,8 @@ wide_kernels!(
 
 #[cfg(target_arch = "x86_64")]
 mod int8;
+#[cfg(any(test, feature = "kernel-check"))]
+pub mod int_check;
 #[cfg(any(
     target_arch = "x86_64",
     all(target_arch = "wasm32", target_feature = "simd128")

@@ -2,7 +2,7 @@
 
 use super::*;
 use crate::model_io::{load_default, load_default_qmodel};
-use sdftrack_core::model::{DefaultMlp, BLOCK};
+use sdftrack_core::model::DefaultMlp;
 use sdftrack_core::rng::SplitMix64;
 
 /// Points inside, on and far outside the model's unit box, plus exact zeros and huge values.
@@ -139,139 +139,22 @@ fn int8_wide_kernels_give_the_portable_bits() {
     }
 }
 
-/// One product's operands: weights, bias, forward inputs, backward gradients.
-#[cfg(target_arch = "x86_64")]
-struct IntCase<const N: usize, const H: usize> {
-    w: Box<[[i8; H]; N]>,
-    bias: [i32; H],
-    x: [[i16; N]; BLOCK],
-    g: [[i16; H]; BLOCK],
-}
-
-/// Random int8 weights and int16 inputs, the extremes (+-127, +-32767) among them.
-#[cfg(target_arch = "x86_64")]
-fn int_case<const N: usize, const H: usize>(seed: u64) -> IntCase<N, H> {
-    let mut rng = SplitMix64::new(seed);
-    let mut w = Box::new([[0i8; H]; N]);
-    for v in w.iter_mut().flatten() {
-        *v = match rng.next_u64() % 8 {
-            0 => 127,
-            1 => -127,
-            _ => (rng.next_u64() % 255) as i8,
-        };
-    }
-    let mut act = || match rng.next_u64() % 8 {
-        0 => 32767,
-        1 => -32767,
-        2 => 0,
-        _ => (rng.next_u64() % 65535) as i16 / 2,
-    };
-    let x = core::array::from_fn(|_| core::array::from_fn(|_| act()));
-    let g = core::array::from_fn(|_| core::array::from_fn(|_| act()));
-    let bias = core::array::from_fn(|_| act() as i32 * 1000);
-    IntCase { w, bias, x, g }
-}
-
-/// Both products of `fast` against the portable ones, for every block length, odd and even
-/// fan-ins and the shapes the decoder uses (3 x 128 point weights, 128 x 128 hidden layers,
-/// 64 x 128 code weights).
-#[cfg(target_arch = "x86_64")]
-fn int_kernels_agree<const N: usize, const H: usize>(
-    fast: &impl sdftrack_core::model::quant::IntKernels,
-    seed: u64,
-) {
-    use sdftrack_core::model::quant::{Dot, DzProduct, IntKernels, Matvec, Portable};
-    let IntCase { w, bias, x, g } = int_case::<N, H>(seed);
-    for n in 1..=BLOCK {
-        let (mut a, mut b) = ([[7i32; H]; BLOCK], [[7i32; H]; BLOCK]);
-        Portable.matvec_block(Matvec::new(&w, &bias, &x, n, &mut a));
-        fast.matvec_block(Matvec::new(&w, &bias, &x, n, &mut b));
-        assert_eq!(a, b, "matvec {N} x {H}, n = {n}");
-        let (mut a, mut b) = ([[7i32; N]; BLOCK], [[7i32; N]; BLOCK]);
-        Portable.dot_block(Dot::new(&w, &g, n, &mut a));
-        fast.dot_block(Dot::new(&w, &g, n, &mut b));
-        assert_eq!(a, b, "dot {N} x {H}, n = {n}");
-        // The f32 df/dz product on the same weights (N code rows), bit for bit.
-        let mut rng = SplitMix64::new(seed ^ 0xD2);
-        let h: [[f32; BLOCK]; H] =
-            core::array::from_fn(|_| core::array::from_fn(|_| rng.uniform(-3.0, 3.0)));
-        let (mut a, mut b) = (vec![[1.5f32; N]; n], vec![[1.5f32; N]; n]);
-        Portable.dz_product(DzProduct::new(&w, &h, &mut a));
-        fast.dz_product(DzProduct::new(&w, &h, &mut b));
-        let bits = |v: &[[f32; N]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&a), bits(&b), "dz product {N} x {H}, n = {n}");
-    }
-}
-
-/// Every shape of [`int_kernels_agree`], four seeds.
-#[cfg(target_arch = "x86_64")]
-fn int_kernels_agree_on_every_shape(fast: &impl sdftrack_core::model::quant::IntKernels) {
-    for seed in 0..4 {
-        int_kernels_agree::<3, 128>(fast, seed);
-        int_kernels_agree::<128, 128>(fast, seed);
-        int_kernels_agree::<64, 128>(fast, seed);
-        int_kernels_agree::<5, 16>(fast, seed);
-        int_kernels_agree::<16, 8>(fast, seed);
-        int_kernels_agree::<4, 12>(fast, seed);
-    }
-}
-
+/// The AVX2 kernels (products, requantisation, df/dz product) against the portable ones on
+/// the cases of `int_check.rs`.
 #[test]
 #[cfg(target_arch = "x86_64")]
-fn int8_avx2_products_equal_the_portable_ones() {
-    if !avx2_or_skip("int8_avx2_products_equal_the_portable_ones") {
+fn int8_avx2_kernels_equal_the_portable_ones() {
+    if !avx2_or_skip("int8_avx2_kernels_equal_the_portable_ones") {
         return;
     }
-    int_kernels_agree_on_every_shape(&super::int8::Avx2Int(Avx2(())));
+    let found = int_check::int_kernel_mismatches(&super::int8::Avx2Int(Avx2(())));
+    assert!(found.is_empty(), "values differ: {found:?}");
 }
 
+/// The baseline's SSE2 products against the portable ones, on the same cases.
 #[test]
 #[cfg(target_arch = "x86_64")]
-fn int8_sse2_products_equal_the_portable_ones() {
-    int_kernels_agree_on_every_shape(&BaselineInt);
-}
-
-/// The AVX2 requantisation against the portable one: random and extreme accumulators
-/// (`i32::MIN`, `i32::MAX`, 0), multipliers (the saturating `i32::MIN * i32::MIN` among them),
-/// every shift, both activation widths, with and without the ReLU mask.
-#[test]
-#[cfg(target_arch = "x86_64")]
-fn int8_avx2_requantisation_equals_the_portable_one() {
-    use sdftrack_core::model::quant::fixed::Requant;
-    use sdftrack_core::model::quant::{IntKernels, Portable, Requantise};
-    if !avx2_or_skip("int8_avx2_requantisation_equals_the_portable_one") {
-        return;
-    }
-    let fast = super::int8::Avx2Int(Avx2(()));
-    const H: usize = 128;
-    let mut rng = SplitMix64::new(77);
-    for round in 0..8 {
-        let mut pick = |extremes: [i32; 3]| match rng.next_u64() % 6 {
-            k @ 0..=2 => extremes[k as usize],
-            _ => rng.next_u64() as i32 >> (rng.next_u64() % 24),
-        };
-        let acc: [[i32; H]; BLOCK] =
-            core::array::from_fn(|_| core::array::from_fn(|_| pick([i32::MIN, i32::MAX, 0])));
-        let req: [Requant; H] = core::array::from_fn(|j| Requant {
-            multiplier: match j % 5 {
-                0 => i32::MIN,
-                1 => i32::MAX,
-                _ => (rng.next_u64() as i32).wrapping_abs(),
-            },
-            shift: (j % 32) as u8 + if round % 2 == 0 { 0 } else { 32 },
-        });
-        let mask: [[i16; H]; BLOCK] =
-            core::array::from_fn(|_| core::array::from_fn(|_| (rng.next_u64() % 3) as i16 - 1));
-        for qmax in [i16::MAX, 127] {
-            for n in 1..=BLOCK {
-                let (mut a, mut b) = ([[5i16; H]; BLOCK], [[5i16; H]; BLOCK]);
-                Portable.requant_block(Requantise::new(&acc, &req, qmax, None, n, &mut a));
-                fast.requant_block(Requantise::new(&acc, &req, qmax, None, n, &mut b));
-                assert_eq!(a, b, "requant, qmax {qmax}, n = {n}, round {round}");
-                Portable.requant_block(Requantise::new(&acc, &req, qmax, Some(&mask), n, &mut a));
-                fast.requant_block(Requantise::new(&acc, &req, qmax, Some(&mask), n, &mut b));
-                assert_eq!(a, b, "masked requant, qmax {qmax}, n = {n}, round {round}");
-            }
-        }
-    }
+fn int8_sse2_kernels_equal_the_portable_ones() {
+    let found = int_check::int_kernel_mismatches(&BaselineInt);
+    assert!(found.is_empty(), "values differ: {found:?}");
 }
