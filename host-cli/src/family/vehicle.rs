@@ -37,16 +37,12 @@ pub const HELDOUT_SEED: u64 = 0x5D0F_7A11_0000_0002;
 
 /// The family's wheels (every class alike), with the cabin's blend into the body drawn among
 /// them.
+/// One row per part: the tyre, its arch, its hub and the body blend.
+#[rustfmt::skip]
 const WHEELS: WheelRanges = WheelRanges {
-    width: (0.19, 0.28),
-    width_reference: 1.9,
-    inset: (0.0, 0.03),
-    arch_inner_gap: 0.05,
-    arch_outer_reach: 0.3,
-    hub_radius: (0.55, 0.7),
-    hub_depth: (0.015, 0.04),
-    body_blend: (0.04, 0.08),
-    tyre_edge: (0.03, 0.06),
+    width: (0.19, 0.28), width_reference: 1.9, inset: (0.0, 0.03), tyre_edge: (0.03, 0.06),
+    arch_inner_gap: 0.05, arch_outer_reach: 0.3,
+    hub_radius: (0.55, 0.7), hub_depth: (0.015, 0.04), body_blend: (0.04, 0.08),
 };
 
 /// A rounded prism: a convex x-z profile (already inset by `radius`) extruded over `|y| <= half_y`.

@@ -15,16 +15,12 @@ const FILLET_SEGMENTS: usize = 4;
 
 /// The outside vehicles' wheels: a little narrower and further in than the family's, arches cut
 /// wider, and the body's edge blend drawn among them.
+/// One row per part, as the family's: the tyre, its arch, its hub and the body blend.
+#[rustfmt::skip]
 const WHEELS: WheelRanges = WheelRanges {
-    width: (0.19, 0.27),
-    width_reference: 1.85,
-    inset: (0.0, 0.04),
-    arch_inner_gap: 0.04,
-    arch_outer_reach: 0.5,
-    hub_radius: (0.60, 0.72),
-    hub_depth: (0.015, 0.035),
-    body_blend: (0.06, 0.12),
-    tyre_edge: (0.03, 0.05),
+    width: (0.19, 0.27), width_reference: 1.85, inset: (0.0, 0.04), tyre_edge: (0.03, 0.05),
+    arch_inner_gap: 0.04, arch_outer_reach: 0.5,
+    hub_radius: (0.60, 0.72), hub_depth: (0.015, 0.035), body_blend: (0.06, 0.12),
 };
 /// Newton steps before a surface-sample candidate is given up.
 const NEWTON_STEPS: usize = 10;
@@ -294,18 +290,19 @@ impl ExtrudedVehicle {
         let axles = [x_front_axle, x_rear_axle];
         let (wheels, edge_blend) = Wheels::draw(rng, &WHEELS, wheel_r, gap, axles, (w, hw));
 
+        let chassis = Chassis {
+            length: l,
+            width: w,
+            height: h,
+            ground_clearance: c,
+            belt_height: belt,
+            wheels,
+        };
         ExtrudedVehicle {
             body,
             seed,
             index,
-            chassis: Chassis {
-                length: l,
-                width: w,
-                height: h,
-                ground_clearance: c,
-                belt_height: belt,
-                wheels,
-            },
+            chassis,
             profile,
             section,
             plan,
