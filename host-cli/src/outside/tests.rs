@@ -50,10 +50,10 @@ fn sizes_in_range_and_all_body_types() {
             v.chassis.wheels.axles[0] > v.chassis.wheels.axles[1]
                 && v.chassis.ground_clearance < v.chassis.belt_height
         );
-        seen.insert(v.body);
+        seen.insert(v.body.name);
     }
     assert_eq!(seen.len(), BodyType::ALL.len(), "body types {seen:?}");
-    let names: BTreeSet<&str> = BodyType::ALL.iter().map(|b| b.name()).collect();
+    let names: BTreeSet<&str> = BodyType::ALL.iter().map(|b| b.name).collect();
     assert_eq!(names.len(), BodyType::ALL.len());
 }
 
@@ -109,9 +109,9 @@ fn signs_inside_and_outside() {
         // Tumblehome: beside the roof, just inside the body's width, is outside; at the
         // same y lower down, in the body, is inside.
         let roof = [0.0, 0.5 * w - 0.03, 0.5 * h - 0.04];
-        let x_roof = match v.body {
-            BodyType::Pickup => 0.5 * l - 0.46 * l,
-            BodyType::Van | BodyType::Minivan => 0.0,
+        let x_roof = match v.body.name {
+            "pickup" => 0.5 * l - 0.46 * l,
+            "van" | "minivan" => 0.0,
             _ => 0.5 * l - 0.55 * l,
         };
         assert!(
@@ -120,12 +120,12 @@ fn signs_inside_and_outside() {
         );
         assert!(v.sdf([x_roof, roof[1], z_mid]) < 0.0, "{t}: no body side");
         // A pickup's bed is open between the rails; a van's rear is full height.
-        match v.body {
-            BodyType::Pickup => {
+        match v.body.name {
+            "pickup" => {
                 let p = [-0.3 * l, 0.0, 0.5 * h - 0.45];
                 assert!(v.sdf(p) > 0.0, "pickup bed closed at {p:?}");
             }
-            BodyType::Van => {
+            "van" => {
                 let p = [-0.5 * l + 0.25, 0.0, 0.5 * h - 0.25];
                 assert!(v.sdf(p) < 0.0, "van rear not full height");
             }

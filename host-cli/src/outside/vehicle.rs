@@ -115,13 +115,13 @@ impl ExtrudedVehicle {
             index,
             shape_seed,
             &BodyType::ALL,
-            BodyType::weight,
+            |b| b.weight,
             Self::build,
         )
     }
 
     fn build(body: BodyType, seed: u64, index: u32, rng: &mut SplitMix64) -> Self {
-        let s: BodySpec = body.spec();
+        let s: BodySpec = body.spec;
         let [l, w, h] = [s.length, s.width, s.height].map(|r| draw(rng, r));
         let (hl, hw) = (0.5 * l, 0.5 * w);
         let wheel_r = draw(rng, s.wheel_radius);
@@ -313,7 +313,7 @@ impl ExtrudedVehicle {
 
     /// The body type's name (`sedan`, `minivan`, ...).
     pub fn body_type(&self) -> &'static str {
-        self.body.name()
+        self.body.name
     }
 
     /// `n` points on the surface (object frame, m), roughly uniform over its area: the family's
