@@ -158,9 +158,8 @@ wide_kernels!(
             dz: Option<&mut [[f32; 64]]>,
             scratch: &mut QScratch<128>,
         ) {
-            let k = BaselineInt;
             let path = sdftrack_core::model::quant::DEFAULT_DZ_PATH;
-            self.backward_with(&k, path, scratch, code, p, out, dz);
+            self.backward_with(&BaselineInt, path, scratch, code, p, out, dz);
         }
     }
 );

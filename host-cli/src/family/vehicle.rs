@@ -37,6 +37,7 @@ pub const HELDOUT_SEED: u64 = 0x5D0F_7A11_0000_0002;
 
 /// The family's wheels (every class alike), with the cabin's blend into the body drawn among
 /// them.
+///
 /// One row per part: the tyre, its arch, its hub and the body blend.
 #[rustfmt::skip]
 const WHEELS: WheelRanges = WheelRanges {

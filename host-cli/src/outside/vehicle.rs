@@ -15,6 +15,7 @@ const FILLET_SEGMENTS: usize = 4;
 
 /// The outside vehicles' wheels: a little narrower and further in than the family's, arches cut
 /// wider, and the body's edge blend drawn among them.
+///
 /// One row per part, as the family's: the tyre, its arch, its hub and the body blend.
 #[rustfmt::skip]
 const WHEELS: WheelRanges = WheelRanges {

@@ -141,8 +141,8 @@ unsafe fn dot<const N: usize, const H: usize>(op: Dot<'_, N, H>) {
     }
 }
 
-/// [`Requant::apply`] on eight lanes (`fixed.rs`'s two steps, lane for lane), clamped to
-/// `[-q, q]`.
+/// [`Requant::apply`](sdftrack_core::model::quant::fixed::Requant::apply) on eight lanes
+/// (`fixed.rs`'s two steps, lane for lane), clamped to `[-q, q]`.
 ///
 /// The doubling high multiply `(x * m + 2^30) >> 31` runs in 64 bits on the even and the
 /// odd lanes apart (`vpmuldq` multiplies lanes 0, 2, 4, 6); the low 32 bits of an arithmetic
