@@ -37,7 +37,13 @@ impl<const N: usize> NormalEquations<N> {
         for (i, (row, bi)) in self.a.iter_mut().zip(self.b.iter_mut()).enumerate() {
             let wji = w * j.get(i).copied().unwrap_or(0.0);
             *bi -= wji * r;
-            for (a, &jk) in row.iter_mut().zip(j.iter()).skip(i) {
+            // Sub-slices rather than `skip(i)`: the compiler vectorises a loop over two
+            // slices of one length, not a skipping iterator (each entry is its own sum, so
+            // the width changes no bit).
+            let (Some(tail), Some(jt)) = (row.get_mut(i..), j.get(i..)) else {
+                continue;
+            };
+            for (a, &jk) in tail.iter_mut().zip(jt.iter()) {
                 *a += wji * jk;
             }
         }
@@ -164,8 +170,10 @@ pub trait LmProblem<const N: usize> {
     /// Writes the Gauss-Newton system at the current estimate into `ne` (in place: at
     /// `N = 64` a system is 16 KB, and the driver keeps only one).
     fn linearise(&mut self, ne: &mut NormalEquations<N>);
-    /// The loss of the current estimate moved by `step`, kept as the candidate.
-    fn try_step(&mut self, step: &[f32; N]) -> f32;
+    /// The loss of the current estimate moved by `step`, kept as the candidate. `last` says
+    /// no system will be built at it (the driver's final iteration): a problem that builds
+    /// its system together with the loss may then compute the loss alone.
+    fn try_step(&mut self, step: &[f32; N], last: bool) -> f32;
     /// Makes the candidate the current estimate.
     fn accept(&mut self);
 }
@@ -184,14 +192,15 @@ pub fn levenberg_marquardt<const N: usize>(
     let mut ne = NormalEquations::<N>::new();
     let mut mu = damping;
     let mut stale = true;
-    for _ in 0..iters {
+    for it in 0..iters {
         if stale {
             problem.linearise(&mut ne);
             stale = false;
         }
+        let last = it + 1 == iters;
         let trial = ne
             .solve_damped(mu, DIAG_EPS)
-            .map(|step| problem.try_step(&step));
+            .map(|step| problem.try_step(&step, last));
         match trial {
             Some(cand) if cand < loss => {
                 problem.accept();

@@ -21,6 +21,7 @@
 mod config;
 mod engine;
 pub mod ground;
+mod nearest;
 pub mod paper;
 mod register;
 mod solve;

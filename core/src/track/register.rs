@@ -9,7 +9,7 @@
 //! neighbours between two views of a moving car pair points at different heights, whereas the
 //! ground (or the SDF solve after this) fixes z well.
 
-use super::solve::nearest_within;
+use super::nearest::nearest_within;
 use super::Tracker;
 use crate::geometry::{wrap_angle, Pose};
 use crate::model::SdfDecoder;

@@ -14,7 +14,8 @@
 //! [`add_detection_term`]), the public code's single-frame Chamfer terms
 //! ([`Tracker::add_frame_chamfer_terms`]) and the ground term ([`Tracker::add_ground_term`]).
 
-use super::{ObjectTransform, Tracker};
+use super::nearest::ByX;
+use super::{ObjectTransform, Tracker, FRAME_SET};
 use crate::geometry::{wrap_angle, BoundingBox, Pose};
 use crate::model::{SdfDecoder, SdfGrad, BLOCK};
 use crate::optim::{levenberg_marquardt, smooth_l1, LmProblem, NormalEquations};
@@ -58,6 +59,10 @@ pub(crate) struct PoseTerms {
     chamfer: bool,
     /// SDF residuals beyond this (metres) count as a constant.
     outlier: f32,
+    /// Whether the SDF term's Gauss-Newton rows are wanted. Without them the term takes
+    /// forward passes of the decoder only (half the work of a backward pass) for the same
+    /// loss, bit for bit: the solver's last candidate, whose system is never used.
+    system: bool,
 }
 
 /// Where the code solve takes its points from.
@@ -73,25 +78,25 @@ fn dot3(a: &[f32; 3], b: &[f32; 3]) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
-/// The nearest of `pts` to `p` within squared distance `max2` (the first of equals).
-pub(crate) fn nearest_within(pts: &[[f32; 3]], p: &[f32; 3], max2: f32) -> Option<[f32; 3]> {
-    let mut best = max2;
-    let mut hit = None;
-    for q in pts {
-        let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-        // Adding non-negative terms never lowers a rounded sum, so a first term already at
-        // `best` rules the point out: the same answer as the full sum, cheaper.
-        let dx2 = d[0] * d[0];
-        if dx2 >= best {
+/// One single-frame Chamfer term's pairs: each point of `from` with its nearest in `to`
+/// within `sqrt(max2)`. The residual is always (current point - other point), its Jacobian
+/// the current point's: `forward` says `from` is the current frame's set.
+fn chamfer_pairs<const C: usize>(
+    from: &[[f32; 3]],
+    to: &ByX<'_, C>,
+    forward: bool,
+    tf: &ObjectTransform,
+    max2: f32,
+) -> PairTerm {
+    let mut term = PairTerm::new();
+    for a in from {
+        let Some(b) = to.nearest_within(a, max2) else {
             continue;
-        }
-        let d2 = dx2 + d[1] * d[1] + d[2] * d[2];
-        if d2 < best {
-            best = d2;
-            hit = Some(*q);
-        }
+        };
+        let (o, q) = if forward { (*a, b) } else { (b, *a) };
+        term.add(&o, &q, &tf.jacobian(&o));
     }
-    hit
+    term
 }
 
 /// Smoothing width of the guarded regulariser's absolute values (code units).
@@ -186,6 +191,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         PoseTerms {
             chamfer: self.cfg.use_chamfer,
             outlier: self.cfg.sdf_outlier,
+            system: true,
         }
     }
 
@@ -199,6 +205,17 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         self.pose_loss(pose, detection, terms)
     }
 
+    /// The final phase's loss at `pose` as the solver's last candidate takes it (the SDF
+    /// term from forward passes only).
+    #[cfg(test)]
+    pub(crate) fn pose_loss_only(&mut self, pose: Pose, detection: Option<&BoundingBox>) -> f32 {
+        let terms = PoseTerms {
+            system: false,
+            ..self.fine_terms()
+        };
+        self.pose_loss(pose, detection, terms).loss
+    }
+
     /// The pose loss at `pose`, term by term (see the module docs for the order).
     fn pose_loss(
         &mut self,
@@ -209,8 +226,10 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         let tf = ObjectTransform::new(pose, self.state.scale);
         let cfg = self.cfg;
         let mut lin = PoseLinearisation::zero();
-        if cfg.use_shape_loss {
+        if cfg.use_shape_loss && terms.system {
             self.add_sdf_term(&tf, terms.outlier, &mut lin);
+        } else if cfg.use_shape_loss {
+            lin.loss += self.sdf_loss(&tf, terms.outlier);
         }
         if terms.chamfer && !self.history.is_empty() {
             self.add_history_term(&tf, &mut lin);
@@ -275,6 +294,38 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         lin.loss += loss;
     }
 
+    /// [`Tracker::add_sdf_term`]'s loss alone, from forward passes: the same values summed in
+    /// the same order, so the same bits.
+    fn sdf_loss(&mut self, tf: &ObjectTransform, outlier: f32) -> f32 {
+        let n = self.n_points;
+        let inv_n = if n > 0 { 1.0 / n as f32 } else { 0.0 };
+        let delta = self.cfg.sdf_delta;
+        let cut = outlier * self.state.scale;
+        let cut_loss = smooth_l1(cut, delta).0;
+        let mut mdl = [[0.0f32; 3]; BLOCK];
+        let mut sdf = [0.0f32; BLOCK];
+        let mut loss = 0.0f32;
+        let pts = self.points.get(..n).unwrap_or(&[]);
+        for pc in pts.chunks(BLOCK) {
+            let m = pc.len();
+            for (md, p) in mdl.iter_mut().zip(pc.iter()) {
+                *md = tf.model(&tf.object(p));
+            }
+            let (Some(mp), Some(sp)) = (mdl.get(..m), sdf.get_mut(..m)) else {
+                continue;
+            };
+            self.model.eval(&self.prepared, mp, sp);
+            for &v in sdf.iter().take(m) {
+                loss += if libm::fabsf(v) > cut {
+                    cut_loss * inv_n
+                } else {
+                    smooth_l1(v, delta).0 * inv_n
+                };
+            }
+        }
+        loss
+    }
+
     /// Eq. 5's Chamfer term: `gamma * mean |x - nn(x)|^2` over the scan's points with a
     /// history neighbour within `chamfer_max_dist`.
     fn add_history_term(&self, tf: &ObjectTransform, lin: &mut PoseLinearisation) {
@@ -307,20 +358,17 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         let cur = cur.get(..n).unwrap_or(&[]);
         let max2 = cfg.chamfer_max_dist * cfg.chamfer_max_dist;
         let (mut loss, mut means) = (0.0f32, 0.0f32);
+        let cur_by_x = ByX::<P>::new(cur);
         for set in [&self.prev_set, &self.first_set] {
             let other = set.points();
+            let other_by_x = ByX::<FRAME_SET>::new(other);
             for forward in [true, false] {
-                let mut term = PairTerm::new();
-                let (from, to) = if forward { (cur, other) } else { (other, cur) };
-                for a in from {
-                    let Some(b) = nearest_within(to, a, max2) else {
-                        continue;
-                    };
-                    // The residual is always (current point - other point); its Jacobian is
-                    // the current point's.
-                    let (o, q) = if forward { (*a, b) } else { (b, *a) };
-                    term.add(&o, &q, &tf.jacobian(&o));
-                }
+                let term = if forward {
+                    chamfer_pairs(cur, &other_by_x, true, tf, max2)
+                } else {
+                    chamfer_pairs(other, &cur_by_x, false, tf, max2)
+                };
+                let mut term = term;
                 if term.add_to(cfg.chamfer_weight, &mut lin.ne, &mut lin.grad) {
                     let (sum, matched) = (term.sum, term.matched as f32);
                     loss += cfg.chamfer_weight * sum / matched;
@@ -357,6 +405,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             let coarse = PoseTerms {
                 chamfer: false,
                 outlier: f32::INFINITY,
+                system: true,
             };
             pose = self
                 .pose_phase(start, detection, coarse, self.cfg.coarse_iters)
@@ -572,9 +621,13 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         ne.clone_from(&self.current.1.ne);
     }
 
-    fn try_step(&mut self, step: &[f32; 4]) -> f32 {
+    fn try_step(&mut self, step: &[f32; 4], last: bool) -> f32 {
         let pose = self.current.0.offset(*step);
-        let lin = self.tracker.pose_loss(pose, self.detection, self.terms);
+        let terms = PoseTerms {
+            system: !last,
+            ..self.terms
+        };
+        let lin = self.tracker.pose_loss(pose, self.detection, terms);
         let loss = lin.loss;
         self.candidate = Some((pose, lin));
         loss
@@ -604,7 +657,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         self.tracker.linearise_code(self.src, &self.tf, ne);
     }
 
-    fn try_step(&mut self, step: &[f32; L]) -> f32 {
+    fn try_step(&mut self, step: &[f32; L], _last: bool) -> f32 {
         let mut z = self.tracker.state.code;
         for (t, &s) in z.iter_mut().zip(step.iter()) {
             *t += s;

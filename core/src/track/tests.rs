@@ -171,6 +171,11 @@ fn pose_gradient_case(frame_chamfer: bool) {
     let det = BoundingBox::new(truth.offset([0.2, 0.1, 0.0, 0.05]), 4.4, 2.0, 1.6);
     let lin = tr.linearise_pose(at, Some(&det));
     assert!(lin.chamfer > 0.0);
+    // The loss without the SDF term's system (the solver's last candidate) is the same bits.
+    assert_eq!(
+        lin.loss.to_bits(),
+        tr.pose_loss_only(at, Some(&det)).to_bits()
+    );
     for c in 0..4 {
         let h = if c == 3 { 2e-4 } else { 5e-4 };
         let mut d = [0.0; 4];
