@@ -35,8 +35,9 @@ pub fn golden_model(mlp: &mut DefaultMlp) {
 
 /// Runs the golden inputs through any decoder: [`CODES`] seeded codes, [`POINTS_PER_CODE`]
 /// seeded points each, and hands every output value's bits to `emit`, in order: per code, per
-/// point, `[f, dp.., dz..]`.
-fn run_case<D: SdfDecoder<DEFAULT_LATENT>>(
+/// point, `[f, dp.., dz..]`. (A device runs its own kernels through this: the Cortex-M4F
+/// image's int8 decoder on its DSP instructions.)
+pub fn run_case<D: SdfDecoder<DEFAULT_LATENT>>(
     model: &D,
     scratch: &mut D::Scratch,
     mut emit: impl FnMut(u32),

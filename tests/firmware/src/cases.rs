@@ -3,6 +3,7 @@
 //! Each case hands its output values, as u32 bit patterns, to an emitter; adding a case means
 //! adding an entry here, one in the wasm exports and one in the xtask's list.
 
+use crate::dsp::Dsp;
 use crate::model_cell::{with_model, with_qmodel};
 use sdftrack_core::golden;
 
@@ -38,13 +39,14 @@ fn f32_case(emit: &mut dyn FnMut(u32)) -> Result<(), CaseError> {
 }
 
 /// The int8 decoder: the golden f32 model quantised on the device by the core's routine
-/// ([`golden::golden_qmodel`]), then the same outputs as the f32 case.
+/// ([`golden::golden_qmodel`]), then the same outputs as the f32 case, through the DSP
+/// kernels the tracker image runs ([`Dsp`]).
 fn int8_case(emit: &mut dyn FnMut(u32)) -> Result<(), CaseError> {
     with_model(|mlp, _| {
         golden::golden_model(mlp);
         with_qmodel(|q, scratch| {
             golden::golden_qmodel(mlp, q);
-            golden::run_int8(q, scratch, emit);
+            golden::run_case(&Dsp(q), scratch, emit);
         })
     })
     .flatten()

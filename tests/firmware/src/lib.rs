@@ -22,6 +22,7 @@
 
 pub mod cases;
 pub mod data;
+pub mod dsp;
 pub mod exit;
 pub mod golden_run;
 pub mod hex_stream;

@@ -1,5 +1,6 @@
 //! The tracker image with the int8 decoder: the host-quantised model is embedded as a blob
-//! and parsed with `QMlp::load_blob` into a static at start-up; see
+//! and parsed with `QMlp::load_blob` into a static at start-up, and runs on the DSP kernels
+//! ([`sdftrack_firmware::dsp`]); see
 //! [`sdftrack_firmware::track_run`] for what it runs and prints: the `fast` preset, then the
 //! `embedded` preset (`track_int8_embedded`).
 #![no_std]
@@ -8,6 +9,7 @@
 use core::mem::MaybeUninit;
 use cortex_m_rt::entry;
 use sdftrack_core::model::DefaultQMlp;
+use sdftrack_firmware::dsp::Dsp;
 use sdftrack_core::track::{EmbeddedTracker, TrackerConfig};
 use sdftrack_firmware::take_once::TakeOnce;
 use sdftrack_firmware::track_run::{track_main, FrameBuffer, TrackerSlots};
@@ -18,7 +20,9 @@ use sdftrack_firmware::{data, exit::exit, measure};
 /// time (`.data`: 68 KB of flash for the initial image) rather than built by value on the
 /// stack at start-up, which would take 68-136 KB of stack.
 static MODEL: TakeOnce<DefaultQMlp> = TakeOnce::new(DefaultQMlp::zeroed());
-static TRACKER: TakeOnce<MaybeUninit<EmbeddedTracker<'static, DefaultQMlp>>> =
+/// The model with the DSP kernels ([`Dsp`]), what the tracker runs.
+static DECODER: TakeOnce<Option<Dsp<'static>>> = TakeOnce::new(None);
+static TRACKER: TakeOnce<MaybeUninit<EmbeddedTracker<'static, Dsp<'static>>>> =
     TakeOnce::new(MaybeUninit::uninit());
 static FRAME: TakeOnce<FrameBuffer> = TakeOnce::new([[0.0; 3]; MAX_FRAME_POINTS]);
 
@@ -44,11 +48,12 @@ fn main() -> ! {
     exit(fast_ok && embedded_ok)
 }
 
-/// The int8 model from its blob; `None` if the blob is rejected.
-fn load_model() -> Option<&'static DefaultQMlp> {
+/// The int8 model from its blob, with the DSP kernels; `None` if the blob is rejected.
+fn load_model() -> Option<&'static Dsp<'static>> {
     let q = MODEL.take()?;
     q.load_blob(data::MODEL_INT8).ok()?;
-    Some(q)
+    let decoder = DECODER.take()?;
+    Some(decoder.insert(Dsp(q)))
 }
 
 sdftrack_firmware::report_panics!();

@@ -1,0 +1,187 @@
+//! The int8 decoder on the Cortex-M4's DSP instructions.
+//!
+//! The core's portable integer kernels compile to one 16 x 16-bit multiply-accumulate
+//! (`SMLABB`) per product, each with its own loads of an int8 weight and an int16 gradient.
+//! The backward pass's transposed products (`dot_block`) were half of the `embedded` run's
+//! cycles. Here they use `SMLAD`, two products added to an accumulator in one instruction,
+//! on int8 weights unpacked two at a time by `SXTB16`:
+//!
+//! - `SXTB16 w` sign-extends bytes 0 and 2 of a word into its two halves, `SXTB16 w, ROR #8`
+//!   bytes 1 and 3. So four weights `w[j..j + 4]`, loaded as one word, give the pairs
+//!   `(w[j], w[j + 2])` and `(w[j + 1], w[j + 3])`;
+//! - each point's gradient is regrouped once per block the same way, `(g[j], g[j + 2])` and
+//!   `(g[j + 1], g[j + 3])` in one word each;
+//! - four points share each unpacked weight word: per four weights, one load and two unpacks,
+//!   then per point two loads and two `SMLAD`.
+//!
+//! Integer sums are exact and `SMLAD` wraps like the core's `wrapping_add`, so the sums equal
+//! the portable kernel's bit for bit whatever order they are added in (the core's module
+//! docs bound every partial sum inside `i32`). The other kernels stay the core's. `cargo
+//! xtask cross` checks the result: the golden int8 case and the int8 tracker images run
+//! through [`Dsp`] and are compared bit for bit with the host's portable kernels.
+// Inline assembly for the two DSP instructions Rust has no stable intrinsic for.
+#![allow(unsafe_code)]
+
+use sdftrack_core::model::quant::{
+    Dot, IntKernels, Portable, QCodeBias, QScratch, DEFAULT_DZ_PATH,
+};
+use sdftrack_core::model::{DefaultQMlp, SdfDecoder, SdfGrad, BLOCK, DEFAULT_HIDDEN};
+
+/// The longest row [`Dsp::dot_block`] takes (the default model's width); longer ones, or
+/// lengths not a multiple of 4, take the portable kernel.
+const MAX_ROW: usize = DEFAULT_HIDDEN;
+
+/// Points sharing each unpacked weight word.
+const GROUP: usize = 4;
+
+/// The int8 model with the DSP kernels: the decoder the Cortex-M4F images run.
+#[derive(Debug, Clone, Copy)]
+pub struct Dsp<'m>(pub &'m DefaultQMlp);
+
+/// The kernels, for [`DefaultQMlp::forward_with`] and [`DefaultQMlp::backward_with`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct DspKernels;
+
+impl IntKernels for DspKernels {
+    #[inline(always)]
+    fn dot_block<const N: usize, const H: usize>(&self, op: Dot<'_, N, H>) {
+        if !H.is_multiple_of(4) || H > MAX_ROW {
+            return Portable.dot_block(op);
+        }
+        dot_block(op);
+    }
+}
+
+impl SdfDecoder<64> for Dsp<'_> {
+    type Prepared = QCodeBias<DEFAULT_HIDDEN>;
+    type Scratch = QScratch<DEFAULT_HIDDEN>;
+
+    fn new_scratch() -> Self::Scratch {
+        QScratch::new()
+    }
+    fn prepare(&self, z: &[f32; 64]) -> Self::Prepared {
+        self.0.prepare(z)
+    }
+    fn eval(&self, code: &Self::Prepared, points: &[[f32; 3]], out: &mut [f32]) {
+        self.0.forward_with(&DspKernels, code, points, out);
+    }
+    fn eval_grad(
+        &self,
+        code: &Self::Prepared,
+        points: &[[f32; 3]],
+        out: &mut [SdfGrad],
+        dz: Option<&mut [[f32; 64]]>,
+        scratch: &mut Self::Scratch,
+    ) {
+        let path = DEFAULT_DZ_PATH;
+        self.0
+            .backward_with(&DspKernels, path, scratch, code, points, out, dz);
+    }
+    fn mean_code(&self) -> [f32; 64] {
+        self.0.mean_code()
+    }
+}
+
+/// `out[p][i] = sum_j w[i][j] * g[p][j]` for the first `n` points (`H` a multiple of 4, at
+/// most [`MAX_ROW`]).
+#[inline(always)]
+fn dot_block<const N: usize, const H: usize>(op: Dot<'_, N, H>) {
+    let Dot { w, g, n, out } = op;
+    // Each point's gradient as SMLAD operands: per four entries, the word (g[j], g[j + 2])
+    // then the word (g[j + 1], g[j + 3]). Points past `n` stay zero (computed, not stored).
+    let mut pairs = [[0u32; MAX_ROW / 2]; BLOCK];
+    for (dst, src) in pairs.iter_mut().zip(g.iter()).take(n) {
+        for (d, s) in dst.chunks_exact_mut(2).zip(src.chunks_exact(4)) {
+            if let ([d0, d1], [g0, g1, g2, g3]) = (d, s) {
+                *d0 = halves(*g0, *g2);
+                *d1 = halves(*g1, *g3);
+            }
+        }
+    }
+    for (i, row) in w.iter().enumerate() {
+        for (group, base) in pairs.chunks_exact(GROUP).zip((0..BLOCK).step_by(GROUP)) {
+            if base >= n {
+                break;
+            }
+            let mut acc = [0i32; GROUP];
+            for (c, quad) in row.chunks_exact(4).enumerate() {
+                let &[a, b, c2, d] = quad else {
+                    continue;
+                };
+                let word = u32::from_le_bytes([a, b, c2, d].map(|v| v as u8));
+                let (even, odd) = (sxtb16(word), sxtb16_ror8(word));
+                for (s, gp) in acc.iter_mut().zip(group.iter()) {
+                    let (Some(&ge), Some(&go)) = (gp.get(2 * c), gp.get(2 * c + 1)) else {
+                        continue;
+                    };
+                    *s = smlad(even, ge, *s);
+                    *s = smlad(odd, go, *s);
+                }
+            }
+            for (k, &s) in acc.iter().enumerate() {
+                if base + k < n {
+                    if let Some(slot) = out.get_mut(base + k).and_then(|o| o.get_mut(i)) {
+                        *slot = s;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Two int16 values as one word, `lo` in bits 0-15.
+#[inline(always)]
+fn halves(lo: i16, hi: i16) -> u32 {
+    u32::from(lo as u16) | (u32::from(hi as u16) << 16)
+}
+
+/// `acc + x.lo * y.lo + x.hi * y.hi` (signed halves), wrapping: `SMLAD`.
+#[inline(always)]
+fn smlad(x: u32, y: u32, acc: i32) -> i32 {
+    let r: i32;
+    // SAFETY: a register-only instruction (it may set the sticky Q flag, which nothing
+    // reads).
+    unsafe {
+        core::arch::asm!(
+            "smlad {r}, {x}, {y}, {a}",
+            r = lateout(reg) r,
+            x = in(reg) x,
+            y = in(reg) y,
+            a = in(reg) acc,
+            options(pure, nomem, nostack),
+        );
+    }
+    r
+}
+
+/// Bytes 0 and 2 of `x`, sign-extended into the two halves: `SXTB16`.
+#[inline(always)]
+fn sxtb16(x: u32) -> u32 {
+    let r: u32;
+    // SAFETY: a register-only instruction that leaves the flags alone.
+    unsafe {
+        core::arch::asm!(
+            "sxtb16 {r}, {x}",
+            r = lateout(reg) r,
+            x = in(reg) x,
+            options(pure, nomem, nostack, preserves_flags),
+        );
+    }
+    r
+}
+
+/// Bytes 1 and 3 of `x`, sign-extended into the two halves: `SXTB16` with `ROR #8`.
+#[inline(always)]
+fn sxtb16_ror8(x: u32) -> u32 {
+    let r: u32;
+    // SAFETY: as in `sxtb16`.
+    unsafe {
+        core::arch::asm!(
+            "sxtb16 {r}, {x}, ror #8",
+            r = lateout(reg) r,
+            x = in(reg) x,
+            options(pure, nomem, nostack, preserves_flags),
+        );
+    }
+    r
+}
