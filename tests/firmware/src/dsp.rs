@@ -1,4 +1,4 @@
-//! The int8 decoder on the Cortex-M4's DSP instructions.
+//! The int8 decoder's transposed products on the Cortex-M4's DSP instructions.
 //!
 //! The core's portable integer kernels compile to one 16 x 16-bit multiply-accumulate
 //! (`SMLABB`) per product, each with its own loads of an int8 weight and an int16 gradient.
@@ -14,11 +14,18 @@
 //! - four points share each unpacked weight word: per four weights, one load and two unpacks,
 //!   then per point two loads and two `SMLAD`.
 //!
+//! The forward product stays the core's: written the same way (two inputs a pass, the two
+//! rows' words paired into `(w[2k][j], w[2k + 1][j])`, four accumulators a point), it ran
+//! 9 % more cycles on the `embedded` run (`cargo xtask m4-cycles`: 269.3 M against 246.6 M a
+//! step). Its accumulators live in memory, so `SMLAD` saves no load or store there, and the
+//! core's kernel skips each zero input (half of them after the ReLU) where a pair is zero
+//! less often.
+//!
 //! Integer sums are exact and `SMLAD` wraps like the core's `wrapping_add`, so the sums equal
 //! the portable kernel's bit for bit whatever order they are added in (the core's module
-//! docs bound every partial sum inside `i32`). The other kernels stay the core's. `cargo
-//! xtask cross` checks the result: the golden int8 case and the int8 tracker images run
-//! through [`Dsp`] and are compared bit for bit with the host's portable kernels.
+//! docs bound every partial sum inside `i32`). `cargo xtask cross` checks the result: the
+//! golden int8 case and the int8 tracker images run through [`Dsp`] and are compared bit for
+//! bit with the host's portable kernels.
 // Inline assembly for the two DSP instructions Rust has no stable intrinsic for.
 #![allow(unsafe_code)]
 

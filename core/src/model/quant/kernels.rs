@@ -166,25 +166,55 @@ impl IntKernels for Portable {}
 
 /// [`Matvec`]: `acc[p][j] = bias[j] + sum_i x[p][i] * w[i][j]` for the first `n` points.
 ///
-/// `w` is input-major, so row `i` is read once per block and the inner loop is a widening
-/// multiply-add over `j`. Zero inputs (most of them after a ReLU) are skipped, which changes
-/// nothing in exact integer arithmetic.
+/// `w` is input-major, so the inner loop is a widening multiply-add over a row's `j`. Zero
+/// inputs (most of them after a ReLU) are skipped, which changes nothing in exact integer
+/// arithmetic; each point's nonzero inputs are taken two at a time ([`add_rows`]), so each
+/// accumulator is loaded and stored once per two products (the Cortex-M4F keeps the
+/// accumulators in memory: `cargo xtask m4-cycles`).
 #[inline]
 pub fn matvec_block<const N: usize, const H: usize>(op: Matvec<'_, N, H>) {
     let Matvec { w, bias, x, n, acc } = op;
-    for a in acc.iter_mut().take(n) {
+    for (a, xp) in acc.iter_mut().zip(x.iter()).take(n) {
         *a = *bias;
-    }
-    for (i, row) in w.iter().enumerate() {
-        for (a, xp) in acc.iter_mut().zip(x.iter()).take(n) {
-            let xv = i32::from(xp.get(i).copied().unwrap_or(0));
+        // Up to two (row, input) pairs waiting; a short last group is padded with a zero
+        // input, whose products add nothing.
+        let mut group = [(0usize, 0i32); 2];
+        let mut len = 0;
+        for (i, &xv) in xp.iter().enumerate() {
             if xv == 0 {
                 continue;
             }
-            for (aj, &wj) in a.iter_mut().zip(row.iter()) {
-                *aj = aj.wrapping_add(xv * i32::from(wj));
+            if let Some(slot) = group.get_mut(len) {
+                *slot = (i, i32::from(xv));
+            }
+            len += 1;
+            if len == group.len() {
+                add_rows(a, w, &group);
+                len = 0;
             }
         }
+        if len > 0 {
+            group.iter_mut().skip(len).for_each(|g| *g = (0, 0));
+            add_rows(a, w, &group);
+        }
+    }
+}
+
+/// `a[j] += x_0 * w[i_0][j] + x_1 * w[i_1][j]` for the two `(i_k, x_k)` of `group`.
+#[inline(always)]
+fn add_rows<const N: usize, const H: usize>(
+    a: &mut [i32; H],
+    w: &[[i8; H]; N],
+    group: &[(usize, i32); 2],
+) {
+    let [(i0, x0), (i1, x1)] = *group;
+    let (Some(r0), Some(r1)) = (w.get(i0), w.get(i1)) else {
+        return;
+    };
+    for ((aj, &w0), &w1) in a.iter_mut().zip(r0.iter()).zip(r1.iter()) {
+        *aj = aj
+            .wrapping_add(x0 * i32::from(w0))
+            .wrapping_add(x1 * i32::from(w1));
     }
 }
 
