@@ -30,13 +30,17 @@
 #![allow(unsafe_code)]
 
 use sdftrack_core::model::quant::{
-    Dot, IntKernels, Portable, QCodeBias, QScratch, DEFAULT_DZ_PATH,
+    Dot, IntKernels, Matvec, Portable, QCodeBias, QScratch, DEFAULT_DZ_PATH,
 };
 use sdftrack_core::model::{DefaultQMlp, SdfDecoder, SdfGrad, BLOCK, DEFAULT_HIDDEN};
 
 /// The longest row [`Dsp::dot_block`] takes (the default model's width); longer ones, or
 /// lengths not a multiple of 4, take the portable kernel.
 const MAX_ROW: usize = DEFAULT_HIDDEN;
+
+/// The most inputs [`Dsp::matvec_block`] takes (the default model's width); more take the
+/// portable kernel.
+const MAX_INPUTS: usize = DEFAULT_HIDDEN;
 
 /// Points sharing each unpacked weight word.
 const GROUP: usize = 4;
@@ -50,6 +54,14 @@ pub struct Dsp<'m>(pub &'m DefaultQMlp);
 pub struct DspKernels;
 
 impl IntKernels for DspKernels {
+    #[inline(always)]
+    fn matvec_block<const N: usize, const H: usize>(&self, op: Matvec<'_, N, H>) {
+        if !H.is_multiple_of(4) || N > MAX_INPUTS {
+            return Portable.matvec_block(op);
+        }
+        matvec_block(op);
+    }
+
     #[inline(always)]
     fn dot_block<const N: usize, const H: usize>(&self, op: Dot<'_, N, H>) {
         if !H.is_multiple_of(4) || H > MAX_ROW {
@@ -89,6 +101,52 @@ impl SdfDecoder<64> for Dsp<'_> {
     }
 }
 
+/// `acc[p][j] = bias[j] + sum_i x[p][i] * w[i][j]` for the first `n` points (`H` a multiple
+/// of 4, `N` at most [`MAX_INPUTS`]): per point, its nonzero inputs are listed once; then
+/// for every four outputs the four accumulators stay in registers while the list passes,
+/// each entry one weight word unpacked by `SXTB16` into four 16 x 16-bit multiply-adds
+/// (`SMLABB`/`SMLABT`).
+#[inline(always)]
+fn matvec_block<const N: usize, const H: usize>(op: Matvec<'_, N, H>) {
+    let Matvec { w, bias, x, n, acc } = op;
+    let Some(first) = w.first() else {
+        return Portable.matvec_block(Matvec { w, bias, x, n, acc });
+    };
+    for (ap, xp) in acc.iter_mut().zip(x.iter()).take(n) {
+        // The nonzero inputs' weight rows and values (entries past `len` unused).
+        let mut list = [(first, 0u32); MAX_INPUTS];
+        let mut len = 0;
+        for (row, &xv) in w.iter().zip(xp.iter()) {
+            if xv == 0 {
+                continue;
+            }
+            if let Some(slot) = list.get_mut(len) {
+                *slot = (row, u32::from(xv as u16));
+                len += 1;
+            }
+        }
+        // An even length (a zero input added if need be), for two entries a pass.
+        len += len % 2;
+        let list = list.get(..len).unwrap_or(&[]);
+        let groups = ap.chunks_exact_mut(4).zip(bias.chunks_exact(4));
+        for ((out, b), j) in groups.zip((0..H).step_by(4)) {
+            let mut s = [0i32; 4];
+            s.copy_from_slice(b);
+            for two in list.chunks_exact(2) {
+                for &(row, xv) in two {
+                    let w4 = word(row.get(j..j + 4).unwrap_or(&[]));
+                    let (even, odd) = (sxtb16(w4), sxtb16_ror8(w4));
+                    s[0] = smlabb(xv, even, s[0]);
+                    s[1] = smlabb(xv, odd, s[1]);
+                    s[2] = smlabt(xv, even, s[2]);
+                    s[3] = smlabt(xv, odd, s[3]);
+                }
+            }
+            out.copy_from_slice(&s);
+        }
+    }
+}
+
 /// `out[p][i] = sum_j w[i][j] * g[p][j]` for the first `n` points (`H` a multiple of 4, at
 /// most [`MAX_ROW`]).
 #[inline(always)]
@@ -112,11 +170,8 @@ fn dot_block<const N: usize, const H: usize>(op: Dot<'_, N, H>) {
             }
             let mut acc = [0i32; GROUP];
             for (c, quad) in row.chunks_exact(4).enumerate() {
-                let &[a, b, c2, d] = quad else {
-                    continue;
-                };
-                let word = u32::from_le_bytes([a, b, c2, d].map(|v| v as u8));
-                let (even, odd) = (sxtb16(word), sxtb16_ror8(word));
+                let w4 = word(quad);
+                let (even, odd) = (sxtb16(w4), sxtb16_ror8(w4));
                 for (s, gp) in acc.iter_mut().zip(group.iter()) {
                     let (Some(&ge), Some(&go)) = (gp.get(2 * c), gp.get(2 * c + 1)) else {
                         continue;
@@ -133,6 +188,15 @@ fn dot_block<const N: usize, const H: usize>(op: Dot<'_, N, H>) {
                 }
             }
         }
+    }
+}
+
+/// Four int8 weights as one word, `q[0]` in bits 0-7.
+#[inline(always)]
+fn word(q: &[i8]) -> u32 {
+    match q {
+        &[a, b, c, d] => u32::from_le_bytes([a, b, c, d].map(|v| v as u8)),
+        _ => 0,
     }
 }
 
@@ -159,6 +223,18 @@ fn smlad(x: u32, y: u32, acc: i32) -> i32 {
         );
     }
     r
+}
+
+/// `acc + x.lo * y.lo` (signed halves), wrapping: `SMLABB`.
+#[inline(always)]
+fn smlabb(x: u32, y: u32, acc: i32) -> i32 {
+    acc.wrapping_add(i32::from(x as u16 as i16) * i32::from(y as u16 as i16))
+}
+
+/// `acc + x.lo * y.hi` (signed halves), wrapping: `SMLABT`.
+#[inline(always)]
+fn smlabt(x: u32, y: u32, acc: i32) -> i32 {
+    acc.wrapping_add(i32::from(x as u16 as i16) * i32::from((y >> 16) as u16 as i16))
 }
 
 /// Bytes 0 and 2 of `x`, sign-extended into the two halves: `SXTB16`.

@@ -1,7 +1,8 @@
 //! A `static` whose contents can be borrowed mutably once, for `'static` (like the
 //! `static_cell` crate): the tracker images keep their model and tracker in `.bss` this
 //! way, without `static mut` and without building them on the stack first.
-// An UnsafeCell behind a taken flag: the only unsafe code of the tracker images' library.
+// An UnsafeCell behind a taken flag (the library's other unsafe code: the volatile registers
+// of `measure.rs` and `profile.rs`, the DSP instructions of `dsp.rs`).
 #![allow(unsafe_code)]
 
 use core::cell::UnsafeCell;

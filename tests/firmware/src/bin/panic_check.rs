@@ -1,5 +1,6 @@
 //! Proves the decoder's public API and the tracker's `Tracker::new`/`init`/`step` (with the
-//! f32 `Mlp` and the int8 `QMlp`) have no reachable panic path: this image links the
+//! f32 `Mlp`, the int8 `QMlp`, and the int8 model on the DSP kernels the tracker image runs,
+//! `sdftrack_firmware::dsp::Dsp`) have no reachable panic path: this image links the
 //! `panic-never` crate, whose panic handler is an undefined symbol, so any call to a panic
 //! function that survives optimisation makes the link fail.
 //!
@@ -9,7 +10,7 @@
 //! run (it exits at once if it does).
 #![no_std]
 #![no_main]
-// Volatile accesses need raw pointers; they are the only unsafe code in the firmware.
+// Volatile accesses need raw pointers: the only unsafe code of this image itself.
 #![allow(unsafe_code)]
 
 use panic_never as _;
@@ -22,6 +23,7 @@ use cortex_m_semihosting::debug;
 use sdftrack_core::geometry::{BoundingBox, Pose};
 use sdftrack_core::model::{DefaultMlp, SdfDecoder, SdfGrad, DEFAULT_LATENT};
 use sdftrack_core::track::{EmbeddedTracker, FrameResult, Tracker, TrackerConfig};
+use sdftrack_firmware::dsp::Dsp;
 use sdftrack_firmware::model_cell::{with_model, with_qmodel};
 
 /// Bytes standing in for a model blob read from storage.
@@ -177,7 +179,11 @@ fn main() -> ! {
         track(&*mlp);
     })
     .is_some()
-        && with_qmodel(|q, _| track(&*q)).is_some();
+        && with_qmodel(|q, _| {
+            track(&*q);
+            track(&Dsp(q));
+        })
+        .is_some();
     debug::exit(if ran {
         debug::EXIT_SUCCESS
     } else {
