@@ -1,32 +1,33 @@
-//! The int8 decoder's transposed products on the Cortex-M4's DSP instructions.
+//! The int8 decoder's two products on the Cortex-M4's DSP instructions.
 //!
-//! The core's portable integer kernels compile to one 16 x 16-bit multiply-accumulate
-//! (`SMLABB`) per product, each with its own loads of an int8 weight and an int16 gradient.
-//! The backward pass's transposed products (`dot_block`) were half of the `embedded` run's
-//! cycles. Here they use `SMLAD`, two products added to an accumulator in one instruction,
-//! on int8 weights unpacked two at a time by `SXTB16`:
+//! The core's portable integer kernels compile to one 16 x 16-bit multiply-accumulate per
+//! product (`SMLABB` or `MLA`), each with its own load of an int8 weight; the forward
+//! product also loads and stores an accumulator in memory for every one or two products.
+//! Here the weights are loaded four at a time, as one word, and unpacked by `SXTB16`, which
+//! sign-extends bytes 0 and 2 of a word into its two halves (`SXTB16 w, ROR #8`: bytes 1
+//! and 3):
 //!
-//! - `SXTB16 w` sign-extends bytes 0 and 2 of a word into its two halves, `SXTB16 w, ROR #8`
-//!   bytes 1 and 3. So four weights `w[j..j + 4]`, loaded as one word, give the pairs
-//!   `(w[j], w[j + 2])` and `(w[j + 1], w[j + 3])`;
-//! - each point's gradient is regrouped once per block the same way, `(g[j], g[j + 2])` and
-//!   `(g[j + 1], g[j + 3])` in one word each;
-//! - four points share each unpacked weight word: per four weights, one load and two unpacks,
-//!   then per point two loads and two `SMLAD`.
+//! - The backward pass's transposed products (`dot_block`, half of the `embedded` run's
+//!   cycles with the portable kernels): each point's gradient is regrouped once per block to
+//!   match, `(g[j], g[j + 2])` and `(g[j + 1], g[j + 3])` in one word each, so `SMLAD` adds
+//!   two products at once; four points share each unpacked weight word.
+//! - The forward product (`matvec_block`): each point's nonzero inputs (about half, after
+//!   the ReLU) are listed once with their weight rows; then for every four outputs the four
+//!   accumulators stay in registers while the list passes, two entries a pass, each entry
+//!   one weight word and four `SMLABB`/`SMLABT` (the input times the low or the high half).
+//!   Written like the transposed product instead (`SMLAD` on pairs of inputs, the rows'
+//!   words paired across rows), it ran more cycles than the core's kernel: its accumulators
+//!   went through memory, and a pair of inputs is zero less often than one
+//!   (`docs/performance.md`).
 //!
-//! The forward product stays the core's: written the same way (two inputs a pass, the two
-//! rows' words paired into `(w[2k][j], w[2k + 1][j])`, four accumulators a point), it ran
-//! 9 % more cycles on the `embedded` run (`cargo xtask m4-cycles`: 269.3 M against 246.6 M a
-//! step). Its accumulators live in memory, so `SMLAD` saves no load or store there, and the
-//! core's kernel skips each zero input (half of them after the ReLU) where a pair is zero
-//! less often.
-//!
-//! Integer sums are exact and `SMLAD` wraps like the core's `wrapping_add`, so the sums equal
-//! the portable kernel's bit for bit whatever order they are added in (the core's module
-//! docs bound every partial sum inside `i32`). `cargo xtask cross` checks the result: the
-//! golden int8 case and the int8 tracker images run through [`Dsp`] and are compared bit for
-//! bit with the host's portable kernels.
-// Inline assembly for the two DSP instructions Rust has no stable intrinsic for.
+//! Integer sums are exact and these instructions wrap like the core's `wrapping_add`, so the
+//! sums equal the portable kernels' bit for bit whatever order they are added in (the core's
+//! module docs bound every partial sum inside `i32`). The requantisation and the f32 df/dz
+//! product stay the core's. `cargo xtask cross` checks the result: the golden int8 case and
+//! the int8 tracker images run through [`Dsp`] and are compared bit for bit with the host's
+//! portable kernels; `panic_check` links the tracker on [`Dsp`] with `panic-never`.
+// Inline assembly for the DSP instructions Rust has no stable intrinsic for (`SMLABB` and
+// `SMLABT` the compiler emits itself from the shifts and multiplies).
 #![allow(unsafe_code)]
 
 use sdftrack_core::model::quant::{
