@@ -78,6 +78,27 @@ fn dot3(a: &[f32; 3], b: &[f32; 3]) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
+/// The SDF term's constants at one pose phase: the points, `1 / n`, smooth-L1's width, the
+/// cut (model units) and the constant loss beyond it.
+struct SdfCut {
+    n: usize,
+    inv_n: f32,
+    delta: f32,
+    cut: f32,
+    cut_loss: f32,
+}
+
+impl SdfCut {
+    /// One residual's share of the term's loss.
+    fn loss(&self, v: f32) -> f32 {
+        if libm::fabsf(v) > self.cut {
+            self.cut_loss * self.inv_n
+        } else {
+            smooth_l1(v, self.delta).0 * self.inv_n
+        }
+    }
+}
+
 /// One single-frame Chamfer term's pairs: each point of `from` with its nearest in `to`
 /// within `sqrt(max2)`. The residual is always (current point - other point), its Jacobian
 /// the current point's: `forward` says `from` is the current frame's set.
@@ -249,14 +270,24 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         lin
     }
 
+    /// The SDF term's constants for residuals cut at `outlier` metres.
+    fn sdf_cut(&self, outlier: f32) -> SdfCut {
+        let n = self.n_points;
+        let delta = self.cfg.sdf_delta;
+        let cut = outlier * self.state.scale;
+        SdfCut {
+            n,
+            inv_n: if n > 0 { 1.0 / n as f32 } else { 0.0 },
+            delta,
+            cut,
+            cut_loss: smooth_l1(cut, delta).0,
+        }
+    }
+
     /// Eq. 5's SDF term: `mean smooth_l1(f(s T^-1 x, z))` over the scan's points, residuals
     /// beyond `outlier` metres counted as the constant loss at the cut.
     fn add_sdf_term(&mut self, tf: &ObjectTransform, outlier: f32, lin: &mut PoseLinearisation) {
-        let n = self.n_points;
-        let inv_n = if n > 0 { 1.0 / n as f32 } else { 0.0 };
-        let delta = self.cfg.sdf_delta;
-        let cut = outlier * self.state.scale;
-        let cut_loss = smooth_l1(cut, delta).0;
+        let c = self.sdf_cut(outlier);
         let mut obj = [[0.0f32; 3]; BLOCK];
         let mut mdl = [[0.0f32; 3]; BLOCK];
         let mut out = [SdfGrad {
@@ -264,7 +295,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             dp: [0.0; 3],
         }; BLOCK];
         let mut loss = 0.0f32;
-        let pts = self.points.get(..n).unwrap_or(&[]);
+        let pts = self.points.get(..c.n).unwrap_or(&[]);
         for pc in pts.chunks(BLOCK) {
             let m = pc.len();
             for ((o, md), p) in obj.iter_mut().zip(mdl.iter_mut()).zip(pc.iter()) {
@@ -277,18 +308,18 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             self.model
                 .eval_grad(&self.prepared, mp, op, None, &mut self.scratch);
             for (o, g) in obj.iter().zip(out.iter()).take(m) {
-                if libm::fabsf(g.sdf) > cut {
-                    loss += cut_loss * inv_n;
+                if libm::fabsf(g.sdf) > c.cut {
+                    loss += c.cut_loss * c.inv_n;
                     continue;
                 }
                 let a = tf.jacobian(o);
-                let (l, dl, w) = smooth_l1(g.sdf, delta);
-                let j = [0, 1, 2, 3].map(|c| {
-                    a.get(c)
+                let (l, dl, w) = smooth_l1(g.sdf, c.delta);
+                let j = [0, 1, 2, 3].map(|k| {
+                    a.get(k)
                         .map_or(0.0, |col| self.state.scale * dot3(&g.dp, col))
                 });
-                lin.add_row(&j, g.sdf, w * inv_n, dl * inv_n);
-                loss += l * inv_n;
+                lin.add_row(&j, g.sdf, w * c.inv_n, dl * c.inv_n);
+                loss += l * c.inv_n;
             }
         }
         lin.loss += loss;
@@ -297,15 +328,11 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
     /// [`Tracker::add_sdf_term`]'s loss alone, from forward passes: the same values summed in
     /// the same order, so the same bits.
     fn sdf_loss(&mut self, tf: &ObjectTransform, outlier: f32) -> f32 {
-        let n = self.n_points;
-        let inv_n = if n > 0 { 1.0 / n as f32 } else { 0.0 };
-        let delta = self.cfg.sdf_delta;
-        let cut = outlier * self.state.scale;
-        let cut_loss = smooth_l1(cut, delta).0;
+        let c = self.sdf_cut(outlier);
         let mut mdl = [[0.0f32; 3]; BLOCK];
         let mut sdf = [0.0f32; BLOCK];
         let mut loss = 0.0f32;
-        let pts = self.points.get(..n).unwrap_or(&[]);
+        let pts = self.points.get(..c.n).unwrap_or(&[]);
         for pc in pts.chunks(BLOCK) {
             let m = pc.len();
             for (md, p) in mdl.iter_mut().zip(pc.iter()) {
@@ -316,11 +343,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             };
             self.model.eval(&self.prepared, mp, sp);
             for &v in sdf.iter().take(m) {
-                loss += if libm::fabsf(v) > cut {
-                    cut_loss * inv_n
-                } else {
-                    smooth_l1(v, delta).0 * inv_n
-                };
+                loss += c.loss(v);
             }
         }
         loss

@@ -136,7 +136,7 @@ fn matvec_block<const N: usize, const H: usize>(op: Matvec<'_, N, H>) {
             for two in list.chunks_exact(2) {
                 for &(row, xv) in two {
                     let w4 = word(row.get(j..j + 4).unwrap_or(&[]));
-                    let (even, odd) = (sxtb16(w4), sxtb16_ror8(w4));
+                    let (even, odd) = (sxtb16::<0>(w4), sxtb16::<8>(w4));
                     s[0] = smlabb(xv, even, s[0]);
                     s[1] = smlabb(xv, odd, s[1]);
                     s[2] = smlabt(xv, even, s[2]);
@@ -172,7 +172,7 @@ fn dot_block<const N: usize, const H: usize>(op: Dot<'_, N, H>) {
             let mut acc = [0i32; GROUP];
             for (c, quad) in row.chunks_exact(4).enumerate() {
                 let w4 = word(quad);
-                let (even, odd) = (sxtb16(w4), sxtb16_ror8(w4));
+                let (even, odd) = (sxtb16::<0>(w4), sxtb16::<8>(w4));
                 for (s, gp) in acc.iter_mut().zip(group.iter()) {
                     let (Some(&ge), Some(&go)) = (gp.get(2 * c), gp.get(2 * c + 1)) else {
                         continue;
@@ -238,32 +238,18 @@ fn smlabt(x: u32, y: u32, acc: i32) -> i32 {
     acc.wrapping_add(i32::from(x as u16 as i16) * i32::from((y >> 16) as u16 as i16))
 }
 
-/// Bytes 0 and 2 of `x`, sign-extended into the two halves: `SXTB16`.
+/// Bytes 0 and 2 of `x` rotated right by `ROR` bits (0, 8, 16 or 24), sign-extended into
+/// the two halves: `SXTB16`. `sxtb16::<8>` takes bytes 1 and 3.
 #[inline(always)]
-fn sxtb16(x: u32) -> u32 {
+fn sxtb16<const ROR: u32>(x: u32) -> u32 {
     let r: u32;
     // SAFETY: a register-only instruction that leaves the flags alone.
     unsafe {
         core::arch::asm!(
-            "sxtb16 {r}, {x}",
+            "sxtb16 {r}, {x}, ror #{ror}",
             r = lateout(reg) r,
             x = in(reg) x,
-            options(pure, nomem, nostack, preserves_flags),
-        );
-    }
-    r
-}
-
-/// Bytes 1 and 3 of `x`, sign-extended into the two halves: `SXTB16` with `ROR #8`.
-#[inline(always)]
-fn sxtb16_ror8(x: u32) -> u32 {
-    let r: u32;
-    // SAFETY: as in `sxtb16`.
-    unsafe {
-        core::arch::asm!(
-            "sxtb16 {r}, {x}, ror #8",
-            r = lateout(reg) r,
-            x = in(reg) x,
+            ror = const ROR,
             options(pure, nomem, nostack, preserves_flags),
         );
     }
