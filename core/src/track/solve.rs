@@ -247,10 +247,12 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         let tf = ObjectTransform::new(pose, self.state.scale);
         let cfg = self.cfg;
         let mut lin = PoseLinearisation::zero();
-        if cfg.use_shape_loss && terms.system {
-            self.add_sdf_term(&tf, terms.outlier, &mut lin);
-        } else if cfg.use_shape_loss {
-            lin.loss += self.sdf_loss(&tf, terms.outlier);
+        if cfg.use_shape_loss {
+            if terms.system {
+                self.add_sdf_term(&tf, terms.outlier, &mut lin);
+            } else {
+                lin.loss += self.sdf_loss(&tf, terms.outlier);
+            }
         }
         if terms.chamfer && !self.history.is_empty() {
             self.add_history_term(&tf, &mut lin);
