@@ -84,13 +84,14 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
     rows.push(row("fast v1 (first release)", TrackerConfig::fast_v1()));
     rows.push(row("embedded preset", TrackerConfig::embedded()));
     // Each real-scan mechanism off in turn.
-    let ablations: [Ablation; 7] = [
+    let ablations: [Ablation; 8] = [
         ("w/o scan ground", |c| c.ground_from_scan = false),
         ("w/o recovery", |c| c.recovery = false),
         ("w/o frame-1 registration", |c| {
             c.register_first_motion = false
         }),
         ("w/o multi-start", |c| c.multi_start = false),
+        ("w/o kinematic gate", |c| c.kinematic_gate = false),
         ("w/o frame Chamfer", |c| c.frame_chamfer = false),
         ("w/o guarded adaptation", |c| c.guarded_adaptation = false),
         ("code before pose", |c| c.code_before_pose = true),

@@ -66,6 +66,19 @@ pub struct TrackerConfig {
     /// Mean smooth-L1 SDF loss (model units) above which a solve counts as failed: a mean
     /// residual of about 0.02 model units (10 cm on a car).
     pub multi_start_loss: f32,
+    /// Vehicle kinematics: a solve is kept only if its yaw change since the last solved pose
+    /// is one a car can make over the distance it moved (`d / min_turn_radius`, plus
+    /// [`Self::yaw_tolerance`] of fit noise per frame since that pose, up to three), or is a heading flip that the direction of travel
+    /// supports (the flipped heading points along the motion). Otherwise it counts as
+    /// unexplained, like a weak frame that no start explains, and the frame coasts. Off: any
+    /// yaw the loss prefers is taken.
+    pub kinematic_gate: bool,
+    /// Smallest turning radius of the tracked vehicles (m): a passenger car's turning circle
+    /// is 10-12 m across, so 5 m at its centre.
+    pub min_turn_radius: f32,
+    /// Yaw change (rad) allowed beyond the kinematic bound: the fit noise of a sparse view
+    /// (about 0.1 rad) twice over.
+    pub yaw_tolerance: f32,
     /// The public code's two Chamfer terms against single frames, both directions: the
     /// previous frame's points and the first frame's points (object frame, fixed buffers),
     /// beside the one-sided term against the aggregated history.
@@ -171,6 +184,9 @@ impl TrackerConfig {
             register_scale: 3.0,
             multi_start: true,
             multi_start_loss: 0.004,
+            kinematic_gate: true,
+            min_turn_radius: 5.0,
+            yaw_tolerance: 0.2,
             frame_chamfer: true,
             guarded_adaptation: true,
             code_reg_abs: 1.0,
@@ -230,6 +246,7 @@ impl TrackerConfig {
         c.recovery = false;
         c.register_first_motion = false;
         c.multi_start = false;
+        c.kinematic_gate = false;
         c.frame_chamfer = false;
         c.guarded_adaptation = false;
         c

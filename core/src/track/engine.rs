@@ -7,7 +7,7 @@ use super::{FrameResult, ObjectState, PaperTracker, Solver, Tracker, TrackerConf
 use crate::geometry::{BoundingBox, Pose};
 use crate::model::SdfDecoder;
 
-/// The tracker of a preset. Its size is the larger of the two (488,080 bytes with the
+/// The tracker of a preset. Its size is the larger of the two (488,088 bytes with the
 /// paper's sets): keep it in a `Box`.
 #[allow(clippy::large_enum_variant)]
 pub enum Engine<'m, D, const L: usize, const P: usize, const N: usize, const S: usize>

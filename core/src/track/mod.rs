@@ -8,8 +8,8 @@
 //! - the history of `N` voxels and `S = 2 N` hash slots (`20 N + 2 S` bytes);
 //! - the decoder's backward scratch (16 KB for the default decoder).
 //!
-//! [`DefaultTracker`] (P = 512, N = 4096) is 138,032 bytes on a 64-bit host;
-//! [`EmbeddedTracker`] (P = 256, N = 1024) 60,208 bytes (the `static_memory_budget` test
+//! [`DefaultTracker`] (P = 512, N = 4096) is 138,040 bytes on a 64-bit host;
+//! [`EmbeddedTracker`] (P = 256, N = 1024) 60,216 bytes (the `static_memory_budget` test
 //! asserts both). Neither counts the model's weights, which are borrowed.
 //!
 //! # Robustness
@@ -43,6 +43,13 @@ const LOST_AFTER: u16 = 5;
 pub const FRAME_SET: usize = 128;
 /// A multi-start solve replaces the first one only below this fraction of its loss.
 const MULTI_START_MARGIN: f32 = 0.8;
+/// The kinematic gate's yaw tolerance grows with the frames since the last solve up to this many.
+const GATE_MAX_AGE: u32 = 3;
+/// Shortest travel (m) whose direction the kinematic gate reads (whether the way is along the
+/// heading, which end is the front): ten times a pose's fit noise.
+const MIN_TRAVEL: f32 = 0.5;
+/// Frames of measured motion whose way may decide a heading flip.
+const FLIP_EVIDENCE_FRAMES: u32 = 10;
 /// Weight of the newest frame in the running mean SDF loss the adaptation guard compares to.
 const GUARD_EMA: f32 = 0.3;
 /// Vertical window (m) around the predicted box bottom in which ground returns are sought.
@@ -165,6 +172,17 @@ impl<const L: usize> ObjectState<L> {
         self.scale = first_box.model_scale();
         self.pose = first_box.pose;
     }
+}
+
+/// One frame's pose solve.
+struct PoseSolve {
+    pose: Pose,
+    iters: u16,
+    chamfer: f32,
+    /// The mean SDF loss when `self.residuals` already hold this pose's residuals.
+    sdf: Option<f32>,
+    /// Whether a car reaches the pose ([`TrackerConfig::kinematic_gate`]).
+    plausible: bool,
 }
 
 /// The tracker of one object: decoder `D` with latent `L`, `P` points per frame, a history of
@@ -417,18 +435,19 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             } else {
                 predicted
             };
-            let (pose, iters, chamfer, sdf) = self.solve_pose(start, predicted, detection);
-            result.iterations = iters;
-            result.chamfer_loss = chamfer;
-            let sdf = match sdf {
+            let solve = self.solve_pose(start, predicted, detection);
+            let pose = solve.pose;
+            result.iterations = solve.iters;
+            result.chamfer_loss = solve.chamfer;
+            let sdf = match solve.sdf {
                 Some(l) => l,
                 None => self.update_residuals(&ObjectTransform::new(pose, self.state.scale)),
             };
             let weak = coasting || n < usize::from(cfg.guard_min_points);
             // Few points, or the first points after the target was lost, and no start explains
-            // them: another object, or a sliver of the target the solve slid along. The frame
-            // coasts rather than teach the motion model a wrong pose.
-            unexplained = cfg.recovery && weak && sdf > cfg.multi_start_loss;
+            // them: another object, or a sliver of the target the solve slid along. Or a pose
+            // no car reaches. The frame coasts rather than teach the motion model a wrong pose.
+            unexplained = (cfg.recovery && weak && sdf > cfg.multi_start_loss) || !solve.plausible;
             (!unexplained).then_some((pose, sdf))
         } else {
             None
@@ -490,23 +509,35 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
     }
 
     /// The pose solve of one frame: the chosen solver from `start`, then, when it ends with a
-    /// high SDF loss, the multi-start set; returns (pose, iterations, Chamfer loss, and the
-    /// mean SDF loss when `self.residuals` already hold that pose's residuals).
+    /// high SDF loss or a pose no car reaches, the multi-start set.
     fn solve_pose(
         &mut self,
         start: Pose,
         predicted: Pose,
         detection: Option<&BoundingBox>,
-    ) -> (Pose, u16, f32, Option<f32>) {
+    ) -> PoseSolve {
         let (pose, mut iters, chamfer, loss) = self.solve_pose_lm(start, detection);
+        let plausible = self.kinematically_plausible(pose);
         if !self.cfg.multi_start {
-            return (pose, iters, chamfer, None);
+            return PoseSolve {
+                pose,
+                iters,
+                chamfer,
+                sdf: None,
+                plausible,
+            };
         }
         let sdf = self.update_residuals(&ObjectTransform::new(pose, self.state.scale));
-        if sdf <= self.cfg.multi_start_loss {
-            return (pose, iters, chamfer, Some(sdf));
+        if sdf <= self.cfg.multi_start_loss && plausible {
+            return PoseSolve {
+                pose,
+                iters,
+                chamfer,
+                sdf: Some(sdf),
+                plausible,
+            };
         }
-        let mut best = (pose, chamfer, loss);
+        let mut best = (pose, chamfer, loss, plausible);
         let flipped = Pose::new(
             predicted.x,
             predicted.y,
@@ -517,14 +548,77 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         for s in starts {
             let (p, i, c, l) = self.solve_pose_lm(s, detection);
             iters = iters.saturating_add(i);
+            if !self.kinematically_plausible(p) {
+                continue;
+            }
             // Another basin must be clearly better: a car is nearly symmetric front to back,
-            // and a tie must keep the motion model's answer.
-            if l < MULTI_START_MARGIN * best.2 {
-                best = (p, c, l);
+            // and a tie must keep the motion model's answer. A pose no car reaches loses to
+            // any that one does.
+            if !best.3 || l < MULTI_START_MARGIN * best.2 {
+                best = (p, c, l, true);
             }
         }
-        let current = (best.0 == pose).then_some(sdf);
-        (best.0, iters, best.1, current)
+        PoseSolve {
+            pose: best.0,
+            iters,
+            chamfer: best.1,
+            sdf: (best.0 == pose).then_some(sdf),
+            plausible: best.3,
+        }
+    }
+
+    /// Whether a car could have moved from the last solved pose to `pose` (see
+    /// [`TrackerConfig::kinematic_gate`]; always true with the gate off). Over a distance `d`
+    /// a vehicle turns by at most `d / min_turn_radius`, plus the fit tolerance per frame since
+    /// that pose (up to [`GATE_MAX_AGE`] frames), and travels along its heading halfway
+    /// through the turn (the chord of its arc; forwards or backwards). A heading flip by pi
+    /// passes only when the new heading points along the motion model's velocity (cars drive
+    /// forwards), which corrects a track whose heading was backwards and keeps a right one from
+    /// flipping.
+    fn kinematically_plausible(&self, pose: Pose) -> bool {
+        use crate::geometry::wrap_angle;
+        use core::f32::consts::PI;
+        if !self.cfg.kinematic_gate {
+            return true;
+        }
+        let from = self.pose_solved;
+        let (dx, dy) = (pose.x - from.x, pose.y - from.y);
+        let d = libm::sqrtf(dx * dx + dy * dy);
+        // The tolerance grows with the frames since that pose, up to a few: a wrong
+        // re-acquisition must not lock the track out of the right pose, and a long occlusion
+        // must not open the gate to any yaw.
+        let age = self
+            .frame_index
+            .saturating_sub(self.last_solved)
+            .clamp(1, GATE_MAX_AGE);
+        let tolerance = self.cfg.yaw_tolerance * age as f32;
+        let turn = wrap_angle(pose.yaw - from.yaw);
+        let flip = wrap_angle(turn - PI);
+        let chord = libm::atan2f(dy, dx);
+        if libm::fabsf(turn) <= libm::fabsf(flip) {
+            if libm::fabsf(turn) > d / self.cfg.min_turn_radius + tolerance {
+                return false;
+            }
+            // Too short a way for its direction to mean anything beyond the fit's noise.
+            if d < MIN_TRAVEL {
+                return true;
+            }
+            let off = libm::fabsf(wrap_angle(chord - (from.yaw + 0.5 * turn)));
+            off.min(PI - off) <= tolerance
+        } else {
+            // A flip is a correction of the heading, not a turn: within the fit tolerance of
+            // pi, and only when the way the track travelled says which end is the front. That
+            // way is the motion model's (measured over several frames), not this solve's
+            // displacement, which is the jump being judged; the solve must not run against it.
+            let v = self.motion();
+            let (c, s) = (libm::cosf(pose.yaw), libm::sinf(pose.yaw));
+            let speed = libm::sqrtf(v[0] * v[0] + v[1] * v[1]);
+            let seen = self.measured.min(FLIP_EVIDENCE_FRAMES) as f32;
+            libm::fabsf(flip) <= self.cfg.yaw_tolerance
+                && speed * seen >= MIN_TRAVEL
+                && v[0] * c + v[1] * s >= 0.5 * speed
+                && dx * c + dy * s >= 0.0
+        }
     }
 
     /// The previous pose moved by the motion model's translation only (z from the ground when

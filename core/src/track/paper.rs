@@ -10,7 +10,7 @@
 //! compares the poses.
 //!
 //! # Memory
-//! A [`PaperTracker`] is 488,080 bytes (the sets below, fixed capacities): a host-sized
+//! A [`PaperTracker`] is 488,088 bytes (the sets below, fixed capacities): a host-sized
 //! tracker, to be kept in a `Box`. Random draws come from one seeded stream, so a run is
 //! reproducible bit for bit.
 

@@ -5,6 +5,7 @@ use super::solve::CodePoints;
 use super::*;
 use crate::model::SdfGrad;
 use crate::rng::SplitMix64;
+use core::f32::consts::PI;
 use std::vec::Vec;
 
 /// `f(p, z)` = rounded box with half extents `BASE + z` (model frame), radius 0.03.
@@ -315,9 +316,9 @@ fn static_memory_budget() {
     let embedded = core::mem::size_of::<EmbeddedTracker<'_, DefaultMlp>>();
     let paper = core::mem::size_of::<PaperTracker<'_, DefaultMlp, 64>>();
     let engine = core::mem::size_of::<DefaultEngine<'_, DefaultMlp>>();
-    assert_eq!(default, 138_032, "DefaultTracker");
-    assert_eq!(embedded, 60_208, "EmbeddedTracker");
-    assert_eq!(paper, 488_080, "PaperTracker");
+    assert_eq!(default, 138_040, "DefaultTracker");
+    assert_eq!(embedded, 60_216, "EmbeddedTracker");
+    assert_eq!(paper, 488_088, "PaperTracker");
     // The engine is the larger of its two trackers, the discriminant in its padding.
     assert_eq!(engine, paper, "DefaultEngine");
 }
@@ -616,6 +617,66 @@ fn multi_start_recovers_from_a_bad_prediction() {
     let r = tr.step(&scan(stopped, &obj), None);
     let (dxy, _, dyaw) = pose_error(r.pose, stopped);
     assert!(dxy < 0.1 && dyaw < 0.02, "{dxy} m, {dyaw} rad");
+}
+
+/// The kinematic gate's cases, from a car at the origin heading along +x (frame 1, so one
+/// frame since the last solved pose: the yaw tolerance once). `v` is the motion model's
+/// velocity (m per frame, measured over five frames).
+#[test]
+fn the_kinematic_gate_passes_what_a_car_can_do() {
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut rng = SplitMix64::new(21);
+    let obj = surface_points([0.0; 3], 300, &mut rng);
+    let start = Pose::new(0.0, 0.0, -0.9, 0.0);
+    let cases: [(&str, f32, [f32; 3], bool); 14] = [
+        ("straight on", 0.0, [1.0, 0.0, 0.0], true),
+        ("a turn the way allows", 0.0, [2.0, 0.2, 0.5], true),
+        ("a turn too sharp for the way", 0.0, [2.0, 0.2, 0.8], false),
+        (
+            "a parked car within the fit noise",
+            0.0,
+            [0.02, 0.01, 0.15],
+            true,
+        ),
+        ("a parked car turning", 0.0, [0.02, 0.01, 0.5], false),
+        ("backing up", 0.0, [-1.0, 0.0, 0.0], true),
+        ("sliding sideways", 0.0, [0.0, 1.0, 0.0], false),
+        ("a diagonal jump", 0.0, [1.0, 1.0, 0.0], false),
+        ("a flip without motion", 0.0, [-1.0, 0.0, PI], false),
+        ("a flip against the motion", 0.5, [0.5, 0.0, PI], false),
+        (
+            "a flip whose solve runs against the motion",
+            -0.5,
+            [0.5, 0.0, PI],
+            false,
+        ),
+        ("a flip the motion supports", -0.5, [-0.5, 0.0, PI], true),
+        ("a flip too far from pi", -0.5, [-0.5, 0.0, PI - 0.3], false),
+        (
+            "a flip on too slow a motion",
+            -0.05,
+            [-0.05, 0.0, PI],
+            false,
+        ),
+    ];
+    for gate in [true, false] {
+        let mut cfg = TrackerConfig::fast();
+        cfg.kinematic_gate = gate;
+        let mut tr = T::new(&dec, cfg);
+        tr.init(&BoundingBox::new(start, 4.4, 2.0, 1.6), &scan(start, &obj));
+        tr.frame_index = 1;
+        for (name, v, [x, y, yaw], ok) in cases {
+            tr.measured = 5;
+            tr.motion_sum = [5.0 * v, 0.0, 0.0, 0.0];
+            tr.last_motion = [v, 0.0, 0.0, 0.0];
+            let p = Pose::new(x, y, -0.9, yaw);
+            assert_eq!(
+                tr.kinematically_plausible(p),
+                ok || !gate,
+                "{name} (gate {gate})"
+            );
+        }
+    }
 }
 
 #[test]
