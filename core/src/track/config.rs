@@ -68,10 +68,10 @@ pub struct TrackerConfig {
     pub multi_start_loss: f32,
     /// Vehicle kinematics: a solve is kept only if its yaw change since the last solved pose
     /// is one a car can make over the distance it moved (`d / min_turn_radius`, plus
-    /// [`Self::yaw_tolerance`] of fit noise per frame since that pose, up to three), or is a heading flip that the direction of travel
-    /// supports (the flipped heading points along the motion). Otherwise it counts as
-    /// unexplained, like a weak frame that no start explains, and the frame coasts. Off: any
-    /// yaw the loss prefers is taken.
+    /// [`Self::yaw_tolerance`] of fit noise per frame since that pose, up to three), or is a
+    /// heading flip that the direction of travel supports (the flipped heading points along
+    /// the motion). Otherwise it counts as unexplained, like a weak frame that no start
+    /// explains, and the frame coasts. Off: any yaw the loss prefers is taken.
     pub kinematic_gate: bool,
     /// Smallest turning radius of the tracked vehicles (m): a passenger car's turning circle
     /// is 10-12 m across, so 5 m at its centre.

@@ -516,28 +516,25 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         predicted: Pose,
         detection: Option<&BoundingBox>,
     ) -> PoseSolve {
-        let (pose, mut iters, chamfer, loss) = self.solve_pose_lm(start, detection);
-        let plausible = self.kinematically_plausible(pose);
+        let (pose, iters, chamfer, mut best_loss) = self.solve_pose_lm(start, detection);
+        let first = PoseSolve {
+            pose,
+            iters,
+            chamfer,
+            sdf: None,
+            plausible: self.kinematically_plausible(pose),
+        };
         if !self.cfg.multi_start {
-            return PoseSolve {
-                pose,
-                iters,
-                chamfer,
-                sdf: None,
-                plausible,
-            };
+            return first;
         }
         let sdf = self.update_residuals(&ObjectTransform::new(pose, self.state.scale));
-        if sdf <= self.cfg.multi_start_loss && plausible {
+        if sdf <= self.cfg.multi_start_loss && first.plausible {
             return PoseSolve {
-                pose,
-                iters,
-                chamfer,
                 sdf: Some(sdf),
-                plausible,
+                ..first
             };
         }
-        let mut best = (pose, chamfer, loss, plausible);
+        let mut best = first;
         let flipped = Pose::new(
             predicted.x,
             predicted.y,
@@ -547,24 +544,26 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         let starts = [self.centroid_aligned(predicted), self.coasted(), flipped];
         for s in starts {
             let (p, i, c, l) = self.solve_pose_lm(s, detection);
-            iters = iters.saturating_add(i);
+            best.iters = best.iters.saturating_add(i);
             if !self.kinematically_plausible(p) {
                 continue;
             }
             // Another basin must be clearly better: a car is nearly symmetric front to back,
             // and a tie must keep the motion model's answer. A pose no car reaches loses to
             // any that one does.
-            if !best.3 || l < MULTI_START_MARGIN * best.2 {
-                best = (p, c, l, true);
+            if !best.plausible || l < MULTI_START_MARGIN * best_loss {
+                best = PoseSolve {
+                    pose: p,
+                    chamfer: c,
+                    plausible: true,
+                    ..best
+                };
+                best_loss = l;
             }
         }
-        PoseSolve {
-            pose: best.0,
-            iters,
-            chamfer: best.1,
-            sdf: (best.0 == pose).then_some(sdf),
-            plausible: best.3,
-        }
+        // `self.residuals` still hold the first solve's residuals.
+        best.sdf = (best.pose == pose).then_some(sdf);
+        best
     }
 
     /// Whether a car could have moved from the last solved pose to `pose` (see
@@ -594,7 +593,6 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         let tolerance = self.cfg.yaw_tolerance * age as f32;
         let turn = wrap_angle(pose.yaw - from.yaw);
         let flip = wrap_angle(turn - PI);
-        let chord = libm::atan2f(dy, dx);
         if libm::fabsf(turn) <= libm::fabsf(flip) {
             if libm::fabsf(turn) > d / self.cfg.min_turn_radius + tolerance {
                 return false;
@@ -603,6 +601,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             if d < MIN_TRAVEL {
                 return true;
             }
+            let chord = libm::atan2f(dy, dx);
             let off = libm::fabsf(wrap_angle(chord - (from.yaw + 0.5 * turn)));
             off.min(PI - off) <= tolerance
         } else {
