@@ -168,8 +168,10 @@ pub const DIAG_EPS: f32 = 1e-9;
 /// estimate and the last candidate tried; the driver only decides which steps to take.
 pub trait LmProblem<const N: usize> {
     /// Writes the Gauss-Newton system at the current estimate into `ne` (in place: at
-    /// `N = 64` a system is 16 KB, and the driver keeps only one).
-    fn linearise(&mut self, ne: &mut NormalEquations<N>);
+    /// `N = 64` a system is 16 KB, and the driver keeps only one) and returns the loss there,
+    /// the same bits as [`LmProblem::try_step`] gave or would give for that estimate (the
+    /// values the system is built from give the loss without another pass).
+    fn linearise(&mut self, ne: &mut NormalEquations<N>) -> f32;
     /// The loss of the current estimate moved by `step`, kept as the candidate. `last` says
     /// no system will be built at it (the driver's final iteration): a problem that builds
     /// its system together with the loss may then compute the loss alone.
@@ -178,25 +180,23 @@ pub trait LmProblem<const N: usize> {
     fn accept(&mut self);
 }
 
-/// `iters` Levenberg-Marquardt iterations on `problem`, whose current estimate has loss
-/// `loss`, from damping `damping`. A step is taken only if it lowers the loss (so every
-/// estimate the problem ends on was evaluated); then the damping falls by 0.3 and the system
-/// is rebuilt at the new estimate. A step that does not, or a singular damped system, raises
-/// the damping tenfold. Returns the loss of the final estimate.
+/// `iters` Levenberg-Marquardt iterations on `problem` from damping `damping`. A step is
+/// taken only if it lowers the loss (so every estimate the problem ends on was evaluated);
+/// then the damping falls by 0.3 and the system is rebuilt at the new estimate. A step that
+/// does not, or a singular damped system, raises the damping tenfold. Returns the loss of the
+/// final estimate, `None` for no iterations (nothing evaluated).
 pub fn levenberg_marquardt<const N: usize>(
     problem: &mut impl LmProblem<N>,
-    mut loss: f32,
     damping: f32,
     iters: u16,
-) -> f32 {
+) -> Option<f32> {
+    if iters == 0 {
+        return None;
+    }
     let mut ne = NormalEquations::<N>::new();
+    let mut loss = problem.linearise(&mut ne);
     let mut mu = damping;
-    let mut stale = true;
     for it in 0..iters {
-        if stale {
-            problem.linearise(&mut ne);
-            stale = false;
-        }
         let last = it + 1 == iters;
         let trial = ne
             .solve_damped(mu, DIAG_EPS)
@@ -205,13 +205,16 @@ pub fn levenberg_marquardt<const N: usize>(
             Some(cand) if cand < loss => {
                 problem.accept();
                 loss = cand;
-                stale = true;
                 mu = (mu * 0.3).max(MIN_DAMPING);
+                if !last {
+                    // Its loss is `cand`, bit for bit.
+                    problem.linearise(&mut ne);
+                }
             }
             _ => mu = (mu * 10.0).min(1.0 / MIN_DAMPING),
         }
     }
-    loss
+    Some(loss)
 }
 
 /// `sum_k term(k)` for `k < n` in nalgebra's dot-product order: eight partial sums over whole

@@ -8,8 +8,8 @@
 //! - the history of `N` voxels and `S = 2 N` hash slots (`20 N + 2 S` bytes);
 //! - the decoder's backward scratch (16 KB for the default decoder).
 //!
-//! [`DefaultTracker`] (P = 512, N = 4096) is 138,040 bytes on a 64-bit host;
-//! [`EmbeddedTracker`] (P = 256, N = 1024) 60,216 bytes (the `static_memory_budget` test
+//! [`DefaultTracker`] (P = 512, N = 4096) is 138,064 bytes on a 64-bit host;
+//! [`EmbeddedTracker`] (P = 256, N = 1024) 60,240 bytes (the `static_memory_budget` test
 //! asserts both). Neither counts the model's weights, which are borrowed.
 //!
 //! # Robustness
@@ -218,6 +218,9 @@ where
     history: VoxelHistory<N, S>,
     points: [[f32; 3]; P],
     residuals: [f32; P],
+    /// The transform (pose and scale bits) `residuals` hold the SDF values at, for the
+    /// current points and code; `None` once either changes.
+    residuals_at: Option<[u32; 5]>,
     n_points: usize,
     scratch: D::Scratch,
 }
@@ -247,6 +250,13 @@ pub(crate) struct ObjectTransform {
     pub sin: f32,
     pub cos: f32,
     pub scale: f32,
+}
+
+/// What [`Tracker::update_residuals`] compares to reuse the residuals: the bits of the pose and
+/// the scale (the sine and cosine follow from the yaw).
+pub(crate) fn residual_key(tf: &ObjectTransform) -> [u32; 5] {
+    let p = tf.pose;
+    [p.x, p.y, p.z, p.yaw, tf.scale].map(f32::to_bits)
 }
 
 impl ObjectTransform {
@@ -316,6 +326,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             history: VoxelHistory::new(cfg.history_voxel),
             points: [[0.0; 3]; P],
             residuals: [0.0; P],
+            residuals_at: None,
             n_points: 0,
             scratch: D::new_scratch(),
         }
@@ -339,6 +350,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         self.history.clear();
         self.state.code = self.model.mean_code();
         self.prepared = self.model.prepare(&self.state.code);
+        self.residuals_at = None;
         self.estimate_ground(points, first_box.pose, self.cfg.crop_scale);
         if let Some(g) = self.ground {
             let bottom = first_box.pose.z - 0.5 * first_box.h;
@@ -516,7 +528,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         predicted: Pose,
         detection: Option<&BoundingBox>,
     ) -> PoseSolve {
-        let (pose, iters, chamfer, mut best_loss) = self.solve_pose_lm(start, detection);
+        let (pose, iters, chamfer, mut best_loss) = self.solve_pose_lm(start, detection, true);
         let first = PoseSolve {
             pose,
             iters,
@@ -543,7 +555,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         );
         let starts = [self.centroid_aligned(predicted), self.coasted(), flipped];
         for s in starts {
-            let (p, i, c, l) = self.solve_pose_lm(s, detection);
+            let (p, i, c, l) = self.solve_pose_lm(s, detection, false);
             best.iters = best.iters.saturating_add(i);
             if !self.kinematically_plausible(p) {
                 continue;
@@ -839,6 +851,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             }
         }
         self.n_points = taken;
+        self.residuals_at = None;
         (count, invalid)
     }
 
@@ -849,13 +862,17 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         let (Some(pts), Some(res)) = (self.points.get(..n), self.residuals.get_mut(..n)) else {
             return 0.0;
         };
-        let mut block = [[0.0f32; 3]; BLOCK];
-        for (pc, rc) in pts.chunks(BLOCK).zip(res.chunks_mut(BLOCK)) {
-            for (b, p) in block.iter_mut().zip(pc.iter()) {
-                *b = tf.model(&tf.object(p));
+        // The pose solve usually ends on the pose it evaluated last: its values are these.
+        if self.residuals_at != Some(residual_key(tf)) {
+            let mut block = [[0.0f32; 3]; BLOCK];
+            for (pc, rc) in pts.chunks(BLOCK).zip(res.chunks_mut(BLOCK)) {
+                for (b, p) in block.iter_mut().zip(pc.iter()) {
+                    *b = tf.model(&tf.object(p));
+                }
+                self.model
+                    .eval(&self.prepared, block.get(..pc.len()).unwrap_or(&[]), rc);
             }
-            self.model
-                .eval(&self.prepared, block.get(..pc.len()).unwrap_or(&[]), rc);
+            self.residuals_at = Some(residual_key(tf));
         }
         let loss: f32 = res
             .iter()

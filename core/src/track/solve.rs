@@ -15,7 +15,7 @@
 //! ([`Tracker::add_frame_chamfer_terms`]) and the ground term ([`Tracker::add_ground_term`]).
 
 use super::nearest::ByX;
-use super::{ObjectTransform, Tracker, FRAME_SET};
+use super::{residual_key, ObjectTransform, Tracker, FRAME_SET};
 use crate::geometry::{wrap_angle, BoundingBox, Pose};
 use crate::model::{SdfDecoder, SdfGrad, BLOCK};
 use crate::optim::{levenberg_marquardt, smooth_l1, LmProblem, NormalEquations};
@@ -63,6 +63,10 @@ pub(crate) struct PoseTerms {
     /// forward passes of the decoder only (half the work of a backward pass) for the same
     /// loss, bit for bit: the solver's last candidate, whose system is never used.
     system: bool,
+    /// Whether the SDF values are kept as the residuals (`Tracker::update_residuals` then
+    /// reads them instead of passing the decoder again at the pose the solve ends on). The
+    /// multi-start's other starts leave the first solve's residuals alone.
+    record: bool,
 }
 
 /// Where the code solve takes its points from.
@@ -208,11 +212,12 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
     Tracker<'_, D, L, P, N, S>
 {
     /// The terms of the final pose phase.
-    fn fine_terms(&self) -> PoseTerms {
+    fn fine_terms(&self, record: bool) -> PoseTerms {
         PoseTerms {
             chamfer: self.cfg.use_chamfer,
             outlier: self.cfg.sdf_outlier,
             system: true,
+            record,
         }
     }
 
@@ -222,7 +227,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         pose: Pose,
         detection: Option<&BoundingBox>,
     ) -> PoseLinearisation {
-        let terms = self.fine_terms();
+        let terms = self.fine_terms(false);
         self.pose_loss(pose, detection, terms)
     }
 
@@ -232,7 +237,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
     pub(crate) fn pose_loss_only(&mut self, pose: Pose, detection: Option<&BoundingBox>) -> f32 {
         let terms = PoseTerms {
             system: false,
-            ..self.fine_terms()
+            ..self.fine_terms(false)
         };
         self.pose_loss(pose, detection, terms).loss
     }
@@ -249,9 +254,9 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         let mut lin = PoseLinearisation::zero();
         if cfg.use_shape_loss {
             if terms.system {
-                self.add_sdf_term(&tf, terms.outlier, &mut lin);
+                self.add_sdf_term(&tf, terms.outlier, terms.record, &mut lin);
             } else {
-                lin.loss += self.sdf_loss(&tf, terms.outlier);
+                lin.loss += self.sdf_loss(&tf, terms.outlier, terms.record);
             }
         }
         if terms.chamfer && !self.history.is_empty() {
@@ -287,8 +292,15 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
     }
 
     /// Eq. 5's SDF term: `mean smooth_l1(f(s T^-1 x, z))` over the scan's points, residuals
-    /// beyond `outlier` metres counted as the constant loss at the cut.
-    fn add_sdf_term(&mut self, tf: &ObjectTransform, outlier: f32, lin: &mut PoseLinearisation) {
+    /// beyond `outlier` metres counted as the constant loss at the cut. With `record`, the
+    /// values are kept as the residuals at `tf`.
+    fn add_sdf_term(
+        &mut self,
+        tf: &ObjectTransform,
+        outlier: f32,
+        record: bool,
+        lin: &mut PoseLinearisation,
+    ) {
         let c = self.sdf_cut(outlier);
         let mut obj = [[0.0f32; 3]; BLOCK];
         let mut mdl = [[0.0f32; 3]; BLOCK];
@@ -298,7 +310,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         }; BLOCK];
         let mut loss = 0.0f32;
         let pts = self.points.get(..c.n).unwrap_or(&[]);
-        for pc in pts.chunks(BLOCK) {
+        for (b, pc) in pts.chunks(BLOCK).enumerate() {
             let m = pc.len();
             for ((o, md), p) in obj.iter_mut().zip(mdl.iter_mut()).zip(pc.iter()) {
                 *o = tf.object(p);
@@ -309,6 +321,12 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             };
             self.model
                 .eval_grad(&self.prepared, mp, op, None, &mut self.scratch);
+            if record {
+                let kept = self.residuals.iter_mut().skip(b * BLOCK).take(m);
+                for (r, g) in kept.zip(out.iter()) {
+                    *r = g.sdf;
+                }
+            }
             for (o, g) in obj.iter().zip(out.iter()).take(m) {
                 if libm::fabsf(g.sdf) > c.cut {
                     loss += c.cut_loss * c.inv_n;
@@ -325,17 +343,20 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             }
         }
         lin.loss += loss;
+        if record {
+            self.residuals_at = Some(residual_key(tf));
+        }
     }
 
     /// [`Tracker::add_sdf_term`]'s loss alone, from forward passes: the same values summed in
     /// the same order, so the same bits.
-    fn sdf_loss(&mut self, tf: &ObjectTransform, outlier: f32) -> f32 {
+    fn sdf_loss(&mut self, tf: &ObjectTransform, outlier: f32, record: bool) -> f32 {
         let c = self.sdf_cut(outlier);
         let mut mdl = [[0.0f32; 3]; BLOCK];
         let mut sdf = [0.0f32; BLOCK];
         let mut loss = 0.0f32;
         let pts = self.points.get(..c.n).unwrap_or(&[]);
-        for pc in pts.chunks(BLOCK) {
+        for (b, pc) in pts.chunks(BLOCK).enumerate() {
             let m = pc.len();
             for (md, p) in mdl.iter_mut().zip(pc.iter()) {
                 *md = tf.model(&tf.object(p));
@@ -344,9 +365,18 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
                 continue;
             };
             self.model.eval(&self.prepared, mp, sp);
+            if record {
+                let kept = self.residuals.iter_mut().skip(b * BLOCK).take(m);
+                for (r, &v) in kept.zip(sdf.iter()) {
+                    *r = v;
+                }
+            }
             for &v in sdf.iter().take(m) {
                 loss += c.loss(v);
             }
+        }
+        if record {
+            self.residuals_at = Some(residual_key(tf));
         }
         loss
     }
@@ -419,11 +449,13 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
     }
 
     /// Levenberg-Marquardt on the pose, SDF-only iterations first; returns (pose, iterations,
-    /// Chamfer loss, final loss).
+    /// Chamfer loss, final loss). With `record`, the SDF values of each pose tried are kept as
+    /// the residuals (see [`PoseTerms`]).
     pub(super) fn solve_pose_lm(
         &mut self,
         start: Pose,
         detection: Option<&BoundingBox>,
+        record: bool,
     ) -> (Pose, u16, f32, f32) {
         let (mut pose, mut iters) = (start, 0);
         if self.cfg.use_shape_loss && self.cfg.coarse_iters > 0 {
@@ -431,13 +463,14 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
                 chamfer: false,
                 outlier: f32::INFINITY,
                 system: true,
+                record,
             };
             pose = self
                 .pose_phase(start, detection, coarse, self.cfg.coarse_iters)
                 .0;
             iters += self.cfg.coarse_iters;
         }
-        let terms = self.fine_terms();
+        let terms = self.fine_terms(record);
         let (pose, lin) = self.pose_phase(pose, detection, terms, self.cfg.pose_iters);
         (pose, iters + self.cfg.pose_iters, lin.chamfer, lin.loss)
     }
@@ -451,7 +484,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         iters: u16,
     ) -> (Pose, PoseLinearisation) {
         let lin = self.pose_loss(start, detection, terms);
-        let (loss, damping) = (lin.loss, self.cfg.lm_damping);
+        let damping = self.cfg.lm_damping;
         let mut fit = PoseFit {
             current: (start, lin),
             candidate: None,
@@ -459,7 +492,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             detection,
             terms,
         };
-        levenberg_marquardt(&mut fit, loss, damping, iters);
+        levenberg_marquardt(&mut fit, damping, iters);
         fit.current
     }
 
@@ -541,13 +574,14 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         }
     }
 
-    /// The Gauss-Newton system of the code loss at the current code.
-    fn linearise_code(
+    /// The Gauss-Newton system of the code loss at the current code, and that loss: the
+    /// values [`Tracker::code_loss`] sums, in its order, so the same bits.
+    pub(crate) fn linearise_code(
         &mut self,
         src: CodePoints,
         tf: &ObjectTransform,
         ne: &mut NormalEquations<L>,
-    ) {
+    ) -> f32 {
         *ne = NormalEquations::new();
         let count = self.code_point_count(src);
         let inv = if count > 0 { 1.0 / count as f32 } else { 0.0 };
@@ -557,6 +591,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             dp: [0.0; 3],
         }; BLOCK];
         let mut dz = [[0.0f32; L]; BLOCK];
+        let mut loss = 0.0f32;
         let mut start = 0;
         while start < count {
             let m = (count - start).min(BLOCK);
@@ -570,8 +605,9 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
                     .eval_grad(&self.prepared, bp, op, Some(dp), &mut self.scratch);
             }
             for (g, j) in out.iter().zip(dz.iter()).take(m) {
-                let (_, _, w) = smooth_l1(g.sdf, self.cfg.sdf_delta);
+                let (l, _, w) = smooth_l1(g.sdf, self.cfg.sdf_delta);
                 ne.add(j, g.sdf, w * inv);
+                loss += l * inv;
             }
             start += m;
         }
@@ -594,12 +630,12 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         } else if self.cfg.use_regulariser && L > 0 {
             ne.add_prior(&self.state.code, 2.0 * self.cfg.code_reg / L as f32);
         }
+        loss + self.code_prior(&self.state.code)
     }
 
     /// `lm_iters` LM iterations on the code at the current pose.
     fn solve_code(&mut self, src: CodePoints, lm_iters: u16) {
         let tf = ObjectTransform::new(self.state.pose, self.state.scale);
-        let loss = self.code_loss(src, &tf, &self.state.code, &self.prepared);
         let damping = self.cfg.lm_damping;
         let mut fit = CodeFit {
             candidate: None,
@@ -607,7 +643,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             src,
             tf,
         };
-        levenberg_marquardt(&mut fit, loss, damping, lm_iters);
+        levenberg_marquardt(&mut fit, damping, lm_iters);
     }
 
     /// Whether the code prior is the guarded adaptation's (anchored to the first frame's
@@ -642,8 +678,9 @@ struct PoseFit<'t, 'd, T> {
 impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: usize> LmProblem<4>
     for PoseFit<'_, '_, Tracker<'_, D, L, P, N, S>>
 {
-    fn linearise(&mut self, ne: &mut NormalEquations<4>) {
+    fn linearise(&mut self, ne: &mut NormalEquations<4>) -> f32 {
         ne.clone_from(&self.current.1.ne);
+        self.current.1.loss
     }
 
     fn try_step(&mut self, step: &[f32; 4], last: bool) -> f32 {
@@ -678,8 +715,8 @@ struct CodeFit<'t, T, C> {
 impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: usize> LmProblem<L>
     for CodeFit<'_, Tracker<'_, D, L, P, N, S>, ([f32; L], D::Prepared)>
 {
-    fn linearise(&mut self, ne: &mut NormalEquations<L>) {
-        self.tracker.linearise_code(self.src, &self.tf, ne);
+    fn linearise(&mut self, ne: &mut NormalEquations<L>) -> f32 {
+        self.tracker.linearise_code(self.src, &self.tf, ne)
     }
 
     fn try_step(&mut self, step: &[f32; L], _last: bool) -> f32 {
@@ -697,6 +734,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         if let Some((z, prep)) = self.candidate.take() {
             self.tracker.state.code = z;
             self.tracker.prepared = prep;
+            self.tracker.residuals_at = None;
         }
     }
 }

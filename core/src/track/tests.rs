@@ -316,8 +316,8 @@ fn static_memory_budget() {
     let embedded = core::mem::size_of::<EmbeddedTracker<'_, DefaultMlp>>();
     let paper = core::mem::size_of::<PaperTracker<'_, DefaultMlp, 64>>();
     let engine = core::mem::size_of::<DefaultEngine<'_, DefaultMlp>>();
-    assert_eq!(default, 138_040, "DefaultTracker");
-    assert_eq!(embedded, 60_216, "EmbeddedTracker");
+    assert_eq!(default, 138_064, "DefaultTracker");
+    assert_eq!(embedded, 60_240, "EmbeddedTracker");
     assert_eq!(paper, 488_088, "PaperTracker");
     // The engine is the larger of its two trackers, the discriminant in its padding.
     assert_eq!(engine, paper, "DefaultEngine");
@@ -746,4 +746,101 @@ fn the_first_code_fits_the_first_frame_without_the_anchored_prior() {
     let norm = |v: [f32; 3]| libm::sqrtf(v.iter().map(|x| x * x).sum());
     let err = norm(core::array::from_fn(|i| code[i] - truth[i]));
     assert!(err < 0.5 * norm(truth), "code {code:?}, shape {truth:?}");
+}
+
+/// [`BoxDecoder`] counting the points of its forward passes.
+struct CountingBox {
+    inner: BoxDecoder,
+    forward_points: core::cell::Cell<usize>,
+}
+
+impl SdfDecoder<3> for CountingBox {
+    type Prepared = [f32; 3];
+    type Scratch = ();
+    fn new_scratch() {}
+    fn prepare(&self, z: &[f32; 3]) -> [f32; 3] {
+        *z
+    }
+    fn eval(&self, z: &[f32; 3], points: &[[f32; 3]], out: &mut [f32]) {
+        self.forward_points
+            .set(self.forward_points.get() + points.len());
+        self.inner.eval(z, points, out);
+    }
+    fn eval_grad(
+        &self,
+        z: &[f32; 3],
+        points: &[[f32; 3]],
+        out: &mut [SdfGrad],
+        dz: Option<&mut [[f32; 3]]>,
+        scratch: &mut (),
+    ) {
+        self.inner.eval_grad(z, points, out, dz, scratch);
+    }
+    fn mean_code(&self) -> [f32; 3] {
+        self.inner.mean
+    }
+}
+
+#[test]
+fn kept_residuals_are_the_decoders_values_at_the_pose_taken() {
+    // Frames 1-5 on the road, then a stop the prediction overshoots (the multi-start runs,
+    // and its other starts must leave the first solve's residuals alone). No adaptation, so
+    // the code stays and the residuals stay valid after the step.
+    let dec = CountingBox {
+        inner: BoxDecoder { mean: [0.0; 3] },
+        forward_points: core::cell::Cell::new(0),
+    };
+    let mut rng = SplitMix64::new(15);
+    let obj = surface_points([0.0; 3], 500, &mut rng);
+    let mut cfg = TrackerConfig::fast();
+    cfg.adapt_frames = 0;
+    let mut tr = Tracker::<CountingBox, 3, 512, 4096, 8192>::new(&dec, cfg);
+    tr.init(
+        &BoundingBox::new(road_pose(0, 1.0), 4.4, 2.0, 1.6),
+        &scan(road_pose(0, 1.0), &obj),
+    );
+    let mut multi_start = 0;
+    for t in 1..8 {
+        let truth = road_pose(t.min(5), 1.0);
+        let r = tr.step(&scan(truth, &obj), None);
+        let tf = ObjectTransform::new(tr.state().pose, tr.state().scale);
+        let n = tr.n_points;
+        let kept: Vec<u32> = tr.residuals[..n].iter().map(|v| v.to_bits()).collect();
+        // Kept: asking again passes the decoder over nothing and gives the step's loss.
+        let before = dec.forward_points.get();
+        let again = tr.update_residuals(&tf);
+        assert_eq!(dec.forward_points.get(), before, "frame {t}");
+        assert_eq!(again.to_bits(), r.sdf_loss.to_bits(), "frame {t}");
+        // Forgotten: a fresh forward pass gives the same bits.
+        tr.residuals_at = None;
+        let fresh = tr.update_residuals(&tf);
+        assert_eq!(dec.forward_points.get(), before + n, "frame {t}");
+        assert_eq!(fresh.to_bits(), r.sdf_loss.to_bits(), "frame {t}");
+        let values: Vec<u32> = tr.residuals[..n].iter().map(|v| v.to_bits()).collect();
+        assert_eq!(kept, values, "frame {t}");
+        multi_start += usize::from(r.iterations > 6);
+    }
+    // The overshoot took the multi-start (its iterations are every start's).
+    assert!(multi_start >= 1);
+}
+
+#[test]
+fn the_code_systems_loss_is_the_code_loss() {
+    // The code solve takes its start's loss from the pass that builds its system; it must be
+    // the forward passes' loss, bit for bit, for the scan and for the history.
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut rng = SplitMix64::new(4);
+    let obj = surface_points([0.0, 0.03, -0.02], 600, &mut rng);
+    let mut tr = T::new(&dec, TrackerConfig::fast());
+    tr.init(&first_box(), &scan(true_pose(0), &obj));
+    tr.step(&scan(true_pose(1), &obj), None);
+    let tf = ObjectTransform::new(tr.state().pose, tr.state().scale);
+    let code = tr.state().code;
+    for src in [CodePoints::Scan, CodePoints::History] {
+        let mut ne = crate::optim::NormalEquations::<3>::new();
+        let from_system = tr.linearise_code(src, &tf, &mut ne);
+        let forward = tr.code_loss(src, &tf, &code, &code);
+        assert!(forward > 0.0);
+        assert_eq!(from_system.to_bits(), forward.to_bits());
+    }
 }
