@@ -13,6 +13,13 @@
 //! ([`Tracker::add_history_term`], Eq. 5's second), the detection term (Eq. 7,
 //! [`add_detection_term`]), the public code's single-frame Chamfer terms
 //! ([`Tracker::add_frame_chamfer_terms`]) and the ground term ([`Tracker::add_ground_term`]).
+//!
+//! Decoder passes are the cost, so none is repeated for values already computed: the
+//! SDF-only phase builds the full-loss phase's SDF term at each pose it evaluates (the
+//! handoff, [`PoseTerms::handoff`]), the solve keeps its SDF values as the frame's residuals
+//! ([`PoseTerms::record`]), and the code solve takes its start's loss from the pass that
+//! builds its system. Each of these gives the same bits as the pass it saves: a backward pass
+//! gives the same SDF values as a forward one, summed in the same order.
 
 use super::nearest::ByX;
 use super::{residual_key, ObjectTransform, Tracker, FRAME_SET};
@@ -67,6 +74,19 @@ pub(crate) struct PoseTerms {
     /// reads them instead of passing the decoder again at the pose the solve ends on). The
     /// multi-start's other starts leave the first solve's residuals alone.
     record: bool,
+    /// Also the next phase's SDF term, cut at this many metres, from the same decoder values
+    /// (an SDF-only phase before a full-loss one), so the phase hands the next one its start
+    /// and that start takes no decoder pass. The last candidate then takes a backward pass
+    /// where a forward one would do: one forward pass fewer a solve.
+    handoff: Option<f32>,
+}
+
+/// A pose the solver evaluated: its linearisation and, with [`PoseTerms::handoff`], the next
+/// phase's SDF term there.
+struct Evaluated {
+    pose: Pose,
+    lin: PoseLinearisation,
+    handoff: Option<PoseLinearisation>,
 }
 
 /// Where the code solve takes its points from.
@@ -93,6 +113,24 @@ struct SdfCut {
 }
 
 impl SdfCut {
+    /// Adds one point's row (Jacobian `j()`, smooth-L1 value, slope and weight) to `lin`
+    /// and its share of the loss to `loss`; beyond the cut, only the constant loss.
+    fn add_point(
+        &self,
+        sdf: f32,
+        j: impl FnOnce() -> [f32; 4],
+        (l, dl, w): (f32, f32, f32),
+        lin: &mut PoseLinearisation,
+        loss: &mut f32,
+    ) {
+        if libm::fabsf(sdf) > self.cut {
+            *loss += self.cut_loss * self.inv_n;
+        } else {
+            lin.add_row(&j(), sdf, w * self.inv_n, dl * self.inv_n);
+            *loss += l * self.inv_n;
+        }
+    }
+
     /// One residual's share of the term's loss.
     fn loss(&self, v: f32) -> f32 {
         if libm::fabsf(v) > self.cut {
@@ -218,6 +256,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             outlier: self.cfg.sdf_outlier,
             system: true,
             record,
+            handoff: None,
         }
     }
 
@@ -228,7 +267,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         detection: Option<&BoundingBox>,
     ) -> PoseLinearisation {
         let terms = self.fine_terms(false);
-        self.pose_loss(pose, detection, terms)
+        self.pose_loss(pose, detection, terms).lin
     }
 
     /// The final phase's loss at `pose` as the solver's last candidate takes it (the SDF
@@ -239,7 +278,27 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             system: false,
             ..self.fine_terms(false)
         };
-        self.pose_loss(pose, detection, terms).loss
+        self.pose_loss(pose, detection, terms).lin.loss
+    }
+
+    /// The final phase's start at `pose` two ways: handed off by an SDF-only phase's
+    /// evaluation there, and evaluated by the final phase itself.
+    #[cfg(test)]
+    pub(crate) fn handoff_and_own_start(
+        &mut self,
+        pose: Pose,
+        detection: Option<&BoundingBox>,
+    ) -> (PoseLinearisation, PoseLinearisation) {
+        let fine = self.fine_terms(false);
+        let coarse = PoseTerms {
+            chamfer: false,
+            outlier: f32::INFINITY,
+            handoff: Some(fine.outlier),
+            ..fine
+        };
+        let handed = self.pose_loss(pose, detection, coarse).handoff;
+        let handed = self.pose_phase(pose, handed, detection, fine, 0).lin;
+        (handed, self.pose_loss(pose, detection, fine).lin)
     }
 
     /// The pose loss at `pose`, term by term (see the module docs for the order).
@@ -248,33 +307,54 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         pose: Pose,
         detection: Option<&BoundingBox>,
         terms: PoseTerms,
-    ) -> PoseLinearisation {
+    ) -> Evaluated {
         let tf = ObjectTransform::new(pose, self.state.scale);
-        let cfg = self.cfg;
         let mut lin = PoseLinearisation::zero();
-        if cfg.use_shape_loss {
-            if terms.system {
-                self.add_sdf_term(&tf, terms.outlier, terms.record, &mut lin);
+        let mut handoff = None;
+        if self.cfg.use_shape_loss {
+            if let Some(cut) = terms.handoff {
+                let next = handoff.insert(PoseLinearisation::zero());
+                self.add_sdf_term(
+                    &tf,
+                    terms.outlier,
+                    terms.record,
+                    &mut lin,
+                    Some((cut, next)),
+                );
+            } else if terms.system {
+                self.add_sdf_term(&tf, terms.outlier, terms.record, &mut lin, None);
             } else {
                 lin.loss += self.sdf_loss(&tf, terms.outlier, terms.record);
             }
         }
-        if terms.chamfer && !self.history.is_empty() {
-            self.add_history_term(&tf, &mut lin);
+        self.add_other_terms(&tf, detection, terms.chamfer, &mut lin);
+        Evaluated { pose, lin, handoff }
+    }
+
+    /// The pose loss's terms after the SDF term, added to `lin` in their order.
+    fn add_other_terms(
+        &self,
+        tf: &ObjectTransform,
+        detection: Option<&BoundingBox>,
+        chamfer: bool,
+        lin: &mut PoseLinearisation,
+    ) {
+        let cfg = self.cfg;
+        if chamfer && !self.history.is_empty() {
+            self.add_history_term(tf, lin);
         }
         if let Some(det) = detection {
-            add_detection_term(pose, det, cfg.detection_weight, &mut lin);
+            add_detection_term(tf.pose, det, cfg.detection_weight, lin);
         }
-        if terms.chamfer && cfg.frame_chamfer {
-            self.add_frame_chamfer_terms(&tf, &mut lin);
+        if chamfer && cfg.frame_chamfer {
+            self.add_frame_chamfer_terms(tf, lin);
         }
         if let Some(g) = self
             .ground
             .filter(|_| cfg.ground_from_scan && cfg.ground_weight > 0.0)
         {
-            self.add_ground_term(pose, &g, &mut lin);
+            self.add_ground_term(tf.pose, &g, lin);
         }
-        lin
     }
 
     /// The SDF term's constants for residuals cut at `outlier` metres.
@@ -293,15 +373,18 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
 
     /// Eq. 5's SDF term: `mean smooth_l1(f(s T^-1 x, z))` over the scan's points, residuals
     /// beyond `outlier` metres counted as the constant loss at the cut. With `record`, the
-    /// values are kept as the residuals at `tf`.
+    /// values are kept as the residuals at `tf`. With `also`, the same term cut at its
+    /// distance is built into its linearisation from the same values (a handoff).
     fn add_sdf_term(
         &mut self,
         tf: &ObjectTransform,
         outlier: f32,
         record: bool,
         lin: &mut PoseLinearisation,
+        also: Option<(f32, &mut PoseLinearisation)>,
     ) {
         let c = self.sdf_cut(outlier);
+        let mut also = also.map(|(cut, next)| (self.sdf_cut(cut), next, 0.0f32));
         let mut obj = [[0.0f32; 3]; BLOCK];
         let mut mdl = [[0.0f32; 3]; BLOCK];
         let mut out = [SdfGrad {
@@ -327,22 +410,23 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
                     *r = g.sdf;
                 }
             }
+            let scale = self.state.scale;
             for (o, g) in obj.iter().zip(out.iter()).take(m) {
-                if libm::fabsf(g.sdf) > c.cut {
-                    loss += c.cut_loss * c.inv_n;
-                    continue;
+                let j = || {
+                    let a = tf.jacobian(o);
+                    [0, 1, 2, 3].map(|k| a.get(k).map_or(0.0, |col| scale * dot3(&g.dp, col)))
+                };
+                let parts = smooth_l1(g.sdf, c.delta);
+                c.add_point(g.sdf, j, parts, lin, &mut loss);
+                if let Some((ac, next, next_loss)) = also.as_mut() {
+                    ac.add_point(g.sdf, j, parts, next, next_loss);
                 }
-                let a = tf.jacobian(o);
-                let (l, dl, w) = smooth_l1(g.sdf, c.delta);
-                let j = [0, 1, 2, 3].map(|k| {
-                    a.get(k)
-                        .map_or(0.0, |col| self.state.scale * dot3(&g.dp, col))
-                });
-                lin.add_row(&j, g.sdf, w * c.inv_n, dl * c.inv_n);
-                loss += l * c.inv_n;
             }
         }
         lin.loss += loss;
+        if let Some((_, next, next_loss)) = also {
+            next.loss += next_loss;
+        }
         if record {
             self.residuals_at = Some(residual_key(tf));
         }
@@ -457,36 +541,64 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         detection: Option<&BoundingBox>,
         record: bool,
     ) -> (Pose, u16, f32, f32) {
-        let (mut pose, mut iters) = (start, 0);
+        let fine = self.fine_terms(record);
+        let mut start = Evaluated {
+            pose: start,
+            lin: PoseLinearisation::zero(),
+            handoff: None,
+        };
+        let mut iters = 0;
         if self.cfg.use_shape_loss && self.cfg.coarse_iters > 0 {
             let coarse = PoseTerms {
                 chamfer: false,
                 outlier: f32::INFINITY,
                 system: true,
                 record,
+                handoff: Some(fine.outlier),
             };
-            pose = self
-                .pose_phase(start, detection, coarse, self.cfg.coarse_iters)
-                .0;
+            start = self.pose_phase(start.pose, None, detection, coarse, self.cfg.coarse_iters);
             iters += self.cfg.coarse_iters;
         }
-        let terms = self.fine_terms(record);
-        let (pose, lin) = self.pose_phase(pose, detection, terms, self.cfg.pose_iters);
-        (pose, iters + self.cfg.pose_iters, lin.chamfer, lin.loss)
+        let end = self.pose_phase(
+            start.pose,
+            start.handoff,
+            detection,
+            fine,
+            self.cfg.pose_iters,
+        );
+        (
+            end.pose,
+            iters + self.cfg.pose_iters,
+            end.lin.chamfer,
+            end.lin.loss,
+        )
     }
 
-    /// One pose phase: `iters` LM iterations on the loss with `terms`.
+    /// One pose phase: `iters` LM iterations on the loss with `terms`, from `start`, whose
+    /// SDF term `handoff` already holds when the phase before built it.
     fn pose_phase(
         &mut self,
         start: Pose,
+        handoff: Option<PoseLinearisation>,
         detection: Option<&BoundingBox>,
         terms: PoseTerms,
         iters: u16,
-    ) -> (Pose, PoseLinearisation) {
-        let lin = self.pose_loss(start, detection, terms);
+    ) -> Evaluated {
+        let current = match handoff {
+            Some(mut lin) => {
+                let tf = ObjectTransform::new(start, self.state.scale);
+                self.add_other_terms(&tf, detection, terms.chamfer, &mut lin);
+                Evaluated {
+                    pose: start,
+                    lin,
+                    handoff: None,
+                }
+            }
+            None => self.pose_loss(start, detection, terms),
+        };
         let damping = self.cfg.lm_damping;
         let mut fit = PoseFit {
-            current: (start, lin),
+            current,
             candidate: None,
             tracker: self,
             detection,
@@ -671,27 +783,27 @@ struct PoseFit<'t, 'd, T> {
     tracker: &'t mut T,
     detection: Option<&'d BoundingBox>,
     terms: PoseTerms,
-    current: (Pose, PoseLinearisation),
-    candidate: Option<(Pose, PoseLinearisation)>,
+    current: Evaluated,
+    candidate: Option<Evaluated>,
 }
 
 impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: usize> LmProblem<4>
     for PoseFit<'_, '_, Tracker<'_, D, L, P, N, S>>
 {
     fn linearise(&mut self, ne: &mut NormalEquations<4>) -> f32 {
-        ne.clone_from(&self.current.1.ne);
-        self.current.1.loss
+        ne.clone_from(&self.current.lin.ne);
+        self.current.lin.loss
     }
 
     fn try_step(&mut self, step: &[f32; 4], last: bool) -> f32 {
-        let pose = self.current.0.offset(*step);
+        let pose = self.current.pose.offset(*step);
         let terms = PoseTerms {
             system: !last,
             ..self.terms
         };
-        let lin = self.tracker.pose_loss(pose, self.detection, terms);
-        let loss = lin.loss;
-        self.candidate = Some((pose, lin));
+        let candidate = self.tracker.pose_loss(pose, self.detection, terms);
+        let loss = candidate.lin.loss;
+        self.candidate = Some(candidate);
         loss
     }
 

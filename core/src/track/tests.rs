@@ -844,3 +844,48 @@ fn the_code_systems_loss_is_the_code_loss() {
         assert_eq!(from_system.to_bits(), forward.to_bits());
     }
 }
+
+#[test]
+fn the_sdf_only_phase_hands_the_final_one_its_start_bit_for_bit() {
+    // Two frames in (a history for the Chamfer term), a detection, and a pose 0.3 m and
+    // 0.1 rad off with clutter 1 m out, so the final phase's outlier cut drops points the
+    // SDF-only phase keeps: the start built from the SDF-only phase's decoder values must be
+    // the final phase's own evaluation, to the bit.
+    let dec = BoxDecoder { mean: [0.0; 3] };
+    let mut rng = SplitMix64::new(9);
+    let obj = surface_points([0.0; 3], 400, &mut rng);
+    let mut tr = T::new(&dec, TrackerConfig::fast());
+    tr.init(&first_box(), &scan(true_pose(0), &obj));
+    tr.step(&scan(true_pose(1), &obj), None);
+    let truth = true_pose(2);
+    let mut points = scan(truth, &obj);
+    for k in 0..20 {
+        let a = k as f32 * 0.3;
+        points.push(truth.to_world([2.2 * libm::cosf(a) + 1.0, 1.0 + 0.2 * libm::sinf(a), 0.0]));
+    }
+    tr.step(&points, None);
+    let off = Pose::new(truth.x + 0.3, truth.y - 0.2, truth.z, truth.yaw + 0.1);
+    let detection = BoundingBox::new(truth, 4.4, 2.0, 1.6);
+    let (handed, own) = tr.handoff_and_own_start(off, Some(&detection));
+    assert!(own.chamfer > 0.0 && own.loss > 0.0);
+    assert_eq!(handed.loss.to_bits(), own.loss.to_bits());
+    assert_eq!(handed.chamfer.to_bits(), own.chamfer.to_bits());
+    assert_eq!(handed.grad.map(f32::to_bits), own.grad.map(f32::to_bits));
+    assert_eq!(handed.ne.b.map(f32::to_bits), own.ne.b.map(f32::to_bits));
+    for (h, o) in handed.ne.a.iter().zip(own.ne.a.iter()) {
+        assert_eq!(h.map(f32::to_bits), o.map(f32::to_bits));
+    }
+    // The cut mattered: some points at that pose lie beyond it.
+    let tf = ObjectTransform::new(off, tr.state().scale);
+    tr.update_residuals(&tf);
+    let cut = tr.cfg.sdf_outlier * tr.state().scale;
+    let beyond = tr.residuals[..tr.n_points]
+        .iter()
+        .filter(|r| r.abs() > cut)
+        .count();
+    assert!(
+        beyond > 0 && beyond < tr.n_points,
+        "{beyond} of {}",
+        tr.n_points
+    );
+}
