@@ -221,9 +221,11 @@ impl TrackerConfig {
         }
     }
 
-    /// `fast` for a microcontroller: about a third of its decoder work per frame. Half the
-    /// points (128: a car at 40 m returns about that many), two SDF-only and two full-loss
-    /// iterations instead of three and three, and the code adapted every fourth frame (the
+    /// `fast` for a microcontroller: under a third of its decoder work per frame. Half the
+    /// points (128: a car at 40 m returns about that many); two SDF-only iterations, which
+    /// carry the pose from the motion model's prediction onto the surface, and one full-loss
+    /// iteration after them instead of three and three; and the code adapted every eighth
+    /// frame (0.8 s at 10 Hz: a car's shape code settles within the first few frames, and a
     /// code solve passes over the whole history, up to 1024 voxels on the device, where a
     /// pose iteration passes over the frame's points). `docs/performance.md` has its cost and
     /// accuracy beside `fast`.
@@ -231,8 +233,8 @@ impl TrackerConfig {
         let mut c = Self::fast();
         c.max_points = 128;
         c.coarse_iters = 2;
-        c.pose_iters = 2;
-        c.adapt_every = 4;
+        c.pose_iters = 1;
+        c.adapt_every = 8;
         c
     }
 

@@ -701,11 +701,11 @@ fn guarded_adaptation_holds_the_anchor() {
 }
 
 #[test]
-fn the_embedded_preset_adapts_every_fourth_frame_and_tracks() {
+fn the_embedded_preset_adapts_every_eighth_frame_and_tracks() {
     // The embedded preset: half the points, fewer iterations, the code adapted in frames
-    // 4, 8, ... only, and the code unchanged in between; the known motion is still followed.
+    // 8, 16, ... only, and the code unchanged in between; the known motion is still followed.
     let cfg = TrackerConfig::embedded();
-    assert_eq!(cfg.adapt_every, 4);
+    assert_eq!(cfg.adapt_every, 8);
     let dec = BoxDecoder { mean: [0.0; 3] };
     let mut rng = SplitMix64::new(1);
     let obj = surface_points([0.0; 3], 600, &mut rng);
@@ -715,7 +715,7 @@ fn the_embedded_preset_adapts_every_fourth_frame_and_tracks() {
         let code = tr.state().code;
         let truth = true_pose(t);
         let r = tr.step(&scan(truth, &obj), None);
-        assert_eq!(r.shape_updated, t % 4 == 0, "frame {t}");
+        assert_eq!(r.shape_updated, t % 8 == 0, "frame {t}");
         if !r.shape_updated {
             assert_eq!(tr.state().code, code, "frame {t}: the code moved");
         }
