@@ -3,10 +3,11 @@
 
 use crate::accel::{HostDecoder, Level};
 use crate::log::Tracklet;
-use crate::pipeline::{track, TrackOptions};
+use crate::pipeline::{track, track_span, Stepper, TrackOptions};
 use crate::sim::{simulate, suite, SuiteKind};
-use sdftrack_core::model::{DefaultMlp, DefaultQMlp};
+use sdftrack_core::model::{DefaultMlp, DefaultQMlp, SdfDecoder, SdfGrad};
 use sdftrack_core::track::TrackerConfig;
+use std::cell::Cell;
 
 /// One preset's measurement.
 #[derive(Debug, Clone)]
@@ -19,6 +20,111 @@ pub struct BenchRow {
     pub seconds: f64,
     /// Mean points used per frame.
     pub mean_points: f64,
+    /// The decoder's work per frame, counted over the same tracklets.
+    pub work: DecoderWork,
+}
+
+/// Points through the decoder per frame, by kind of pass: a cost that no other load on the
+/// machine changes, and the one a microcontroller pays in proportion.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct DecoderWork {
+    /// Forward passes (SDF values only).
+    pub forward: f64,
+    /// Backward passes for df/dp (the pose solve).
+    pub backward: f64,
+    /// Backward passes with df/dz too (the code solve).
+    pub backward_dz: f64,
+}
+
+/// A decoder that counts the points of each kind of pass and hands them on.
+struct Counting<'a, D> {
+    inner: &'a D,
+    forward: Cell<u64>,
+    backward: Cell<u64>,
+    backward_dz: Cell<u64>,
+}
+
+impl<D: SdfDecoder<64>> SdfDecoder<64> for Counting<'_, D> {
+    type Prepared = D::Prepared;
+    type Scratch = D::Scratch;
+
+    fn new_scratch() -> Self::Scratch {
+        D::new_scratch()
+    }
+    fn prepare(&self, z: &[f32; 64]) -> Self::Prepared {
+        self.inner.prepare(z)
+    }
+    fn eval(&self, code: &Self::Prepared, points: &[[f32; 3]], out: &mut [f32]) {
+        self.forward.set(self.forward.get() + points.len() as u64);
+        self.inner.eval(code, points, out);
+    }
+    fn eval_grad(
+        &self,
+        code: &Self::Prepared,
+        points: &[[f32; 3]],
+        out: &mut [SdfGrad],
+        dz: Option<&mut [[f32; 64]]>,
+        scratch: &mut Self::Scratch,
+    ) {
+        let count = if dz.is_some() {
+            &self.backward_dz
+        } else {
+            &self.backward
+        };
+        count.set(count.get() + points.len() as u64);
+        self.inner.eval_grad(code, points, out, dz, scratch);
+    }
+    fn mean_code(&self) -> [f32; 64] {
+        self.inner.mean_code()
+    }
+}
+
+/// [`DecoderWork`] of `config` on `model` over the frames a pass of [`measure`] tracks: whole
+/// tracklets, round and round, until `budget` frames (the decoder's own kernels: the counts do
+/// not depend on the vector unit).
+pub fn decoder_work<D: SdfDecoder<64>>(
+    model: &D,
+    tracklets: &[Tracklet],
+    config: TrackerConfig,
+    budget: usize,
+) -> DecoderWork {
+    let counting = Counting {
+        inner: model,
+        forward: Cell::new(0),
+        backward: Cell::new(0),
+        backward_dz: Cell::new(0),
+    };
+    let opts = TrackOptions {
+        config,
+        ..TrackOptions::default()
+    };
+    let mut frames = 0u64;
+    'outer: loop {
+        let mut any = false;
+        for t in tracklets {
+            let Ok(span) = track_span(t, &opts) else {
+                continue;
+            };
+            let mut stepper = Stepper::new(&counting, span.track_id, span.first_box, &opts);
+            for scan in t.scans.get(span.scans).unwrap_or(&[]) {
+                stepper.step(scan);
+                frames += 1;
+                any = true;
+            }
+            if frames >= budget as u64 {
+                break 'outer;
+            }
+        }
+        if !any {
+            break;
+        }
+    }
+    let per_frame = |c: &Cell<u64>| c.get() as f64 / frames.max(1) as f64;
+    DecoderWork {
+        forward: per_frame(&counting.forward),
+        backward: per_frame(&counting.backward),
+        backward_dz: per_frame(&counting.backward_dz),
+    }
 }
 
 impl BenchRow {
@@ -111,6 +217,7 @@ fn run<D: HostDecoder>(
             frames: n,
             seconds: secs,
             mean_points: pts / n.max(1) as f64,
+            work: DecoderWork::default(),
         }
     };
     let mut best = pass();
@@ -120,5 +227,61 @@ fn run<D: HostDecoder>(
             best = r;
         }
     }
+    best.work = decoder_work(model, tracklets, config, budget);
     best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decoder_work_counts_the_solvers_passes() {
+        // Without the multi-start and the shape updates, a solved frame takes exactly
+        // `coarse + pose` backward passes over its points (the SDF-only phase's start and
+        // every candidate of it, the full-loss phase's candidates but its last, its start
+        // being handed over), and one forward pass for the last candidate; a solve that
+        // ends on an earlier estimate takes one more for its residuals.
+        let model = crate::model_io::load_default();
+        let tracklet = simulate(&suite(SuiteKind::Mini, 1)[0]);
+        let mut config = TrackerConfig::fast();
+        config.multi_start = false;
+        config.adapt_frames = 0;
+        config.init_code = false;
+        let work = decoder_work(&*model, std::slice::from_ref(&tracklet), config, 1);
+        let opts = TrackOptions {
+            config,
+            ..TrackOptions::default()
+        };
+        let run = track(&*model, &tracklet, &opts).expect("tracks");
+        let frames = run.frames.len() as f64;
+        let (mut passes, mut solved, mut other) = (0.0, 0.0, 0.0);
+        for f in &run.frames {
+            let n = f64::from(f.result.points_used);
+            passes += f64::from(f.result.iterations) * n;
+            if f.result.iterations > 0 {
+                assert_eq!(f.result.iterations, config.coarse_iters + config.pose_iters);
+                solved += n;
+            } else {
+                // Frame 0 (its residuals at the given box), or a frame with too few points.
+                other += n;
+            }
+        }
+        assert!(solved > 0.0);
+        assert_eq!(work.backward, passes / frames);
+        assert_eq!(work.backward_dz, 0.0);
+        assert!(work.forward >= solved / frames, "{work:?}");
+        assert!(work.forward <= (2.0 * solved + other) / frames, "{work:?}");
+        // The shape updates add backward passes with df/dz, and the embedded preset does
+        // less of everything than fast.
+        let all = |c| decoder_work(&*model, std::slice::from_ref(&tracklet), c, 1);
+        let (fast, embedded) = (all(TrackerConfig::fast()), all(TrackerConfig::embedded()));
+        assert!(fast.backward_dz > 0.0 && embedded.backward_dz > 0.0);
+        assert!(embedded.forward < fast.forward, "{embedded:?} {fast:?}");
+        assert!(embedded.backward < fast.backward, "{embedded:?} {fast:?}");
+        assert!(
+            embedded.backward_dz < fast.backward_dz,
+            "{embedded:?} {fast:?}"
+        );
+    }
 }

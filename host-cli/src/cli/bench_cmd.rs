@@ -22,16 +22,19 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
         })
         .unwrap_or_else(|| "unknown CPU".into());
     println!(
-        "| preset | frames | mean points/frame | ms/frame | frames/s |\n|---|---|---|---|---|"
+        "| preset | frames | mean points/frame | ms/frame | frames/s | decoder points/frame: forward, backward, backward with df/dz |\n|---|---|---|---|---|---|"
     );
     for r in &rows {
         println!(
-            "| {} | {} | {:.0} | {:.2} | {:.1} |",
+            "| {} | {} | {:.0} | {:.2} | {:.1} | {:.0}, {:.0}, {:.0} |",
             r.preset,
             r.frames,
             r.mean_points,
             1e3 * r.seconds / r.frames.max(1) as f64,
-            r.fps()
+            r.fps(),
+            r.work.forward,
+            r.work.backward,
+            r.work.backward_dz
         );
     }
     println!(
