@@ -98,32 +98,44 @@ pub fn decoder_work<D: SdfDecoder<64>>(
         config,
         ..TrackOptions::default()
     };
-    let mut frames = 0u64;
-    'outer: loop {
-        let mut any = false;
-        for t in tracklets {
-            let Ok(span) = track_span(t, &opts) else {
-                continue;
-            };
-            let mut stepper = Stepper::new(&counting, span.track_id, span.first_box, &opts);
-            for scan in t.scans.get(span.scans).unwrap_or(&[]) {
-                stepper.step(scan);
-                frames += 1;
-                any = true;
-            }
-            if frames >= budget as u64 {
-                break 'outer;
-            }
+    let frames = round_and_round(tracklets, budget, |t| {
+        let Ok(span) = track_span(t, &opts) else {
+            return 0;
+        };
+        let mut stepper = Stepper::new(&counting, span.track_id, span.first_box, &opts);
+        let scans = t.scans.get(span.scans).unwrap_or(&[]);
+        for scan in scans {
+            stepper.step(scan);
         }
-        if !any {
-            break;
-        }
-    }
+        scans.len()
+    });
     let per_frame = |c: &Cell<u64>| c.get() as f64 / frames.max(1) as f64;
     DecoderWork {
         forward: per_frame(&counting.forward),
         backward: per_frame(&counting.backward),
         backward_dz: per_frame(&counting.backward_dz),
+    }
+}
+
+/// Calls `track` on the tracklets in turn, round and round, until the frames it reports reach
+/// `budget` (whole tracklets; a round that tracks nothing ends it); returns the frames.
+fn round_and_round(
+    tracklets: &[Tracklet],
+    budget: usize,
+    mut track: impl FnMut(&Tracklet) -> usize,
+) -> usize {
+    let mut frames = 0;
+    loop {
+        let before = frames;
+        for t in tracklets {
+            frames += track(t);
+            if frames >= budget {
+                return frames;
+            }
+        }
+        if frames == before {
+            return frames;
+        }
     }
 }
 
@@ -191,27 +203,19 @@ fn run<D: HostDecoder>(
         ..TrackOptions::default()
     };
     let pass = || {
-        let (mut n, mut secs, mut pts) = (0usize, 0.0f64, 0.0f64);
-        'outer: loop {
-            for t in tracklets {
-                let Ok(run) = track(model, t, &opts) else {
-                    continue;
-                };
-                n += run.frames.len();
-                secs += run.seconds;
-                pts += run
-                    .frames
-                    .iter()
-                    .map(|f| f64::from(f.result.points_used))
-                    .sum::<f64>();
-                if n >= budget {
-                    break 'outer;
-                }
-            }
-            if tracklets.is_empty() {
-                break;
-            }
-        }
+        let (mut secs, mut pts) = (0.0f64, 0.0f64);
+        let n = round_and_round(tracklets, budget, |t| {
+            let Ok(run) = track(model, t, &opts) else {
+                return 0;
+            };
+            secs += run.seconds;
+            pts += run
+                .frames
+                .iter()
+                .map(|f| f64::from(f.result.points_used))
+                .sum::<f64>();
+            run.frames.len()
+        });
         BenchRow {
             preset: preset.into(),
             frames: n,

@@ -179,8 +179,6 @@ struct PoseSolve {
     pose: Pose,
     iters: u16,
     chamfer: f32,
-    /// The mean SDF loss when `self.residuals` already hold this pose's residuals.
-    sdf: Option<f32>,
     /// Whether a car reaches the pose ([`TrackerConfig::kinematic_gate`]).
     plausible: bool,
 }
@@ -451,10 +449,8 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             let pose = solve.pose;
             result.iterations = solve.iters;
             result.chamfer_loss = solve.chamfer;
-            let sdf = match solve.sdf {
-                Some(l) => l,
-                None => self.update_residuals(&ObjectTransform::new(pose, self.state.scale)),
-            };
+            // Kept from the solve when it ended on the pose it evaluated last.
+            let sdf = self.update_residuals(&ObjectTransform::new(pose, self.state.scale));
             let weak = coasting || n < usize::from(cfg.guard_min_points);
             // Few points, or the first points after the target was lost, and no start explains
             // them: another object, or a sliver of the target the solve slid along. Or a pose
@@ -533,7 +529,6 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
             pose,
             iters,
             chamfer,
-            sdf: None,
             plausible: self.kinematically_plausible(pose),
         };
         if !self.cfg.multi_start {
@@ -541,10 +536,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
         }
         let sdf = self.update_residuals(&ObjectTransform::new(pose, self.state.scale));
         if sdf <= self.cfg.multi_start_loss && first.plausible {
-            return PoseSolve {
-                sdf: Some(sdf),
-                ..first
-            };
+            return first;
         }
         let mut best = first;
         let flipped = Pose::new(
@@ -573,8 +565,7 @@ impl<'m, D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const
                 best_loss = l;
             }
         }
-        // `self.residuals` still hold the first solve's residuals.
-        best.sdf = (best.pose == pose).then_some(sdf);
+        // The other starts leave the first solve's residuals kept.
         best
     }
 

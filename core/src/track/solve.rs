@@ -118,7 +118,7 @@ impl SdfCut {
     fn add_point(
         &self,
         sdf: f32,
-        j: impl FnOnce() -> [f32; 4],
+        j: &mut impl FnMut() -> [f32; 4],
         (l, dl, w): (f32, f32, f32),
         lin: &mut PoseLinearisation,
         loss: &mut f32,
@@ -412,14 +412,18 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
             }
             let scale = self.state.scale;
             for (o, g) in obj.iter().zip(out.iter()).take(m) {
-                let j = || {
-                    let a = tf.jacobian(o);
-                    [0, 1, 2, 3].map(|k| a.get(k).map_or(0.0, |col| scale * dot3(&g.dp, col)))
+                // The Jacobian row, computed once and only for a point some cut keeps.
+                let mut row = None;
+                let mut j = || {
+                    *row.get_or_insert_with(|| {
+                        let a = tf.jacobian(o);
+                        [0, 1, 2, 3].map(|k| a.get(k).map_or(0.0, |col| scale * dot3(&g.dp, col)))
+                    })
                 };
                 let parts = smooth_l1(g.sdf, c.delta);
-                c.add_point(g.sdf, j, parts, lin, &mut loss);
+                c.add_point(g.sdf, &mut j, parts, lin, &mut loss);
                 if let Some((ac, next, next_loss)) = also.as_mut() {
-                    ac.add_point(g.sdf, j, parts, next, next_loss);
+                    ac.add_point(g.sdf, &mut j, parts, next, next_loss);
                 }
             }
         }
@@ -542,12 +546,7 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
         record: bool,
     ) -> (Pose, u16, f32, f32) {
         let fine = self.fine_terms(record);
-        let mut start = Evaluated {
-            pose: start,
-            lin: PoseLinearisation::zero(),
-            handoff: None,
-        };
-        let mut iters = 0;
+        let (mut pose, mut handoff, mut iters) = (start, None, 0);
         if self.cfg.use_shape_loss && self.cfg.coarse_iters > 0 {
             let coarse = PoseTerms {
                 chamfer: false,
@@ -556,16 +555,11 @@ impl<D: SdfDecoder<L>, const L: usize, const P: usize, const N: usize, const S: 
                 record,
                 handoff: Some(fine.outlier),
             };
-            start = self.pose_phase(start.pose, None, detection, coarse, self.cfg.coarse_iters);
+            let end = self.pose_phase(pose, None, detection, coarse, self.cfg.coarse_iters);
+            (pose, handoff) = (end.pose, end.handoff);
             iters += self.cfg.coarse_iters;
         }
-        let end = self.pose_phase(
-            start.pose,
-            start.handoff,
-            detection,
-            fine,
-            self.cfg.pose_iters,
-        );
+        let end = self.pose_phase(pose, handoff, detection, fine, self.cfg.pose_iters);
         (
             end.pose,
             iters + self.cfg.pose_iters,
