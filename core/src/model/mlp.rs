@@ -12,6 +12,11 @@
 //! vector width or the target, and no fused multiply-add is used, so the same inputs give the
 //! same bits on x86_64, wasm32 and the Cortex-M4F.
 //!
+//! Units that the ReLU turns off for every point of a block add nothing, and the batched
+//! kernels leave them out of the hidden layers' sums (forward and backward): with finite
+//! weights that changes no bit of any result ([`live_rows`] has the argument), and a block's
+//! points, close together on one object, share about a third of their off units.
+//!
 //! While the code is fixed (the pose step) `W1z z + b1` is a constant: [`Mlp::code_bias`]
 //! computes it once per solve and every per-point call takes it as input.
 
@@ -413,7 +418,9 @@ pub const TILE: usize = 4;
 pub const WIDE_TILE: usize = 8;
 
 /// `y[j][p] = b[j] + sum_i relu(x[i][p]) w[i][j]` for every lane `p` of the block, `i`
-/// ascending: the same order as [`axpy`], register-tiled over `T` outputs.
+/// ascending: the same order as [`axpy`], register-tiled over `T` outputs. Inputs that are
+/// zero in every lane (units off for the whole block, about a third of them on a tracked
+/// object's points) are left out of the sums: see [`live_rows`] for why no bit changes.
 #[inline(always)]
 fn dense_block<const H: usize, const T: usize>(
     w: &[[f32; H]; H],
@@ -421,12 +428,23 @@ fn dense_block<const H: usize, const T: usize>(
     x: &Lanes<H>,
     y: &mut Lanes<H>,
 ) {
+    // The live inputs after the ReLU, packed: `h[k]` is input `rows[k]`, `k < live`.
     let mut h = [[0.0f32; BLOCK]; H];
-    for (hi, xi) in h.iter_mut().zip(x.iter()) {
-        for (hv, &xv) in hi.iter_mut().zip(xi.iter()) {
+    let mut rows = [0usize; H];
+    let mut live = 0;
+    for (i, xi) in x.iter().enumerate() {
+        let (Some(hk), Some(rk)) = (h.get_mut(live), rows.get_mut(live)) else {
+            break;
+        };
+        let mut on = false;
+        for (hv, &xv) in hk.iter_mut().zip(xi.iter()) {
             *hv = relu(xv);
+            on |= xv > 0.0;
         }
+        *rk = i;
+        live += usize::from(on);
     }
+    let inputs = || rows.iter().zip(h.iter()).take(live);
     let mut outs = y.chunks_exact_mut(T);
     let mut biases = b.chunks_exact(T);
     for (j0, (yt, bt)) in (&mut outs).zip(&mut biases).enumerate() {
@@ -434,7 +452,8 @@ fn dense_block<const H: usize, const T: usize>(
         for (a, &bv) in acc.iter_mut().zip(bt.iter()) {
             *a = [bv; BLOCK];
         }
-        for (row, hi) in w.iter().zip(h.iter()) {
+        for (&i, hi) in inputs() {
+            let Some(row) = w.get(i) else { continue };
             let wt = tile::<H, T>(row, j0 * T);
             for (a, &wv) in acc.iter_mut().zip(wt.iter()) {
                 for (av, &hv) in a.iter_mut().zip(hi.iter()) {
@@ -451,8 +470,8 @@ fn dense_block<const H: usize, const T: usize>(
     let first = H.wrapping_sub(rest.len());
     for ((j, yj), &bj) in (first..).zip(rest.iter_mut()).zip(biases.remainder()) {
         let mut acc = [bj; BLOCK];
-        for (row, hi) in w.iter().zip(h.iter()) {
-            let wv = row.get(j).copied().unwrap_or(0.0);
+        for (&i, hi) in inputs() {
+            let wv = w.get(i).and_then(|row| row.get(j)).copied().unwrap_or(0.0);
             for (av, &hv) in acc.iter_mut().zip(hi.iter()) {
                 *av += hv * wv;
             }
@@ -461,18 +480,46 @@ fn dense_block<const H: usize, const T: usize>(
     }
 }
 
-/// `g_in[i][p] = sum_j w[i][j] g[j][p]`, `j` ascending, `T` rows at a time.
+/// The rows of `g` with a nonzero lane, ascending, into `rows`; returns how many.
+///
+/// The sparse kernels add only these rows' products. A row that is zero in every lane
+/// contributes `w * 0 = +-0` to each sum, and `s + (+-0)` is `s` for any `s` that is not
+/// `-0`. A sum of the transposed product starts from `+0`, and a round-to-nearest sum of
+/// finite floats is `-0` only when both terms are, so it is never `-0`. A forward sum starts
+/// from its bias and can only be `-0` when the bias is, which flips at most the sign of a
+/// zero pre-activation: the ReLU and the `a > 0` masks, its only readers, see both zeros
+/// alike. So with finite weights (a loaded model's are checked) the results keep every bit
+/// of the dense sums, on every target.
+#[inline(always)]
+fn live_rows<const H: usize>(g: &Lanes<H>, rows: &mut [usize; H]) -> usize {
+    let mut live = 0;
+    for (j, gj) in g.iter().enumerate() {
+        let Some(slot) = rows.get_mut(live) else {
+            break;
+        };
+        *slot = j;
+        live += usize::from(gj.iter().fold(false, |on, &v| on | (v != 0.0)));
+    }
+    live
+}
+
+/// `g_in[i][p] = sum_j w[i][j] g[j][p]`, `j` ascending, `T` rows at a time; the rows of
+/// `g` that are zero in every lane (units off for the whole block) are skipped
+/// ([`live_rows`]: the same bits).
 #[inline(always)]
 fn transposed_block<const N: usize, const H: usize, const T: usize>(
     w: &[[f32; H]; N],
     g: &Lanes<H>,
     g_in: &mut [[f32; BLOCK]; N],
 ) {
-    let mut rows = w.chunks_exact(T);
+    let mut rows = [0usize; H];
+    let live = live_rows(g, &mut rows);
+    let live_g = || rows.iter().take(live).filter_map(|&j| Some((j, g.get(j)?)));
+    let mut tiles = w.chunks_exact(T);
     let mut outs = g_in.chunks_exact_mut(T);
-    for (wr, out) in (&mut rows).zip(&mut outs) {
+    for (wr, out) in (&mut tiles).zip(&mut outs) {
         let mut acc = [[0.0f32; BLOCK]; T];
-        for (j, gj) in g.iter().enumerate() {
+        for (j, gj) in live_g() {
             for (a, row) in acc.iter_mut().zip(wr.iter()) {
                 let wij = row.get(j).copied().unwrap_or(0.0);
                 for (av, &gv) in a.iter_mut().zip(gj.iter()) {
@@ -484,13 +531,14 @@ fn transposed_block<const N: usize, const H: usize, const T: usize>(
             *o = *a;
         }
     }
-    for (row, o) in rows
+    for (row, o) in tiles
         .remainder()
         .iter()
         .zip(outs.into_remainder().iter_mut())
     {
         let mut acc = [0.0f32; BLOCK];
-        for (&wij, gj) in row.iter().zip(g.iter()) {
+        for (j, gj) in live_g() {
+            let wij = row.get(j).copied().unwrap_or(0.0);
             for (av, &gv) in acc.iter_mut().zip(gj.iter()) {
                 *av += wij * gv;
             }

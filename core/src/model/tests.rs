@@ -227,6 +227,123 @@ fn results_do_not_depend_on_batch_size() {
     }
 }
 
+/// One point through the decoder in f32, every product added: each forward sum from its
+/// bias with `i` ascending, each backward sum from 0 with `j` ascending (the kernels' order,
+/// without their skipping of units off for a whole block). Returns f, df/dp, df/dz and the
+/// hidden layers' on/off pattern.
+fn dense_f32(m: &M, cb: &CodeBias<32>, p: [f32; 3]) -> (f32, [f32; 3], [f32; 16], Vec<bool>) {
+    let relu = |v: f32| if v > 0.0 { v } else { 0.0 };
+    let mut a = [[0.0f32; 32]; 4];
+    for j in 0..32 {
+        let mut v = cb.0[j];
+        v += p[0] * m.w1p[0][j];
+        v += p[1] * m.w1p[1][j];
+        v += p[2] * m.w1p[2][j];
+        a[0][j] = v;
+    }
+    for l in 0..3 {
+        for j in 0..32 {
+            let mut v = m.b[l][j];
+            for i in 0..32 {
+                v += relu(a[l][i]) * m.w[l][i][j];
+            }
+            a[l + 1][j] = v;
+        }
+    }
+    let mut f = m.b5;
+    for j in 0..32 {
+        f += relu(a[3][j]) * m.w5[j];
+    }
+    let mut g: Vec<f32> = (0..32)
+        .map(|j| if a[3][j] > 0.0 { m.w5[j] } else { 0.0 })
+        .collect();
+    for l in [2usize, 1, 0] {
+        g = (0..32)
+            .map(|i| {
+                let mut s = 0.0f32;
+                for j in 0..32 {
+                    s += m.w[l][i][j] * g[j];
+                }
+                if a[l][i] > 0.0 {
+                    s
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+    }
+    let dp = [0, 1, 2].map(|axis| {
+        let mut s = 0.0f32;
+        for j in 0..32 {
+            s += m.w1p[axis][j] * g[j];
+        }
+        s
+    });
+    let mut dz = [0.0f32; 16];
+    for (k, d) in dz.iter_mut().enumerate() {
+        for j in 0..32 {
+            *d += m.w1z[k][j] * g[j];
+        }
+    }
+    (f, dp, dz, a.iter().flatten().map(|&v| v > 0.0).collect())
+}
+
+#[test]
+fn skipping_units_off_for_a_whole_block_keeps_every_bit() {
+    let m = model(21);
+    let mut rng = SplitMix64::new(22);
+    let (_, z) = random_case(&mut rng);
+    let cb = m.code_bias(&z);
+    // Points in tight clusters of 8 (one block each), as a tracked object's are: many units
+    // are off for all of a block's points, so the kernels skip them.
+    let mut pts = Vec::new();
+    for _ in 0..24 {
+        let (c, _) = random_case(&mut rng);
+        for _ in 0..8 {
+            pts.push(c.map(|v| v + rng.uniform(-0.02, 0.02)));
+        }
+    }
+    let mut out = vec![
+        SdfGrad {
+            sdf: 0.0,
+            dp: [0.0; 3]
+        };
+        pts.len()
+    ];
+    let mut dz = vec![[0.0f32; 16]; pts.len()];
+    m.eval_grad(&cb, &pts, &mut out, Some(&mut dz), &mut Scratch::new());
+    let mut fwd = vec![0.0f32; pts.len()];
+    m.eval(&cb, &pts, &mut fwd);
+    let (mut skipped, mut units) = (0, 0);
+    for (block, b) in pts.chunks(8).enumerate() {
+        let refs: Vec<_> = b.iter().map(|&p| dense_f32(&m, &cb, p)).collect();
+        for u in 0..4 * 32 {
+            units += 1;
+            skipped += usize::from(refs.iter().all(|r| !r.3[u]));
+        }
+        for (k, (f, dp, dzr, _)) in refs.iter().enumerate() {
+            let i = block * 8 + k;
+            assert_eq!(fwd[i].to_bits(), f.to_bits(), "point {i}: forward");
+            assert_eq!(out[i].sdf.to_bits(), f.to_bits(), "point {i}: f");
+            assert_eq!(
+                out[i].dp.map(f32::to_bits),
+                dp.map(f32::to_bits),
+                "point {i}"
+            );
+            assert_eq!(
+                dz[i].map(f32::to_bits),
+                dzr.map(f32::to_bits),
+                "point {i}: dz"
+            );
+        }
+    }
+    // The case exercises the skipping: a good share of the units is off for whole blocks.
+    assert!(
+        skipped * 5 > units,
+        "{skipped} of {units} units off for a whole block"
+    );
+}
+
 fn blob(m: &M) -> Vec<u8> {
     let mut out = vec![0u8; M::BLOB_LEN];
     assert_eq!(m.encode_blob(&mut out), Ok(M::BLOB_LEN));
