@@ -230,7 +230,8 @@ fn results_do_not_depend_on_batch_size() {
 /// One point through the decoder in f32, every product added: each forward sum from its
 /// bias with `i` ascending, each backward sum from 0 with `j` ascending (the kernels' order,
 /// without their skipping of units off for a whole block). Returns f, df/dp, df/dz and the
-/// hidden layers' on/off pattern.
+/// hidden layers' on/off pattern. Indexed loops: the order of every sum is the point.
+#[allow(clippy::needless_range_loop)]
 fn dense_f32(m: &M, cb: &CodeBias<32>, p: [f32; 3]) -> (f32, [f32; 3], [f32; 16], Vec<bool>) {
     let relu = |v: f32| if v > 0.0 { v } else { 0.0 };
     let mut a = [[0.0f32; 32]; 4];
