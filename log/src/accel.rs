@@ -172,6 +172,11 @@ pub mod int_check;
     target_arch = "x86_64",
     all(target_arch = "wasm32", target_feature = "simd128")
 ))]
+mod live;
+#[cfg(any(
+    target_arch = "x86_64",
+    all(target_arch = "wasm32", target_feature = "simd128")
+))]
 mod pair_madd;
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 mod simd128;

@@ -15,7 +15,8 @@
 //! Units that the ReLU turns off for every point of a block add nothing, and the batched
 //! kernels leave them out of the hidden layers' sums (forward and backward): with finite
 //! weights that changes no bit of any result ([`live_rows`] has the argument), and a block's
-//! points, close together on one object, share about a third of their off units.
+//! points, close together on one object, share about a third of their off units. (Except
+//! in wasm32, where it ran slower: [`SKIP_OFF_UNITS`].)
 //!
 //! While the code is fixed (the pose step) `W1z z + b1` is a constant: [`Mlp::code_bias`]
 //! computes it once per solve and every per-point call takes it as input.
@@ -442,7 +443,7 @@ fn dense_block<const H: usize, const T: usize>(
             on |= xv > 0.0;
         }
         *rk = i;
-        live += usize::from(on);
+        live += usize::from(on || !SKIP_OFF_UNITS);
     }
     let inputs = || rows.iter().zip(h.iter()).take(live);
     let mut outs = y.chunks_exact_mut(T);
@@ -480,6 +481,12 @@ fn dense_block<const H: usize, const T: usize>(
     }
 }
 
+/// Whether the kernels leave out the units off for a whole block ([`live_rows`]). Not in
+/// wasm32: there the page's `fast` tracker ran at 46 frames/s with it and 79 without (Node,
+/// the same machine), where x86-64 (SSE2 and AVX2) and the Cortex-M4F run faster with it.
+/// With every row live the loops are the dense ones, in the same order: the same bits.
+const SKIP_OFF_UNITS: bool = !cfg!(target_arch = "wasm32");
+
 /// The rows of `g` with a nonzero lane, ascending, into `rows`; returns how many.
 ///
 /// The sparse kernels add only these rows' products. A row that is zero in every lane
@@ -498,7 +505,8 @@ fn live_rows<const H: usize>(g: &Lanes<H>, rows: &mut [usize; H]) -> usize {
             break;
         };
         *slot = j;
-        live += usize::from(gj.iter().fold(false, |on, &v| on | (v != 0.0)));
+        let on = gj.iter().fold(false, |on, &v| on | (v != 0.0));
+        live += usize::from(on || !SKIP_OFF_UNITS);
     }
     live
 }

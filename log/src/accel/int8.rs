@@ -7,6 +7,7 @@
 //! decoder bound every partial sum inside `i32`, so these kernels give the portable kernels'
 //! bits whatever order they add in; `tests.rs` compares them on every block length.
 
+use super::live::live_pairs;
 use super::Avx2;
 use core::arch::x86_64::*;
 use sdftrack_core::model::quant::{Dot, DzProduct, IntKernels, Matvec, Portable, Requantise};
@@ -71,36 +72,38 @@ impl IntKernels for Avx2Int {
 }
 
 /// Eight outputs at a time, for all eight points of the block (eight accumulators), over
-/// the inputs in pairs: the weights of inputs `2k` and `2k + 1` are widened to int16 and
-/// interleaved once per block, then each point's input pair (one 32-bit broadcast) is
-/// multiplied into them with one `vpmaddwd`. An odd last input pairs with zero.
+/// the block's live inputs in pairs ([`live_pairs`]: the inputs nonzero for one of its points
+/// at least; after a ReLU, units off for the whole block are about a third on a tracked
+/// object): the weight rows of a pair are widened to int16 and interleaved once per eight
+/// outputs, then each point's pair of inputs (one 32-bit broadcast) is multiplied into them
+/// with one `vpmaddwd`. The inputs left out are zero for every stored point, so the sums are
+/// the same.
 ///
 /// Points `n..BLOCK` are computed from whatever their rows hold and not stored.
 #[target_feature(enable = "avx2")]
 #[allow(unsafe_code)]
 unsafe fn matvec<const N: usize, const H: usize>(op: Matvec<'_, N, H>) {
     let Matvec { w, bias, x, n, acc } = op;
-    // SAFETY (every load and store below): `jc + 8 <= H` and `2 k + 1 < N`, so each reads
-    // or writes inside its array; the loads and stores are the unaligned forms.
+    let mut rows = [(0usize, 0usize); N];
+    let mut values = [[0i32; N]; BLOCK];
+    let pairs = live_pairs(x, n, &mut rows, &mut values);
+    // SAFETY (every load and store below): `jc + 8 <= H`, the rows of `rows` are below `N`
+    // and `k < pairs <= N`, so each reads or writes inside its array; the loads and stores
+    // are the unaligned forms.
     for jc in (0..H).step_by(8) {
         let b = _mm256_loadu_si256(bias.as_ptr().add(jc).cast());
         let mut a = [b; BLOCK];
-        for k in 0..N / 2 {
-            let r0 = _mm_cvtepi8_epi16(_mm_loadl_epi64(w[2 * k].as_ptr().add(jc).cast()));
-            let r1 = _mm_cvtepi8_epi16(_mm_loadl_epi64(w[2 * k + 1].as_ptr().add(jc).cast()));
+        for (k, &(i0, i1)) in rows.iter().enumerate().take(pairs) {
+            let r0 = _mm_cvtepi8_epi16(_mm_loadl_epi64(
+                w.as_ptr().add(i0).cast::<i8>().add(jc).cast(),
+            ));
+            let r1 = _mm_cvtepi8_epi16(_mm_loadl_epi64(
+                w.as_ptr().add(i1).cast::<i8>().add(jc).cast(),
+            ));
             let wv = _mm256_set_m128i(_mm_unpackhi_epi16(r0, r1), _mm_unpacklo_epi16(r0, r1));
-            for (ap, xp) in a.iter_mut().zip(x.iter()) {
-                let pair = xp.as_ptr().add(2 * k).cast::<i32>().read_unaligned();
+            for (ap, vp) in a.iter_mut().zip(values.iter()) {
+                let pair = *vp.as_ptr().add(k);
                 *ap = _mm256_add_epi32(*ap, _mm256_madd_epi16(_mm256_set1_epi32(pair), wv));
-            }
-        }
-        if !N.is_multiple_of(2) {
-            let r0 = _mm_cvtepi8_epi16(_mm_loadl_epi64(w[N - 1].as_ptr().add(jc).cast()));
-            let zero = _mm_setzero_si128();
-            let wv = _mm256_set_m128i(_mm_unpackhi_epi16(r0, zero), _mm_unpacklo_epi16(r0, zero));
-            for (ap, xp) in a.iter_mut().zip(x.iter()) {
-                let single = i32::from(xp[N - 1] as u16);
-                *ap = _mm256_add_epi32(*ap, _mm256_madd_epi16(_mm256_set1_epi32(single), wv));
             }
         }
         for (ap, out) in a.iter().zip(acc.iter_mut()).take(n) {

@@ -61,8 +61,19 @@ fn products<const N: usize, const H: usize>(
         2 => 0,
         _ => (rng.next_u64() % 65535) as i16 / 2,
     };
-    let x: Box<[[i16; N]; BLOCK]> =
+    let mut x: Box<[[i16; N]; BLOCK]> =
         Box::new(core::array::from_fn(|_| core::array::from_fn(|_| act())));
+    // Inputs zero for every point of the block, as units off after a ReLU: the kernels that
+    // leave them out must still give the same sums (about three in eight of them).
+    let mut pick = SplitMix64::new(seed ^ 0x0FF);
+    let off: Vec<bool> = (0..N).map(|_| pick.next_u64() % 8 < 3).collect();
+    for xp in x.iter_mut() {
+        for (v, &o) in xp.iter_mut().zip(off.iter()) {
+            if o {
+                *v = 0;
+            }
+        }
+    }
     let g: Box<[[i16; H]; BLOCK]> =
         Box::new(core::array::from_fn(|_| core::array::from_fn(|_| act())));
     let bias: [i32; H] = core::array::from_fn(|_| i32::from(act()) * 1000);

@@ -16,6 +16,8 @@ use sdftrack_core::model::quant::Requantise;
 use sdftrack_core::model::quant::{Dot, IntKernels, Matvec, Portable};
 use sdftrack_core::model::BLOCK;
 
+use super::live::live_pairs;
+
 #[cfg(target_arch = "x86_64")]
 use super::sse2::{interleave_low_i16, sum_i32x4, widen_i8};
 #[cfg(target_arch = "x86_64")]
@@ -60,10 +62,9 @@ impl IntKernels for BaselineInt {
 }
 
 /// The forward product, four outputs at a time for all the block's points (one accumulator
-/// each), over the inputs in pairs: the weights of inputs `k` and `k + 1` are widened and
-/// interleaved once per block, and each point's input pair is one 32-bit broadcast. An odd
-/// last input pairs with zero weights and a zero activation. Widths `H` that are not a
-/// multiple of 4 take the portable kernel.
+/// each), over the block's live inputs in pairs ([`live_pairs`]): the weight rows of a pair
+/// are widened and interleaved once per four outputs, and each point's input pair is one
+/// 32-bit broadcast. Widths `H` that are not a multiple of 4 take the portable kernel.
 ///
 /// Points `n..BLOCK` are computed from whatever their rows hold and not stored.
 #[inline(always)]
@@ -72,26 +73,20 @@ fn matvec<const N: usize, const H: usize>(op: Matvec<'_, N, H>) {
         return Portable.matvec_block(op);
     }
     let Matvec { w, bias, x, n, acc } = op;
-    // SAFETY (every load and store): `jc + 4 <= H` (a multiple of 4), and `k + 1 < N`
-    // where row or input `k + 1` is read, so each stays inside its array.
+    let mut rows = [(0usize, 0usize); N];
+    let mut values = [[0i32; N]; BLOCK];
+    let pairs = live_pairs(x, n, &mut rows, &mut values);
+    // SAFETY (every load and store): `jc + 4 <= H` (a multiple of 4), the rows of `rows` are
+    // below `N` and `k < pairs <= N`, so each stays inside its array.
     unsafe {
         for jc in (0..H).step_by(4) {
             let mut a = [load(bias.as_ptr().add(jc).cast()); BLOCK];
-            for k in (0..N).step_by(2) {
-                let odd = k + 1 == N;
-                let r0 = widen_i8(w[k].as_ptr().add(jc), 4);
-                let r1 = if odd {
-                    zero()
-                } else {
-                    widen_i8(w[k + 1].as_ptr().add(jc), 4)
-                };
+            for (k, &(i0, i1)) in rows.iter().enumerate().take(pairs) {
+                let r0 = widen_i8(w.as_ptr().add(i0).cast::<i8>().add(jc), 4);
+                let r1 = widen_i8(w.as_ptr().add(i1).cast::<i8>().add(jc), 4);
                 let wv = interleave_low_i16(r0, r1);
-                for (ap, xp) in a.iter_mut().zip(x.iter()) {
-                    let pair = if odd {
-                        i32::from(xp[k] as u16)
-                    } else {
-                        xp.as_ptr().add(k).cast::<i32>().read_unaligned()
-                    };
+                for (ap, vp) in a.iter_mut().zip(values.iter()) {
+                    let pair = *vp.as_ptr().add(k);
                     *ap = add_i32x4(*ap, madd_i16x8(splat_i32x4(pair), wv));
                 }
             }
