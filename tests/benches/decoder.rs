@@ -92,20 +92,16 @@ fn main() {
     if Level::best() != Level::Baseline {
         levels.push(Level::best());
     }
-    for level in levels {
-        let f32_rows = kernels(&Wide::at(&*mlp, level), &z, &points);
-        let int8_rows = kernels(&Wide::at(&*qmlp, level), &z, &points);
-        for (model, rows) in [("f32", f32_rows), ("int8", int8_rows)] {
-            for ((name, t), macs) in rows.into_iter().zip([fwd_macs, bwd_macs, bwd_dz_macs]) {
-                let gflops = 2.0 * (macs * BATCH) as f64 / t / 1e9;
-                println!(
-                    "{:<34} {:>10.1} {macs:>12} {gflops:>9.2} {:>9.1}%",
-                    format!("{model} {name} [{}]", level.name()),
-                    t / BATCH as f64 * 1e9,
-                    100.0 * gflops / gemm_gflops
-                );
-            }
-        }
+    let macs = [fwd_macs, bwd_macs, bwd_dz_macs];
+    for &level in &levels {
+        rows(
+            &Wide::at(&*mlp, level),
+            &Wide::at(&*qmlp, level),
+            &z,
+            &points,
+            macs,
+            gemm_gflops,
+        );
     }
     println!(
         "{:<34} {:>10.1} {:>12} {gemm_gflops:>9.2} {:>9.1}%",
@@ -115,6 +111,53 @@ fn main() {
         100.0
     );
     println!("(int8 GFLOP/s counts its integer multiply-adds the same way)");
+
+    // The tracker's case: the shipped models at their mean code, each block of 8 points
+    // within 4 cm of one another (neighbours on an object), where the kernels leave out the
+    // units off for the whole block. GFLOP/s counts the dense work, as above.
+    let shipped = sdftrack::model_io::load_default();
+    let z = shipped.mean_code;
+    let clustered: Vec<[f32; 3]> = (0..BATCH / 8)
+        .flat_map(|_| {
+            let c = [0; 3].map(|_: i32| rng.uniform(-0.5, 0.5));
+            (0..8)
+                .map(|_| c.map(|v| v + rng.uniform(-0.02, 0.02)))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    println!("shipped models, mean code, blocks of 8 neighbouring points:");
+    for &level in &levels {
+        let (f, q) = (Wide::at(&*shipped, level), Wide::at(&*qmlp, level));
+        rows(&f, &q, &z, &clustered, macs, gemm_gflops);
+    }
+}
+
+/// Prints the three kernels' rows of the f32 and then the int8 decoder (both at one level).
+fn rows<F, Q>(
+    f32_model: &Wide<'_, F>,
+    int8_model: &Wide<'_, Q>,
+    z: &[f32; L],
+    points: &[[f32; 3]],
+    macs: [usize; 3],
+    gemm_gflops: f64,
+) where
+    F: sdftrack::accel::HostDecoder + SdfDecoder<L>,
+    Q: sdftrack::accel::HostDecoder + SdfDecoder<L>,
+{
+    let level = f32_model.level();
+    let f32_rows = kernels(f32_model, z, points);
+    let int8_rows = kernels(int8_model, z, points);
+    for (model, rows) in [("f32", f32_rows), ("int8", int8_rows)] {
+        for ((name, t), macs) in rows.into_iter().zip(macs) {
+            let gflops = 2.0 * (macs * BATCH) as f64 / t / 1e9;
+            println!(
+                "{:<34} {:>10.1} {macs:>12} {gflops:>9.2} {:>9.1}%",
+                format!("{model} {name} [{}]", level.name()),
+                t / BATCH as f64 * 1e9,
+                100.0 * gflops / gemm_gflops
+            );
+        }
+    }
 }
 
 /// Seconds per batch of forward, backward and backward with df/dz through a decoder.
