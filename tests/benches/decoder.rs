@@ -12,6 +12,10 @@
 //! - backward: forward + `3H^2` (back through layers 4-2) + `3H` (df/dp);
 //! - backward with df/dz: + `LH`.
 //!
+//! Each runs twice: a random model on uniformly random points, then the shipped models on
+//! blocks of 8 neighbouring points (the tracker's case, where the kernels skip the units off
+//! for a whole block; the FLOPs still count the dense work).
+//!
 //! The reference is `matrixmultiply::sgemm` of `[batch x H] * [H x H]` on one thread (it
 //! picks AVX/FMA kernels at run time whatever the build flags), as the practical peak of
 //! this machine for the decoder's dominant shape.
