@@ -62,14 +62,17 @@ impl Level {
 }
 
 /// A decoder run at a chosen [`Level`].
-#[derive(Debug, Clone, Copy)]
-pub struct Wide<'a, M> {
+#[derive(Debug, Clone)]
+pub struct Wide<'a, M: HostDecoder> {
     model: &'a M,
     /// Present when the AVX2 compilation runs.
     avx2: Option<Avx2>,
+    /// The model's weights in the order its AVX2 kernels also want, where it has such
+    /// ([`HostDecoder::Extra`]), built once here.
+    extra: Option<std::sync::Arc<M::Extra>>,
 }
 
-impl<'a, M> Wide<'a, M> {
+impl<'a, M: HostDecoder> Wide<'a, M> {
     /// `model` at [`Level::detect`].
     pub fn new(model: &'a M) -> Self {
         Self::at(model, Level::detect())
@@ -78,7 +81,8 @@ impl<'a, M> Wide<'a, M> {
     /// `model` at `level`; a level the CPU lacks falls back to the baseline.
     pub fn at(model: &'a M, level: Level) -> Self {
         let avx2 = (level == Level::Avx2 && Level::best() == Level::Avx2).then_some(Avx2(()));
-        Self { model, avx2 }
+        let extra = avx2.and_then(|_| model.extra()).map(std::sync::Arc::new);
+        Self { model, avx2, extra }
     }
 
     /// The level that runs.
@@ -94,9 +98,9 @@ impl<'a, M> Wide<'a, M> {
 /// architectures no [`Avx2`] is ever made, and the baseline runs); the braces hold further
 /// methods of the impl.
 macro_rules! wide_kernels {
-    ($model:ty, $prepared:ty, $scratch:ty, $forward:ident, $backward:ident $(, { $($extra:tt)* })?) => {
+    ($model:ty, $prepared:ty, $scratch:ty, $forward:ident, $backward:ident $(, { $($more:tt)* })?) => {
         impl HostDecoder for $model {
-            $($($extra)*)?
+            $($($more)*)?
             fn eval_avx2(&self, _cpu: Avx2, code: &$prepared, p: &[[f32; 3]], out: &mut [f32]) {
                 #[cfg(target_arch = "x86_64")]
                 // SAFETY: an `Avx2` exists only where the CPU reported AVX2 (`Wide::at`).
@@ -107,9 +111,11 @@ macro_rules! wide_kernels {
                 #[cfg(not(target_arch = "x86_64"))]
                 self.eval(code, p, out)
             }
+            #[allow(clippy::too_many_arguments)]
             fn eval_grad_avx2(
                 &self,
                 _cpu: Avx2,
+                _extra: Option<&Self::Extra>,
                 code: &$prepared,
                 p: &[[f32; 3]],
                 out: &mut [SdfGrad],
@@ -120,7 +126,7 @@ macro_rules! wide_kernels {
                 // SAFETY: as in `eval_avx2`.
                 #[allow(unsafe_code)]
                 unsafe {
-                    avx2::$backward(self, code, p, out, dz, scratch)
+                    avx2::$backward(self, _extra, code, p, out, dz, scratch)
                 }
                 #[cfg(not(target_arch = "x86_64"))]
                 self.eval_grad(code, p, out, dz, scratch)
@@ -129,7 +135,16 @@ macro_rules! wide_kernels {
     };
 }
 
-wide_kernels!(DefaultMlp, CodeBias<128>, Scratch<128>, forward, backward);
+wide_kernels!(
+    DefaultMlp,
+    CodeBias<128>,
+    Scratch<128>,
+    forward,
+    backward,
+    {
+        type Extra = ();
+    }
+);
 wide_kernels!(
     DefaultQMlp,
     QCodeBias<128>,
@@ -137,6 +152,15 @@ wide_kernels!(
     q_forward,
     q_backward,
     {
+        // The hidden weights transposed for the AVX2 backward pass (`int8.rs`).
+        #[cfg(target_arch = "x86_64")]
+        type Extra = int8::Transposed;
+        #[cfg(not(target_arch = "x86_64"))]
+        type Extra = ();
+        #[cfg(target_arch = "x86_64")]
+        fn extra(&self) -> Option<int8::Transposed> {
+            Some(int8::Transposed::of(self))
+        }
         // The baseline's int8 products: SSE2 on x86-64 (`sse2.rs`), wasm SIMD in the browser
         // build (`simd128.rs`).
         #[cfg(any(
@@ -194,7 +218,7 @@ pub use pair_madd::BaselineInt;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::int8::Avx2Int;
+    use super::int8::{Avx2Int, Transposed};
     use super::*;
     use sdftrack_core::model::quant::DEFAULT_DZ_PATH;
     use sdftrack_core::model::WIDE_TILE;
@@ -207,6 +231,7 @@ mod avx2 {
     #[target_feature(enable = "avx2")]
     pub(super) fn backward(
         m: &DefaultMlp,
+        _: Option<&()>,
         cb: &CodeBias<128>,
         p: &[[f32; 3]],
         out: &mut [SdfGrad],
@@ -219,19 +244,28 @@ mod avx2 {
     #[target_feature(enable = "avx2")]
     pub(super) fn q_forward(m: &DefaultQMlp, cb: &QCodeBias<128>, p: &[[f32; 3]], out: &mut [f32]) {
         // Running here means the CPU has AVX2.
-        m.forward_with(&Avx2Int(Avx2(())), cb, p, out);
+        m.forward_with(&Avx2Int(Avx2(()), None), cb, p, out);
     }
 
     #[target_feature(enable = "avx2")]
     pub(super) fn q_backward(
         m: &DefaultQMlp,
+        t: Option<&Transposed>,
         cb: &QCodeBias<128>,
         p: &[[f32; 3]],
         out: &mut [SdfGrad],
         dz: Option<&mut [[f32; 64]]>,
         scratch: &mut QScratch<128>,
     ) {
-        m.backward_with(&Avx2Int(Avx2(())), DEFAULT_DZ_PATH, scratch, cb, p, out, dz);
+        m.backward_with(
+            &Avx2Int(Avx2(()), t),
+            DEFAULT_DZ_PATH,
+            scratch,
+            cb,
+            p,
+            out,
+            dz,
+        );
     }
 }
 
@@ -261,10 +295,19 @@ pub trait HostDecoder: SdfDecoder<64> + Sync {
     }
     /// [`SdfDecoder::eval`] with AVX2 enabled.
     fn eval_avx2(&self, cpu: Avx2, code: &Self::Prepared, points: &[[f32; 3]], out: &mut [f32]);
-    /// [`SdfDecoder::eval_grad`] with AVX2 enabled.
+    /// What the AVX2 kernels derive from the model once per [`Wide`] (the int8 model's
+    /// transposed hidden weights; nothing for the f32 one).
+    type Extra: Send + Sync + core::fmt::Debug;
+    /// The [`HostDecoder::Extra`] of this model, where it has one.
+    fn extra(&self) -> Option<Self::Extra> {
+        None
+    }
+    /// [`SdfDecoder::eval_grad`] with AVX2 enabled (and the model's extra, when built).
+    #[allow(clippy::too_many_arguments)]
     fn eval_grad_avx2(
         &self,
         cpu: Avx2,
+        extra: Option<&Self::Extra>,
         code: &Self::Prepared,
         points: &[[f32; 3]],
         out: &mut [SdfGrad],
@@ -312,9 +355,11 @@ impl<M: HostDecoder> SdfDecoder<64> for Wide<'_, M> {
         scratch: &mut M::Scratch,
     ) {
         match self.avx2 {
-            Some(cpu) => self
-                .model
-                .eval_grad_avx2(cpu, code, points, out, dz, scratch),
+            Some(cpu) => {
+                let extra = self.extra.as_deref();
+                self.model
+                    .eval_grad_avx2(cpu, extra, code, points, out, dz, scratch)
+            }
             None => self
                 .model
                 .eval_grad_baseline(code, points, out, dz, scratch),

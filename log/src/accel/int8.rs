@@ -11,13 +11,58 @@ use super::live::live_pairs;
 use super::Avx2;
 use core::arch::x86_64::*;
 use sdftrack_core::model::quant::{Dot, DzProduct, IntKernels, Matvec, Portable, Requantise};
-use sdftrack_core::model::BLOCK;
+use sdftrack_core::model::{DefaultQMlp, BLOCK, DEFAULT_HIDDEN};
 
-/// The AVX2 kernels, usable only with the proof that the CPU has AVX2.
+/// The AVX2 kernels, usable only with the proof that the CPU has AVX2; with the model's
+/// hidden weights in the other order ([`Transposed`]), the backward pass's transposed
+/// products of those layers skip the units off for the whole block too.
 #[derive(Debug, Clone, Copy)]
-pub(super) struct Avx2Int(pub(super) Avx2);
+pub(super) struct Avx2Int<'t>(pub(super) Avx2, pub(super) Option<&'t Transposed>);
 
-impl IntKernels for Avx2Int {
+/// The int8 model's hidden weights transposed, `wt[layer][out][in] = w[layer][in][out]`:
+/// a unit's outgoing weights contiguous, so the transposed product `out[p][i] = sum_j
+/// w[i][j] g[p][j]` runs as a forward product over the live gradient rows `j`. Built once
+/// per [`super::Wide`] on the host (48 KiB); `from` names the matrices it was built from, so
+/// a product on any other weights takes the dense kernel.
+#[derive(Debug)]
+pub struct Transposed {
+    wt: Box<[[[i8; DEFAULT_HIDDEN]; DEFAULT_HIDDEN]; 3]>,
+    from: [usize; 3],
+}
+
+impl Transposed {
+    /// The transposed hidden weights of `m`.
+    pub(super) fn of(m: &DefaultQMlp) -> Self {
+        let w = m.hidden_weights();
+        let mut wt = Box::new([[[0i8; DEFAULT_HIDDEN]; DEFAULT_HIDDEN]; 3]);
+        for (t, layer) in wt.iter_mut().zip(w.iter()) {
+            for (i, row) in layer.iter().enumerate() {
+                for (j, &v) in row.iter().enumerate() {
+                    t[j][i] = v;
+                }
+            }
+        }
+        let from = [0, 1, 2].map(|k| w[k].as_ptr() as usize);
+        Self { wt, from }
+    }
+
+    /// The transposed copy of `w`, when `w` is one of the matrices this was built from.
+    fn of_matrix<const N: usize, const H: usize>(&self, w: &[[i8; H]; N]) -> Option<&[[i8; N]; H]> {
+        if N != DEFAULT_HIDDEN || H != DEFAULT_HIDDEN {
+            return None;
+        }
+        let k = self.from.iter().position(|&a| a == w.as_ptr() as usize)?;
+        let t = self.wt.get(k)?;
+        // SAFETY: `N` and `H` are both `DEFAULT_HIDDEN` (checked above), so the two array
+        // types are the same type.
+        #[allow(unsafe_code)]
+        Some(unsafe {
+            &*(t as *const [[i8; DEFAULT_HIDDEN]; DEFAULT_HIDDEN]).cast::<[[i8; N]; H]>()
+        })
+    }
+}
+
+impl IntKernels for Avx2Int<'_> {
     /// Eight outputs a `vpmaddwd`; widths not a multiple of 8 take the portable kernel.
     #[inline(always)]
     fn matvec_block<const N: usize, const H: usize>(&self, op: Matvec<'_, N, H>) {
@@ -31,9 +76,22 @@ impl IntKernels for Avx2Int {
         }
     }
 
-    /// Sixteen products a `vpmaddwd` (rows a multiple of 16 long, else portable).
+    /// With the transposed weights of this layer: the forward product over the live
+    /// gradient rows (`out[p][i] = 0 + sum_j g[p][j] wt[j][i]`). Otherwise sixteen products
+    /// a `vpmaddwd` (rows a multiple of 16 long, else portable).
     #[inline(always)]
     fn dot_block<const N: usize, const H: usize>(&self, op: Dot<'_, N, H>) {
+        if let Some(wt) = self.1.and_then(|t| t.of_matrix(op.w)) {
+            if N.is_multiple_of(8) {
+                let zero = [0i32; N];
+                let Dot { g, n, out, .. } = op;
+                // SAFETY: as in `matvec_block`.
+                #[allow(unsafe_code)]
+                unsafe {
+                    return matvec(Matvec::new(wt, &zero, g, n, out));
+                }
+            }
+        }
         if !H.is_multiple_of(16) {
             return Portable.dot_block(op);
         }

@@ -147,7 +147,7 @@ fn int8_avx2_kernels_equal_the_portable_ones() {
     if !avx2_or_skip("int8_avx2_kernels_equal_the_portable_ones") {
         return;
     }
-    let found = int_check::int_kernel_mismatches(&super::int8::Avx2Int(Avx2(())));
+    let found = int_check::int_kernel_mismatches(&super::int8::Avx2Int(Avx2(()), None));
     assert!(found.is_empty(), "values differ: {found:?}");
 }
 

@@ -171,6 +171,12 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         }
     }
 
+    /// The weights of hidden layers 2 to 4, `w[layer][in][out]` (read-only: a shell may keep
+    /// them in another order for its kernels).
+    pub fn hidden_weights(&self) -> &[[[i8; H]; H]; 3] {
+        &self.w
+    }
+
     /// The activation clamp: 32767 (int16 activations) or 127 (int8).
     pub fn qmax(&self) -> i16 {
         self.qmax
