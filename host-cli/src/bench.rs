@@ -156,9 +156,14 @@ pub fn measure(model: &DefaultMlp, qmodel: &DefaultQMlp, frames: usize) -> Vec<B
     let best = Level::detect();
     // fast on the widest kernels and on the baseline ones (the same bits), the first
     // release as it ran (baseline kernels), and the paper preset.
+    // With AVX-512, fast on AVX2 too: each level against the one below, in the same run.
+    let below: Vec<Level> = [Level::Avx2, Level::Baseline]
+        .into_iter()
+        .filter(|&l| l < best)
+        .collect();
     let mut wanted = vec![("fast", TrackerConfig::fast(), best, frames)];
-    if best != Level::Baseline {
-        wanted.push(("fast", TrackerConfig::fast(), Level::Baseline, frames));
+    for &l in &below {
+        wanted.push(("fast", TrackerConfig::fast(), l, frames));
     }
     wanted.push(("embedded", TrackerConfig::embedded(), best, frames));
     wanted.push((
@@ -173,8 +178,8 @@ pub fn measure(model: &DefaultMlp, qmodel: &DefaultQMlp, frames: usize) -> Vec<B
         .map(|(p, c, l, b)| run(model, &tracklets, &format!("{p} [{}]", l.name()), c, l, b))
         .collect();
     let mut int8 = vec![("fast", TrackerConfig::fast(), best)];
-    if best != Level::Baseline {
-        int8.push(("fast", TrackerConfig::fast(), Level::Baseline));
+    for &l in &below {
+        int8.push(("fast", TrackerConfig::fast(), l));
     }
     int8.push(("embedded", TrackerConfig::embedded(), best));
     for (p, c, l) in int8 {

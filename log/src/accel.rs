@@ -14,34 +14,53 @@
 //! in the browser build (`simd128.rs`); integer sums are exact, so these give the same bits
 //! too, and the core's portable kernels stay the reference the tests compare them with.
 //!
-//! `SDFTRACK_SIMD=baseline` in the environment forces the baseline kernels (for comparisons).
+//! Where the CPU also has AVX-512 (F, BW, VL and VNNI: Ice Lake, Zen 4 and later), a third
+//! level runs: the f32 kernels compiled for it (32 vector registers, so twice the tile), and
+//! for the int8 model `avx512.rs`, whose products are `vpdpwssd` (VNNI: two int16 x int16
+//! products added into an int32 lane in one instruction, sixteen lanes).
+//!
+//! `SDFTRACK_SIMD=baseline` or `SDFTRACK_SIMD=avx2` in the environment caps the level (for
+//! comparisons).
 
 use sdftrack_core::model::quant::{QCodeBias, QScratch};
 use sdftrack_core::model::{CodeBias, DefaultMlp, DefaultQMlp, Scratch, SdfDecoder, SdfGrad};
 
-/// Which compilation of the kernels runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which compilation of the kernels runs, narrowest first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Level {
     /// The target's baseline (SSE2 on x86-64; the only one elsewhere).
     Baseline,
     /// 256-bit AVX2 (x86-64 only, when the CPU has it).
     Avx2,
+    /// AVX-512 with BW, VL and VNNI (x86-64 only, when the CPU has all four, and AVX2).
+    Avx512,
 }
 
 impl Level {
-    /// The widest level this CPU runs, unless `SDFTRACK_SIMD=baseline` asks for the baseline.
+    /// The widest level this CPU runs, capped by `SDFTRACK_SIMD=baseline` or
+    /// `SDFTRACK_SIMD=avx2` where the environment has one.
     pub fn detect() -> Level {
-        if std::env::var("SDFTRACK_SIMD").is_ok_and(|v| v == "baseline") {
-            return Level::Baseline;
-        }
-        Level::best()
+        let cap = match std::env::var("SDFTRACK_SIMD").as_deref() {
+            Ok("baseline") => Level::Baseline,
+            Ok("avx2") => Level::Avx2,
+            _ => Level::Avx512,
+        };
+        Level::best().min(cap)
     }
 
     /// The widest level this CPU runs.
     pub fn best() -> Level {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            return Level::Avx2;
+        {
+            use std::arch::is_x86_feature_detected as has;
+            let avx2 = has!("avx2");
+            if avx2 && has!("avx512f") && has!("avx512bw") && has!("avx512vl") && has!("avx512vnni")
+            {
+                return Level::Avx512;
+            }
+            if avx2 {
+                return Level::Avx2;
+            }
         }
         Level::Baseline
     }
@@ -57,18 +76,27 @@ impl Level {
                 }
             }
             Level::Avx2 => "AVX2",
+            Level::Avx512 => "AVX-512",
         }
     }
+}
+
+/// The level a [`Wide`] runs, with the proof that the CPU has it.
+#[derive(Debug, Clone, Copy)]
+enum Cpu {
+    Baseline,
+    Avx2(Avx2),
+    Avx512(Avx512),
 }
 
 /// A decoder run at a chosen [`Level`].
 #[derive(Debug, Clone)]
 pub struct Wide<'a, M: HostDecoder> {
     model: &'a M,
-    /// Present when the AVX2 compilation runs.
-    avx2: Option<Avx2>,
-    /// The model's weights in the order its AVX2 kernels also want, where it has such
-    /// ([`HostDecoder::Extra`]), built once here.
+    /// The compilation that runs.
+    cpu: Cpu,
+    /// The model's weights in the order its AVX2 and AVX-512 kernels also want, where it has
+    /// such ([`HostDecoder::Extra`]), built once here.
     extra: Option<std::sync::Arc<M::Extra>>,
 }
 
@@ -78,35 +106,86 @@ impl<'a, M: HostDecoder> Wide<'a, M> {
         Self::at(model, Level::detect())
     }
 
-    /// `model` at `level`; a level the CPU lacks falls back to the baseline.
+    /// `model` at `level`, or at the widest level below it that the CPU has.
     pub fn at(model: &'a M, level: Level) -> Self {
-        let avx2 = (level == Level::Avx2 && Level::best() == Level::Avx2).then_some(Avx2(()));
-        let extra = avx2.and_then(|_| model.extra()).map(std::sync::Arc::new);
-        Self { model, avx2, extra }
+        let cpu = match level.min(Level::best()) {
+            Level::Baseline => Cpu::Baseline,
+            Level::Avx2 => Cpu::Avx2(Avx2(())),
+            Level::Avx512 => Cpu::Avx512(Avx512(())),
+        };
+        let extra = model
+            .extra(level.min(Level::best()))
+            .map(std::sync::Arc::new);
+        Self { model, cpu, extra }
     }
 
     /// The level that runs.
     pub fn level(&self) -> Level {
-        match self.avx2 {
-            Some(_) => Level::Avx2,
-            None => Level::Baseline,
+        match self.cpu {
+            Cpu::Baseline => Level::Baseline,
+            Cpu::Avx2(_) => Level::Avx2,
+            Cpu::Avx512(_) => Level::Avx512,
         }
     }
 }
 
-/// Implements [`HostDecoder`] for a model by naming its two kernels in `mod avx2` (on other
-/// architectures no [`Avx2`] is ever made, and the baseline runs); the braces hold further
-/// methods of the impl.
+/// Implements [`HostDecoder`] for a model by naming its two kernels in `mod avx2` and in
+/// `mod avx512` (on other architectures no [`Avx2`] or [`Avx512`] is ever made, and the
+/// baseline runs); the braces hold further methods of the impl.
 macro_rules! wide_kernels {
     ($model:ty, $prepared:ty, $scratch:ty, $forward:ident, $backward:ident $(, { $($more:tt)* })?) => {
         impl HostDecoder for $model {
             $($($more)*)?
-            fn eval_avx2(&self, _cpu: Avx2, code: &$prepared, p: &[[f32; 3]], out: &mut [f32]) {
+            fn eval_avx512(
+                &self,
+                _cpu: Avx512,
+                _extra: Option<&Self::Extra>,
+                code: &$prepared,
+                p: &[[f32; 3]],
+                out: &mut [f32],
+            ) {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: an `Avx512` exists only where the CPU reported AVX-512 (`Wide::at`).
+                #[allow(unsafe_code)]
+                unsafe {
+                    avx512::$forward(self, _extra, code, p, out)
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                self.eval(code, p, out)
+            }
+            #[allow(clippy::too_many_arguments)]
+            fn eval_grad_avx512(
+                &self,
+                _cpu: Avx512,
+                _extra: Option<&Self::Extra>,
+                code: &$prepared,
+                p: &[[f32; 3]],
+                out: &mut [SdfGrad],
+                dz: Option<&mut [[f32; 64]]>,
+                scratch: &mut $scratch,
+            ) {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: as in `eval_avx512`.
+                #[allow(unsafe_code)]
+                unsafe {
+                    avx512::$backward(self, _extra, code, p, out, dz, scratch)
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                self.eval_grad(code, p, out, dz, scratch)
+            }
+            fn eval_avx2(
+                &self,
+                _cpu: Avx2,
+                _extra: Option<&Self::Extra>,
+                code: &$prepared,
+                p: &[[f32; 3]],
+                out: &mut [f32],
+            ) {
                 #[cfg(target_arch = "x86_64")]
                 // SAFETY: an `Avx2` exists only where the CPU reported AVX2 (`Wide::at`).
                 #[allow(unsafe_code)]
                 unsafe {
-                    avx2::$forward(self, code, p, out)
+                    avx2::$forward(self, _extra, code, p, out)
                 }
                 #[cfg(not(target_arch = "x86_64"))]
                 self.eval(code, p, out)
@@ -142,7 +221,15 @@ wide_kernels!(
     forward,
     backward,
     {
+        // The weights transposed for the AVX-512 backward products (`f32_512.rs`).
+        #[cfg(target_arch = "x86_64")]
+        type Extra = f32_512::F32Transposed;
+        #[cfg(not(target_arch = "x86_64"))]
         type Extra = ();
+        #[cfg(target_arch = "x86_64")]
+        fn extra(&self, level: Level) -> Option<f32_512::F32Transposed> {
+            (level == Level::Avx512).then(|| f32_512::F32Transposed::of(self))
+        }
     }
 );
 wide_kernels!(
@@ -152,14 +239,14 @@ wide_kernels!(
     q_forward,
     q_backward,
     {
-        // The hidden weights transposed for the AVX2 backward pass (`int8.rs`).
+        // The hidden weights transposed for the AVX2 and AVX-512 backward passes (`int8.rs`).
         #[cfg(target_arch = "x86_64")]
         type Extra = int8::Transposed;
         #[cfg(not(target_arch = "x86_64"))]
         type Extra = ();
         #[cfg(target_arch = "x86_64")]
-        fn extra(&self) -> Option<int8::Transposed> {
-            Some(int8::Transposed::of(self))
+        fn extra(&self, level: Level) -> Option<int8::Transposed> {
+            (level >= Level::Avx2).then(|| int8::Transposed::of(self))
         }
         // The baseline's int8 products: SSE2 on x86-64 (`sse2.rs`), wasm SIMD in the browser
         // build (`simd128.rs`).
@@ -189,7 +276,11 @@ wide_kernels!(
 );
 
 #[cfg(target_arch = "x86_64")]
+mod f32_512;
+#[cfg(target_arch = "x86_64")]
 mod int8;
+#[cfg(target_arch = "x86_64")]
+mod int8_512;
 #[cfg(any(test, feature = "kernel-check"))]
 pub mod int_check;
 #[cfg(any(
@@ -224,14 +315,20 @@ mod avx2 {
     use sdftrack_core::model::WIDE_TILE;
 
     #[target_feature(enable = "avx2")]
-    pub(super) fn forward(m: &DefaultMlp, cb: &CodeBias<128>, p: &[[f32; 3]], out: &mut [f32]) {
+    pub(super) fn forward(
+        m: &DefaultMlp,
+        _: Option<&f32_512::F32Transposed>,
+        cb: &CodeBias<128>,
+        p: &[[f32; 3]],
+        out: &mut [f32],
+    ) {
         m.forward_inline::<WIDE_TILE>(cb, p, out);
     }
 
     #[target_feature(enable = "avx2")]
     pub(super) fn backward(
         m: &DefaultMlp,
-        _: Option<&()>,
+        _: Option<&f32_512::F32Transposed>,
         cb: &CodeBias<128>,
         p: &[[f32; 3]],
         out: &mut [SdfGrad],
@@ -242,9 +339,15 @@ mod avx2 {
     }
 
     #[target_feature(enable = "avx2")]
-    pub(super) fn q_forward(m: &DefaultQMlp, cb: &QCodeBias<128>, p: &[[f32; 3]], out: &mut [f32]) {
+    pub(super) fn q_forward(
+        m: &DefaultQMlp,
+        t: Option<&Transposed>,
+        cb: &QCodeBias<128>,
+        p: &[[f32; 3]],
+        out: &mut [f32],
+    ) {
         // Running here means the CPU has AVX2.
-        m.forward_with(&Avx2Int(Avx2(()), None), cb, p, out);
+        m.forward_with(&Avx2Int(Avx2(()), t), cb, p, out);
     }
 
     #[target_feature(enable = "avx2")]
@@ -269,9 +372,88 @@ mod avx2 {
     }
 }
 
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use super::f32_512::{Avx512F32, F32Transposed};
+    use super::int8::Transposed;
+    use super::int8_512::Avx512Int;
+    use super::*;
+    use sdftrack_core::model::quant::DEFAULT_DZ_PATH;
+
+    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
+    pub(super) fn forward(
+        m: &DefaultMlp,
+        t: Option<&F32Transposed>,
+        cb: &CodeBias<128>,
+        p: &[[f32; 3]],
+        out: &mut [f32],
+    ) {
+        // Running here means the CPU has AVX-512 (and AVX2).
+        m.forward_with(&Avx512F32(Avx512(()), t), cb, p, out);
+    }
+
+    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
+    pub(super) fn backward(
+        m: &DefaultMlp,
+        t: Option<&F32Transposed>,
+        cb: &CodeBias<128>,
+        p: &[[f32; 3]],
+        out: &mut [SdfGrad],
+        dz: Option<&mut [[f32; 64]]>,
+        scratch: &mut Scratch<128>,
+    ) {
+        m.backward_with(&Avx512F32(Avx512(()), t), cb, p, out, dz, scratch);
+    }
+
+    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
+    pub(super) fn q_forward(
+        m: &DefaultQMlp,
+        t: Option<&Transposed>,
+        cb: &QCodeBias<128>,
+        p: &[[f32; 3]],
+        out: &mut [f32],
+    ) {
+        // Running here means the CPU has AVX-512 (and AVX2).
+        m.forward_with(&Avx512Int(Avx512(()), t), cb, p, out);
+    }
+
+    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
+    pub(super) fn q_backward(
+        m: &DefaultQMlp,
+        t: Option<&Transposed>,
+        cb: &QCodeBias<128>,
+        p: &[[f32; 3]],
+        out: &mut [SdfGrad],
+        dz: Option<&mut [[f32; 64]]>,
+        scratch: &mut QScratch<128>,
+    ) {
+        m.backward_with(
+            &Avx512Int(Avx512(()), t),
+            DEFAULT_DZ_PATH,
+            scratch,
+            cb,
+            p,
+            out,
+            dz,
+        );
+    }
+}
+
 /// Proof that the CPU has AVX2: made only where the CPU reported it ([`Wide::at`]).
 #[derive(Debug, Clone, Copy)]
 pub struct Avx2(());
+
+/// Proof that the CPU has AVX-512 F, BW, VL and VNNI, and AVX2: made only where the CPU
+/// reported all of them ([`Wide::at`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Avx512(());
+
+impl Avx512 {
+    /// AVX-512 implies AVX2 here ([`Level::best`] checks both).
+    pub fn avx2(self) -> Avx2 {
+        Avx2(())
+    }
+}
 
 /// A decoder the host can run at its widest level (the f32 and int8 models): its batched
 /// calls compiled for AVX2, and the [`Wide`] wrapper that dispatches to them.
@@ -294,12 +476,29 @@ pub trait HostDecoder: SdfDecoder<64> + Sync {
         self.eval_grad(code, points, out, dz, scratch);
     }
     /// [`SdfDecoder::eval`] with AVX2 enabled.
-    fn eval_avx2(&self, cpu: Avx2, code: &Self::Prepared, points: &[[f32; 3]], out: &mut [f32]);
-    /// What the AVX2 kernels derive from the model once per [`Wide`] (the int8 model's
-    /// transposed hidden weights; nothing for the f32 one).
+    fn eval_avx2(
+        &self,
+        cpu: Avx2,
+        extra: Option<&Self::Extra>,
+        code: &Self::Prepared,
+        points: &[[f32; 3]],
+        out: &mut [f32],
+    );
+    /// [`SdfDecoder::eval`] with AVX-512 enabled.
+    fn eval_avx512(
+        &self,
+        cpu: Avx512,
+        extra: Option<&Self::Extra>,
+        code: &Self::Prepared,
+        points: &[[f32; 3]],
+        out: &mut [f32],
+    );
+    /// What the wide kernels derive from the model once per [`Wide`] (the transposed
+    /// weights of the int8 model's AVX2 and AVX-512 kernels and of the f32 model's AVX-512
+    /// ones).
     type Extra: Send + Sync + core::fmt::Debug;
-    /// The [`HostDecoder::Extra`] of this model, where it has one.
-    fn extra(&self) -> Option<Self::Extra> {
+    /// The [`HostDecoder::Extra`] of this model for the kernels of `level`, where it has one.
+    fn extra(&self, _level: Level) -> Option<Self::Extra> {
         None
     }
     /// [`SdfDecoder::eval_grad`] with AVX2 enabled (and the model's extra, when built).
@@ -314,7 +513,19 @@ pub trait HostDecoder: SdfDecoder<64> + Sync {
         dz: Option<&mut [[f32; 64]]>,
         scratch: &mut Self::Scratch,
     );
-    /// The wrapper at `level` (the baseline where the CPU lacks it).
+    /// [`SdfDecoder::eval_grad`] with AVX-512 enabled (and the model's extra, when built).
+    #[allow(clippy::too_many_arguments)]
+    fn eval_grad_avx512(
+        &self,
+        cpu: Avx512,
+        extra: Option<&Self::Extra>,
+        code: &Self::Prepared,
+        points: &[[f32; 3]],
+        out: &mut [SdfGrad],
+        dz: Option<&mut [[f32; 64]]>,
+        scratch: &mut Self::Scratch,
+    );
+    /// The wrapper at `level` (the widest below it where the CPU lacks it).
     fn wide_at(&self, level: Level) -> Wide<'_, Self>
     where
         Self: Sized,
@@ -341,9 +552,11 @@ impl<M: HostDecoder> SdfDecoder<64> for Wide<'_, M> {
         self.model.prepare(z)
     }
     fn eval(&self, code: &M::Prepared, points: &[[f32; 3]], out: &mut [f32]) {
-        match self.avx2 {
-            Some(cpu) => self.model.eval_avx2(cpu, code, points, out),
-            None => self.model.eval_baseline(code, points, out),
+        let extra = self.extra.as_deref();
+        match self.cpu {
+            Cpu::Avx512(cpu) => self.model.eval_avx512(cpu, extra, code, points, out),
+            Cpu::Avx2(cpu) => self.model.eval_avx2(cpu, extra, code, points, out),
+            Cpu::Baseline => self.model.eval_baseline(code, points, out),
         }
     }
     fn eval_grad(
@@ -354,13 +567,15 @@ impl<M: HostDecoder> SdfDecoder<64> for Wide<'_, M> {
         dz: Option<&mut [[f32; 64]]>,
         scratch: &mut M::Scratch,
     ) {
-        match self.avx2 {
-            Some(cpu) => {
-                let extra = self.extra.as_deref();
-                self.model
-                    .eval_grad_avx2(cpu, extra, code, points, out, dz, scratch)
-            }
-            None => self
+        let extra = self.extra.as_deref();
+        match self.cpu {
+            Cpu::Avx512(cpu) => self
+                .model
+                .eval_grad_avx512(cpu, extra, code, points, out, dz, scratch),
+            Cpu::Avx2(cpu) => self
+                .model
+                .eval_grad_avx2(cpu, extra, code, points, out, dz, scratch),
+            Cpu::Baseline => self
                 .model
                 .eval_grad_baseline(code, points, out, dz, scratch),
         }

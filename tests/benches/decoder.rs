@@ -92,10 +92,11 @@ fn main() {
         "{:<34} {:>10} {:>12} {:>9} {:>10}",
         "kernel", "ns/point", "MAC/point", "GFLOP/s", "of SGEMM"
     );
-    let mut levels = vec![Level::Baseline];
-    if Level::best() != Level::Baseline {
-        levels.push(Level::best());
-    }
+    // Every level this CPU runs, so each can be read against the others.
+    let levels: Vec<Level> = [Level::Baseline, Level::Avx2, Level::Avx512]
+        .into_iter()
+        .filter(|&l| l <= Level::best())
+        .collect();
     let macs = [fwd_macs, bwd_macs, bwd_dz_macs];
     for &level in &levels {
         rows(

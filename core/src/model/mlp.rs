@@ -228,8 +228,9 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
     /// `x` holds the block's layer-1 pre-activations on entry; with `keep = Some(act)` the
     /// pre-activations of all four hidden layers are stored for the backward pass.
     #[inline(always)]
-    fn forward_block<const T: usize>(
+    fn forward_block<K: F32Kernels>(
         &self,
+        k: &K,
         x: &mut Lanes<H>,
         n: usize,
         mut keep: Option<&mut [Lanes<H>; 4]>,
@@ -240,7 +241,7 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
         }
         let mut y = [[0.0f32; BLOCK]; H];
         for ((w, b), slot) in self.w.iter().zip(self.b.iter()).zip(1usize..) {
-            dense_block::<H, T>(w, b, x, &mut y);
+            k.dense_block(w, b, x, &mut y);
             if let Some(act) = keep.as_deref_mut() {
                 if let Some(a) = act.get_mut(slot) {
                     *a = y;
@@ -274,11 +275,24 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
         points: &[[f32; 3]],
         out: &mut [f32],
     ) {
+        self.forward_with(&Tiled::<T>, cb, points, out);
+    }
+
+    /// [`Mlp::forward_inline`] on the products of `k` (a shell's own kernels; the same bits
+    /// for any `k` that keeps [`F32Kernels`]' contract).
+    #[inline(always)]
+    pub fn forward_with<K: F32Kernels>(
+        &self,
+        k: &K,
+        cb: &CodeBias<H>,
+        points: &[[f32; 3]],
+        out: &mut [f32],
+    ) {
         let mut x = [[0.0f32; BLOCK]; H];
         for (pts, outs) in points.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
             let n = pts.len().min(outs.len());
             self.layer1_block(cb, pts, &mut x);
-            self.forward_block::<T>(&mut x, n, None, outs);
+            self.forward_block(k, &mut x, n, None, outs);
         }
     }
 
@@ -296,55 +310,77 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
         dz: Option<&mut [[f32; L]]>,
         scratch: &mut Scratch<H>,
     ) {
+        self.backward_with(&Tiled::<T>, cb, points, out, dz, scratch);
+    }
+
+    /// [`Mlp::backward_inline`] on the products of `k` (as [`Mlp::forward_with`]).
+    #[inline(always)]
+    pub fn backward_with<K: F32Kernels>(
+        &self,
+        k: &K,
+        cb: &CodeBias<H>,
+        points: &[[f32; 3]],
+        out: &mut [SdfGrad],
+        dz: Option<&mut [[f32; L]]>,
+        scratch: &mut Scratch<H>,
+    ) {
         let mut x = [[0.0f32; BLOCK]; H];
-        for_each_grad_block(points, out, dz, |pts, outs, dzs| {
-            let n = pts.len();
-            self.layer1_block(cb, pts, &mut x);
-            let mut vals = [0.0f32; BLOCK];
-            self.forward_block::<T>(&mut x, n, Some(&mut scratch.act), &mut vals);
-            self.backward_block::<T>(scratch, n);
-            // scratch.g now holds df/d(layer-1 pre-activation), unit-major; df/dp = W1p g,
-            // `j` ascending, the three axes interleaved (independent chains).
-            let mut dp = [[0.0f32; BLOCK]; 3];
-            let [wx, wy, wz] = &self.w1p;
-            let weights = wx.iter().zip(wy.iter()).zip(wz.iter());
-            for (gj, ((&a, &b), &c)) in scratch.g.iter().zip(weights) {
-                let [dx, dy, dzp] = &mut dp;
-                for (((sx, sy), sz), &gv) in dx
-                    .iter_mut()
-                    .zip(dy.iter_mut())
-                    .zip(dzp.iter_mut())
-                    .zip(gj.iter())
-                {
-                    *sx += a * gv;
-                    *sy += b * gv;
-                    *sz += c * gv;
+        // Always inlined, like the function: called from two target-feature contexts (AVX2 and
+        // AVX-512), an outlined closure would be compiled for the baseline.
+        for_each_grad_block(
+            points,
+            out,
+            dz,
+            #[inline(always)]
+            |pts, outs, dzs| {
+                let n = pts.len();
+                self.layer1_block(cb, pts, &mut x);
+                let mut vals = [0.0f32; BLOCK];
+                self.forward_block(k, &mut x, n, Some(&mut scratch.act), &mut vals);
+                self.backward_block(k, scratch, n);
+                // scratch.g now holds df/d(layer-1 pre-activation), unit-major; df/dp = W1p g,
+                // `j` ascending, the three axes interleaved (independent chains).
+                let mut dp = [[0.0f32; BLOCK]; 3];
+                let [wx, wy, wz] = &self.w1p;
+                let weights = wx.iter().zip(wy.iter()).zip(wz.iter());
+                for (gj, ((&a, &b), &c)) in scratch.g.iter().zip(weights) {
+                    let [dx, dy, dzp] = &mut dp;
+                    for (((sx, sy), sz), &gv) in dx
+                        .iter_mut()
+                        .zip(dy.iter_mut())
+                        .zip(dzp.iter_mut())
+                        .zip(gj.iter())
+                    {
+                        *sx += a * gv;
+                        *sy += b * gv;
+                        *sz += c * gv;
+                    }
                 }
-            }
-            let [dx, dy, dzp] = &dp;
-            for ((((o, &v), &gx), &gy), &gz) in outs
-                .iter_mut()
-                .zip(vals.iter())
-                .zip(dx.iter())
-                .zip(dy.iter())
-                .zip(dzp.iter())
-            {
-                *o = SdfGrad {
-                    sdf: v,
-                    dp: [gx, gy, gz],
-                };
-            }
-            if let Some(dzs) = dzs {
-                self.code_grad_block::<T>(scratch, dzs);
-            }
-        });
+                let [dx, dy, dzp] = &dp;
+                for ((((o, &v), &gx), &gy), &gz) in outs
+                    .iter_mut()
+                    .zip(vals.iter())
+                    .zip(dx.iter())
+                    .zip(dy.iter())
+                    .zip(dzp.iter())
+                {
+                    *o = SdfGrad {
+                        sdf: v,
+                        dp: [gx, gy, gz],
+                    };
+                }
+                if let Some(dzs) = dzs {
+                    self.code_grad_block(k, scratch, dzs);
+                }
+            },
+        );
     }
 
     /// df/dz = W1z g for the block's points: the transposed product over the code rows.
     #[inline(always)]
-    fn code_grad_block<const T: usize>(&self, scratch: &Scratch<H>, dzs: &mut [[f32; L]]) {
+    fn code_grad_block<K: F32Kernels>(&self, k: &K, scratch: &Scratch<H>, dzs: &mut [[f32; L]]) {
         let mut dzt = [[0.0f32; BLOCK]; L];
-        transposed_block::<L, H, T>(&self.w1z, &scratch.g, &mut dzt);
+        k.transposed_block(&self.w1z, &scratch.g, &mut dzt);
         for (k, row) in dzt.iter().enumerate() {
             for (d, &a) in dzs.iter_mut().zip(row.iter()) {
                 if let Some(slot) = d.get_mut(k) {
@@ -356,7 +392,7 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
 
     /// Back-propagates from the output to layer 1's pre-activation, leaving it in `scratch.g`.
     #[inline(always)]
-    fn backward_block<const T: usize>(&self, scratch: &mut Scratch<H>, n: usize) {
+    fn backward_block<K: F32Kernels>(&self, k: &K, scratch: &mut Scratch<H>, n: usize) {
         let Scratch { act, g, g2 } = scratch;
         // df/d(pre-activation of layer 4) = w5 * relu'(a4); lanes past the block are zero.
         for ((gj, &w5j), aj) in g.iter_mut().zip(self.w5.iter()).zip(act[3].iter()) {
@@ -369,10 +405,14 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
             let (Some(w), Some(a_in)) = (self.w.get(layer), act.get(layer)) else {
                 return;
             };
-            transposed_block::<H, H, T>(w, g, g2);
+            k.transposed_block(w, g, g2);
             for (gi, ai) in g2.iter_mut().zip(a_in.iter()) {
                 for (gp, &a) in gi.iter_mut().zip(ai.iter()) {
-                    *gp = if a > 0.0 { *gp } else { 0.0 };
+                    // `g` where `a > 0`, else `+0`, as a bit mask: the same values as a
+                    // select, and a form the compiler keeps branch-free in every build
+                    // (compiled for AVX-512 the select became a branch per lane).
+                    let keep = if a > 0.0 { u32::MAX } else { 0 };
+                    *gp = f32::from_bits(gp.to_bits() & keep);
                 }
             }
             core::mem::swap(g, g2);
@@ -418,12 +458,61 @@ pub const TILE: usize = 4;
 /// decoder`: 1.3x the AVX2 backward of [`TILE`]; on SSE2 it spills and is slower).
 pub const WIDE_TILE: usize = 8;
 
+/// The two f32 products the decoder spends its time in, as a shell may replace them (the
+/// host's AVX-512 kernels, `sdftrack_log::accel`); [`Tiled`] runs this module's portable
+/// ones. An implementation must give the portable bits for every input: each sum in the
+/// same order (from the bias or from `+0`, inputs ascending, a multiply then an add, never
+/// fused), leaving out only terms that are `+-0` ([`live_rows`] has why those keep the bits).
+pub trait F32Kernels {
+    /// [`dense_block`]: `y[j][p] = b[j] + sum_i relu(x[i][p]) w[i][j]`.
+    fn dense_block<const H: usize>(
+        &self,
+        w: &[[f32; H]; H],
+        b: &[f32; H],
+        x: &Lanes<H>,
+        y: &mut Lanes<H>,
+    );
+    /// [`transposed_block`]: `g_in[i][p] = sum_j w[i][j] g[j][p]`.
+    fn transposed_block<const N: usize, const H: usize>(
+        &self,
+        w: &[[f32; H]; N],
+        g: &Lanes<H>,
+        g_in: &mut [[f32; BLOCK]; N],
+    );
+}
+
+/// The portable kernels of this module, `T` outputs a tile ([`TILE`], [`WIDE_TILE`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Tiled<const T: usize>;
+
+impl<const T: usize> F32Kernels for Tiled<T> {
+    #[inline(always)]
+    fn dense_block<const H: usize>(
+        &self,
+        w: &[[f32; H]; H],
+        b: &[f32; H],
+        x: &Lanes<H>,
+        y: &mut Lanes<H>,
+    ) {
+        dense_block::<H, T>(w, b, x, y);
+    }
+    #[inline(always)]
+    fn transposed_block<const N: usize, const H: usize>(
+        &self,
+        w: &[[f32; H]; N],
+        g: &Lanes<H>,
+        g_in: &mut [[f32; BLOCK]; N],
+    ) {
+        transposed_block::<N, H, T>(w, g, g_in);
+    }
+}
+
 /// `y[j][p] = b[j] + sum_i relu(x[i][p]) w[i][j]` for every lane `p` of the block, `i`
 /// ascending: the same order as [`axpy`], register-tiled over `T` outputs. Inputs that are
 /// zero in every lane (units off for the whole block, about a third of them on a tracked
 /// object's points) are left out of the sums: see [`live_rows`] for why no bit changes.
 #[inline(always)]
-fn dense_block<const H: usize, const T: usize>(
+pub fn dense_block<const H: usize, const T: usize>(
     w: &[[f32; H]; H],
     b: &[f32; H],
     x: &Lanes<H>,
@@ -485,7 +574,7 @@ fn dense_block<const H: usize, const T: usize>(
 /// wasm32: there the page's `fast` tracker ran at 46 frames/s with it and 79 without (Node,
 /// the same machine), where x86-64 (SSE2 and AVX2) and the Cortex-M4F run faster with it.
 /// With every row live the loops are the dense ones, in the same order: the same bits.
-const SKIP_OFF_UNITS: bool = !cfg!(target_arch = "wasm32");
+pub const SKIP_OFF_UNITS: bool = !cfg!(target_arch = "wasm32");
 
 /// The rows of `g` with a nonzero lane, ascending, into `rows`; returns how many.
 ///
@@ -515,7 +604,7 @@ fn live_rows<const H: usize>(g: &Lanes<H>, rows: &mut [usize; H]) -> usize {
 /// `g` that are zero in every lane (units off for the whole block) are skipped
 /// ([`live_rows`]: the same bits).
 #[inline(always)]
-fn transposed_block<const N: usize, const H: usize, const T: usize>(
+pub fn transposed_block<const N: usize, const H: usize, const T: usize>(
     w: &[[f32; H]; N],
     g: &Lanes<H>,
     g_in: &mut [[f32; BLOCK]; N],

@@ -8,7 +8,10 @@ pub mod quant;
 
 pub use blob::{BlobHeader, ModelError, FORMAT_F32, HEADER_LEN, MAGIC, VERSION};
 pub use decoder::SdfDecoder;
-pub use mlp::{CodeBias, Mlp, Scratch, SdfGrad, BLOCK, LAYERS, TILE, WIDE_TILE};
+pub use mlp::{
+    dense_block, transposed_block, CodeBias, F32Kernels, Lanes, Mlp, Scratch, SdfGrad, Tiled,
+    BLOCK, LAYERS, SKIP_OFF_UNITS, TILE, WIDE_TILE,
+};
 
 /// Latent code size of the default model.
 pub const DEFAULT_LATENT: usize = 64;

@@ -11,7 +11,7 @@ use super::live::live_pairs;
 use super::Avx2;
 use core::arch::x86_64::*;
 use sdftrack_core::model::quant::{Dot, DzProduct, IntKernels, Matvec, Portable, Requantise};
-use sdftrack_core::model::{DefaultQMlp, BLOCK, DEFAULT_HIDDEN};
+use sdftrack_core::model::{DefaultQMlp, BLOCK, DEFAULT_HIDDEN, DEFAULT_LATENT};
 
 /// The AVX2 kernels, usable only with the proof that the CPU has AVX2; with the model's
 /// hidden weights in the other order ([`Transposed`]), the backward pass's transposed
@@ -24,16 +24,38 @@ pub(super) struct Avx2Int<'t>(pub(super) Avx2, pub(super) Option<&'t Transposed>
 /// w[i][j] g[p][j]` runs as a forward product over the live gradient rows `j`. Built once
 /// per [`super::Wide`] on the host (48 KiB); `from` names the matrices it was built from, so
 /// a product on any other weights takes the dense kernel.
+///
+/// The AVX-512 kernels take the hidden layers as [`PairRows`] (192 KiB for the six), and,
+/// for the df/dz product, the code weights as f32 and transposed,
+/// `zt[unit][k] = f32(w1z[k][unit])` (32 KiB): a unit's 64 code weights contiguous, one
+/// vector load per sixteen.
 #[derive(Debug)]
 pub struct Transposed {
     wt: Box<[[[i8; DEFAULT_HIDDEN]; DEFAULT_HIDDEN]; 3]>,
+    /// The hidden layers' weights for the AVX-512 products, two inputs widened to int16 and
+    /// interleaved per output (`pairs[layer][k][out]`: inputs `2k` and `2k + 1`, the first
+    /// in the low half), of `w` (0-2) and of `wt` (3-5).
+    pairs: Box<[PairRows; 6]>,
     from: [usize; 3],
+    zt: Box<[[f32; DEFAULT_LATENT]; DEFAULT_HIDDEN]>,
+    z_from: usize,
 }
+
+/// A hidden layer's weights with inputs paired for `vpdpwssd`: `[k][out]` holds inputs `2k`
+/// and `2k + 1` as the int16 halves of one `i32`, the first in the low half.
+pub(super) type PairRows = [[i32; DEFAULT_HIDDEN]; DEFAULT_HIDDEN / 2];
 
 impl Transposed {
     /// The transposed hidden weights of `m`.
     pub(super) fn of(m: &DefaultQMlp) -> Self {
-        let w = m.hidden_weights();
+        Self::from_parts(m.hidden_weights(), m.code_weights())
+    }
+
+    /// The transposed copies of three hidden matrices `w` and the code weights `z`.
+    pub(super) fn from_parts(
+        w: &[[[i8; DEFAULT_HIDDEN]; DEFAULT_HIDDEN]; 3],
+        z: &[[i8; DEFAULT_HIDDEN]; DEFAULT_LATENT],
+    ) -> Self {
         let mut wt = Box::new([[[0i8; DEFAULT_HIDDEN]; DEFAULT_HIDDEN]; 3]);
         for (t, layer) in wt.iter_mut().zip(w.iter()) {
             for (i, row) in layer.iter().enumerate() {
@@ -43,11 +65,65 @@ impl Transposed {
             }
         }
         let from = [0, 1, 2].map(|k| w[k].as_ptr() as usize);
-        Self { wt, from }
+        let mut pairs = Box::new([[[0i32; DEFAULT_HIDDEN]; DEFAULT_HIDDEN / 2]; 6]);
+        for (p, m) in pairs.iter_mut().zip(w.iter().chain(wt.iter())) {
+            for (row, two) in p.iter_mut().zip(m.chunks_exact(2)) {
+                for ((v, &a), &b) in row.iter_mut().zip(two[0].iter()).zip(two[1].iter()) {
+                    *v = (u32::from(i16::from(a) as u16) | (u32::from(i16::from(b) as u16) << 16))
+                        as i32;
+                }
+            }
+        }
+        let mut zt = Box::new([[0.0f32; DEFAULT_LATENT]; DEFAULT_HIDDEN]);
+        for (k, row) in z.iter().enumerate() {
+            for (t, &v) in zt.iter_mut().zip(row.iter()) {
+                t[k] = f32::from(v);
+            }
+        }
+        let z_from = z.as_ptr() as usize;
+        Self {
+            wt,
+            pairs,
+            from,
+            zt,
+            z_from,
+        }
+    }
+
+    /// The interleaved weights of `w` for the forward product (`backward = false`) or of its
+    /// transpose for the backward one, when `w` is one of the hidden matrices.
+    pub(super) fn pairs_of<const N: usize, const H: usize>(
+        &self,
+        w: &[[i8; H]; N],
+        backward: bool,
+    ) -> Option<&PairRows> {
+        if N != DEFAULT_HIDDEN || H != DEFAULT_HIDDEN {
+            return None;
+        }
+        let k = self.from.iter().position(|&a| a == w.as_ptr() as usize)?;
+        self.pairs.get(k + if backward { 3 } else { 0 })
+    }
+
+    /// The f32 transposed copy of `w1z`, when `w1z` is the code weights this was built from.
+    pub(super) fn of_code<const L: usize, const H: usize>(
+        &self,
+        w1z: &[[i8; H]; L],
+    ) -> Option<&[[f32; L]; H]> {
+        if L != DEFAULT_LATENT || H != DEFAULT_HIDDEN || w1z.as_ptr() as usize != self.z_from {
+            return None;
+        }
+        // SAFETY: `L` and `H` are the default sizes (checked above): the same array type.
+        #[allow(unsafe_code)]
+        Some(unsafe {
+            &*(&*self.zt as *const [[f32; DEFAULT_LATENT]; DEFAULT_HIDDEN]).cast::<[[f32; L]; H]>()
+        })
     }
 
     /// The transposed copy of `w`, when `w` is one of the matrices this was built from.
-    fn of_matrix<const N: usize, const H: usize>(&self, w: &[[i8; H]; N]) -> Option<&[[i8; N]; H]> {
+    pub(super) fn of_matrix<const N: usize, const H: usize>(
+        &self,
+        w: &[[i8; H]; N],
+    ) -> Option<&[[i8; N]; H]> {
         if N != DEFAULT_HIDDEN || H != DEFAULT_HIDDEN {
             return None;
         }

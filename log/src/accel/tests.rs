@@ -19,11 +19,31 @@ fn points(n: usize, seed: u64) -> Vec<[f32; 3]> {
 }
 
 fn avx2_or_skip(name: &str) -> bool {
-    if Level::best() == Level::Avx2 {
+    if Level::best() >= Level::Avx2 {
         return true;
     }
     eprintln!("SKIPPED {name}: this CPU has no AVX2, only the baseline kernels run here");
     false
+}
+
+fn avx512_or_skip(name: &str) -> bool {
+    if Level::best() == Level::Avx512 {
+        return true;
+    }
+    eprintln!("SKIPPED {name}: this CPU lacks one of AVX-512 F, BW, VL and VNNI");
+    false
+}
+
+/// The levels above the baseline this CPU runs, each skipped one reported.
+fn wide_levels(name: &str) -> Vec<Level> {
+    let mut levels = Vec::new();
+    if avx2_or_skip(&format!("{name} (AVX2 level)")) {
+        levels.push(Level::Avx2);
+    }
+    if avx512_or_skip(&format!("{name} (AVX-512 level)")) {
+        levels.push(Level::Avx512);
+    }
+    levels
 }
 
 fn grads_bits(g: &[SdfGrad]) -> Vec<u32> {
@@ -85,10 +105,8 @@ fn codes(seed: u64, mean: &[f32; 64]) -> Vec<[f32; 64]> {
 }
 
 #[test]
-fn f32_avx2_kernels_give_the_baseline_bits() {
-    if !avx2_or_skip("f32_avx2_kernels_give_the_baseline_bits") {
-        return;
-    }
+fn f32_wide_kernels_give_the_baseline_bits() {
+    let levels = wide_levels("f32_wide_kernels_give_the_baseline_bits");
     let shipped = load_default();
     let mut random: Box<DefaultMlp> = Box::new(DefaultMlp::zeroed());
     random.fill_random(11);
@@ -96,21 +114,26 @@ fn f32_avx2_kernels_give_the_baseline_bits() {
         let pts = points(301, 5);
         let cs = codes(9, &m.mean_code);
         let base = run_all(&Wide::at(m, Level::Baseline), &cs, &pts);
-        let wide = run_all(&Wide::at(m, Level::Avx2), &cs, &pts);
         // The baseline wrapper is the plain model.
         assert_eq!(
             base,
             run_all(m, &cs, &pts),
             "{name}: wrapper differs from the model"
         );
-        assert_eq!(base.len(), wide.len());
-        let differ = base.iter().zip(&wide).filter(|(a, b)| a != b).count();
-        assert_eq!(
-            differ,
-            0,
-            "{name}: {differ} of {} values differ",
-            base.len()
-        );
+        for &level in &levels {
+            let w = Wide::at(m, level);
+            assert_eq!(w.level(), level);
+            let wide = run_all(&w, &cs, &pts);
+            assert_eq!(base.len(), wide.len());
+            let differ = base.iter().zip(&wide).filter(|(a, b)| a != b).count();
+            assert_eq!(
+                differ,
+                0,
+                "{name}, {}: {differ} of {} values differ",
+                level.name(),
+                base.len()
+            );
+        }
     }
 }
 
@@ -123,9 +146,7 @@ fn int8_wide_kernels_give_the_portable_bits() {
     let cs = codes(10, &SdfDecoder::mean_code(&*q));
     let portable = run_all(&*q, &cs, &pts);
     let mut levels = vec![Level::Baseline];
-    if avx2_or_skip("int8_wide_kernels_give_the_portable_bits (AVX2 level)") {
-        levels.push(Level::Avx2);
-    }
+    levels.extend(wide_levels("int8_wide_kernels_give_the_portable_bits"));
     for level in levels {
         let wide = run_all(&Wide::at(&*q, level), &cs, &pts);
         let differ = portable.iter().zip(&wide).filter(|(a, b)| a != b).count();
@@ -149,6 +170,130 @@ fn int8_avx2_kernels_equal_the_portable_ones() {
     }
     let found = int_check::int_kernel_mismatches(&super::int8::Avx2Int(Avx2(()), None));
     assert!(found.is_empty(), "values differ: {found:?}");
+}
+
+/// The AVX-512 kernels against the portable ones on the same cases.
+#[test]
+#[cfg(target_arch = "x86_64")]
+fn int8_avx512_kernels_equal_the_portable_ones() {
+    if !avx512_or_skip("int8_avx512_kernels_equal_the_portable_ones") {
+        return;
+    }
+    let found = int_check::int_kernel_mismatches(&super::int8_512::Avx512Int(Avx512(()), None));
+    assert!(found.is_empty(), "values differ: {found:?}");
+}
+
+/// The products that use the model's other weight orders (AVX2: the hidden layers' backward
+/// products; AVX-512: the hidden layers' forward and backward products and the df/dz product) against the portable kernels, on random extreme
+/// weights and gradients with a third of the units zero for the whole block.
+#[test]
+#[cfg(target_arch = "x86_64")]
+fn transposed_products_equal_the_portable_ones() {
+    use sdftrack_core::model::quant::{Dot, DzProduct, IntKernels, Matvec, Portable};
+    use sdftrack_core::model::BLOCK;
+    if !avx2_or_skip("transposed_products_equal_the_portable_ones") {
+        return;
+    }
+    let mut rng = SplitMix64::new(41);
+    let mut weight = || match rng.next_u64() % 8 {
+        0 => 127,
+        1 => -127,
+        _ => (rng.next_u64() % 255) as i8,
+    };
+    let hidden: Box<[[[i8; 128]; 128]; 3]> = Box::new(core::array::from_fn(|_| {
+        core::array::from_fn(|_| core::array::from_fn(|_| weight()))
+    }));
+    let code: Box<[[i8; 128]; 64]> =
+        Box::new(core::array::from_fn(|_| core::array::from_fn(|_| weight())));
+    let t = super::int8::Transposed::from_parts(&hidden, &code);
+    let mut rng = SplitMix64::new(42);
+    let off: Vec<bool> = (0..128).map(|_| rng.next_u64().is_multiple_of(3)).collect();
+    let g: Box<[[i16; 128]; BLOCK]> = Box::new(core::array::from_fn(|_| {
+        core::array::from_fn(|j| match (off[j], rng.next_u64() % 6) {
+            (true, _) => 0,
+            (_, 0) => 32767,
+            (_, 1) => -32767,
+            _ => (rng.next_u64() % 65535) as i16 / 2,
+        })
+    }));
+    // Unit-major f32 values, with -0 among the units off (a product that underflowed).
+    let h: Box<[[f32; BLOCK]; 128]> = Box::new(core::array::from_fn(|j| {
+        core::array::from_fn(|p| match (off[j], p % 2) {
+            (true, 0) => 0.0,
+            (true, _) => -0.0,
+            _ => rng.uniform(-3.0, 3.0),
+        })
+    }));
+    // The same pattern as forward inputs, and biases near the int32 bound.
+    let bias: [i32; 128] = core::array::from_fn(|j| (j as i32 - 64) * 16_000_000);
+    let check = |name: &str, k: &dyn IntKernelsDyn| {
+        for n in 1..=BLOCK {
+            for layer in hidden.iter() {
+                let (mut a, mut b) = ([[7i32; 128]; BLOCK], [[7i32; 128]; BLOCK]);
+                Portable.dot_block(Dot::new(layer, &g, n, &mut a));
+                k.dot(layer, &g, n, &mut b);
+                assert_eq!(a, b, "{name}: transposed product, n = {n}");
+                let (mut a, mut b) = ([[7i32; 128]; BLOCK], [[7i32; 128]; BLOCK]);
+                Portable.matvec_block(Matvec::new(layer, &bias, &g, n, &mut a));
+                k.matvec(layer, &bias, &g, n, &mut b);
+                assert_eq!(a, b, "{name}: forward product, n = {n}");
+            }
+            let (mut a, mut b) = (vec![[1.5f32; 64]; n], vec![[1.5f32; 64]; n]);
+            Portable.dz_product(DzProduct::new(&code, &h, &mut a));
+            k.dz(&code, &h, &mut b);
+            let bits =
+                |v: &[[f32; 64]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a), bits(&b), "{name}: df/dz product, n = {n}");
+        }
+    };
+    check("AVX2", &super::int8::Avx2Int(Avx2(()), Some(&t)));
+    if avx512_or_skip("transposed_products_equal_the_portable_ones (AVX-512)") {
+        check("AVX-512", &super::int8_512::Avx512Int(Avx512(()), Some(&t)));
+    }
+}
+
+/// The two products of [`transposed_products_equal_the_portable_ones`] behind `dyn`.
+#[cfg(target_arch = "x86_64")]
+trait IntKernelsDyn {
+    fn matvec(
+        &self,
+        w: &[[i8; 128]; 128],
+        bias: &[i32; 128],
+        x: &[[i16; 128]; 8],
+        n: usize,
+        acc: &mut [[i32; 128]; 8],
+    );
+    fn dot(&self, w: &[[i8; 128]; 128], g: &[[i16; 128]; 8], n: usize, out: &mut [[i32; 128]; 8]);
+    fn dz(&self, w1z: &[[i8; 128]; 64], h: &[[f32; 8]; 128], dz: &mut [[f32; 64]]);
+}
+
+#[cfg(target_arch = "x86_64")]
+impl<K: sdftrack_core::model::quant::IntKernels> IntKernelsDyn for K {
+    fn matvec(
+        &self,
+        w: &[[i8; 128]; 128],
+        bias: &[i32; 128],
+        x: &[[i16; 128]; 8],
+        n: usize,
+        acc: &mut [[i32; 128]; 8],
+    ) {
+        self.matvec_block(sdftrack_core::model::quant::Matvec::new(w, bias, x, n, acc));
+    }
+    fn dot(&self, w: &[[i8; 128]; 128], g: &[[i16; 128]; 8], n: usize, out: &mut [[i32; 128]; 8]) {
+        self.dot_block(sdftrack_core::model::quant::Dot::new(w, g, n, out));
+    }
+    fn dz(&self, w1z: &[[i8; 128]; 64], h: &[[f32; 8]; 128], dz: &mut [[f32; 64]]) {
+        self.dz_product(sdftrack_core::model::quant::DzProduct::new(w1z, h, dz));
+    }
+}
+
+/// A level the CPU lacks falls back to the widest below it that it has.
+#[test]
+fn a_missing_level_falls_back_to_the_widest_below() {
+    let m = load_default();
+    for level in [Level::Baseline, Level::Avx2, Level::Avx512] {
+        assert_eq!(Wide::at(&*m, level).level(), level.min(Level::best()));
+    }
 }
 
 /// The baseline's SSE2 products against the portable ones, on the same cases.

@@ -177,6 +177,11 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         &self.w
     }
 
+    /// Layer 1's code weights, `w1z[k][out]` (read-only, as [`QMlp::hidden_weights`]).
+    pub fn code_weights(&self) -> &[[i8; H]; L] {
+        &self.w1z
+    }
+
     /// The activation clamp: 32767 (int16 activations) or 127 (int8).
     pub fn qmax(&self) -> i16 {
         self.qmax
@@ -306,28 +311,36 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         out: &mut [SdfGrad],
         dz: Option<&mut [[f32; L]]>,
     ) {
-        for_each_grad_block(points, out, dz, |pts, outs, dzs| {
-            let n = pts.len();
-            let mut vals = [0.0f32; BLOCK];
-            self.forward_block(k, cb, pts, n, Some(&mut scratch.y), &mut vals);
-            self.backward_block(k, scratch, n);
-            // scratch.g: layer-1 gradient at sigma_1 / s1p; scratch.acc: at sigma_2.
-            let mut dpa = [[0i32; 3]; BLOCK];
-            k.dot_block(Dot::new(&self.w1p, &scratch.g, n, &mut dpa));
-            let s1 = self.grad_scale[0];
-            for ((o, &v), d) in outs.iter_mut().zip(vals.iter()).zip(dpa.iter()) {
-                *o = SdfGrad {
-                    sdf: v,
-                    dp: d.map(|a| a as f32 * s1),
-                };
-            }
-            if let Some(dzs) = dzs {
-                match path {
-                    DzPath::Integer => self.code_grad_int(k, scratch, n, dzs),
-                    DzPath::Dequantised => self.code_grad_f32(k, scratch, dzs),
+        // Always inlined, like the function: called from two target-feature contexts (AVX2 and
+        // AVX-512), an outlined closure would be compiled for the baseline.
+        for_each_grad_block(
+            points,
+            out,
+            dz,
+            #[inline(always)]
+            |pts, outs, dzs| {
+                let n = pts.len();
+                let mut vals = [0.0f32; BLOCK];
+                self.forward_block(k, cb, pts, n, Some(&mut scratch.y), &mut vals);
+                self.backward_block(k, scratch, n);
+                // scratch.g: layer-1 gradient at sigma_1 / s1p; scratch.acc: at sigma_2.
+                let mut dpa = [[0i32; 3]; BLOCK];
+                k.dot_block(Dot::new(&self.w1p, &scratch.g, n, &mut dpa));
+                let s1 = self.grad_scale[0];
+                for ((o, &v), d) in outs.iter_mut().zip(vals.iter()).zip(dpa.iter()) {
+                    *o = SdfGrad {
+                        sdf: v,
+                        dp: d.map(|a| a as f32 * s1),
+                    };
                 }
-            }
-        });
+                if let Some(dzs) = dzs {
+                    match path {
+                        DzPath::Integer => self.code_grad_int(k, scratch, n, dzs),
+                        DzPath::Dequantised => self.code_grad_f32(k, scratch, dzs),
+                    }
+                }
+            },
+        );
     }
 
     /// Integer df/dz: the layer-1 gradient requantised for `s1z`, then `W1z` in `i32`.

@@ -1,0 +1,382 @@
+//! The int8 decoder's kernels on AVX-512 with VNNI: `vpdpwssd` multiplies sixteen int32 lanes'
+//! two int16 x int16 pairs and adds both products into the lane in one instruction, where
+//! AVX2 needs a `vpmaddwd` and a `vpaddd` for eight lanes (`int8.rs`).
+//!
+//! The products are the AVX2 ones at twice the width: the forward product over the block's
+//! live input pairs ([`live_pairs`]), the backward products as forward products over the live
+//! gradient rows of the transposed weights ([`Transposed`]). The requantisation runs sixteen
+//! lanes with mask registers, and the f32 df/dz product puts sixteen code entries of one
+//! point in a register (the transposed f32 code weights of [`Transposed`]), skipping the
+//! units off for the whole block.
+//!
+//! Integer sums are exact and bounded inside `i32` (the module docs of the core's quantised
+//! decoder), so the integer kernels give the portable kernels' bits whatever order they add
+//! in; the df/dz product adds each entry's terms in the portable order, and the units it
+//! leaves out add `+-0` to sums that start at `+0` (the argument of the f32 decoder's
+//! `live_rows`). `tests.rs` compares every kernel with the portable ones on every block
+//! length.
+
+use super::int8::{Avx2Int, PairRows, Transposed};
+use super::live::live_pairs;
+use super::Avx512;
+use core::arch::x86_64::*;
+use sdftrack_core::model::quant::{Dot, DzProduct, IntKernels, Matvec, Requantise};
+use sdftrack_core::model::{BLOCK, DEFAULT_HIDDEN};
+
+/// The AVX-512 kernels, usable only with the proof that the CPU has AVX-512 (F, BW, VL,
+/// VNNI) and AVX2; with the model's weights in the other orders ([`Transposed`]) the
+/// backward products and the df/dz product skip the units off for the whole block. Shapes
+/// these kernels do not cover take the AVX2 ones.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Avx512Int<'t>(pub(super) Avx512, pub(super) Option<&'t Transposed>);
+
+impl Avx512Int<'_> {
+    /// The AVX2 kernels, for the shapes these do not cover.
+    fn avx2(&self) -> Avx2Int<'_> {
+        Avx2Int(self.0.avx2(), self.1)
+    }
+}
+
+impl IntKernels for Avx512Int<'_> {
+    /// Sixteen outputs a `vpdpwssd` (a multiple of 16, else AVX2).
+    #[inline(always)]
+    fn matvec_block<const N: usize, const H: usize>(&self, op: Matvec<'_, N, H>) {
+        if let Some(wp) = self.1.and_then(|t| t.pairs_of(op.w, false)) {
+            // SAFETY: as below; `pairs_of` answers only for the default sizes.
+            #[allow(unsafe_code)]
+            unsafe {
+                return matvec_pairs(wp, Some(op.bias), op.x, op.n, op.acc);
+            }
+        }
+        if !H.is_multiple_of(16) {
+            return self.avx2().matvec_block(op);
+        }
+        // SAFETY: an `Avx512` exists only where the CPU reported AVX-512 F, BW, VL and VNNI.
+        #[allow(unsafe_code)]
+        unsafe {
+            matvec(op)
+        }
+    }
+
+    /// With the transposed weights of this layer, the forward product over the live
+    /// gradient rows (`out[p][i] = 0 + sum_j g[p][j] wt[j][i]`); otherwise thirty-two
+    /// products a `vpdpwssd` along each weight row (a multiple of 32, else AVX2).
+    #[inline(always)]
+    fn dot_block<const N: usize, const H: usize>(&self, op: Dot<'_, N, H>) {
+        if let Some(wp) = self.1.and_then(|t| t.pairs_of(op.w, true)) {
+            // SAFETY: as in `matvec_block`.
+            #[allow(unsafe_code)]
+            unsafe {
+                return matvec_pairs(wp, None, op.g, op.n, op.out);
+            }
+        }
+        if let Some(wt) = self.1.and_then(|t| t.of_matrix(op.w)) {
+            if N.is_multiple_of(16) {
+                let zero = [0i32; N];
+                let Dot { g, n, out, .. } = op;
+                // SAFETY: as in `matvec_block`.
+                #[allow(unsafe_code)]
+                unsafe {
+                    return matvec(Matvec::new(wt, &zero, g, n, out));
+                }
+            }
+        }
+        if !H.is_multiple_of(32) {
+            return self.avx2().dot_block(op);
+        }
+        // SAFETY: as in `matvec_block`.
+        #[allow(unsafe_code)]
+        unsafe {
+            dot(op)
+        }
+    }
+
+    /// Sixteen channels a register, narrowed to int16 (a multiple of 32, else AVX2).
+    #[inline(always)]
+    fn requant_block<const H: usize>(&self, op: Requantise<'_, H>) {
+        if !H.is_multiple_of(32) {
+            return self.avx2().requant_block(op);
+        }
+        // SAFETY: as in `matvec_block`.
+        #[allow(unsafe_code)]
+        unsafe {
+            requant(op)
+        }
+    }
+
+    /// With the transposed f32 code weights: sixteen code entries of a point a register,
+    /// over the live units (a multiple of 32 entries, else AVX2).
+    #[inline(always)]
+    fn dz_product<const L: usize, const H: usize>(&self, op: DzProduct<'_, L, H>) {
+        match self.1.and_then(|t| t.of_code(op.w1z)) {
+            Some(zt) if L.is_multiple_of(32) => {
+                // SAFETY: as in `matvec_block`.
+                #[allow(unsafe_code)]
+                unsafe {
+                    dz_product(zt, op.h, op.dz)
+                }
+            }
+            _ => self.avx2().dz_product(op),
+        }
+    }
+}
+
+/// The accumulators' lane order in [`matvec`]: the two 256-bit unpacks of a pair of weight
+/// rows hold outputs 0-3 and 8-11, then 4-7 and 12-15. It swaps two groups of four, so it is
+/// its own inverse: the same permutation puts the bias in this order and the sums back.
+#[target_feature(enable = "avx512f")]
+#[allow(unsafe_code)]
+fn lane_order() -> __m512i {
+    _mm512_setr_epi32(0, 1, 2, 3, 8, 9, 10, 11, 4, 5, 6, 7, 12, 13, 14, 15)
+}
+
+/// Sixteen outputs at a time for all eight points (eight accumulators), over the block's live
+/// input pairs ([`live_pairs`]): a pair's two weight rows are widened to int16 and
+/// interleaved once per sixteen outputs, then each point's pair of inputs (one 32-bit
+/// broadcast) goes into one `vpdpwssd`. The inputs left out are zero for every stored point.
+///
+/// Points `n..BLOCK` are computed from whatever their rows hold and not stored.
+#[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
+#[allow(unsafe_code)]
+unsafe fn matvec<const N: usize, const H: usize>(op: Matvec<'_, N, H>) {
+    let Matvec { w, bias, x, n, acc } = op;
+    let mut rows = [(0usize, 0usize); N];
+    let mut values = [[0i32; N]; BLOCK];
+    let pairs = live_pairs(x, n, &mut rows, &mut values);
+    let order = lane_order();
+    // SAFETY (every load and store below): `jc + 16 <= H`, the rows of `rows` are below `N`
+    // and `k < pairs <= N`, so each reads or writes inside its array; the loads and stores
+    // are the unaligned forms.
+    for jc in (0..H).step_by(16) {
+        let b = _mm512_loadu_si512(bias.as_ptr().add(jc).cast());
+        let mut a = [_mm512_permutexvar_epi32(order, b); BLOCK];
+        for (k, &(i0, i1)) in rows.iter().enumerate().take(pairs) {
+            let row = |i: usize| {
+                _mm256_cvtepi8_epi16(_mm_loadu_si128(
+                    w.as_ptr().add(i).cast::<i8>().add(jc).cast(),
+                ))
+            };
+            let (r0, r1) = (row(i0), row(i1));
+            let wv = _mm512_inserti64x4::<1>(
+                _mm512_castsi256_si512(_mm256_unpacklo_epi16(r0, r1)),
+                _mm256_unpackhi_epi16(r0, r1),
+            );
+            for (ap, vp) in a.iter_mut().zip(values.iter()) {
+                let pair = *vp.as_ptr().add(k);
+                *ap = _mm512_dpwssd_epi32(*ap, _mm512_set1_epi32(pair), wv);
+            }
+        }
+        for (ap, out) in a.iter().zip(acc.iter_mut()).take(n) {
+            let sums = _mm512_permutexvar_epi32(order, *ap);
+            _mm512_storeu_si512(out.as_mut_ptr().add(jc).cast(), sums);
+        }
+    }
+}
+
+/// [`matvec`] on a hidden layer's paired weights ([`PairRows`]): `acc[p][j] = bias[j] +
+/// sum_i x[p][i] w[i][j]` (0 for a missing bias), the inputs in their fixed pairs `(2k, 2k + 1)`, a pair left out
+/// where both are zero for every stored point. Each point's pair is its two inputs as they
+/// lie in memory (one 32-bit broadcast), and the weights need no shuffle: thirty-two
+/// outputs of all eight points at a time, sixteen accumulators.
+///
+/// `N` and `H` must be the default hidden width (the caller's [`Transposed::pairs_of`]
+/// answers only then); points `n..BLOCK` are computed from whatever their rows hold and not
+/// stored.
+#[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
+#[allow(unsafe_code)]
+unsafe fn matvec_pairs<const N: usize, const H: usize>(
+    w: &PairRows,
+    bias: Option<&[i32; H]>,
+    x: &[[i16; N]; BLOCK],
+    n: usize,
+    acc: &mut [[i32; H]; BLOCK],
+) {
+    const HID: usize = DEFAULT_HIDDEN;
+    if N != HID || H != HID {
+        return;
+    }
+    let mut any = [0i16; N];
+    for xp in x.iter().take(n) {
+        for (a, &v) in any.iter_mut().zip(xp.iter()) {
+            *a |= v;
+        }
+    }
+    let mut live = [0usize; HID / 2];
+    let mut count = 0;
+    for (k, two) in any.chunks_exact(2).enumerate() {
+        if let Some(slot) = live.get_mut(count) {
+            *slot = k;
+        }
+        count += usize::from(two.iter().any(|&v| v != 0));
+    }
+    let live = live.get(..count).unwrap_or(&[]);
+    // SAFETY (every load and store below): `jc + 32 <= H = HID`, `k < HID / 2` (so `2k + 1 <
+    // N`), each inside its array; the loads and stores are the unaligned forms.
+    for jc in (0..HID).step_by(32) {
+        let start = |c: usize| match bias {
+            Some(b) => _mm512_loadu_si512(b.as_ptr().add(jc + 16 * c).cast()),
+            None => _mm512_setzero_si512(),
+        };
+        let mut a = [[start(0), start(1)]; BLOCK];
+        for &k in live {
+            let Some(wk) = w.get(k) else { continue };
+            let w0 = _mm512_loadu_si512(wk.as_ptr().add(jc).cast());
+            let w1 = _mm512_loadu_si512(wk.as_ptr().add(jc + 16).cast());
+            for (ap, xp) in a.iter_mut().zip(x.iter()) {
+                let pair = xp.as_ptr().add(2 * k).cast::<i32>().read_unaligned();
+                let v = _mm512_set1_epi32(pair);
+                ap[0] = _mm512_dpwssd_epi32(ap[0], v, w0);
+                ap[1] = _mm512_dpwssd_epi32(ap[1], v, w1);
+            }
+        }
+        for (ap, out) in a.iter().zip(acc.iter_mut()).take(n) {
+            _mm512_storeu_si512(out.as_mut_ptr().add(jc).cast(), ap[0]);
+            _mm512_storeu_si512(out.as_mut_ptr().add(jc + 16).cast(), ap[1]);
+        }
+    }
+}
+
+/// One weight row at a time, widened to int16 thirty-two entries at a time and multiplied
+/// into all eight points' gradients with `vpdpwssd` (eight accumulators), each reduced at
+/// the end of the row.
+#[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
+#[allow(unsafe_code)]
+unsafe fn dot<const N: usize, const H: usize>(op: Dot<'_, N, H>) {
+    let Dot { w, g, n, out } = op;
+    for (i, row) in w.iter().enumerate() {
+        let mut a = [_mm512_setzero_si512(); BLOCK];
+        // SAFETY: `jc + 32 <= H`, so both loads read inside their rows.
+        for jc in (0..H).step_by(32) {
+            let wv = _mm512_cvtepi8_epi16(_mm256_loadu_si256(row.as_ptr().add(jc).cast()));
+            for (ap, gp) in a.iter_mut().zip(g.iter()) {
+                let gv = _mm512_loadu_si512(gp.as_ptr().add(jc).cast());
+                *ap = _mm512_dpwssd_epi32(*ap, wv, gv);
+            }
+        }
+        for (o, ap) in out.iter_mut().zip(a.iter()).take(n) {
+            if let Some(slot) = o.get_mut(i) {
+                *slot = _mm512_reduce_add_epi32(*ap);
+            }
+        }
+    }
+}
+
+/// [`Requant::apply`](sdftrack_core::model::quant::fixed::Requant::apply) on sixteen lanes,
+/// clamped to `[-q, q]`: `int8.rs`'s `requant8` with mask registers for its compares.
+#[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
+#[allow(unsafe_code)]
+unsafe fn requant16(x: __m512i, mult: __m512i, shift: __m512i, q: __m512i) -> __m512i {
+    let round = _mm512_set1_epi64(1 << 30);
+    let even = _mm512_add_epi64(_mm512_mul_epi32(x, mult), round);
+    let odd = _mm512_add_epi64(
+        _mm512_mul_epi32(_mm512_srli_epi64::<32>(x), _mm512_srli_epi64::<32>(mult)),
+        round,
+    );
+    // Even lanes: (even >> 31) in the low halves; odd lanes: (odd << 1) holds odd >> 31 in
+    // its high halves.
+    let high = _mm512_mask_blend_epi32(
+        0xAAAA,
+        _mm512_srli_epi64::<31>(even),
+        _mm512_slli_epi64::<1>(odd),
+    );
+    // The one product that does not fit: i32::MIN * i32::MIN gives i32::MAX.
+    let min = _mm512_set1_epi32(i32::MIN);
+    let both_min = _mm512_cmpeq_epi32_mask(x, min) & _mm512_cmpeq_epi32_mask(mult, min);
+    let high = _mm512_mask_blend_epi32(both_min, high, _mm512_set1_epi32(i32::MAX));
+    // Rounding divide by 2^shift, ties away from zero.
+    let zero = _mm512_setzero_si512();
+    let one = _mm512_set1_epi32(1);
+    let mask = _mm512_sub_epi32(_mm512_sllv_epi32(one, shift), one);
+    let remainder = _mm512_and_si512(high, mask);
+    let half = _mm512_srai_epi32::<1>(mask);
+    let threshold = _mm512_mask_add_epi32(half, _mm512_cmplt_epi32_mask(high, zero), half, one);
+    let shifted = _mm512_srav_epi32(high, shift);
+    let up = _mm512_cmpgt_epi32_mask(remainder, threshold);
+    let r = _mm512_mask_add_epi32(shifted, up, shifted, one);
+    _mm512_min_epi32(_mm512_max_epi32(r, _mm512_sub_epi32(zero, q)), q)
+}
+
+/// [`requant16`] over the first `n` points, thirty-two units at a time: two registers
+/// narrowed to int16 with saturation (`vpackssdw`, as AVX2) and put back in order, zeroed
+/// where `mask` (the forward pre-activation) is not positive. (Narrowing with `vpmovsdw`
+/// straight to memory, one register at a time, took twice as long.)
+#[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
+#[allow(unsafe_code)]
+unsafe fn requant<const H: usize>(op: Requantise<'_, H>) {
+    let (acc, req, mask, y) = (op.acc, op.req, op.mask, op.y);
+    let mut mult = [0i32; H];
+    let mut shift = [0i32; H];
+    for ((m, s), r) in mult.iter_mut().zip(shift.iter_mut()).zip(req.iter()) {
+        *m = r.multiplier;
+        // `rdbpot` takes the exponent mod 32.
+        *s = i32::from(r.shift & 31);
+    }
+    // max/min in `requant_clamp`: a negative qmax clamps every value to -qmax.
+    let q = _mm512_set1_epi32(i32::from(op.qmax));
+    let zero = _mm512_setzero_si512();
+    // `vpackssdw` interleaves the two registers' 64-bit quarters per 128-bit lane.
+    let order = _mm512_setr_epi64(0, 2, 4, 6, 1, 3, 5, 7);
+    for p in 0..op.n.min(BLOCK) {
+        // SAFETY: `j + 32 <= H`, so every load and store is inside its row.
+        for j in (0..H).step_by(32) {
+            let load = |ptr: *const i32, k: usize| _mm512_loadu_si512(ptr.add(j + k).cast());
+            let (a, m, s) = (acc[p].as_ptr(), mult.as_ptr(), shift.as_ptr());
+            let lo = requant16(load(a, 0), load(m, 0), load(s, 0), q);
+            let hi = requant16(load(a, 16), load(m, 16), load(s, 16), q);
+            let packed = _mm512_permutexvar_epi64(order, _mm512_packs_epi32(lo, hi));
+            let out = match mask {
+                Some(m) => {
+                    let pre = _mm512_loadu_si512(m[p].as_ptr().add(j).cast());
+                    _mm512_maskz_mov_epi16(_mm512_cmpgt_epi16_mask(pre, zero), packed)
+                }
+                None => packed,
+            };
+            _mm512_storeu_si512(y[p].as_mut_ptr().add(j).cast(), out);
+        }
+    }
+}
+
+/// `dz[p][k] = sum_j zt[j][k] * h[j][p]`, each sum from 0 with `j` ascending, a multiply and
+/// then an add: sixteen entries `k` of one point a register, thirty-two entries of all eight
+/// points at a time (sixteen accumulators), each live unit's weights loaded once for the
+/// eight points and its value broadcast per point. Units zero for every point of the block
+/// are left out (they add `+-0` to sums that start at `+0`: the same bits).
+#[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
+#[allow(unsafe_code)]
+unsafe fn dz_product<const L: usize, const H: usize>(
+    zt: &[[f32; L]; H],
+    h: &[[f32; BLOCK]; H],
+    dz: &mut [[f32; L]],
+) {
+    let mut rows = [0usize; H];
+    let mut live = 0;
+    for (j, hj) in h.iter().enumerate() {
+        let Some(slot) = rows.get_mut(live) else {
+            break;
+        };
+        *slot = j;
+        live += usize::from(hj.iter().any(|&v| v != 0.0));
+    }
+    let live_units = rows.get(..live).unwrap_or(&[]);
+    for k0 in (0..L).step_by(32) {
+        let mut acc = [[_mm512_setzero_ps(); 2]; BLOCK];
+        for &j in live_units {
+            let (Some(wj), Some(hj)) = (zt.get(j), h.get(j)) else {
+                continue;
+            };
+            // SAFETY: `k0 + 32 <= L`: both loads read inside the row.
+            let w0 = _mm512_loadu_ps(wj.as_ptr().add(k0));
+            let w1 = _mm512_loadu_ps(wj.as_ptr().add(k0 + 16));
+            for (a, &hv) in acc.iter_mut().zip(hj.iter()) {
+                let hb = _mm512_set1_ps(hv);
+                a[0] = _mm512_add_ps(a[0], _mm512_mul_ps(w0, hb));
+                a[1] = _mm512_add_ps(a[1], _mm512_mul_ps(w1, hb));
+            }
+        }
+        for (d, a) in dz.iter_mut().zip(acc.iter()).take(BLOCK) {
+            // SAFETY: `k0 + 32 <= L`: both stores write inside the row.
+            _mm512_storeu_ps(d.as_mut_ptr().add(k0), a[0]);
+            _mm512_storeu_ps(d.as_mut_ptr().add(k0 + 16), a[1]);
+        }
+    }
+}
