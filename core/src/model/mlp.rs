@@ -132,6 +132,26 @@ pub struct SdfGrad {
     pub dp: [f32; 3],
 }
 
+/// `g` where the pre-activation `a > 0`, else `+0`: the ReLU's derivative applied to a
+/// gradient. On vector targets as a bit mask, which the compiler keeps branch-free
+/// (compiled for AVX-512, the select became a branch per lane: 1.5 against 0.9-1.05 us a
+/// point for the backward pass); on the Cortex-M4F as the select, which is fewer
+/// instructions there (621 M against 627 M a step of the f32 image, `cargo xtask
+/// m4-cycles`). Both give the same value for every `g` and `a`.
+#[inline(always)]
+fn relu_grad(g: f32, a: f32) -> f32 {
+    if cfg!(target_arch = "arm") {
+        if a > 0.0 {
+            g
+        } else {
+            0.0
+        }
+    } else {
+        let keep = if a > 0.0 { u32::MAX } else { 0 };
+        f32::from_bits(g.to_bits() & keep)
+    }
+}
+
 #[inline(always)]
 fn relu(x: f32) -> f32 {
     if x > 0.0 {
@@ -408,11 +428,7 @@ impl<const L: usize, const H: usize> Mlp<L, H> {
             k.transposed_block(w, g, g2);
             for (gi, ai) in g2.iter_mut().zip(a_in.iter()) {
                 for (gp, &a) in gi.iter_mut().zip(ai.iter()) {
-                    // `g` where `a > 0`, else `+0`, as a bit mask: the same values as a
-                    // select, and a form the compiler keeps branch-free in every build
-                    // (compiled for AVX-512 the select became a branch per lane).
-                    let keep = if a > 0.0 { u32::MAX } else { 0 };
-                    *gp = f32::from_bits(gp.to_bits() & keep);
+                    *gp = relu_grad(*gp, a);
                 }
             }
             core::mem::swap(g, g2);

@@ -298,8 +298,7 @@ unsafe fn requant16(x: __m512i, mult: __m512i, shift: __m512i, q: __m512i) -> __
 
 /// [`requant16`] over the first `n` points, thirty-two units at a time: two registers
 /// narrowed to int16 with saturation (`vpackssdw`, as AVX2) and put back in order, zeroed
-/// where `mask` (the forward pre-activation) is not positive. (Narrowing with `vpmovsdw`
-/// straight to memory, one register at a time, took twice as long.)
+/// where `mask` (the forward pre-activation) is not positive.
 #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
 #[allow(unsafe_code)]
 unsafe fn requant<const H: usize>(op: Requantise<'_, H>) {

@@ -69,6 +69,46 @@ pub fn firmware_cargo(dir: &Path, data: &Path) -> Command {
     cmd
 }
 
+/// The golden cases through the host's run-time dispatched kernels (`Wide`, what `track`
+/// runs) at every vector level this CPU has, against the core's own decoder above.
+fn wide_levels(native: &CaseValues) -> Result<()> {
+    use sdftrack::accel::{Level, Wide};
+    use sdftrack::core::golden;
+    use sdftrack::core::model::{DefaultMlp, DefaultQMlp, SdfDecoder};
+    let mut mlp = Box::new(DefaultMlp::zeroed());
+    golden::golden_model(&mut mlp);
+    let mut q = Box::new(DefaultQMlp::zeroed());
+    golden::golden_qmodel(&mlp, &mut q);
+    fn values<D: SdfDecoder<64>>(d: &D) -> Vec<u32> {
+        let mut scratch = D::new_scratch();
+        let mut out = Vec::with_capacity(golden::TOTAL_VALUES);
+        golden::run_case(d, &mut scratch, |v| out.push(v));
+        out
+    }
+    let mut failures = String::new();
+    for level in [Level::Baseline, Level::Avx2, Level::Avx512] {
+        if level > Level::best() {
+            println!("  {} kernels: not on this CPU, skipped", level.name());
+            continue;
+        }
+        for (case, v) in [
+            ("f32", values(&Wide::at(&*mlp, level))),
+            ("int8", values(&Wide::at(&*q, level))),
+        ] {
+            let reference = native.get(case).map(Vec::as_slice).unwrap_or(&[]);
+            let name = format!("{} kernels", level.name());
+            match diff(case, ("native", reference), (&name, &v)) {
+                None => println!("  {case} on the {name}: {} values, bit-identical", v.len()),
+                Some(report) => failures += &report,
+            }
+        }
+    }
+    if !failures.is_empty() {
+        bail!("the host's vector kernels differ from the core's decoder:\n{failures}");
+    }
+    Ok(())
+}
+
 /// Runs the whole check; `Err` on any failure.
 pub fn run() -> Result<()> {
     let root = workspace_root();
@@ -98,6 +138,7 @@ pub fn run() -> Result<()> {
         println!("  {}: {} values", case.name, v.len());
         native.insert(case.name.to_string(), v);
     }
+    wide_levels(&native)?;
     let firmware_dir = root.join("tests/firmware");
     let data_dir = firmware_dir.join("target/track-data");
     let prepared = tracker_check::prepare(&root, &data_dir)?;
