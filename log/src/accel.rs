@@ -136,80 +136,52 @@ macro_rules! wide_kernels {
     ($model:ty, $prepared:ty, $scratch:ty, $forward:ident, $backward:ident $(, { $($more:tt)* })?) => {
         impl HostDecoder for $model {
             $($($more)*)?
-            fn eval_avx512(
-                &self,
-                _cpu: Avx512,
-                _extra: Option<&Self::Extra>,
-                code: &$prepared,
-                p: &[[f32; 3]],
-                out: &mut [f32],
-            ) {
-                #[cfg(target_arch = "x86_64")]
-                // SAFETY: an `Avx512` exists only where the CPU reported AVX-512 (`Wide::at`).
-                #[allow(unsafe_code)]
-                unsafe {
-                    avx512::$forward(self, _extra, code, p, out)
-                }
-                #[cfg(not(target_arch = "x86_64"))]
-                self.eval(code, p, out)
+            wide_kernels!(@level eval_avx2, eval_grad_avx2, Avx2, avx2,
+                $prepared, $scratch, $forward, $backward);
+            wide_kernels!(@level eval_avx512, eval_grad_avx512, Avx512, avx512,
+                $prepared, $scratch, $forward, $backward);
+        }
+    };
+    // One level's two methods: the proof type `$cpu`, the kernels in `mod $module`.
+    (@level $eval:ident, $eval_grad:ident, $cpu:ty, $module:ident,
+        $prepared:ty, $scratch:ty, $forward:ident, $backward:ident) => {
+        fn $eval(
+            &self,
+            _cpu: $cpu,
+            _extra: Option<&Self::Extra>,
+            code: &$prepared,
+            p: &[[f32; 3]],
+            out: &mut [f32],
+        ) {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the proof `_cpu` exists only where the CPU reported the level's
+            // features (`Wide::at`).
+            #[allow(unsafe_code)]
+            unsafe {
+                $module::$forward(self, _extra, code, p, out)
             }
-            #[allow(clippy::too_many_arguments)]
-            fn eval_grad_avx512(
-                &self,
-                _cpu: Avx512,
-                _extra: Option<&Self::Extra>,
-                code: &$prepared,
-                p: &[[f32; 3]],
-                out: &mut [SdfGrad],
-                dz: Option<&mut [[f32; 64]]>,
-                scratch: &mut $scratch,
-            ) {
-                #[cfg(target_arch = "x86_64")]
-                // SAFETY: as in `eval_avx512`.
-                #[allow(unsafe_code)]
-                unsafe {
-                    avx512::$backward(self, _extra, code, p, out, dz, scratch)
-                }
-                #[cfg(not(target_arch = "x86_64"))]
-                self.eval_grad(code, p, out, dz, scratch)
+            #[cfg(not(target_arch = "x86_64"))]
+            self.eval(code, p, out)
+        }
+        #[allow(clippy::too_many_arguments)]
+        fn $eval_grad(
+            &self,
+            _cpu: $cpu,
+            _extra: Option<&Self::Extra>,
+            code: &$prepared,
+            p: &[[f32; 3]],
+            out: &mut [SdfGrad],
+            dz: Option<&mut [[f32; 64]]>,
+            scratch: &mut $scratch,
+        ) {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as in the level's `eval`.
+            #[allow(unsafe_code)]
+            unsafe {
+                $module::$backward(self, _extra, code, p, out, dz, scratch)
             }
-            fn eval_avx2(
-                &self,
-                _cpu: Avx2,
-                _extra: Option<&Self::Extra>,
-                code: &$prepared,
-                p: &[[f32; 3]],
-                out: &mut [f32],
-            ) {
-                #[cfg(target_arch = "x86_64")]
-                // SAFETY: an `Avx2` exists only where the CPU reported AVX2 (`Wide::at`).
-                #[allow(unsafe_code)]
-                unsafe {
-                    avx2::$forward(self, _extra, code, p, out)
-                }
-                #[cfg(not(target_arch = "x86_64"))]
-                self.eval(code, p, out)
-            }
-            #[allow(clippy::too_many_arguments)]
-            fn eval_grad_avx2(
-                &self,
-                _cpu: Avx2,
-                _extra: Option<&Self::Extra>,
-                code: &$prepared,
-                p: &[[f32; 3]],
-                out: &mut [SdfGrad],
-                dz: Option<&mut [[f32; 64]]>,
-                scratch: &mut $scratch,
-            ) {
-                #[cfg(target_arch = "x86_64")]
-                // SAFETY: as in `eval_avx2`.
-                #[allow(unsafe_code)]
-                unsafe {
-                    avx2::$backward(self, _extra, code, p, out, dz, scratch)
-                }
-                #[cfg(not(target_arch = "x86_64"))]
-                self.eval_grad(code, p, out, dz, scratch)
-            }
+            #[cfg(not(target_arch = "x86_64"))]
+            self.eval_grad(code, p, out, dz, scratch)
         }
     };
 }
@@ -307,137 +279,87 @@ mod sse2;
 ))]
 pub use pair_madd::BaselineInt;
 
-#[cfg(target_arch = "x86_64")]
-mod avx2 {
-    use super::int8::{Avx2Int, Transposed};
-    use super::*;
-    use sdftrack_core::model::quant::DEFAULT_DZ_PATH;
-    use sdftrack_core::model::WIDE_TILE;
+/// A level's four entry points, the model's batched calls compiled with `$features` on,
+/// over the f32 kernels `$f32` and the int8 kernels `$int` (each made from the model's
+/// extra, `Option<&Extra>`; paths in them are relative to the new module). Only called
+/// with a proof that the CPU has the features.
+macro_rules! level_module {
+    ($module:ident, $features:literal, $f32:expr, $int:expr) => {
+        #[cfg(target_arch = "x86_64")]
+        mod $module {
+            use super::f32_512::F32Transposed;
+            use super::int8::Transposed;
+            use super::*;
+            use sdftrack_core::model::quant::DEFAULT_DZ_PATH;
 
-    #[target_feature(enable = "avx2")]
-    pub(super) fn forward(
-        m: &DefaultMlp,
-        _: Option<&f32_512::F32Transposed>,
-        cb: &CodeBias<128>,
-        p: &[[f32; 3]],
-        out: &mut [f32],
-    ) {
-        m.forward_inline::<WIDE_TILE>(cb, p, out);
-    }
+            #[target_feature(enable = $features)]
+            pub(super) fn forward(
+                m: &DefaultMlp,
+                t: Option<&F32Transposed>,
+                cb: &CodeBias<128>,
+                p: &[[f32; 3]],
+                out: &mut [f32],
+            ) {
+                m.forward_with(&($f32)(t), cb, p, out);
+            }
 
-    #[target_feature(enable = "avx2")]
-    pub(super) fn backward(
-        m: &DefaultMlp,
-        _: Option<&f32_512::F32Transposed>,
-        cb: &CodeBias<128>,
-        p: &[[f32; 3]],
-        out: &mut [SdfGrad],
-        dz: Option<&mut [[f32; 64]]>,
-        scratch: &mut Scratch<128>,
-    ) {
-        m.backward_inline::<WIDE_TILE>(cb, p, out, dz, scratch);
-    }
+            #[target_feature(enable = $features)]
+            pub(super) fn backward(
+                m: &DefaultMlp,
+                t: Option<&F32Transposed>,
+                cb: &CodeBias<128>,
+                p: &[[f32; 3]],
+                out: &mut [SdfGrad],
+                dz: Option<&mut [[f32; 64]]>,
+                scratch: &mut Scratch<128>,
+            ) {
+                m.backward_with(&($f32)(t), cb, p, out, dz, scratch);
+            }
 
-    #[target_feature(enable = "avx2")]
-    pub(super) fn q_forward(
-        m: &DefaultQMlp,
-        t: Option<&Transposed>,
-        cb: &QCodeBias<128>,
-        p: &[[f32; 3]],
-        out: &mut [f32],
-    ) {
-        // Running here means the CPU has AVX2.
-        m.forward_with(&Avx2Int(Avx2(()), t), cb, p, out);
-    }
+            #[target_feature(enable = $features)]
+            pub(super) fn q_forward(
+                m: &DefaultQMlp,
+                t: Option<&Transposed>,
+                cb: &QCodeBias<128>,
+                p: &[[f32; 3]],
+                out: &mut [f32],
+            ) {
+                m.forward_with(&($int)(t), cb, p, out);
+            }
 
-    #[target_feature(enable = "avx2")]
-    pub(super) fn q_backward(
-        m: &DefaultQMlp,
-        t: Option<&Transposed>,
-        cb: &QCodeBias<128>,
-        p: &[[f32; 3]],
-        out: &mut [SdfGrad],
-        dz: Option<&mut [[f32; 64]]>,
-        scratch: &mut QScratch<128>,
-    ) {
-        m.backward_with(
-            &Avx2Int(Avx2(()), t),
-            DEFAULT_DZ_PATH,
-            scratch,
-            cb,
-            p,
-            out,
-            dz,
-        );
-    }
+            #[target_feature(enable = $features)]
+            pub(super) fn q_backward(
+                m: &DefaultQMlp,
+                t: Option<&Transposed>,
+                cb: &QCodeBias<128>,
+                p: &[[f32; 3]],
+                out: &mut [SdfGrad],
+                dz: Option<&mut [[f32; 64]]>,
+                scratch: &mut QScratch<128>,
+            ) {
+                let k = ($int)(t);
+                m.backward_with(&k, DEFAULT_DZ_PATH, scratch, cb, p, out, dz);
+            }
+        }
+    };
 }
 
-#[cfg(target_arch = "x86_64")]
-mod avx512 {
-    use super::f32_512::{Avx512F32, F32Transposed};
-    use super::int8::Transposed;
-    use super::int8_512::Avx512Int;
-    use super::*;
-    use sdftrack_core::model::quant::DEFAULT_DZ_PATH;
-
-    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
-    pub(super) fn forward(
-        m: &DefaultMlp,
-        t: Option<&F32Transposed>,
-        cb: &CodeBias<128>,
-        p: &[[f32; 3]],
-        out: &mut [f32],
-    ) {
-        // Running here means the CPU has AVX-512 (and AVX2).
-        m.forward_with(&Avx512F32(Avx512(()), t), cb, p, out);
-    }
-
-    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
-    pub(super) fn backward(
-        m: &DefaultMlp,
-        t: Option<&F32Transposed>,
-        cb: &CodeBias<128>,
-        p: &[[f32; 3]],
-        out: &mut [SdfGrad],
-        dz: Option<&mut [[f32; 64]]>,
-        scratch: &mut Scratch<128>,
-    ) {
-        m.backward_with(&Avx512F32(Avx512(()), t), cb, p, out, dz, scratch);
-    }
-
-    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
-    pub(super) fn q_forward(
-        m: &DefaultQMlp,
-        t: Option<&Transposed>,
-        cb: &QCodeBias<128>,
-        p: &[[f32; 3]],
-        out: &mut [f32],
-    ) {
-        // Running here means the CPU has AVX-512 (and AVX2).
-        m.forward_with(&Avx512Int(Avx512(()), t), cb, p, out);
-    }
-
-    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
-    pub(super) fn q_backward(
-        m: &DefaultQMlp,
-        t: Option<&Transposed>,
-        cb: &QCodeBias<128>,
-        p: &[[f32; 3]],
-        out: &mut [SdfGrad],
-        dz: Option<&mut [[f32; 64]]>,
-        scratch: &mut QScratch<128>,
-    ) {
-        m.backward_with(
-            &Avx512Int(Avx512(()), t),
-            DEFAULT_DZ_PATH,
-            scratch,
-            cb,
-            p,
-            out,
-            dz,
-        );
-    }
-}
+// AVX2: the core's f32 kernels at the wide tile (the f32 model has no AVX2 extra) and the
+// int8 kernels of `int8.rs`. Running there means the CPU has AVX2.
+level_module!(
+    avx2,
+    "avx2",
+    |_: Option<&F32Transposed>| sdftrack_core::model::Tiled::<{ sdftrack_core::model::WIDE_TILE }>,
+    |t| super::int8::Avx2Int(Avx2(()), t)
+);
+// AVX-512: the kernels of `f32_512.rs` and `int8_512.rs`. Running there means the CPU has
+// AVX-512 F, BW, VL and VNNI, and AVX2.
+level_module!(
+    avx512,
+    "avx2,avx512f,avx512bw,avx512vl,avx512vnni",
+    |t| super::f32_512::Avx512F32(Avx512(()), t),
+    |t| super::int8_512::Avx512Int(Avx512(()), t)
+);
 
 /// Proof that the CPU has AVX2: made only where the CPU reported it ([`Wide::at`]).
 #[derive(Debug, Clone, Copy)]

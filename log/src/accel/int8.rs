@@ -10,6 +10,7 @@
 use super::live::live_pairs;
 use super::Avx2;
 use core::arch::x86_64::*;
+use sdftrack_core::model::quant::fixed::Requant;
 use sdftrack_core::model::quant::{Dot, DzProduct, IntKernels, Matvec, Portable, Requantise};
 use sdftrack_core::model::{DefaultQMlp, BLOCK, DEFAULT_HIDDEN, DEFAULT_LATENT};
 
@@ -315,19 +316,25 @@ unsafe fn requant8(x: __m256i, mult: __m256i, shift: __m256i, q: __m256i) -> __m
     _mm256_min_epi32(_mm256_max_epi32(r, _mm256_sub_epi32(zero, q)), q)
 }
 
+/// Each channel's multiplier and shift (mod 32, as `rdbpot` takes it) as `i32` lanes, for
+/// the vector requantisations here and in `int8_512.rs`.
+pub(super) fn lanes_of<const H: usize>(req: &[Requant; H]) -> ([i32; H], [i32; H]) {
+    let mut mult = [0i32; H];
+    let mut shift = [0i32; H];
+    for ((m, s), r) in mult.iter_mut().zip(shift.iter_mut()).zip(req.iter()) {
+        *m = r.multiplier;
+        *s = i32::from(r.shift & 31);
+    }
+    (mult, shift)
+}
+
 /// [`requant8`] over the first `n` points, sixteen units at a time (two lanes of eight packed
 /// to int16), zeroed where `mask` (the forward pre-activation) is not positive.
 #[target_feature(enable = "avx2")]
 #[allow(unsafe_code)]
 unsafe fn requant<const H: usize>(op: Requantise<'_, H>) {
     let (acc, req, mask, y) = (op.acc, op.req, op.mask, op.y);
-    let mut mult = [0i32; H];
-    let mut shift = [0i32; H];
-    for ((m, s), r) in mult.iter_mut().zip(shift.iter_mut()).zip(req.iter()) {
-        *m = r.multiplier;
-        // `rdbpot` takes the exponent mod 32.
-        *s = i32::from(r.shift & 31);
-    }
+    let (mult, shift) = lanes_of(req);
     // max/min in `requant_clamp`: a negative qmax clamps every value to -qmax.
     let q = _mm256_set1_epi32(i32::from(op.qmax));
     let zero = _mm256_setzero_si256();

@@ -16,7 +16,7 @@
 //! `live_rows`). `tests.rs` compares every kernel with the portable ones on every block
 //! length.
 
-use super::int8::{Avx2Int, PairRows, Transposed};
+use super::int8::{lanes_of, Avx2Int, PairRows, Transposed};
 use super::live::live_pairs;
 use super::Avx512;
 use core::arch::x86_64::*;
@@ -303,13 +303,7 @@ unsafe fn requant16(x: __m512i, mult: __m512i, shift: __m512i, q: __m512i) -> __
 #[allow(unsafe_code)]
 unsafe fn requant<const H: usize>(op: Requantise<'_, H>) {
     let (acc, req, mask, y) = (op.acc, op.req, op.mask, op.y);
-    let mut mult = [0i32; H];
-    let mut shift = [0i32; H];
-    for ((m, s), r) in mult.iter_mut().zip(shift.iter_mut()).zip(req.iter()) {
-        *m = r.multiplier;
-        // `rdbpot` takes the exponent mod 32.
-        *s = i32::from(r.shift & 31);
-    }
+    let (mult, shift) = lanes_of(req);
     // max/min in `requant_clamp`: a negative qmax clamps every value to -qmax.
     let q = _mm512_set1_epi32(i32::from(op.qmax));
     let zero = _mm512_setzero_si512();

@@ -18,20 +18,25 @@ fn points(n: usize, seed: u64) -> Vec<[f32; 3]> {
     pts
 }
 
-fn avx2_or_skip(name: &str) -> bool {
-    if Level::best() >= Level::Avx2 {
+/// Whether this CPU runs `level`; where it does not, says which test part is skipped.
+fn level_or_skip(level: Level, name: &str) -> bool {
+    if Level::best() >= level {
         return true;
     }
-    eprintln!("SKIPPED {name}: this CPU has no AVX2, only the baseline kernels run here");
+    let lacks = match level {
+        Level::Avx512 => "one of AVX-512 F, BW, VL and VNNI",
+        _ => "AVX2",
+    };
+    eprintln!("SKIPPED {name}: this CPU lacks {lacks}");
     false
 }
 
+fn avx2_or_skip(name: &str) -> bool {
+    level_or_skip(Level::Avx2, name)
+}
+
 fn avx512_or_skip(name: &str) -> bool {
-    if Level::best() == Level::Avx512 {
-        return true;
-    }
-    eprintln!("SKIPPED {name}: this CPU lacks one of AVX-512 F, BW, VL and VNNI");
-    false
+    level_or_skip(Level::Avx512, name)
 }
 
 /// The levels above the baseline this CPU runs, each skipped one reported.
