@@ -534,22 +534,9 @@ pub fn dense_block<const H: usize, const T: usize>(
     x: &Lanes<H>,
     y: &mut Lanes<H>,
 ) {
-    // The live inputs after the ReLU, packed: `h[k]` is input `rows[k]`, `k < live`.
     let mut h = [[0.0f32; BLOCK]; H];
     let mut rows = [0usize; H];
-    let mut live = 0;
-    for (i, xi) in x.iter().enumerate() {
-        let (Some(hk), Some(rk)) = (h.get_mut(live), rows.get_mut(live)) else {
-            break;
-        };
-        let mut on = false;
-        for (hv, &xv) in hk.iter_mut().zip(xi.iter()) {
-            *hv = relu(xv);
-            on |= xv > 0.0;
-        }
-        *rk = i;
-        live += usize::from(on || !SKIP_OFF_UNITS);
-    }
+    let live = live_inputs(x, &mut h, &mut rows);
     let inputs = || rows.iter().zip(h.iter()).take(live);
     let mut outs = y.chunks_exact_mut(T);
     let mut biases = b.chunks_exact(T);
@@ -586,6 +573,28 @@ pub fn dense_block<const H: usize, const T: usize>(
     }
 }
 
+/// The inputs of a forward product after the ReLU, packed: `h[k]` is `relu(x[rows[k]])` for
+/// `k <` the count returned, the inputs with a positive lane in ascending order (every
+/// input where [`SKIP_OFF_UNITS`] is off). [`live_rows`] has why leaving the others out
+/// keeps the bits.
+#[inline(always)]
+pub fn live_inputs<const H: usize>(x: &Lanes<H>, h: &mut Lanes<H>, rows: &mut [usize; H]) -> usize {
+    let mut live = 0;
+    for (i, xi) in x.iter().enumerate() {
+        let (Some(hk), Some(rk)) = (h.get_mut(live), rows.get_mut(live)) else {
+            break;
+        };
+        let mut on = false;
+        for (hv, &xv) in hk.iter_mut().zip(xi.iter()) {
+            *hv = relu(xv);
+            on |= xv > 0.0;
+        }
+        *rk = i;
+        live += usize::from(on || !SKIP_OFF_UNITS);
+    }
+    live
+}
+
 /// Whether the kernels leave out the units off for a whole block ([`live_rows`]). Not in
 /// wasm32: there the page's `fast` tracker ran at 46 frames/s with it and 79 without (Node,
 /// the same machine), where x86-64 (SSE2 and AVX2) and the Cortex-M4F run faster with it.
@@ -603,7 +612,7 @@ pub const SKIP_OFF_UNITS: bool = !cfg!(target_arch = "wasm32");
 /// alike. So with finite weights (a loaded model's are checked) the results keep every bit
 /// of the dense sums, on every target.
 #[inline(always)]
-fn live_rows<const H: usize>(g: &Lanes<H>, rows: &mut [usize; H]) -> usize {
+pub fn live_rows<const H: usize>(g: &Lanes<H>, rows: &mut [usize; H]) -> usize {
     let mut live = 0;
     for (j, gj) in g.iter().enumerate() {
         let Some(slot) = rows.get_mut(live) else {

@@ -9,8 +9,8 @@ pub mod quant;
 pub use blob::{BlobHeader, ModelError, FORMAT_F32, HEADER_LEN, MAGIC, VERSION};
 pub use decoder::SdfDecoder;
 pub use mlp::{
-    dense_block, transposed_block, CodeBias, F32Kernels, Lanes, Mlp, Scratch, SdfGrad, Tiled,
-    BLOCK, LAYERS, SKIP_OFF_UNITS, TILE, WIDE_TILE,
+    dense_block, live_inputs, live_rows, transposed_block, CodeBias, F32Kernels, Lanes, Mlp,
+    Scratch, SdfGrad, Tiled, BLOCK, LAYERS, SKIP_OFF_UNITS, TILE, WIDE_TILE,
 };
 
 /// Latent code size of the default model.

@@ -9,15 +9,16 @@
 //! rounds of `vpermt2ps`) into the unit-major rows the decoder keeps.
 //!
 //! Each output's sum runs as in the portable kernels: from the bias (forward) or from `+0`
-//! (backward), inputs ascending, the inputs zero for every point of the block left out (the
-//! core's `live_rows` has why that keeps the bits). The backward products read the weights
+//! (backward), inputs ascending, over the same live inputs or gradient rows (the core's
+//! `live_inputs` and `live_rows`, which say why leaving the others out keeps the bits). The backward products read the weights
 //! transposed ([`F32Transposed`], built once per [`super::Wide`]): `g_in[i][p] = sum_j
 //! w[i][j] g[j][p]` is then the forward form over `wt[j][i]`.
 
 use super::Avx512;
 use core::arch::x86_64::*;
 use sdftrack_core::model::{
-    DefaultMlp, F32Kernels, Lanes, Tiled, BLOCK, DEFAULT_HIDDEN, DEFAULT_LATENT, WIDE_TILE,
+    live_inputs, live_rows, DefaultMlp, F32Kernels, Lanes, Tiled, BLOCK, DEFAULT_HIDDEN,
+    DEFAULT_LATENT, WIDE_TILE,
 };
 
 const H: usize = DEFAULT_HIDDEN;
@@ -102,10 +103,14 @@ impl F32Kernels for Avx512F32<'_> {
         if !N.is_multiple_of(32) {
             return Tiled::<WIDE_TILE>.dense_block(w, b, x, y);
         }
+        let mut h = [[0.0f32; BLOCK]; N];
+        let mut rows = [0usize; N];
+        let live = live_inputs(x, &mut h, &mut rows);
+        let inputs = rows.iter().copied().zip(h.iter()).take(live);
         // SAFETY: an `Avx512` exists only where the CPU reported AVX-512.
         #[allow(unsafe_code)]
         unsafe {
-            lanes_product::<N, N, true>(w, Some(b), x, y)
+            lanes_product(w, Some(b), inputs, y)
         }
     }
 
@@ -117,49 +122,32 @@ impl F32Kernels for Avx512F32<'_> {
         g_in: &mut [[f32; BLOCK]; N],
     ) {
         match self.1.and_then(|t| t.of_matrix(w)) {
-            // SAFETY: as in `dense_block`.
-            #[allow(unsafe_code)]
-            Some(wt) if N.is_multiple_of(32) => unsafe {
-                lanes_product::<M, N, false>(wt, None, g, g_in)
-            },
+            Some(wt) if N.is_multiple_of(32) => {
+                let mut rows = [0usize; M];
+                let live = live_rows(g, &mut rows);
+                let inputs = rows.iter().take(live).filter_map(|&j| Some((j, g.get(j)?)));
+                // SAFETY: as in `dense_block`.
+                #[allow(unsafe_code)]
+                unsafe {
+                    lanes_product(wt, None, inputs, g_in)
+                }
+            }
             _ => Tiled::<WIDE_TILE>.transposed_block(w, g, g_in),
         }
     }
 }
 
-/// `y[o][p] = bias[o] + sum_i f(x[i][p]) w[i][o]` (`+0` for a missing bias; `f` the ReLU
-/// when `RELU`, else the identity), `i` ascending over the inputs nonzero after `f` for a
-/// point of the block at least. `NO` must be a multiple of 32.
+/// `y[o][p] = bias[o] + sum_i h_i[p] w[i][o]` (`+0` for a missing bias) over `inputs`, the
+/// pairs `(i, h_i)` in ascending `i` (the core's live inputs or live gradient rows). `NO`
+/// must be a multiple of 32.
 #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
 #[allow(unsafe_code)]
-unsafe fn lanes_product<const NI: usize, const NO: usize, const RELU: bool>(
+unsafe fn lanes_product<'a, const NI: usize, const NO: usize>(
     w: &[[f32; NO]; NI],
     bias: Option<&[f32; NO]>,
-    x: &Lanes<NI>,
+    inputs: impl Iterator<Item = (usize, &'a [f32; BLOCK])> + Clone,
     y: &mut [[f32; BLOCK]; NO],
 ) {
-    // The live inputs after `f`, packed: `h[k]` is input `rows[k]`, `k < live`.
-    let mut h = [[0.0f32; BLOCK]; NI];
-    let mut rows = [0usize; NI];
-    let mut live = 0;
-    for (i, xi) in x.iter().enumerate() {
-        let (Some(hk), Some(rk)) = (h.get_mut(live), rows.get_mut(live)) else {
-            break;
-        };
-        let mut on = false;
-        for (hv, &xv) in hk.iter_mut().zip(xi.iter()) {
-            if RELU {
-                *hv = if xv > 0.0 { xv } else { 0.0 };
-                on |= xv > 0.0;
-            } else {
-                *hv = xv;
-                on |= xv != 0.0;
-            }
-        }
-        *rk = i;
-        live += usize::from(on);
-    }
-    let inputs = rows.iter().zip(h.iter()).take(live);
     for j0 in (0..NO).step_by(32) {
         // SAFETY (every load and store): `j0 + 32 <= NO` and the rows are below `NI`.
         let start = |c: usize| match bias {
@@ -167,7 +155,7 @@ unsafe fn lanes_product<const NI: usize, const NO: usize, const RELU: bool>(
             None => _mm512_setzero_ps(),
         };
         let mut acc = [[start(0), start(1)]; BLOCK];
-        for (&i, hi) in inputs.clone() {
+        for (i, hi) in inputs.clone() {
             let Some(wi) = w.get(i) else { continue };
             let w0 = _mm512_loadu_ps(wi.as_ptr().add(j0));
             let w1 = _mm512_loadu_ps(wi.as_ptr().add(j0 + 16));

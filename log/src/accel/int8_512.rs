@@ -2,12 +2,14 @@
 //! two int16 x int16 pairs and adds both products into the lane in one instruction, where
 //! AVX2 needs a `vpmaddwd` and a `vpaddd` for eight lanes (`int8.rs`).
 //!
-//! The products are the AVX2 ones at twice the width: the forward product over the block's
-//! live input pairs ([`live_pairs`]), the backward products as forward products over the live
-//! gradient rows of the transposed weights ([`Transposed`]). The requantisation runs sixteen
-//! lanes with mask registers, and the f32 df/dz product puts sixteen code entries of one
-//! point in a register (the transposed f32 code weights of [`Transposed`]), skipping the
-//! units off for the whole block.
+//! The hidden layers' products, forward and backward, run on weights paired ahead of time
+//! ([`PairRows`] in [`Transposed`]: inputs `(2k, 2k + 1)` interleaved as int16, of each
+//! matrix and of its transpose), a pair left out where both inputs are zero for the whole
+//! block ([`matvec_pairs`]). Other products (layer 1, or no [`Transposed`]) pair the block's
+//! live inputs as AVX2 does, at twice the width ([`live_pairs`]). The requantisation runs
+//! thirty-two channels on mask registers, and the f32 df/dz product puts sixteen code
+//! entries of one point in a register (the transposed f32 code weights of [`Transposed`]),
+//! skipping the units off for the whole block.
 //!
 //! Integer sums are exact and bounded inside `i32` (the module docs of the core's quantised
 //! decoder), so the integer kernels give the portable kernels' bits whatever order they add
@@ -24,9 +26,9 @@ use sdftrack_core::model::quant::{Dot, DzProduct, IntKernels, Matvec, Requantise
 use sdftrack_core::model::{BLOCK, DEFAULT_HIDDEN};
 
 /// The AVX-512 kernels, usable only with the proof that the CPU has AVX-512 (F, BW, VL,
-/// VNNI) and AVX2; with the model's weights in the other orders ([`Transposed`]) the
-/// backward products and the df/dz product skip the units off for the whole block. Shapes
-/// these kernels do not cover take the AVX2 ones.
+/// VNNI) and AVX2; with the model's weights in the other orders ([`Transposed`]) the hidden
+/// layers' products take the paired weights and the df/dz product skips the units off for
+/// the whole block. Shapes these kernels do not cover take the AVX2 ones.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Avx512Int<'t>(pub(super) Avx512, pub(super) Option<&'t Transposed>);
 
@@ -58,8 +60,8 @@ impl IntKernels for Avx512Int<'_> {
         }
     }
 
-    /// With the transposed weights of this layer, the forward product over the live
-    /// gradient rows (`out[p][i] = 0 + sum_j g[p][j] wt[j][i]`); otherwise thirty-two
+    /// For a hidden layer, the forward product on its transposed paired weights over the
+    /// live gradient pairs (`out[p][i] = 0 + sum_j g[p][j] wt[j][i]`); otherwise thirty-two
     /// products a `vpdpwssd` along each weight row (a multiple of 32, else AVX2).
     #[inline(always)]
     fn dot_block<const N: usize, const H: usize>(&self, op: Dot<'_, N, H>) {
@@ -68,17 +70,6 @@ impl IntKernels for Avx512Int<'_> {
             #[allow(unsafe_code)]
             unsafe {
                 return matvec_pairs(wp, None, op.g, op.n, op.out);
-            }
-        }
-        if let Some(wt) = self.1.and_then(|t| t.of_matrix(op.w)) {
-            if N.is_multiple_of(16) {
-                let zero = [0i32; N];
-                let Dot { g, n, out, .. } = op;
-                // SAFETY: as in `matvec_block`.
-                #[allow(unsafe_code)]
-                unsafe {
-                    return matvec(Matvec::new(wt, &zero, g, n, out));
-                }
             }
         }
         if !H.is_multiple_of(32) {
