@@ -12,9 +12,10 @@
 //! - backward: forward + `3H^2` (back through layers 4-2) + `3H` (df/dp);
 //! - backward with df/dz: + `LH`.
 //!
-//! Each runs twice: a random model on uniformly random points, then the shipped models on
-//! blocks of 8 neighbouring points (the tracker's case, where the kernels skip the units off
-//! for a whole block; the FLOPs still count the dense work).
+//! Each runs twice: a random model and its int8 form (the standard quantisation recipe) on
+//! uniformly random points, then the shipped models on blocks of 8 neighbouring points (the
+//! tracker's case, where the kernels skip the units off for a whole block; the FLOPs still
+//! count the dense work).
 //!
 //! The reference is `matrixmultiply::sgemm` of `[batch x H] * [H x H]` on one thread (it
 //! picks AVX/FMA kernels at run time whatever the build flags), as the practical peak of
@@ -66,7 +67,9 @@ fn main() {
 
     let mut mlp = Box::new(DefaultMlp::zeroed());
     mlp.fill_random(7);
-    let qmlp = sdftrack::model_io::load_default_qmodel();
+    // The random model's own int8 form (the standard recipe), so that each row pair
+    // compares one model's two forms.
+    let qrandom = sdftrack::quantize::quantize_standard(&*mlp).expect("quantise the random model");
     let mut rng = SplitMix64::new(11);
     let mut z = [0.0f32; L];
     z.iter_mut().for_each(|v| *v = 0.3 * rng.normal());
@@ -101,7 +104,7 @@ fn main() {
     for &level in &levels {
         rows(
             &Wide::at(&*mlp, level),
-            &Wide::at(&*qmlp, level),
+            &Wide::at(&*qrandom, level),
             &z,
             &points,
             macs,
@@ -121,6 +124,7 @@ fn main() {
     // within 4 cm of one another (neighbours on an object), where the kernels leave out the
     // units off for the whole block. GFLOP/s counts the dense work, as above.
     let shipped = sdftrack::model_io::load_default();
+    let qmlp = sdftrack::model_io::load_default_qmodel();
     let z = shipped.mean_code;
     let clustered: Vec<[f32; 3]> = (0..BATCH / 8)
         .flat_map(|_| {

@@ -26,25 +26,25 @@ pub(super) struct Avx2Int<'t>(pub(super) Avx2, pub(super) Option<&'t Transposed>
 /// per [`super::Wide`] on the host (48 KiB); `from` names the matrices it was built from, so
 /// a product on any other weights takes the dense kernel.
 ///
-/// The AVX-512 kernels take the hidden layers as [`PairRows`] (192 KiB for the six), and,
+/// The AVX-512 kernels take the hidden layers widened to int16 ([`WideRows`], 192 KiB for
+/// the six), and,
 /// for the df/dz product, the code weights as f32 and transposed,
 /// `zt[unit][k] = f32(w1z[k][unit])` (32 KiB): a unit's 64 code weights contiguous, one
 /// vector load per sixteen.
 #[derive(Debug)]
 pub struct Transposed {
     wt: Box<[[[i8; DEFAULT_HIDDEN]; DEFAULT_HIDDEN]; 3]>,
-    /// The hidden layers' weights for the AVX-512 products, two inputs widened to int16 and
-    /// interleaved per output (`pairs[layer][k][out]`: inputs `2k` and `2k + 1`, the first
-    /// in the low half), of `w` (0-2) and of `wt` (3-5).
-    pairs: Box<[PairRows; 6]>,
+    /// The hidden layers' weights for the AVX-512 products, widened to int16: `w` (0-2) and
+    /// `wt` (3-5).
+    wide: Box<[WideRows; 6]>,
     from: [usize; 3],
     zt: Box<[[f32; DEFAULT_LATENT]; DEFAULT_HIDDEN]>,
     z_from: usize,
 }
 
-/// A hidden layer's weights with inputs paired for `vpdpwssd`: `[k][out]` holds inputs `2k`
-/// and `2k + 1` as the int16 halves of one `i32`, the first in the low half.
-pub(super) type PairRows = [[i32; DEFAULT_HIDDEN]; DEFAULT_HIDDEN / 2];
+/// A hidden layer's weights widened to int16, `[in][out]`: two rows interleave into the
+/// pairs of `vpdpwssd` with one unpack per sixteen outputs.
+pub(super) type WideRows = [[i16; DEFAULT_HIDDEN]; DEFAULT_HIDDEN];
 
 impl Transposed {
     /// The transposed hidden weights of `m`.
@@ -66,12 +66,11 @@ impl Transposed {
             }
         }
         let from = [0, 1, 2].map(|k| w[k].as_ptr() as usize);
-        let mut pairs = Box::new([[[0i32; DEFAULT_HIDDEN]; DEFAULT_HIDDEN / 2]; 6]);
-        for (p, m) in pairs.iter_mut().zip(w.iter().chain(wt.iter())) {
-            for (row, two) in p.iter_mut().zip(m.chunks_exact(2)) {
-                for ((v, &a), &b) in row.iter_mut().zip(two[0].iter()).zip(two[1].iter()) {
-                    *v = (u32::from(i16::from(a) as u16) | (u32::from(i16::from(b) as u16) << 16))
-                        as i32;
+        let mut wide = Box::new([[[0i16; DEFAULT_HIDDEN]; DEFAULT_HIDDEN]; 6]);
+        for (to, m) in wide.iter_mut().zip(w.iter().chain(wt.iter())) {
+            for (t, row) in to.iter_mut().zip(m.iter()) {
+                for (v, &a) in t.iter_mut().zip(row.iter()) {
+                    *v = i16::from(a);
                 }
             }
         }
@@ -84,25 +83,25 @@ impl Transposed {
         let z_from = z.as_ptr() as usize;
         Self {
             wt,
-            pairs,
+            wide,
             from,
             zt,
             z_from,
         }
     }
 
-    /// The interleaved weights of `w` for the forward product (`backward = false`) or of its
+    /// The int16 weights of `w` for the forward product (`backward = false`) or of its
     /// transpose for the backward one, when `w` is one of the hidden matrices.
-    pub(super) fn pairs_of<const N: usize, const H: usize>(
+    pub(super) fn wide_of<const N: usize, const H: usize>(
         &self,
         w: &[[i8; H]; N],
         backward: bool,
-    ) -> Option<&PairRows> {
+    ) -> Option<&WideRows> {
         if N != DEFAULT_HIDDEN || H != DEFAULT_HIDDEN {
             return None;
         }
         let k = self.from.iter().position(|&a| a == w.as_ptr() as usize)?;
-        self.pairs.get(k + if backward { 3 } else { 0 })
+        self.wide.get(k + if backward { 3 } else { 0 })
     }
 
     /// The f32 transposed copy of `w1z`, when `w1z` is the code weights this was built from.

@@ -2,12 +2,14 @@
 //! two int16 x int16 pairs and adds both products into the lane in one instruction, where
 //! AVX2 needs a `vpmaddwd` and a `vpaddd` for eight lanes (`int8.rs`).
 //!
-//! The hidden layers' products, forward and backward, run on weights paired ahead of time
-//! ([`PairRows`] in [`Transposed`]: inputs `(2k, 2k + 1)` interleaved as int16, of each
-//! matrix and of its transpose), a pair left out where both inputs are zero for the whole
-//! block ([`matvec_pairs`]). Other products (layer 1, or no [`Transposed`]) pair the block's
-//! live inputs as AVX2 does, at twice the width ([`live_pairs`]). The requantisation runs
-//! thirty-two channels on mask registers, and the f32 df/dz product puts sixteen code
+//! The hidden layers' products, forward and backward, run on the weights widened to int16
+//! ahead of time ([`WideRows`] in [`Transposed`], of each matrix and of its transpose) over
+//! the block's live inputs only, paired as they come ([`matvec_live`]): on a tracked object
+//! about half of a hidden layer's units are off for all eight points of a block, while a
+//! fixed pairing `(2k, 2k + 1)` finds only a quarter of its pairs off. Other products
+//! (layer 1, or no [`Transposed`]) pair the block's live inputs as AVX2 does, at twice the
+//! width ([`live_pairs`]). The requantisation runs thirty-two channels on mask registers,
+//! their constants set up once per block, and the f32 df/dz product puts sixteen code
 //! entries of one point in a register (the transposed f32 code weights of [`Transposed`]),
 //! skipping the units off for the whole block.
 //!
@@ -18,7 +20,7 @@
 //! `live_rows`). `tests.rs` compares every kernel with the portable ones on every block
 //! length.
 
-use super::int8::{lanes_of, Avx2Int, PairRows, Transposed};
+use super::int8::{lanes_of, Avx2Int, Transposed, WideRows};
 use super::live::live_pairs;
 use super::Avx512;
 use core::arch::x86_64::*;
@@ -43,11 +45,11 @@ impl IntKernels for Avx512Int<'_> {
     /// Sixteen outputs a `vpdpwssd` (a multiple of 16, else AVX2).
     #[inline(always)]
     fn matvec_block<const N: usize, const H: usize>(&self, op: Matvec<'_, N, H>) {
-        if let Some(wp) = self.1.and_then(|t| t.pairs_of(op.w, false)) {
-            // SAFETY: as below; `pairs_of` answers only for the default sizes.
+        if let Some(wp) = self.1.and_then(|t| t.wide_of(op.w, false)) {
+            // SAFETY: as below; `wide_of` answers only for the default sizes.
             #[allow(unsafe_code)]
             unsafe {
-                return matvec_pairs(wp, Some(op.bias), op.x, op.n, op.acc);
+                return matvec_live(wp, Some(op.bias), op.x, op.n, op.acc);
             }
         }
         if !H.is_multiple_of(16) {
@@ -65,11 +67,11 @@ impl IntKernels for Avx512Int<'_> {
     /// products a `vpdpwssd` along each weight row (a multiple of 32, else AVX2).
     #[inline(always)]
     fn dot_block<const N: usize, const H: usize>(&self, op: Dot<'_, N, H>) {
-        if let Some(wp) = self.1.and_then(|t| t.pairs_of(op.w, true)) {
+        if let Some(wp) = self.1.and_then(|t| t.wide_of(op.w, true)) {
             // SAFETY: as in `matvec_block`.
             #[allow(unsafe_code)]
             unsafe {
-                return matvec_pairs(wp, None, op.g, op.n, op.out);
+                return matvec_live(wp, None, op.g, op.n, op.out);
             }
         }
         if !H.is_multiple_of(32) {
@@ -164,19 +166,21 @@ unsafe fn matvec<const N: usize, const H: usize>(op: Matvec<'_, N, H>) {
     }
 }
 
-/// [`matvec`] on a hidden layer's paired weights ([`PairRows`]): `acc[p][j] = bias[j] +
-/// sum_i x[p][i] w[i][j]` (0 for a missing bias), the inputs in their fixed pairs `(2k, 2k + 1)`, a pair left out
-/// where both are zero for every stored point. Each point's pair is its two inputs as they
-/// lie in memory (one 32-bit broadcast), and the weights need no shuffle: thirty-two
-/// outputs of all eight points at a time, sixteen accumulators.
+/// [`matvec`] on a hidden layer's int16 weights ([`WideRows`]): `acc[p][j] = bias[j] +
+/// sum_i x[p][i] w[i][j]` (0 for a missing bias) over the block's live inputs (nonzero for
+/// one of the first `n` points at least) in pairs, thirty-two outputs of all eight points at
+/// a time (sixteen accumulators). The live inputs are found with one compare per 32 and
+/// gathered into each point's pairs with `vpermt2w` ([`gather_live`]); a pair's two rows are
+/// interleaved by one `vpunpcklwd` and one `vpunpckhwd`, which put the outputs in the order
+/// of [`unpacked_order`], and the sums are put back once per block.
 ///
-/// `N` and `H` must be the default hidden width (the caller's [`Transposed::pairs_of`]
+/// `N` and `H` must be the default hidden width (the caller's [`Transposed::wide_of`]
 /// answers only then); points `n..BLOCK` are computed from whatever their rows hold and not
 /// stored.
 #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
 #[allow(unsafe_code)]
-unsafe fn matvec_pairs<const N: usize, const H: usize>(
-    w: &PairRows,
+unsafe fn matvec_live<const N: usize, const H: usize>(
+    w: &WideRows,
     bias: Option<&[i32; H]>,
     x: &[[i16; N]; BLOCK],
     n: usize,
@@ -186,45 +190,114 @@ unsafe fn matvec_pairs<const N: usize, const H: usize>(
     if N != HID || H != HID {
         return;
     }
-    let mut any = [0i16; N];
-    for xp in x.iter().take(n) {
-        for (a, &v) in any.iter_mut().zip(xp.iter()) {
-            *a |= v;
-        }
-    }
-    let mut live = [0usize; HID / 2];
-    let mut count = 0;
-    for (k, two) in any.chunks_exact(2).enumerate() {
-        if let Some(slot) = live.get_mut(count) {
-            *slot = k;
-        }
-        count += usize::from(two.iter().any(|&v| v != 0));
-    }
-    let live = live.get(..count).unwrap_or(&[]);
-    // SAFETY (every load and store below): `jc + 32 <= H = HID`, `k < HID / 2` (so `2k + 1 <
-    // N`), each inside its array; the loads and stores are the unaligned forms.
+    // SAFETY: `N = HID`: the same array type.
+    let x = &*(x as *const [[i16; N]; BLOCK]).cast::<[[i16; HID]; BLOCK]>();
+    let mut live = [0u16; HID];
+    let mut values = [[0i16; HID]; BLOCK];
+    let pairs = gather_live(x, n, &mut live, &mut values);
+    let [first, second] = unpacked_order();
+    // SAFETY (every load and store below): `jc + 32 <= H = HID`, the entries of `live` are
+    // below `HID` and `2k + 1 < 2 * pairs <= HID`, each inside its array; the loads and
+    // stores are the unaligned forms.
     for jc in (0..HID).step_by(32) {
+        let mut a = [[_mm512_setzero_si512(); 2]; BLOCK];
+        for (k, two) in live.chunks_exact(2).enumerate().take(pairs) {
+            let row = |i: u16| w.as_ptr().add(usize::from(i)).cast::<i16>().add(jc);
+            let r0 = _mm512_loadu_si512(row(two[0]).cast());
+            let r1 = _mm512_loadu_si512(row(two[1]).cast());
+            let (lo, hi) = (_mm512_unpacklo_epi16(r0, r1), _mm512_unpackhi_epi16(r0, r1));
+            for (ap, vp) in a.iter_mut().zip(values.iter()) {
+                let pair = vp.as_ptr().add(2 * k).cast::<i32>().read_unaligned();
+                let v = _mm512_set1_epi32(pair);
+                ap[0] = _mm512_dpwssd_epi32(ap[0], v, lo);
+                ap[1] = _mm512_dpwssd_epi32(ap[1], v, hi);
+            }
+        }
         let start = |c: usize| match bias {
             Some(b) => _mm512_loadu_si512(b.as_ptr().add(jc + 16 * c).cast()),
             None => _mm512_setzero_si512(),
         };
-        let mut a = [[start(0), start(1)]; BLOCK];
-        for &k in live {
-            let Some(wk) = w.get(k) else { continue };
-            let w0 = _mm512_loadu_si512(wk.as_ptr().add(jc).cast());
-            let w1 = _mm512_loadu_si512(wk.as_ptr().add(jc + 16).cast());
-            for (ap, xp) in a.iter_mut().zip(x.iter()) {
-                let pair = xp.as_ptr().add(2 * k).cast::<i32>().read_unaligned();
-                let v = _mm512_set1_epi32(pair);
-                ap[0] = _mm512_dpwssd_epi32(ap[0], v, w0);
-                ap[1] = _mm512_dpwssd_epi32(ap[1], v, w1);
-            }
-        }
+        let (b0, b1) = (start(0), start(1));
         for (ap, out) in a.iter().zip(acc.iter_mut()).take(n) {
-            _mm512_storeu_si512(out.as_mut_ptr().add(jc).cast(), ap[0]);
-            _mm512_storeu_si512(out.as_mut_ptr().add(jc + 16).cast(), ap[1]);
+            let s0 = _mm512_permutex2var_epi32(ap[0], first, ap[1]);
+            let s1 = _mm512_permutex2var_epi32(ap[0], second, ap[1]);
+            _mm512_storeu_si512(out.as_mut_ptr().add(jc).cast(), _mm512_add_epi32(s0, b0));
+            _mm512_storeu_si512(
+                out.as_mut_ptr().add(jc + 16).cast(),
+                _mm512_add_epi32(s1, b1),
+            );
         }
     }
+}
+
+/// The inputs of `x` nonzero for one of the first `n` points at least, ascending, into
+/// `live`, padded to an even count with an input zero for all of them; `values[p]` gets point
+/// `p`'s values of those inputs in the same order (so pair `k` is entries `2k` and `2k + 1`,
+/// one `i32`). Returns the number of pairs.
+#[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
+#[allow(unsafe_code)]
+unsafe fn gather_live(
+    x: &[[i16; DEFAULT_HIDDEN]; BLOCK],
+    n: usize,
+    live: &mut [u16; DEFAULT_HIDDEN],
+    values: &mut [[i16; DEFAULT_HIDDEN]; BLOCK],
+) -> usize {
+    const HID: usize = DEFAULT_HIDDEN;
+    const CHUNKS: usize = HID / 32;
+    // SAFETY (every load and store below): `32 * c + 32 <= HID`, inside its row.
+    let load = |xp: &[i16; HID], c: usize| _mm512_loadu_si512(xp.as_ptr().add(32 * c).cast());
+    let mut any = [_mm512_setzero_si512(); CHUNKS];
+    for xp in x.iter().take(n) {
+        for (c, a) in any.iter_mut().enumerate() {
+            *a = _mm512_or_si512(*a, load(xp, c));
+        }
+    }
+    let mut count = 0;
+    let mut dead = None;
+    for (c, a) in any.iter().enumerate() {
+        let mut m = _mm512_test_epi16_mask(*a, *a);
+        if dead.is_none() && m != u32::MAX {
+            dead = Some(32 * c + (!m).trailing_zeros() as usize);
+        }
+        while m != 0 {
+            if let Some(slot) = live.get_mut(count) {
+                *slot = (32 * c + m.trailing_zeros() as usize) as u16;
+            }
+            count += 1;
+            m &= m - 1;
+        }
+    }
+    if count % 2 == 1 {
+        if let (Some(slot), Some(d)) = (live.get_mut(count), dead) {
+            *slot = d as u16;
+            count += 1;
+        }
+    }
+    let high = _mm512_set1_epi16(64);
+    for c in 0..count.div_ceil(32) {
+        let idx = _mm512_loadu_si512(live.as_ptr().add(32 * c).cast());
+        let upper = _mm512_test_epi16_mask(idx, high);
+        for (vp, xp) in values.iter_mut().zip(x.iter()) {
+            let lo = _mm512_permutex2var_epi16(load(xp, 0), idx, load(xp, 1));
+            let hi = _mm512_permutex2var_epi16(load(xp, 2), idx, load(xp, 3));
+            let v = _mm512_mask_blend_epi16(upper, lo, hi);
+            _mm512_storeu_si512(vp.as_mut_ptr().add(32 * c).cast(), v);
+        }
+    }
+    count / 2
+}
+
+/// Where [`matvec_live`]'s thirty-two outputs lie: per 128-bit lane, `vpunpcklwd` of two
+/// rows holds outputs 0-3 of the lane's eight and `vpunpckhwd` outputs 4-7, so the low
+/// accumulator has outputs 0-3, 8-11, 16-19, 24-27 and the high one 4-7, 12-15, 20-23,
+/// 28-31. These `vpermt2d` indices (16 and up: the high one) pick outputs 0-15 and 16-31.
+#[target_feature(enable = "avx512f")]
+#[allow(unsafe_code)]
+fn unpacked_order() -> [__m512i; 2] {
+    [
+        _mm512_setr_epi32(0, 1, 2, 3, 16, 17, 18, 19, 4, 5, 6, 7, 20, 21, 22, 23),
+        _mm512_setr_epi32(8, 9, 10, 11, 24, 25, 26, 27, 12, 13, 14, 15, 28, 29, 30, 31),
+    ]
 }
 
 /// One weight row at a time, widened to int16 thirty-two entries at a time and multiplied
@@ -252,44 +325,79 @@ unsafe fn dot<const N: usize, const H: usize>(op: Dot<'_, N, H>) {
     }
 }
 
+/// Sixteen channels' requantisation constants (see [`requant16`]), set up once for the
+/// eight points of a block.
+#[derive(Clone, Copy)]
+struct Channels {
+    /// The multipliers, and the odd lanes' moved into the even lanes (`vpmuldq` reads those).
+    mult: __m512i,
+    mult_odd: __m512i,
+    /// The shifts, `(1 << shift) - 1` and half of that: `rdbpot`'s mask and threshold.
+    shift: __m512i,
+    mask: __m512i,
+    half: __m512i,
+    /// The lanes whose multiplier is `i32::MIN` (none in a model the quantiser made).
+    min: __mmask16,
+}
+
+impl Channels {
+    /// The constants of the sixteen channels from `mult` and `shift` (mod 32).
+    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
+    #[allow(unsafe_code)]
+    unsafe fn load(mult: *const i32, shift: *const i32) -> Self {
+        let mult = _mm512_loadu_si512(mult.cast());
+        let shift = _mm512_loadu_si512(shift.cast());
+        let one = _mm512_set1_epi32(1);
+        let mask = _mm512_sub_epi32(_mm512_sllv_epi32(one, shift), one);
+        Self {
+            mult,
+            mult_odd: _mm512_srli_epi64::<32>(mult),
+            shift,
+            mask,
+            half: _mm512_srai_epi32::<1>(mask),
+            min: _mm512_cmpeq_epi32_mask(mult, _mm512_set1_epi32(i32::MIN)),
+        }
+    }
+}
+
 /// [`Requant::apply`](sdftrack_core::model::quant::fixed::Requant::apply) on sixteen lanes,
 /// clamped to `[-q, q]`: `int8.rs`'s `requant8` with mask registers for its compares.
 #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
 #[allow(unsafe_code)]
-unsafe fn requant16(x: __m512i, mult: __m512i, shift: __m512i, q: __m512i) -> __m512i {
+unsafe fn requant16(x: __m512i, c: &Channels, q: __m512i) -> __m512i {
     let round = _mm512_set1_epi64(1 << 30);
-    let even = _mm512_add_epi64(_mm512_mul_epi32(x, mult), round);
+    let even = _mm512_add_epi64(_mm512_mul_epi32(x, c.mult), round);
     let odd = _mm512_add_epi64(
-        _mm512_mul_epi32(_mm512_srli_epi64::<32>(x), _mm512_srli_epi64::<32>(mult)),
+        _mm512_mul_epi32(_mm512_srli_epi64::<32>(x), c.mult_odd),
         round,
     );
     // Even lanes: (even >> 31) in the low halves; odd lanes: (odd << 1) holds odd >> 31 in
     // its high halves.
-    let high = _mm512_mask_blend_epi32(
+    let mut high = _mm512_mask_blend_epi32(
         0xAAAA,
         _mm512_srli_epi64::<31>(even),
         _mm512_slli_epi64::<1>(odd),
     );
     // The one product that does not fit: i32::MIN * i32::MIN gives i32::MAX.
-    let min = _mm512_set1_epi32(i32::MIN);
-    let both_min = _mm512_cmpeq_epi32_mask(x, min) & _mm512_cmpeq_epi32_mask(mult, min);
-    let high = _mm512_mask_blend_epi32(both_min, high, _mm512_set1_epi32(i32::MAX));
+    if c.min != 0 {
+        let both_min = _mm512_mask_cmpeq_epi32_mask(c.min, x, _mm512_set1_epi32(i32::MIN));
+        high = _mm512_mask_blend_epi32(both_min, high, _mm512_set1_epi32(i32::MAX));
+    }
     // Rounding divide by 2^shift, ties away from zero.
     let zero = _mm512_setzero_si512();
     let one = _mm512_set1_epi32(1);
-    let mask = _mm512_sub_epi32(_mm512_sllv_epi32(one, shift), one);
-    let remainder = _mm512_and_si512(high, mask);
-    let half = _mm512_srai_epi32::<1>(mask);
-    let threshold = _mm512_mask_add_epi32(half, _mm512_cmplt_epi32_mask(high, zero), half, one);
-    let shifted = _mm512_srav_epi32(high, shift);
+    let remainder = _mm512_and_si512(high, c.mask);
+    let threshold = _mm512_mask_add_epi32(c.half, _mm512_cmplt_epi32_mask(high, zero), c.half, one);
+    let shifted = _mm512_srav_epi32(high, c.shift);
     let up = _mm512_cmpgt_epi32_mask(remainder, threshold);
     let r = _mm512_mask_add_epi32(shifted, up, shifted, one);
     _mm512_min_epi32(_mm512_max_epi32(r, _mm512_sub_epi32(zero, q)), q)
 }
 
-/// [`requant16`] over the first `n` points, thirty-two units at a time: two registers
-/// narrowed to int16 with saturation (`vpackssdw`, as AVX2) and put back in order, zeroed
-/// where `mask` (the forward pre-activation) is not positive.
+/// [`requant16`] over the first `n` points, thirty-two units at a time (their constants set
+/// up once for all the points): two registers narrowed to int16 with saturation
+/// (`vpackssdw`, as AVX2) and put back in order, zeroed where `mask` (the forward
+/// pre-activation) is not positive.
 #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
 #[allow(unsafe_code)]
 unsafe fn requant<const H: usize>(op: Requantise<'_, H>) {
@@ -300,13 +408,14 @@ unsafe fn requant<const H: usize>(op: Requantise<'_, H>) {
     let zero = _mm512_setzero_si512();
     // `vpackssdw` interleaves the two registers' 64-bit quarters per 128-bit lane.
     let order = _mm512_setr_epi64(0, 2, 4, 6, 1, 3, 5, 7);
-    for p in 0..op.n.min(BLOCK) {
-        // SAFETY: `j + 32 <= H`, so every load and store is inside its row.
-        for j in (0..H).step_by(32) {
-            let load = |ptr: *const i32, k: usize| _mm512_loadu_si512(ptr.add(j + k).cast());
-            let (a, m, s) = (acc[p].as_ptr(), mult.as_ptr(), shift.as_ptr());
-            let lo = requant16(load(a, 0), load(m, 0), load(s, 0), q);
-            let hi = requant16(load(a, 16), load(m, 16), load(s, 16), q);
+    // SAFETY: `j + 32 <= H`, so every load and store is inside its row.
+    for j in (0..H).step_by(32) {
+        let (m, s) = (mult.as_ptr().add(j), shift.as_ptr().add(j));
+        let (c0, c1) = (Channels::load(m, s), Channels::load(m.add(16), s.add(16)));
+        for p in 0..op.n.min(BLOCK) {
+            let a = acc[p].as_ptr().add(j);
+            let lo = requant16(_mm512_loadu_si512(a.cast()), &c0, q);
+            let hi = requant16(_mm512_loadu_si512(a.add(16).cast()), &c1, q);
             let packed = _mm512_permutexvar_epi64(order, _mm512_packs_epi32(lo, hi));
             let out = match mask {
                 Some(m) => {

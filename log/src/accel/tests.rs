@@ -189,8 +189,10 @@ fn int8_avx512_kernels_equal_the_portable_ones() {
 }
 
 /// The products that use the model's other weight orders (AVX2: the hidden layers' backward
-/// products; AVX-512: the hidden layers' forward and backward products and the df/dz product) against the portable kernels, on random extreme
-/// weights and gradients with a third of the units zero for the whole block.
+/// products; AVX-512: the hidden layers' forward and backward products and the df/dz
+/// product) against the portable kernels, on random extreme weights and gradients, with
+/// units zero for the whole block in several patterns (the live inputs' pairing at its
+/// edges) and on every block length.
 #[test]
 #[cfg(target_arch = "x86_64")]
 fn transposed_products_equal_the_portable_ones() {
@@ -211,49 +213,87 @@ fn transposed_products_equal_the_portable_ones() {
     let code: Box<[[i8; 128]; 64]> =
         Box::new(core::array::from_fn(|_| core::array::from_fn(|_| weight())));
     let t = super::int8::Transposed::from_parts(&hidden, &code);
-    let mut rng = SplitMix64::new(42);
-    let off: Vec<bool> = (0..128).map(|_| rng.next_u64().is_multiple_of(3)).collect();
-    let g: Box<[[i16; 128]; BLOCK]> = Box::new(core::array::from_fn(|_| {
-        core::array::from_fn(|j| match (off[j], rng.next_u64() % 6) {
-            (true, _) => 0,
-            (_, 0) => 32767,
-            (_, 1) => -32767,
-            _ => (rng.next_u64() % 65535) as i16 / 2,
-        })
-    }));
-    // Unit-major f32 values, with -0 among the units off (a product that underflowed).
-    let h: Box<[[f32; BLOCK]; 128]> = Box::new(core::array::from_fn(|j| {
-        core::array::from_fn(|p| match (off[j], p % 2) {
-            (true, 0) => 0.0,
-            (true, _) => -0.0,
-            _ => rng.uniform(-3.0, 3.0),
-        })
-    }));
     // The same pattern as forward inputs, and biases near the int32 bound.
     let bias: [i32; 128] = core::array::from_fn(|j| (j as i32 - 64) * 16_000_000);
-    let check = |name: &str, k: &dyn IntKernelsDyn| {
-        for n in 1..=BLOCK {
-            for layer in hidden.iter() {
-                let (mut a, mut b) = ([[7i32; 128]; BLOCK], [[7i32; 128]; BLOCK]);
-                Portable.dot_block(Dot::new(layer, &g, n, &mut a));
-                k.dot(layer, &g, n, &mut b);
-                assert_eq!(a, b, "{name}: transposed product, n = {n}");
-                let (mut a, mut b) = ([[7i32; 128]; BLOCK], [[7i32; 128]; BLOCK]);
-                Portable.matvec_block(Matvec::new(layer, &bias, &g, n, &mut a));
-                k.matvec(layer, &bias, &g, n, &mut b);
-                assert_eq!(a, b, "{name}: forward product, n = {n}");
+    let run =
+        |name: &str, k: &dyn IntKernelsDyn, g: &[[i16; 128]; BLOCK], h: &[[f32; BLOCK]; 128]| {
+            for n in 1..=BLOCK {
+                for layer in hidden.iter() {
+                    let (mut a, mut b) = ([[7i32; 128]; BLOCK], [[7i32; 128]; BLOCK]);
+                    Portable.dot_block(Dot::new(layer, g, n, &mut a));
+                    k.dot(layer, g, n, &mut b);
+                    assert_eq!(a, b, "{name}: transposed product, n = {n}");
+                    let (mut a, mut b) = ([[7i32; 128]; BLOCK], [[7i32; 128]; BLOCK]);
+                    Portable.matvec_block(Matvec::new(layer, &bias, g, n, &mut a));
+                    k.matvec(layer, &bias, g, n, &mut b);
+                    assert_eq!(a, b, "{name}: forward product, n = {n}");
+                }
+                let (mut a, mut b) = (vec![[1.5f32; 64]; n], vec![[1.5f32; 64]; n]);
+                Portable.dz_product(DzProduct::new(&code, h, &mut a));
+                k.dz(&code, h, &mut b);
+                let bits =
+                    |v: &[[f32; 64]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&a), bits(&b), "{name}: df/dz product, n = {n}");
             }
-            let (mut a, mut b) = (vec![[1.5f32; 64]; n], vec![[1.5f32; 64]; n]);
-            Portable.dz_product(DzProduct::new(&code, &h, &mut a));
-            k.dz(&code, &h, &mut b);
-            let bits =
-                |v: &[[f32; 64]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&a), bits(&b), "{name}: df/dz product, n = {n}");
+        };
+    let avx512 = avx512_or_skip("transposed_products_equal_the_portable_ones (AVX-512)");
+    let check = |what: &str, g: &[[i16; 128]; BLOCK], h: &[[f32; BLOCK]; 128]| {
+        run(
+            &format!("AVX2, {what}"),
+            &super::int8::Avx2Int(Avx2(()), Some(&t)),
+            g,
+            h,
+        );
+        if avx512 {
+            run(
+                &format!("AVX-512, {what}"),
+                &super::int8_512::Avx512Int(Avx512(()), Some(&t)),
+                g,
+                h,
+            );
         }
     };
-    check("AVX2", &super::int8::Avx2Int(Avx2(()), Some(&t)));
-    if avx512_or_skip("transposed_products_equal_the_portable_ones (AVX-512)") {
-        check("AVX-512", &super::int8_512::Avx512Int(Avx512(()), Some(&t)));
+    // Which units are zero for every point: a random third, then the edges of the live
+    // inputs' pairing (an odd count padded with a unit off, none off, all off, one live
+    // unit, a count that ends a group of 32) and units live in only one point.
+    let mut rng = SplitMix64::new(42);
+    let third: Vec<bool> = (0..128).map(|_| rng.next_u64().is_multiple_of(3)).collect();
+    let one_more: Vec<bool> = (0..128)
+        .map(|j| third[j] || j == third.iter().position(|&o| !o).unwrap_or(0))
+        .collect();
+    let patterns: Vec<(&str, Vec<bool>, Option<usize>)> = vec![
+        ("a third off", third.clone(), None),
+        ("a third and one more off", one_more.clone(), None),
+        ("none off", vec![false; 128], None),
+        ("all off", vec![true; 128], None),
+        ("one unit live", (0..128).map(|j| j != 77).collect(), None),
+        ("33 live", (0..128).map(|j| j >= 33).collect(), None),
+        ("each unit live in one point", third.clone(), Some(3)),
+    ];
+    for (what, off, only) in &patterns {
+        let g: Box<[[i16; 128]; BLOCK]> = Box::new(core::array::from_fn(|p| {
+            core::array::from_fn(|j| {
+                match (
+                    off[j],
+                    only.is_some_and(|o| (j + p) % BLOCK != o),
+                    rng.next_u64() % 6,
+                ) {
+                    (true, ..) | (_, true, _) => 0,
+                    (.., 0) => 32767,
+                    (.., 1) => -32767,
+                    _ => (rng.next_u64() % 65535) as i16 / 2,
+                }
+            })
+        }));
+        // Unit-major f32 values, with -0 among the units off (a product that underflowed).
+        let h: Box<[[f32; BLOCK]; 128]> = Box::new(core::array::from_fn(|j| {
+            core::array::from_fn(|p| match (off[j], p % 2) {
+                (true, 0) => 0.0,
+                (true, _) => -0.0,
+                _ => rng.uniform(-3.0, 3.0),
+            })
+        }));
+        check(what, &g, &h);
     }
 }
 
