@@ -379,15 +379,10 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         let [y1, ..] = &scratch.y;
         // Unit-major so the inner loop runs over the block's points.
         let mut h = [[0.0f32; BLOCK]; H];
-        for (p, (a, m)) in scratch.acc.iter().zip(y1.iter()).enumerate() {
-            for ((hj, (&aj, &mj)), &sj) in h
-                .iter_mut()
-                .zip(a.iter().zip(m.iter()))
-                .zip(self.s1z.iter())
-            {
-                if let Some(slot) = hj.get_mut(p) {
-                    *slot = if mj > 0 { (aj as f32 * s2) * sj } else { 0.0 };
-                }
+        for (j, (hj, &sj)) in h.iter_mut().zip(self.s1z.iter()).enumerate() {
+            for (slot, (a, m)) in hj.iter_mut().zip(scratch.acc.iter().zip(y1.iter())) {
+                let (aj, mj) = (a.get(j).copied().unwrap_or(0), m.get(j).copied().unwrap_or(0));
+                *slot = if mj > 0 { (aj as f32 * s2) * sj } else { 0.0 };
             }
         }
         k.dz_product(DzProduct::new(&self.w1z, &h, dzs));
