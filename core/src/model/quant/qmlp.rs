@@ -381,7 +381,10 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         let mut h = [[0.0f32; BLOCK]; H];
         for (j, (hj, &sj)) in h.iter_mut().zip(self.s1z.iter()).enumerate() {
             for (slot, (a, m)) in hj.iter_mut().zip(scratch.acc.iter().zip(y1.iter())) {
-                let (aj, mj) = (a.get(j).copied().unwrap_or(0), m.get(j).copied().unwrap_or(0));
+                let (aj, mj) = (
+                    a.get(j).copied().unwrap_or(0),
+                    m.get(j).copied().unwrap_or(0),
+                );
                 *slot = if mj > 0 { (aj as f32 * s2) * sj } else { 0.0 };
             }
         }
