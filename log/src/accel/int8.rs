@@ -252,7 +252,7 @@ unsafe fn matvec<const N: usize, const H: usize>(op: Matvec<'_, N, H>) {
 #[target_feature(enable = "avx2")]
 #[allow(unsafe_code)]
 unsafe fn dot<const N: usize, const H: usize>(op: Dot<'_, N, H>) {
-    let Dot { w, g, n, out } = op;
+    let Dot { w, g, n, out, .. } = op;
     for (i, row) in w.iter().enumerate() {
         let mut a = [_mm256_setzero_si256(); BLOCK];
         // SAFETY: `jc + 16 <= H`, so both loads read inside their rows.

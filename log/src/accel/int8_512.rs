@@ -306,7 +306,7 @@ fn unpacked_order() -> [__m512i; 2] {
 #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512vnni")]
 #[allow(unsafe_code)]
 unsafe fn dot<const N: usize, const H: usize>(op: Dot<'_, N, H>) {
-    let Dot { w, g, n, out } = op;
+    let Dot { w, g, n, out, .. } = op;
     for (i, row) in w.iter().enumerate() {
         let mut a = [_mm512_setzero_si512(); BLOCK];
         // SAFETY: `jc + 32 <= H`, so both loads read inside their rows.

@@ -106,7 +106,7 @@ fn dot<const N: usize, const H: usize>(op: Dot<'_, N, H>) {
     if !H.is_multiple_of(8) {
         return Portable.dot_block(op);
     }
-    let Dot { w, g, n, out } = op;
+    let Dot { w, g, n, out, .. } = op;
     for (i, row) in w.iter().enumerate() {
         // SAFETY: `jc + 8 <= H` (a multiple of 8), so the loads stay inside the weight row
         // and each point's gradient row.

@@ -10,7 +10,9 @@
 //! - The backward pass's transposed products (`dot_block`, half of the `embedded` run's
 //!   cycles with the portable kernels): each point's gradient is regrouped once per block to
 //!   match, `(g[j], g[j + 2])` and `(g[j + 1], g[j + 3])` in one word each, so `SMLAD` adds
-//!   two products at once; four points share each unpacked weight word.
+//!   two products at once; four points share each unpacked weight word. A row whose unit
+//!   is off for all four points is skipped: the caller masks those sums ([`Dot::needed`]),
+//!   and on a tracked object that is about half the rows.
 //! - The forward product (`matvec_block`): each point's nonzero inputs (about half, after
 //!   the ReLU) are listed once with their weight rows; then for every four outputs the four
 //!   accumulators stay in registers while the list passes, two entries a pass, each entry
@@ -149,10 +151,17 @@ fn matvec_block<const N: usize, const H: usize>(op: Matvec<'_, N, H>) {
 }
 
 /// `out[p][i] = sum_j w[i][j] * g[p][j]` for the first `n` points (`H` a multiple of 4, at
-/// most [`MAX_ROW`]).
+/// most [`MAX_ROW`]); where the caller needs only some outputs ([`Dot::needed`]), the rows
+/// none of a group's four points needs are skipped (and left at 0).
 #[inline(always)]
 fn dot_block<const N: usize, const H: usize>(op: Dot<'_, N, H>) {
-    let Dot { w, g, n, out } = op;
+    let Dot {
+        w,
+        g,
+        n,
+        out,
+        needed,
+    } = op;
     // Each point's gradient as SMLAD operands: per four entries, the word (g[j], g[j + 2])
     // then the word (g[j + 1], g[j + 3]). Points past `n` stay zero (computed, not stored).
     let mut pairs = [[0u32; MAX_ROW / 2]; BLOCK];
@@ -170,7 +179,15 @@ fn dot_block<const N: usize, const H: usize>(op: Dot<'_, N, H>) {
                 break;
             }
             let mut acc = [0i32; GROUP];
-            for (c, quad) in row.chunks_exact(4).enumerate() {
+            // A row none of the group's points needs (its unit off for all of them) is
+            // left at 0: the caller masks it.
+            let wanted = needed.is_none_or(|m| {
+                m.iter()
+                    .skip(base)
+                    .take(GROUP.min(n.saturating_sub(base)))
+                    .any(|mp| mp.get(i).is_some_and(|&v| v > 0))
+            });
+            for (c, quad) in row.chunks_exact(4).enumerate().filter(|_| wanted) {
                 let w4 = word(quad);
                 let (even, odd) = (sxtb16::<0>(w4), sxtb16::<8>(w4));
                 for (s, gp) in acc.iter_mut().zip(group.iter()) {

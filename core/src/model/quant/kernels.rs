@@ -53,10 +53,14 @@ pub struct Dot<'a, const N: usize, const H: usize> {
     pub n: usize,
     /// The gradient at the layer's inputs, unscaled.
     pub out: &'a mut Rows<i32, N>,
+    /// Where given, `out[p][i]` is read only where `needed[p][i] > 0`: the caller masks the
+    /// rest (the ReLU of the layer's input), so a kernel may leave any value there, and skip
+    /// a row `i` that no point needs.
+    pub needed: Option<&'a Rows<i16, N>>,
 }
 
 impl<'a, const N: usize, const H: usize> Dot<'a, N, H> {
-    /// The operands in the order of the formula.
+    /// The operands in the order of the formula (every output needed).
     #[inline(always)]
     pub fn new(
         w: &'a [[i8; H]; N],
@@ -64,7 +68,22 @@ impl<'a, const N: usize, const H: usize> Dot<'a, N, H> {
         n: usize,
         out: &'a mut Rows<i32, N>,
     ) -> Self {
-        Self { w, g, n, out }
+        Self {
+            w,
+            g,
+            n,
+            out,
+            needed: None,
+        }
+    }
+
+    /// The same product, of which the caller reads `out[p][i]` only where `needed[p][i] > 0`.
+    #[inline(always)]
+    pub fn needed_where(self, needed: &'a Rows<i16, N>) -> Self {
+        Self {
+            needed: Some(needed),
+            ..self
+        }
     }
 }
 
@@ -255,7 +274,7 @@ fn dot<const H: usize>(a: &[i8; H], b: &[i16; H]) -> i32 {
 /// pass, one dot product per (input, point) over a contiguous weight row.
 #[inline]
 pub fn dot_block<const N: usize, const H: usize>(op: Dot<'_, N, H>) {
-    let Dot { w, g, n, out } = op;
+    let Dot { w, g, n, out, .. } = op;
     for (i, row) in w.iter().enumerate() {
         for (o, gp) in out.iter_mut().zip(g.iter()).take(n) {
             if let Some(slot) = o.get_mut(i) {

@@ -406,7 +406,10 @@ impl<const L: usize, const H: usize> QMlp<L, H> {
         let [w2, w3, w4] = &self.w;
         let [r3, r2, r1] = &self.bwd_req;
         for (w, mask, r) in [(w4, y3, r3), (w3, y2, r2), (w2, y1, r1)] {
-            k.dot_block(Dot::new(w, g, n, acc));
+            // The requantisation zeroes the units off at the layer's input, so their
+            // sums are not needed (nor, after the last layer, read by the df/dz terms,
+            // which take the same mask).
+            k.dot_block(Dot::new(w, g, n, acc).needed_where(mask));
             k.requant_block(Requantise::new(acc, r, self.qmax, Some(mask), n, g2));
             core::mem::swap(g, g2);
         }

@@ -806,3 +806,68 @@ fn blob_len_matches_the_walk() {
     assert_eq!(HEADER_LEN + n + 4, Q::BLOB_LEN);
     assert!(kinds > 3 * H * H);
 }
+
+/// Kernels that write a marker into every output of a transposed product that its caller
+/// does not need ([`Dot::needed`]), as a kernel that skips those rows may leave anything.
+/// It counts the outputs it overwrote.
+#[derive(Default)]
+struct Scribble(core::cell::Cell<usize>);
+
+impl IntKernels for Scribble {
+    fn dot_block<const N: usize, const H: usize>(&self, op: Dot<'_, N, H>) {
+        let Dot {
+            w,
+            g,
+            n,
+            out,
+            needed,
+        } = op;
+        dot_block(Dot::new(w, g, n, &mut *out));
+        if let Some(m) = needed {
+            for (o, mp) in out.iter_mut().zip(m.iter()).take(n) {
+                for (v, &k) in o.iter_mut().zip(mp.iter()) {
+                    if k <= 0 {
+                        *v = 0x5A5A_5A5A;
+                        self.0.set(self.0.get() + 1);
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn outputs_a_product_does_not_need_are_not_read() {
+    for bits in [ActBits::Int16, ActBits::Int8] {
+        let m = model(11);
+        let q = quantized(&m, bits, 12);
+        let mut rng = SplitMix64::new(13);
+        let z = codes(&mut rng, 1)[0];
+        let cb = q.code_bias(&z);
+        let pts = points(&mut rng, 27, 0.6);
+        let grad = SdfGrad {
+            sdf: 0.0,
+            dp: [0.0; 3],
+        };
+        for path in [DzPath::Integer, DzPath::Dequantised] {
+            let run = |k: &dyn Fn(&mut QScratch<H>, &mut [SdfGrad], &mut [[f32; L]])| {
+                let (mut o, mut d) = (vec![grad; pts.len()], vec![[0.0f32; L]; pts.len()]);
+                let mut s = QScratch::new();
+                k(&mut s, &mut o, &mut d);
+                let bits = o.iter().flat_map(|g| [g.sdf].into_iter().chain(g.dp));
+                let bits: Vec<u32> = bits
+                    .chain(d.iter().flatten().copied())
+                    .map(f32::to_bits)
+                    .collect();
+                bits
+            };
+            let portable =
+                run(&|s, o, d| q.backward_with(&Portable, path, s, &cb, &pts, o, Some(d)));
+            let k = Scribble::default();
+            let scribbled = run(&|s, o, d| q.backward_with(&k, path, s, &cb, &pts, o, Some(d)));
+            assert_eq!(portable, scribbled, "{bits:?}, {path:?}");
+            // The marker did land: some units are off for some points.
+            assert!(k.0.get() > 100, "{} outputs overwritten", k.0.get());
+        }
+    }
+}
