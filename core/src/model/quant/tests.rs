@@ -836,6 +836,9 @@ impl IntKernels for Scribble {
     }
 }
 
+/// One backward pass into fresh scratch, gradients and df/dz.
+type BackwardRun<'a> = dyn Fn(&mut QScratch<H>, &mut [SdfGrad], &mut [[f32; L]]) + 'a;
+
 #[test]
 fn outputs_a_product_does_not_need_are_not_read() {
     for bits in [ActBits::Int16, ActBits::Int8] {
@@ -850,7 +853,7 @@ fn outputs_a_product_does_not_need_are_not_read() {
             dp: [0.0; 3],
         };
         for path in [DzPath::Integer, DzPath::Dequantised] {
-            let run = |k: &dyn Fn(&mut QScratch<H>, &mut [SdfGrad], &mut [[f32; L]])| {
+            let run = |k: &BackwardRun<'_>| {
                 let (mut o, mut d) = (vec![grad; pts.len()], vec![[0.0f32; L]; pts.len()]);
                 let mut s = QScratch::new();
                 k(&mut s, &mut o, &mut d);
