@@ -29,8 +29,8 @@ use sdftrack_core::model::{BLOCK, DEFAULT_HIDDEN};
 
 /// The AVX-512 kernels, usable only with the proof that the CPU has AVX-512 (F, BW, VL,
 /// VNNI) and AVX2; with the model's weights in the other orders ([`Transposed`]) the hidden
-/// layers' products take the paired weights and the df/dz product skips the units off for
-/// the whole block. Shapes these kernels do not cover take the AVX2 ones.
+/// layers' products take the int16 weights over the block's live inputs and the df/dz
+/// product skips the units off for the whole block. Shapes these kernels do not cover take the AVX2 ones.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Avx512Int<'t>(pub(super) Avx512, pub(super) Option<&'t Transposed>);
 
@@ -62,8 +62,8 @@ impl IntKernels for Avx512Int<'_> {
         }
     }
 
-    /// For a hidden layer, the forward product on its transposed paired weights over the
-    /// live gradient pairs (`out[p][i] = 0 + sum_j g[p][j] wt[j][i]`); otherwise thirty-two
+    /// For a hidden layer, the forward product on its transposed int16 weights over the
+    /// live gradient rows (`out[p][i] = 0 + sum_j g[p][j] wt[j][i]`); otherwise thirty-two
     /// products a `vpdpwssd` along each weight row (a multiple of 32, else AVX2).
     #[inline(always)]
     fn dot_block<const N: usize, const H: usize>(&self, op: Dot<'_, N, H>) {
