@@ -11,7 +11,7 @@ use crate::shape_eval::ScoredShape;
 use crate::sim::{split_by_points, Difficulty, DIFFICULTY_FRAMES, SIM_METADATA};
 use rayon::prelude::*;
 use sdftrack_core::metrics::TrackingMetrics;
-use sdftrack_core::model::{DefaultMlp, DefaultQMlp, SdfDecoder};
+use sdftrack_core::model::{DefaultMlp, DefaultQMlp, DeviceQMlp, SdfDecoder};
 use sdftrack_core::track::TrackerConfig;
 use serde::Serialize;
 
@@ -31,6 +31,8 @@ pub struct EvalConfig {
     /// Track on the int8 model (the shape is then meshed from the f32 decoder at the final
     /// code).
     pub int8: bool,
+    /// Track on the int8 device model ([`DeviceQMlp`], narrower than the default) instead; implies `int8`.
+    pub device_model: bool,
     /// Mesh and score the shape (off: tracking scores only, much faster).
     pub score_shape: bool,
     /// Which tracker runs the row.
@@ -76,6 +78,7 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
         subset: 1,
         embedded: false,
         int8: false,
+        device_model: false,
         score_shape: true,
         method: Method::Sdf,
     };
@@ -132,6 +135,7 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
         subset: 1,
         embedded: false,
         int8: false,
+        device_model: false,
         score_shape: true,
         method: Method::StandardIcp,
     });
@@ -142,6 +146,7 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
         subset: 1,
         embedded: false,
         int8: false,
+        device_model: false,
         score_shape: true,
         method: Method::Sdf,
     });
@@ -159,6 +164,15 @@ pub fn standard_configs(paper_subset: usize) -> Vec<EvalConfig> {
     device.embedded = true;
     device.int8 = true;
     rows.push(device);
+    // The same with the device model, a seventh of the default model's multiply-adds.
+    let mut narrow = row(
+        "embedded preset (device model + device capacities)",
+        TrackerConfig::embedded(),
+    );
+    narrow.embedded = true;
+    narrow.int8 = true;
+    narrow.device_model = true;
+    rows.push(narrow);
     for n in [0u32, 1, 5, 10] {
         rows.push(row(
             &format!("adapt first {n}"),
@@ -426,6 +440,7 @@ pub fn run_config(
     cfg: &EvalConfig,
     model: &DefaultMlp,
     qmodel: &DefaultQMlp,
+    device: &DeviceQMlp,
     suite: &[(String, Tracklet)],
     progress: &(dyn Fn() + Sync),
 ) -> Vec<TrackletScore> {
@@ -440,7 +455,9 @@ pub fn run_config(
                 config: cfg.config,
                 ..TrackOptions::default()
             };
-            let s = if cfg.int8 {
+            let s = if cfg.device_model {
+                track_and_score(i, t, device, cfg, &opts)
+            } else if cfg.int8 {
                 track_and_score(i, t, qmodel, cfg, &opts)
             } else {
                 track_and_score(i, t, model, cfg, &opts)
@@ -476,7 +493,13 @@ mod tests {
             .iter()
             .find(|c| c.name == "embedded preset (int8 model + device capacities)")
             .expect("the device row");
-        assert!(device.int8 && device.embedded);
+        assert!(device.int8 && device.embedded && !device.device_model);
         assert_eq!(device.config, TrackerConfig::embedded());
+        let narrow = rows
+            .iter()
+            .find(|c| c.name == "embedded preset (device model + device capacities)")
+            .expect("the device model's row");
+        assert!(narrow.int8 && narrow.embedded && narrow.device_model);
+        assert_eq!(narrow.config, TrackerConfig::embedded());
     }
 }

@@ -23,7 +23,10 @@
 //! comparisons).
 
 use sdftrack_core::model::quant::{QCodeBias, QScratch};
-use sdftrack_core::model::{CodeBias, DefaultMlp, DefaultQMlp, Scratch, SdfDecoder, SdfGrad};
+use sdftrack_core::model::{
+    CodeBias, DefaultMlp, DefaultQMlp, DeviceMlp, DeviceQMlp, Scratch, SdfDecoder, SdfGrad,
+    DEVICE_HIDDEN,
+};
 
 /// Which compilation of the kernels runs, narrowest first.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -240,6 +243,95 @@ wide_kernels!(
             out: &mut [SdfGrad],
             dz: Option<&mut [[f32; 64]]>,
             scratch: &mut QScratch<128>,
+        ) {
+            let path = sdftrack_core::model::quant::DEFAULT_DZ_PATH;
+            self.backward_with(&BaselineInt, path, scratch, code, p, out, dz);
+        }
+    }
+);
+
+/// Implements [`HostDecoder`] for a model that has no wide kernels of its own: every level
+/// runs its baseline (the AVX2 and AVX-512 kernels are built for the default width, and the
+/// bits are the same on every level). The device model's, which the host runs to check the
+/// microcontroller and to score what it tracks, not for speed.
+macro_rules! baseline_kernels {
+    ($model:ty, $prepared:ty, $scratch:ty $(, { $($more:tt)* })?) => {
+        impl HostDecoder for $model {
+            type Extra = ();
+            $($($more)*)?
+            fn eval_avx2(
+                &self,
+                _cpu: Avx2,
+                _extra: Option<&()>,
+                code: &$prepared,
+                p: &[[f32; 3]],
+                out: &mut [f32],
+            ) {
+                self.eval_baseline(code, p, out);
+            }
+            fn eval_avx512(
+                &self,
+                _cpu: Avx512,
+                _extra: Option<&()>,
+                code: &$prepared,
+                p: &[[f32; 3]],
+                out: &mut [f32],
+            ) {
+                self.eval_baseline(code, p, out);
+            }
+            fn eval_grad_avx2(
+                &self,
+                _cpu: Avx2,
+                _extra: Option<&()>,
+                code: &$prepared,
+                p: &[[f32; 3]],
+                out: &mut [SdfGrad],
+                dz: Option<&mut [[f32; 64]]>,
+                scratch: &mut $scratch,
+            ) {
+                self.eval_grad_baseline(code, p, out, dz, scratch);
+            }
+            fn eval_grad_avx512(
+                &self,
+                _cpu: Avx512,
+                _extra: Option<&()>,
+                code: &$prepared,
+                p: &[[f32; 3]],
+                out: &mut [SdfGrad],
+                dz: Option<&mut [[f32; 64]]>,
+                scratch: &mut $scratch,
+            ) {
+                self.eval_grad_baseline(code, p, out, dz, scratch);
+            }
+        }
+    };
+}
+
+baseline_kernels!(DeviceMlp, CodeBias<DEVICE_HIDDEN>, Scratch<DEVICE_HIDDEN>);
+baseline_kernels!(
+    DeviceQMlp,
+    QCodeBias<DEVICE_HIDDEN>,
+    QScratch<DEVICE_HIDDEN>,
+    {
+        // The int8 products in SSE2 (x86-64) or wasm SIMD, as the default model's baseline.
+        #[cfg(any(
+            target_arch = "x86_64",
+            all(target_arch = "wasm32", target_feature = "simd128")
+        ))]
+        fn eval_baseline(&self, code: &QCodeBias<DEVICE_HIDDEN>, p: &[[f32; 3]], out: &mut [f32]) {
+            self.forward_with(&BaselineInt, code, p, out);
+        }
+        #[cfg(any(
+            target_arch = "x86_64",
+            all(target_arch = "wasm32", target_feature = "simd128")
+        ))]
+        fn eval_grad_baseline(
+            &self,
+            code: &QCodeBias<DEVICE_HIDDEN>,
+            p: &[[f32; 3]],
+            out: &mut [SdfGrad],
+            dz: Option<&mut [[f32; 64]]>,
+            scratch: &mut QScratch<DEVICE_HIDDEN>,
         ) {
             let path = sdftrack_core::model::quant::DEFAULT_DZ_PATH;
             self.backward_with(&BaselineInt, path, scratch, code, p, out, dz);

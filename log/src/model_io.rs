@@ -3,8 +3,11 @@
 //! A model file is exactly core's blob (see `sdftrack_core::model`), so the same bytes load on
 //! the host, in the browser and on the microcontroller.
 
+use sdftrack_core::model::quant::QMlp;
 use sdftrack_core::model::quant::FORMAT_INT8;
-use sdftrack_core::model::{BlobHeader, DefaultMlp, DefaultQMlp, ModelError};
+use sdftrack_core::model::{
+    BlobHeader, DefaultMlp, DefaultQMlp, DeviceMlp, DeviceQMlp, Mlp, ModelError,
+};
 use std::fmt;
 use std::path::Path;
 
@@ -14,6 +17,14 @@ pub const DEFAULT_MODEL: &[u8] = include_bytes!("../../core/models/default.sdfm"
 /// The shipped int8 form of [`DEFAULT_MODEL`] (`sdftrack quantize` with its defaults; a test
 /// checks that quantising the default model again gives these bytes).
 pub const DEFAULT_QMODEL: &[u8] = include_bytes!("../../core/models/default_int8.sdfm");
+
+/// The shipped device model: the default latent size, `DEVICE_HIDDEN` wide (`sdftrack train
+/// --hidden 48`, see `core/models/README.md`), for the microcontroller.
+pub const DEVICE_MODEL: &[u8] = include_bytes!("../../core/models/device.sdfm");
+
+/// The shipped int8 form of [`DEVICE_MODEL`] (`sdftrack quantize` with its defaults), what
+/// the microcontroller's `embedded` image tracks with.
+pub const DEVICE_QMODEL: &[u8] = include_bytes!("../../core/models/device_int8.sdfm");
 
 /// Why a model file could not be loaded or saved.
 #[derive(Debug)]
@@ -48,7 +59,15 @@ impl std::error::Error for ModelFileError {}
 
 /// Parses a blob into a boxed default-size model.
 pub fn parse_model(bytes: &[u8]) -> Result<Box<DefaultMlp>, ModelError> {
-    let mut m = Box::new(DefaultMlp::zeroed());
+    parse_model_dims(bytes)
+}
+
+/// Parses a blob into a boxed model of latent size `L` and hidden width `H` (other dims are
+/// [`ModelError::DimsMismatch`]).
+pub fn parse_model_dims<const L: usize, const H: usize>(
+    bytes: &[u8],
+) -> Result<Box<Mlp<L, H>>, ModelError> {
+    let mut m = Box::new(Mlp::<L, H>::zeroed());
     m.load_blob(bytes)?;
     Ok(m)
 }
@@ -76,6 +95,31 @@ pub fn load_default_qmodel() -> Box<DefaultQMlp> {
     match parse_qmodel(DEFAULT_QMODEL) {
         Ok(m) => m,
         Err(e) => panic!("the embedded int8 model is invalid ({e}); rebuild with a good core/models/default_int8.sdfm"),
+    }
+}
+
+/// Parses an int8 blob into a boxed quantised model of latent size `L` and hidden width `H`.
+pub fn parse_qmodel_dims<const L: usize, const H: usize>(
+    bytes: &[u8],
+) -> Result<Box<QMlp<L, H>>, ModelError> {
+    let mut m = Box::new(QMlp::<L, H>::zeroed());
+    m.load_blob(bytes)?;
+    Ok(m)
+}
+
+/// The shipped device model (checked by this crate's tests, as [`load_default`]).
+pub fn load_device_model() -> Box<DeviceMlp> {
+    match parse_model_dims(DEVICE_MODEL) {
+        Ok(m) => m,
+        Err(e) => panic!("the embedded device model is invalid ({e}); rebuild with a good core/models/device.sdfm"),
+    }
+}
+
+/// The shipped int8 device model (checked by this crate's tests, as [`load_default`]).
+pub fn load_device_qmodel() -> Box<DeviceQMlp> {
+    match parse_qmodel_dims(DEVICE_QMODEL) {
+        Ok(m) => m,
+        Err(e) => panic!("the embedded int8 device model is invalid ({e}); rebuild with a good core/models/device_int8.sdfm"),
     }
 }
 
@@ -135,8 +179,10 @@ pub fn blob_crc(bytes: &[u8]) -> u32 {
 }
 
 /// The model's blob bytes.
-pub fn encode_model(mlp: &DefaultMlp) -> Result<Vec<u8>, ModelError> {
-    let mut out = vec![0u8; DefaultMlp::BLOB_LEN];
+pub fn encode_model<const L: usize, const H: usize>(
+    mlp: &Mlp<L, H>,
+) -> Result<Vec<u8>, ModelError> {
+    let mut out = vec![0u8; Mlp::<L, H>::BLOB_LEN];
     let n = mlp.encode_blob(&mut out)?;
     out.truncate(n);
     Ok(out)
@@ -144,7 +190,10 @@ pub fn encode_model(mlp: &DefaultMlp) -> Result<Vec<u8>, ModelError> {
 
 /// Saves a model file atomically (a temporary file beside it, then a rename), so readers
 /// never see a half-written model.
-pub fn save_model_file(path: &Path, mlp: &DefaultMlp) -> Result<(), ModelFileError> {
+pub fn save_model_file<const L: usize, const H: usize>(
+    path: &Path,
+    mlp: &Mlp<L, H>,
+) -> Result<(), ModelFileError> {
     let bytes = encode_model(mlp).map_err(|error| ModelFileError::Invalid {
         path: path.display().to_string(),
         error,
@@ -159,6 +208,7 @@ pub fn save_model_file(path: &Path, mlp: &DefaultMlp) -> Result<(), ModelFileErr
 mod tests {
     use super::*;
     use sdftrack_core::crc32::crc32;
+    use sdftrack_core::model::DEVICE_HIDDEN;
 
     #[test]
     fn shipped_model_loads_and_its_checksum_matches() {
@@ -168,6 +218,34 @@ mod tests {
         let m = load_default();
         // Re-encoding gives the same bytes: nothing was lost or reinterpreted.
         assert_eq!(encode_model(&m).unwrap(), DEFAULT_MODEL);
+    }
+
+    #[test]
+    fn shipped_device_models_load_at_the_device_width() {
+        assert_eq!(DEVICE_MODEL.len(), DeviceMlp::BLOB_LEN);
+        let m = load_device_model();
+        assert_eq!(encode_model(&m).unwrap(), DEVICE_MODEL);
+        let q = load_device_qmodel();
+        let mut again = vec![0u8; DeviceQMlp::BLOB_LEN];
+        let n = q.encode_blob(&mut again).unwrap();
+        assert_eq!(&again[..n], DEVICE_QMODEL);
+        // A decoder of the other width refuses each, naming the dims.
+        for blob in [DEVICE_MODEL, DEVICE_QMODEL] {
+            let h = BlobHeader::parse(blob).unwrap();
+            assert_eq!((h.latent, h.hidden), (64, DEVICE_HIDDEN as u16));
+        }
+        assert!(matches!(
+            parse_model(DEVICE_MODEL),
+            Err(ModelError::DimsMismatch { .. })
+        ));
+        assert!(matches!(
+            parse_model_dims::<64, 64>(DEFAULT_MODEL),
+            Err(ModelError::DimsMismatch { .. })
+        ));
+        assert!(matches!(
+            parse_qmodel(DEVICE_QMODEL),
+            Err(ModelError::DimsMismatch { .. })
+        ));
     }
 
     #[test]

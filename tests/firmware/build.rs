@@ -1,7 +1,7 @@
 //! Puts `memory.x` on the linker search path so cortex-m-rt's `link.x` finds it, and
 //! prepares the tracker images' data in `OUT_DIR`:
 //!
-//! - `tracklet.sdtk` and `model_int8.sdfm`, copied from the folder named by the environment
+//! - `tracklet.sdtk`, `model_int8.sdfm` and `model_device.sdfm`, copied from the folder named by the environment
 //!   variable `SDFTRACK_FIRMWARE_DATA` (written by `cargo xtask cross`);
 //! - `model_f32.rs`: the f32 model of `model_f32.sdfm` in that folder as a `static`
 //!   `DefaultMlp` initialiser (so it lives in flash and is borrowed there), after the core's
@@ -85,6 +85,7 @@ fn data_files(out: &Path) {
     };
     write("tracklet.sdtk", &read("tracklet.sdtk"));
     write("model_int8.sdfm", &read("model_int8.sdfm"));
+    write("model_device.sdfm", &read("model_device.sdfm"));
     let f32_blob = read("model_f32.sdfm");
     let source = if f32_blob.is_empty() {
         "/// No model: built without SDFTRACK_FIRMWARE_DATA.\n\

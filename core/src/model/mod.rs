@@ -24,5 +24,15 @@ pub type DefaultMlp = Mlp<DEFAULT_LATENT, DEFAULT_HIDDEN>;
 /// The quantised decoder at the default dims.
 pub type DefaultQMlp = quant::QMlp<DEFAULT_LATENT, DEFAULT_HIDDEN>;
 
+/// Hidden width of the device model: a seventh of the default model's multiply-adds a point,
+/// for the microcontroller (`docs/performance.md`, "A decoder for the device").
+pub const DEVICE_HIDDEN: usize = 48;
+
+/// The device model's f32 form (the default latent size, [`DEVICE_HIDDEN`] wide).
+pub type DeviceMlp = Mlp<DEFAULT_LATENT, DEVICE_HIDDEN>;
+
+/// The device model's int8 form, what the microcontroller's `embedded` image tracks with.
+pub type DeviceQMlp = quant::QMlp<DEFAULT_LATENT, DEVICE_HIDDEN>;
+
 #[cfg(test)]
 mod tests;

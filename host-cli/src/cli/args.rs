@@ -272,12 +272,29 @@ pub struct TrainArgs {
     /// Seed.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Hidden width of the decoder: 128 (the default model), 64 or 48 (narrower models for
+    /// the microcontroller, a quarter or a seventh of the multiply-adds a point; see
+    /// `core/models/README.md`).
+    #[arg(long, default_value_t = 128, value_parser = parse_hidden)]
+    pub hidden: usize,
     /// Checkpoint file written periodically.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
     /// Resume from this checkpoint.
     #[arg(long)]
     pub resume: Option<PathBuf>,
+}
+
+/// `--hidden`: the decoder widths `sdftrack train` builds.
+fn parse_hidden(s: &str) -> Result<usize, String> {
+    match s {
+        "48" => Ok(48),
+        "64" => Ok(64),
+        "128" => Ok(128),
+        _ => Err(format!(
+            "{s} is not a width this build trains (48, 64 or 128)"
+        )),
+    }
 }
 
 /// `sdftrack track`.
@@ -406,7 +423,7 @@ pub struct EvalArgs {
     /// Score the finished outputs of `sdftrack batch` in this folder instead of tracking a
     /// suite: one row, the shape from each result's final code (--model must be the model that
     /// tracked; --every and --paper-subset do not apply).
-    #[arg(long, conflicts_with_all = ["suite", "only", "int8_model"])]
+    #[arg(long, conflicts_with_all = ["suite", "only", "int8_model", "device_model"])]
     pub results: Option<PathBuf>,
     /// Folder for the Markdown report and PNG plots.
     #[arg(long = "output", short = 'o', alias = "out", default_value = "eval")]
@@ -433,6 +450,10 @@ pub struct EvalArgs {
     /// --model that model quantised as `sdftrack quantize` does).
     #[arg(long)]
     pub int8_model: Option<PathBuf>,
+    /// The int8 device model (`core/models/README.md`) of the "device model" row (default: the shipped one,
+    /// `core/models/device_int8.sdfm`).
+    #[arg(long)]
+    pub device_model: Option<PathBuf>,
 }
 
 /// Where the evaluated or drawn shapes come from.

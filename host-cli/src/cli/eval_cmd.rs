@@ -207,6 +207,10 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         (None, None) => sdftrack::model_io::load_default_qmodel(),
         (None, Some(_)) => super::quantize_cmd::quantize_model(&model)?,
     };
+    let device = match &a.device_model {
+        Some(p) => sdftrack::model_io::read_model_file(p, sdftrack::model_io::parse_qmodel_dims)?.0,
+        None => sdftrack::model_io::load_device_qmodel(),
+    };
     let mut infos: Vec<TrackletInfo> = suite
         .iter()
         .map(|(n, t)| sdftrack::eval::tracklet_info(n, t, sdftrack::sim::TARGET_ID))
@@ -251,7 +255,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     for (k, c) in configs.iter().enumerate() {
         pb.set_message(c.name.clone());
         let started = std::time::Instant::now();
-        let scores = run_config(c, &model, &qmodel, &suite, &|| pb.inc(1));
+        let scores = run_config(c, &model, &qmodel, &device, &suite, &|| pb.inc(1));
         let groups = groups(&scores, &infos);
         if log_rows {
             let all = groups.get("all");

@@ -3,9 +3,10 @@
 use super::args::{QuantizeArgs, RoundingArg};
 use super::model_arg::{load_model, stage_with_model};
 use anyhow::Context;
+use sdftrack::model_io::{parse_model_dims, read_model_file};
 use sdftrack::quantize::{quantize_standard_with, QuantizeOptions, WeightRounding};
 use sdftrack_core::model::quant::QMlp;
-use sdftrack_core::model::DefaultMlp;
+use sdftrack_core::model::{BlobHeader, DefaultMlp, Mlp, DEFAULT_HIDDEN};
 
 /// The int8 model of `model`: calibrated on points over the model cube with the mean code and
 /// 16 random codes around it (`sdftrack::quantize` defaults: int16 activations, 4x headroom).
@@ -17,7 +18,6 @@ pub fn quantize_model(
 
 pub fn quantize(a: QuantizeArgs) -> anyhow::Result<()> {
     let staged = stage_with_model(a.model.path(), &a.out, "--output")?;
-    let (model, _) = load_model(a.model.path())?;
     let options = QuantizeOptions {
         rounding: match a.rounding {
             RoundingArg::Gptq => WeightRounding::Gptq,
@@ -25,10 +25,31 @@ pub fn quantize(a: QuantizeArgs) -> anyhow::Result<()> {
         },
         ..QuantizeOptions::default()
     };
-    let q = quantize_standard_with(&*model, &options).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut blob = vec![0u8; QMlp::<64, 128>::BLOB_LEN];
-    q.encode_blob(&mut blob)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    // The decoder's width is a const generic: the widths `sdftrack train` builds are offered.
+    let hidden = match a.model.path() {
+        Some(p) => {
+            let bytes =
+                std::fs::read(p).with_context(|| format!("{}: cannot read", p.display()))?;
+            BlobHeader::parse(&bytes)
+                .map_err(|e| anyhow::anyhow!("model file {}: {e}", p.display()))?
+                .hidden
+        }
+        None => DEFAULT_HIDDEN as u16,
+    };
+    let (blob, f32_len) = match (a.model.path(), hidden) {
+        (Some(p), 48) => {
+            let (model, _) = read_model_file(p, parse_model_dims::<64, 48>)?;
+            (int8_blob(&model, &options)?, Mlp::<64, 48>::BLOB_LEN)
+        }
+        (Some(p), 64) => {
+            let (model, _) = read_model_file(p, parse_model_dims::<64, 64>)?;
+            (int8_blob(&model, &options)?, Mlp::<64, 64>::BLOB_LEN)
+        }
+        _ => {
+            let (model, _) = load_model(a.model.path())?;
+            (int8_blob(&*model, &options)?, DefaultMlp::BLOB_LEN)
+        }
+    };
     std::fs::write(staged.temp_path(0), &blob)
         .with_context(|| format!("{}: cannot write", a.out.display()))?;
     staged.commit()?;
@@ -36,7 +57,21 @@ pub fn quantize(a: QuantizeArgs) -> anyhow::Result<()> {
         "wrote {} ({} bytes, int8 weights; the f32 model is {} bytes)",
         a.out.display(),
         blob.len(),
-        DefaultMlp::BLOB_LEN
+        f32_len
     );
     Ok(())
+}
+
+/// The int8 blob of `model` by the standard recipe with `options`.
+fn int8_blob<const H: usize>(
+    model: &Mlp<64, H>,
+    options: &QuantizeOptions,
+) -> anyhow::Result<Vec<u8>> {
+    let q = quantize_standard_with(model, options).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut blob = vec![0u8; QMlp::<64, H>::BLOB_LEN];
+    let n = q
+        .encode_blob(&mut blob)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    blob.truncate(n);
+    Ok(blob)
 }

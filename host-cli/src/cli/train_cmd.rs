@@ -10,7 +10,7 @@
 use super::args::TrainArgs;
 use super::output::{check_input, check_outputs, Staged};
 use anyhow::Context;
-use sdftrack::train::{train, Progress, TrainOptions};
+use sdftrack::train::{train_width, Progress, TrainOptions, TrainReport};
 use std::io::Write;
 
 pub fn run(a: TrainArgs) -> anyhow::Result<()> {
@@ -42,25 +42,42 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     }
     let eff = o.effective();
     eprintln!(
-        "training on {} vehicle shapes x {} samples for {} epochs (seed {})",
-        eff.shapes, eff.samples_per_shape, eff.epochs, eff.seed
+        "training a decoder {} wide on {} vehicle shapes x {} samples for {} epochs (seed {})",
+        a.hidden, eff.shapes, eff.samples_per_shape, eff.epochs, eff.seed
     );
-    let r = train(&o, Progress::Bar)?;
-    let blob = sdftrack::model_io::encode_model(&r.model)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", a.out.display()))?;
+    // The width is a const generic of the decoder: one instance per width offered.
+    let (blob, r) = match a.hidden {
+        48 => {
+            let r = train_width::<48>(&o, Progress::Bar)?;
+            (sdftrack::model_io::encode_model(&r.model), summary(&r))
+        }
+        64 => {
+            let r = train_width::<64>(&o, Progress::Bar)?;
+            (sdftrack::model_io::encode_model(&r.model), summary(&r))
+        }
+        _ => {
+            let r = train_width::<128>(&o, Progress::Bar)?;
+            (sdftrack::model_io::encode_model(&r.model), summary(&r))
+        }
+    };
+    let blob = blob.map_err(|e| anyhow::anyhow!("{}: {e}", a.out.display()))?;
     let mut f = staged.file(0)?;
     f.write_all(&blob)
         .and_then(|_| f.sync_all())
         .with_context(|| format!("{}: cannot write", a.out.display()))?;
     staged.commit()?;
-    println!(
-        "loss {:.5} -> {:.5} over {} epochs ({:.0} samples/s, {:.1} s); wrote {}",
+    println!("{r}; wrote {}", a.out.display());
+    Ok(())
+}
+
+/// The run's losses, epochs and speed, for the last line.
+fn summary<const H: usize>(r: &TrainReport<H>) -> String {
+    format!(
+        "loss {:.5} -> {:.5} over {} epochs ({:.0} samples/s, {:.1} s)",
         r.initial_loss,
         r.final_loss,
         r.epochs_run,
         r.samples_per_second,
         r.data_seconds + r.train_seconds,
-        a.out.display()
-    );
-    Ok(())
+    )
 }

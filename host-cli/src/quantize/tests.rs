@@ -154,3 +154,19 @@ fn shipped_int8_model_is_the_standard_quantisation() {
         assert!((a - b).abs() < 0.02, "{p:?}: {a} vs {b}");
     }
 }
+
+/// The shipped int8 device model is the standard quantisation of the shipped f32 device model
+/// (`sdftrack quantize --model core/models/device.sdfm --output core/models/device_int8.sdfm`
+/// reproduces it).
+#[test]
+fn shipped_device_model_is_the_standard_quantisation() {
+    let m = crate::model_io::load_device_model();
+    let q = quantize_standard(&*m).unwrap();
+    let mut blob = vec![0u8; sdftrack_core::model::DeviceQMlp::BLOB_LEN];
+    let n = q.encode_blob(&mut blob).unwrap();
+    assert_eq!(
+        &blob[..n],
+        crate::model_io::DEVICE_QMODEL,
+        "core/models/device_int8.sdfm is stale: rewrite it with `sdftrack quantize --model core/models/device.sdfm --output core/models/device_int8.sdfm`"
+    );
+}

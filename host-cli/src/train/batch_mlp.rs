@@ -1,7 +1,7 @@
 //! The decoder as a batched f32 MLP for training: whole mini-batches through `sgemm`.
 //!
-//! Same function as core's [`Mlp`](crate::core::model::Mlp) at the default dims
-//! (`[p (3) + z (L)] -> H -> H -> H -> H -> 1`, ReLU, no output activation), but every point
+//! Same function as core's [`Mlp`](crate::core::model::Mlp) at the default latent size and
+//! any hidden width `H` (`[p (3) + z (L)] -> H -> H -> H -> H -> 1`, ReLU, no output activation), but every point
 //! carries its own code (a training batch mixes shapes), the parameters live in one flat
 //! vector (so Adam is a single loop) and the backward pass produces weight gradients.
 //!
@@ -13,35 +13,28 @@
 //! training does not need bit-exactness, the shipped blob is evaluated by core alone.
 
 use super::gemm::{gemm, Shape};
-use crate::core::model::{DefaultMlp, DEFAULT_HIDDEN, DEFAULT_LATENT};
+use crate::core::model::{Mlp, DEFAULT_HIDDEN, DEFAULT_LATENT};
 
 /// Latent code size.
 pub const L: usize = DEFAULT_LATENT;
-/// Hidden width.
-pub const H: usize = DEFAULT_HIDDEN;
 /// Input width of layer 1: the point and the code.
 pub const IN: usize = 3 + L;
 
-const OFF_W1: usize = 0;
-const OFF_B1: usize = OFF_W1 + IN * H;
-const OFF_INNER: usize = OFF_B1 + H;
-const INNER_LEN: usize = H * H + H;
-const OFF_W5: usize = OFF_INNER + 3 * INNER_LEN;
-const OFF_B5: usize = OFF_W5 + H;
+/// Number of trainable parameters of a decoder `H` wide (core's `PARAMS` less the mean code).
+pub const fn n_params(h: usize) -> usize {
+    IN * h + h + 3 * (h * h + h) + h + 1
+}
 
-/// Number of trainable parameters (core's `PARAMS` less the mean code).
-pub const N_PARAMS: usize = OFF_B5 + 1;
-
-/// The trainable weights in one flat vector (layout in the module docs).
+/// The trainable weights of a decoder `H` wide in one flat vector (layout in the module docs).
 #[derive(Clone, Debug, PartialEq)]
-pub struct BatchMlp {
-    /// All parameters, `N_PARAMS` long.
+pub struct BatchMlp<const H: usize = DEFAULT_HIDDEN> {
+    /// All parameters, [`BatchMlp::N_PARAMS`] long.
     pub params: Vec<f32>,
 }
 
 /// Activations of one forward pass, kept for the backward pass; reused between batches.
 #[derive(Clone, Debug, Default)]
-pub struct Tape {
+pub struct Tape<const H: usize = DEFAULT_HIDDEN> {
     /// Rows in the last forward pass.
     n: usize,
     /// Layer-1 input, `n x IN`.
@@ -57,7 +50,7 @@ pub struct Tape {
     g2: Vec<f32>,
 }
 
-impl Tape {
+impl<const H: usize> Tape<H> {
     /// Sizes the buffers for `n` rows (the input `x0` is resized but left to the caller).
     pub fn resize(&mut self, n: usize) {
         self.n = n;
@@ -92,10 +85,19 @@ fn add_col_sums(out: &mut [f32], g: &[f32]) {
     }
 }
 
-impl BatchMlp {
+impl<const H: usize> BatchMlp<H> {
+    const OFF_W1: usize = 0;
+    const OFF_B1: usize = Self::OFF_W1 + IN * H;
+    const OFF_INNER: usize = Self::OFF_B1 + H;
+    const INNER_LEN: usize = H * H + H;
+    const OFF_W5: usize = Self::OFF_INNER + 3 * Self::INNER_LEN;
+    const OFF_B5: usize = Self::OFF_W5 + H;
+    /// Number of trainable parameters (core's `PARAMS` less the mean code).
+    pub const N_PARAMS: usize = n_params(H);
+
     /// The weights of a core model (its mean code is not a parameter and is dropped).
-    pub fn from_mlp(m: &DefaultMlp) -> Self {
-        let mut params = Vec::with_capacity(N_PARAMS);
+    pub fn from_mlp(m: &Mlp<L, H>) -> Self {
+        let mut params = Vec::with_capacity(Self::N_PARAMS);
         for row in m.w1p.iter().chain(m.w1z.iter()) {
             params.extend_from_slice(row);
         }
@@ -108,12 +110,12 @@ impl BatchMlp {
         }
         params.extend_from_slice(&m.w5);
         params.push(m.b5);
-        debug_assert_eq!(params.len(), N_PARAMS);
+        debug_assert_eq!(params.len(), Self::N_PARAMS);
         Self { params }
     }
 
     /// Writes the weights into a core model, leaving its mean code as it is.
-    pub fn write_into(&self, m: &mut DefaultMlp) {
+    pub fn write_into(&self, m: &mut Mlp<L, H>) {
         let mut it = self.params.iter().copied();
         let mut next = || it.next().unwrap_or(0.0);
         for row in m.w1p.iter_mut().chain(m.w1z.iter_mut()) {
@@ -135,15 +137,15 @@ impl BatchMlp {
     fn layer(&self, k: usize) -> (&[f32], &[f32], usize) {
         if k == 0 {
             (
-                &self.params[OFF_W1..OFF_B1],
-                &self.params[OFF_B1..OFF_INNER],
+                &self.params[Self::OFF_W1..Self::OFF_B1],
+                &self.params[Self::OFF_B1..Self::OFF_INNER],
                 IN,
             )
         } else {
-            let o = OFF_INNER + (k - 1) * INNER_LEN;
+            let o = Self::OFF_INNER + (k - 1) * Self::INNER_LEN;
             (
                 &self.params[o..o + H * H],
-                &self.params[o + H * H..o + INNER_LEN],
+                &self.params[o + H * H..o + Self::INNER_LEN],
                 H,
             )
         }
@@ -151,11 +153,11 @@ impl BatchMlp {
 
     /// Forward pass over the `tape.rows()` rows of `tape.x0` (`[p, z]` per row); outputs land
     /// in `tape.out`, activations stay on the tape.
-    pub fn forward(&self, tape: &mut Tape) {
+    pub fn forward(&self, tape: &mut Tape<H>) {
         let n = tape.n;
         for k in 0..4 {
             let (w, b, fan_in) = self.layer(k);
-            let Tape { x0, pre, post, .. } = tape;
+            let Tape::<H> { x0, pre, post, .. } = tape;
             let (done, rest) = post.split_at_mut(k);
             let input: &[f32] = if k == 0 { x0 } else { &done[k - 1] };
             let a = &mut pre[k];
@@ -174,8 +176,8 @@ impl BatchMlp {
                 *r = if v > 0.0 { v } else { 0.0 };
             }
         }
-        let w5 = &self.params[OFF_W5..OFF_B5];
-        let b5 = self.params[OFF_B5];
+        let w5 = &self.params[Self::OFF_W5..Self::OFF_B5];
+        let b5 = self.params[Self::OFF_B5];
         for (o, row) in tape.out.iter_mut().zip(tape.post[3].chunks_exact(H)) {
             let mut s = b5;
             for (&x, &w) in row.iter().zip(w5.iter()) {
@@ -189,19 +191,25 @@ impl BatchMlp {
     ///
     /// Adds the weight gradients to `grad` (`N_PARAMS` long). With `dz = Some(..)` (`n x L`)
     /// writes `dLoss/dz` for each row's code.
-    pub fn backward(&self, tape: &mut Tape, df: &[f32], grad: &mut [f32], dz: Option<&mut [f32]>) {
+    pub fn backward(
+        &self,
+        tape: &mut Tape<H>,
+        df: &[f32],
+        grad: &mut [f32],
+        dz: Option<&mut [f32]>,
+    ) {
         let n = tape.n;
-        assert!(df.len() >= n && grad.len() == N_PARAMS);
-        let w5 = &self.params[OFF_W5..OFF_B5];
+        assert!(df.len() >= n && grad.len() == Self::N_PARAMS);
+        let w5 = &self.params[Self::OFF_W5..Self::OFF_B5];
         // Output layer: dw5 = post4^T df, db5 = sum df, g = df w5^T masked by relu'(pre4).
         {
-            let gw5 = &mut grad[OFF_W5..OFF_B5];
+            let gw5 = &mut grad[Self::OFF_W5..Self::OFF_B5];
             for (row, &d) in tape.post[3].chunks_exact(H).zip(df.iter()) {
                 for (gw, &x) in gw5.iter_mut().zip(row.iter()) {
                     *gw += x * d;
                 }
             }
-            grad[OFF_B5] += df.iter().take(n).sum::<f32>();
+            grad[Self::OFF_B5] += df.iter().take(n).sum::<f32>();
             for ((grow, arow), &d) in tape
                 .g
                 .chunks_exact_mut(H)
@@ -217,9 +225,9 @@ impl BatchMlp {
         for k in (0..4).rev() {
             let (w, _, fan_in) = self.layer(k);
             let (w_off, b_off) = if k == 0 {
-                (OFF_W1, OFF_B1)
+                (Self::OFF_W1, Self::OFF_B1)
             } else {
-                let o = OFF_INNER + (k - 1) * INNER_LEN;
+                let o = Self::OFF_INNER + (k - 1) * Self::INNER_LEN;
                 (o, o + H * H)
             };
             let input: &[f32] = if k == 0 { &tape.x0 } else { &tape.post[k - 1] };
@@ -258,7 +266,7 @@ impl BatchMlp {
         }
         if let Some(dz) = dz {
             // dz = g1 W1z^T, W1z being rows 3.. of W1.
-            let w1z = &self.params[OFF_W1 + 3 * H..OFF_B1];
+            let w1z = &self.params[Self::OFF_W1 + 3 * H..Self::OFF_B1];
             gemm(
                 1.0,
                 &tape.g,
@@ -290,6 +298,15 @@ mod tests {
     use super::*;
     use crate::core::model::SdfDecoder;
     use crate::core::rng::SplitMix64;
+
+    const H: usize = DEFAULT_HIDDEN;
+    const N_PARAMS: usize = BatchMlp::<H>::N_PARAMS;
+    const OFF_B1: usize = BatchMlp::<H>::OFF_B1;
+    const OFF_INNER: usize = BatchMlp::<H>::OFF_INNER;
+    const INNER_LEN: usize = BatchMlp::<H>::INNER_LEN;
+    const OFF_W5: usize = BatchMlp::<H>::OFF_W5;
+    const OFF_B5: usize = BatchMlp::<H>::OFF_B5;
+    type DefaultMlp = crate::core::model::DefaultMlp;
 
     fn random_model(seed: u64) -> Box<DefaultMlp> {
         let mut m = Box::new(DefaultMlp::zeroed());
@@ -355,6 +372,37 @@ mod tests {
             worst = worst.max((r - f).abs());
         }
         assert!(worst < 1e-5, "max |batched - core| = {worst}");
+    }
+
+    /// A narrower decoder (the device model's kind) computes core's function too, and its
+    /// flat layout round-trips.
+    #[test]
+    fn a_narrow_decoder_matches_core() {
+        let mut m = Box::new(crate::core::model::Mlp::<L, 48>::zeroed());
+        m.fill_random(12);
+        let b = BatchMlp::<48>::from_mlp(&m);
+        assert_eq!(b.params.len(), n_params(48));
+        assert_eq!(n_params(48) + L, crate::core::model::Mlp::<L, 48>::PARAMS);
+        let mut back = Box::new(crate::core::model::Mlp::<L, 48>::zeroed());
+        b.write_into(&mut back);
+        assert_eq!(BatchMlp::<48>::from_mlp(&back), b);
+        let mut rng = SplitMix64::new(6);
+        let codes = random_codes(2, 0.3, &mut rng);
+        let mut tape = Tape::<48>::default();
+        tape.resize(40);
+        let mut pts = Vec::new();
+        for row in tape.x0.chunks_exact_mut(IN) {
+            let p = [rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), 0.1];
+            let c = rng.below(2) as usize;
+            row[..3].copy_from_slice(&p);
+            row[3..].copy_from_slice(&codes[c]);
+            pts.push((p, c));
+        }
+        b.forward(&mut tape);
+        for (&(p, c), &f) in pts.iter().zip(tape.out.iter()) {
+            let r = m.sdf(&m.code_bias(&codes[c]), p);
+            assert!((r - f).abs() < 1e-5, "batched {f} vs core {r}");
+        }
     }
 
     /// Loss = sum_i c_i f_i for fixed random c_i, so dLoss/df_i = c_i.

@@ -16,7 +16,7 @@
 //! All numbers little-endian.
 
 use super::adam::Adam;
-use super::batch_mlp::{H, L, N_PARAMS};
+use super::batch_mlp::{n_params, L};
 use crate::core::crc32::crc32;
 use std::fmt;
 use std::path::Path;
@@ -54,6 +54,8 @@ pub struct RunSettings {
 pub struct Checkpoint {
     /// Settings of the run.
     pub settings: RunSettings,
+    /// Hidden width of the decoder.
+    pub hidden: u16,
     /// Epochs completed.
     pub epochs_done: u32,
     /// Adam steps taken.
@@ -88,6 +90,8 @@ pub enum CheckpointError {
     DimsMismatch {
         /// (L, H) stored.
         found: (u16, u16),
+        /// (L, H) of the run.
+        expected: (u16, u16),
     },
     /// Shorter than its contents say, or inconsistent counts.
     Truncated,
@@ -118,10 +122,10 @@ impl fmt::Display for CheckpointError {
                 f,
                 "checkpoint format version {v} (this build reads {CHECKPOINT_VERSION})"
             ),
-            Self::DimsMismatch { found } => write!(
+            Self::DimsMismatch { found, expected } => write!(
                 f,
-                "checkpoint is for latent {} hidden {}, this build trains latent {L} hidden {H}",
-                found.0, found.1
+                "checkpoint is for latent {} hidden {}, this run trains latent {} hidden {}",
+                found.0, found.1, expected.0, expected.1
             ),
             Self::Truncated => write!(f, "checkpoint is truncated or its counts are inconsistent"),
             Self::Checksum { stored, computed } => write!(
@@ -203,7 +207,7 @@ impl Checkpoint {
         out.extend_from_slice(&CHECKPOINT_MAGIC);
         out.extend_from_slice(&CHECKPOINT_VERSION.to_le_bytes());
         out.extend_from_slice(&(L as u16).to_le_bytes());
-        out.extend_from_slice(&(H as u16).to_le_bytes());
+        out.extend_from_slice(&self.hidden.to_le_bytes());
         out.extend_from_slice(&0u16.to_le_bytes());
         for v in [s.shapes, s.samples_per_shape, s.epochs, s.batch] {
             out.extend_from_slice(&v.to_le_bytes());
@@ -243,9 +247,12 @@ impl Checkpoint {
         if version != CHECKPOINT_VERSION {
             return Err(CheckpointError::UnsupportedVersion(version));
         }
-        let (l, h) = (r.u16()?, r.u16()?);
-        if (l as usize, h as usize) != (L, H) {
-            return Err(CheckpointError::DimsMismatch { found: (l, h) });
+        let (l, hidden) = (r.u16()?, r.u16()?);
+        if l as usize != L {
+            return Err(CheckpointError::DimsMismatch {
+                found: (l, hidden),
+                expected: (L as u16, hidden),
+            });
         }
         let (body, tail) = bytes.split_at(bytes.len() - 4);
         let stored = u32::from_le_bytes([tail[0], tail[1], tail[2], tail[3]]);
@@ -268,15 +275,15 @@ impl Checkpoint {
         };
         let epochs_done = r.u32()?;
         let step = r.u64()?;
-        let n_params = r.u32()? as usize;
+        let count = r.u32()? as usize;
         let n_codes = r.u32()? as usize;
-        if n_params != N_PARAMS || n_codes != settings.shapes as usize {
+        if count != n_params(hidden as usize) || n_codes != settings.shapes as usize {
             return Err(CheckpointError::Truncated);
         }
-        let params = r.f32s(n_params)?;
+        let params = r.f32s(count)?;
         let adam_w = Adam {
-            m: r.f32s(n_params)?,
-            v: r.f32s(n_params)?,
+            m: r.f32s(count)?,
+            v: r.f32s(count)?,
         };
         let codes = r.f32s(n_codes * L)?;
         let adam_z = Adam {
@@ -290,6 +297,7 @@ impl Checkpoint {
         }
         Ok(Self {
             settings,
+            hidden,
             epochs_done,
             step,
             params,
@@ -319,9 +327,13 @@ impl Checkpoint {
 
     /// The decoder of this state as a core model, `mean_code` the mean of its codes (a model
     /// from an unfinished run, e.g. to inspect progress).
-    pub fn to_model(&self) -> Box<crate::core::model::DefaultMlp> {
-        let mut m = Box::new(crate::core::model::DefaultMlp::zeroed());
-        super::batch_mlp::BatchMlp {
+    /// `None` when the checkpoint is not for a decoder `H` wide.
+    pub fn to_model<const H: usize>(&self) -> Option<Box<crate::core::model::Mlp<L, H>>> {
+        if self.hidden as usize != H {
+            return None;
+        }
+        let mut m = Box::new(crate::core::model::Mlp::zeroed());
+        super::batch_mlp::BatchMlp::<H> {
             params: self.params.clone(),
         }
         .write_into(&mut m);
@@ -331,7 +343,7 @@ impl Checkpoint {
             .map(|c| core::array::from_fn(|k| c[k]))
             .collect();
         m.mean_code = super::batch_mlp::mean_code(&codes);
-        m
+        Some(m)
     }
 
     /// Checks that this checkpoint can continue a run with `want` (everything but the epoch
@@ -395,8 +407,9 @@ mod tests {
             },
             epochs_done: 3,
             step: 17,
-            params: (0..N_PARAMS).map(|i| i as f32 * 1e-3).collect(),
-            adam_w: Adam::new(N_PARAMS),
+            hidden: 64,
+            params: (0..n_params(64)).map(|i| i as f32 * 1e-3).collect(),
+            adam_w: Adam::new(n_params(64)),
             codes: (0..n).map(|i| -(i as f32)).collect(),
             adam_z: Adam::new(n),
             epoch_losses: vec![0.3, 0.2, 0.1],

@@ -16,7 +16,7 @@ mod sampler;
 mod trainer;
 
 pub use adam::Adam;
-pub use batch_mlp::{mean_code, BatchMlp, Tape, H, IN, L, N_PARAMS};
+pub use batch_mlp::{mean_code, n_params, BatchMlp, Tape, IN, L};
 pub use checkpoint::{
     Checkpoint, CheckpointError, RunSettings, CHECKPOINT_MAGIC, CHECKPOINT_VERSION,
 };
@@ -24,4 +24,4 @@ pub use dataset::{permutation, shape_seed, Dataset};
 pub use fit::{fit_code, mean_abs_sdf, FitOptions};
 pub use options::{Progress, ShapeSource, TrainError, TrainOptions, TrainReport};
 pub use sampler::{near_surface_samples, Analytic, ShapeSampler};
-pub use trainer::{lr_factor, train, train_on, CLAMP};
+pub use trainer::{lr_factor, train, train_on, train_width, CLAMP};

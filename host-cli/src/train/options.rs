@@ -2,7 +2,7 @@
 
 use super::batch_mlp::L;
 use super::checkpoint::CheckpointError;
-use crate::core::model::DefaultMlp;
+use crate::core::model::{Mlp, DEFAULT_HIDDEN};
 use crate::model_io::ModelFileError;
 use std::fmt;
 use std::path::PathBuf;
@@ -106,9 +106,9 @@ impl TrainOptions {
 
 /// The outcome of a training run.
 #[derive(Debug)]
-pub struct TrainReport {
+pub struct TrainReport<const H: usize = DEFAULT_HIDDEN> {
     /// The trained decoder with `mean_code` set to the mean of the codes.
-    pub model: Box<DefaultMlp>,
+    pub model: Box<Mlp<L, H>>,
     /// The trained per-shape codes.
     pub codes: Vec<[f32; L]>,
     /// Clamped L1 loss on a fixed evaluation subset before training (or at the resume point).

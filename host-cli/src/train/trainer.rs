@@ -7,12 +7,12 @@
 //! resumed from a checkpoint ends with the same bits as one that never stopped.
 
 use super::adam::Adam;
-use super::batch_mlp::{mean_code, BatchMlp, Tape, IN, L, N_PARAMS};
-use super::checkpoint::{Checkpoint, RunSettings};
+use super::batch_mlp::{mean_code, BatchMlp, Tape, IN, L};
+use super::checkpoint::{Checkpoint, CheckpointError, RunSettings};
 use super::dataset::{permutation, shape_seed, Dataset};
 use super::options::{Progress, ShapeSource, TrainError, TrainOptions, TrainReport};
 use super::sampler::{Analytic, ShapeSampler};
-use crate::core::model::DefaultMlp;
+use crate::core::model::{Mlp, DEFAULT_HIDDEN};
 use crate::core::rng::SplitMix64;
 use crate::family::Vehicle;
 use std::io::IsTerminal;
@@ -31,8 +31,16 @@ pub fn lr_factor(epoch: usize, epochs: usize) -> f32 {
     0.5f32.powi(passed as i32)
 }
 
-/// Trains on the shapes of `opts.source`.
+/// Trains the default decoder ([`DEFAULT_HIDDEN`] wide) on the shapes of `opts.source`.
 pub fn train(opts: &TrainOptions, progress: Progress) -> Result<TrainReport, TrainError> {
+    train_width::<DEFAULT_HIDDEN>(opts, progress)
+}
+
+/// Trains a decoder `H` wide on the shapes of `opts.source`.
+pub fn train_width<const H: usize>(
+    opts: &TrainOptions,
+    progress: Progress,
+) -> Result<TrainReport<H>, TrainError> {
     let o = opts.effective();
     match o.source {
         ShapeSource::Family => {
@@ -50,12 +58,12 @@ pub fn train(opts: &TrainOptions, progress: Progress) -> Result<TrainReport, Tra
 
 /// Trains on the given shapes (`opts.shapes` is ignored: one code per sampler; `quick` is
 /// not applied). `source_tag` identifies the shapes in checkpoints.
-pub fn train_on<S: ShapeSampler + ?Sized>(
+pub fn train_on<S: ShapeSampler + ?Sized, const H: usize>(
     samplers: &[&S],
     opts: &TrainOptions,
     source_tag: u8,
     progress: Progress,
-) -> Result<TrainReport, TrainError> {
+) -> Result<TrainReport<H>, TrainError> {
     let n_shapes = samplers.len();
     if n_shapes == 0 || opts.samples_per_shape == 0 || opts.batch == 0 || opts.epochs == 0 {
         return Err(TrainError::BadOption(format!(
@@ -86,10 +94,17 @@ pub fn train_on<S: ShapeSampler + ?Sized>(
     let mut state = match &opts.resume {
         Some(path) => {
             let c = Checkpoint::load(path)?;
+            if c.hidden as usize != H {
+                return Err(CheckpointError::DimsMismatch {
+                    found: (L as u16, c.hidden),
+                    expected: (L as u16, H as u16),
+                }
+                .into());
+            }
             c.check_resumable(&settings)?;
             Checkpoint { settings, ..c }
         }
-        None => fresh_state(settings),
+        None => fresh_state::<H>(settings),
     };
 
     let t_data = Instant::now();
@@ -102,10 +117,10 @@ pub fn train_on<S: ShapeSampler + ?Sized>(
         let stride = (data.len() / EVAL_SAMPLES).max(1);
         (0..data.len()).step_by(stride).map(|k| k as u32).collect()
     };
-    let mut mlp = BatchMlp {
+    let mut mlp = BatchMlp::<H> {
         params: std::mem::take(&mut state.params),
     };
-    let mut tape = Tape::default();
+    let mut tape = Tape::<H>::default();
     let initial_loss = eval_loss(&mlp, &state.codes, &data, &eval_idx, &mut tape);
 
     let steps_per_epoch = data.len().div_ceil(opts.batch);
@@ -116,7 +131,7 @@ pub fn train_on<S: ShapeSampler + ?Sized>(
         progress,
         ((end_epoch - first_epoch) * steps_per_epoch) as u64,
     );
-    let mut grad = vec![0.0f32; N_PARAMS];
+    let mut grad = vec![0.0f32; BatchMlp::<H>::N_PARAMS];
     let mut code_grad = vec![0.0f32; state.codes.len()];
     let mut dz = Vec::new();
     let mut df = Vec::new();
@@ -204,7 +219,7 @@ pub fn train_on<S: ShapeSampler + ?Sized>(
         .chunks_exact(L)
         .map(|c| core::array::from_fn(|k| c[k]))
         .collect();
-    let mut model = Box::new(DefaultMlp::zeroed());
+    let mut model = Box::new(Mlp::<L, H>::zeroed());
     mlp.write_into(&mut model);
     model.mean_code = mean_code(&codes);
     if let Some(path) = &opts.out {
@@ -226,18 +241,19 @@ pub fn train_on<S: ShapeSampler + ?Sized>(
 }
 
 /// The starting state: core's seeded He initialisation and codes drawn from N(0, 0.01^2).
-fn fresh_state(settings: RunSettings) -> Checkpoint {
-    let mut init = Box::new(DefaultMlp::zeroed());
+fn fresh_state<const H: usize>(settings: RunSettings) -> Checkpoint {
+    let mut init = Box::new(Mlp::<L, H>::zeroed());
     init.fill_random(settings.seed);
     let mut rng = SplitMix64::new(shape_seed(settings.seed ^ 0xC0DE_5EED, 0));
     let n_codes = settings.shapes as usize * L;
     let codes: Vec<f32> = (0..n_codes).map(|_| 0.01 * rng.normal()).collect();
     Checkpoint {
         settings,
+        hidden: H as u16,
         epochs_done: 0,
         step: 0,
         params: BatchMlp::from_mlp(&init).params,
-        adam_w: Adam::new(N_PARAMS),
+        adam_w: Adam::new(BatchMlp::<H>::N_PARAMS),
         codes,
         adam_z: Adam::new(n_codes),
         epoch_losses: Vec::new(),
@@ -245,7 +261,7 @@ fn fresh_state(settings: RunSettings) -> Checkpoint {
 }
 
 /// Writes the rows `[p, z_shape]` of the samples `idx` into the tape's input.
-fn fill_inputs(tape: &mut Tape, data: &Dataset, codes: &[f32], idx: &[u32]) {
+fn fill_inputs<const H: usize>(tape: &mut Tape<H>, data: &Dataset, codes: &[f32], idx: &[u32]) {
     tape.resize(idx.len());
     for (row, &i) in tape.x0.chunks_exact_mut(IN).zip(idx.iter()) {
         let i = i as usize;
@@ -256,7 +272,13 @@ fn fill_inputs(tape: &mut Tape, data: &Dataset, codes: &[f32], idx: &[u32]) {
 }
 
 /// Mean clamped L1 error over the samples `idx`.
-fn eval_loss(mlp: &BatchMlp, codes: &[f32], data: &Dataset, idx: &[u32], tape: &mut Tape) -> f32 {
+fn eval_loss<const H: usize>(
+    mlp: &BatchMlp<H>,
+    codes: &[f32],
+    data: &Dataset,
+    idx: &[u32],
+    tape: &mut Tape<H>,
+) -> f32 {
     let mut sum = 0.0f64;
     for chunk in idx.chunks(8192) {
         fill_inputs(tape, data, codes, chunk);
@@ -340,6 +362,42 @@ mod tests {
         let m = mean_code(&r.codes);
         assert_eq!(r.model.mean_code, m);
         assert!(r.codes.len() == 6 && r.samples_trained == 20 * 6 * 2048);
+    }
+
+    #[test]
+    fn a_narrower_decoder_trains_and_its_checkpoint_keeps_its_width() {
+        let dir = tempfile::tempdir().unwrap();
+        let ck = dir.path().join("narrow.ckpt");
+        let opts = TrainOptions {
+            checkpoint: Some(ck.clone()),
+            ..tiny()
+        };
+        let r = train_width::<48>(&opts, Progress::Hidden).unwrap();
+        assert!(
+            r.final_loss < 0.5 * r.initial_loss,
+            "loss {} -> {}",
+            r.initial_loss,
+            r.final_loss
+        );
+        let c = Checkpoint::load(&ck).unwrap();
+        assert_eq!(c.hidden, 48);
+        assert_eq!(c.params.len(), BatchMlp::<48>::N_PARAMS);
+        assert_eq!(c.to_model::<48>().unwrap().b5, r.model.b5);
+        assert!(c.to_model::<128>().is_none());
+        // Resuming it at another width is refused with both widths named.
+        let e = train_width::<128>(
+            &TrainOptions {
+                resume: Some(ck),
+                ..tiny()
+            },
+            Progress::Hidden,
+        )
+        .unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("hidden 48") && msg.contains("hidden 128"),
+            "{msg}"
+        );
     }
 
     #[test]

@@ -7,3 +7,6 @@ pub static TRACKLET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/tracklet.
 
 /// The int8 model blob, quantised on the host from the f32 model.
 pub static MODEL_INT8: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/model_int8.sdfm"));
+
+/// The int8 device model blob (`core/models/device_int8.sdfm`, `DEVICE_HIDDEN` wide).
+pub static MODEL_DEVICE: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/model_device.sdfm"));

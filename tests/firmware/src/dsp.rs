@@ -35,7 +35,8 @@
 use sdftrack_core::model::quant::{
     Dot, IntKernels, Matvec, Portable, QCodeBias, QScratch, DEFAULT_DZ_PATH,
 };
-use sdftrack_core::model::{DefaultQMlp, SdfDecoder, SdfGrad, BLOCK, DEFAULT_HIDDEN};
+use sdftrack_core::model::quant::QMlp;
+use sdftrack_core::model::{SdfDecoder, SdfGrad, BLOCK, DEFAULT_HIDDEN, DEFAULT_LATENT};
 
 /// The longest row [`Dsp::dot_block`] takes (the default model's width); longer ones, or
 /// lengths not a multiple of 4, take the portable kernel.
@@ -48,9 +49,10 @@ const MAX_INPUTS: usize = DEFAULT_HIDDEN;
 /// Points sharing each unpacked weight word.
 const GROUP: usize = 4;
 
-/// The int8 model with the DSP kernels: the decoder the Cortex-M4F images run.
+/// The int8 model with the DSP kernels: the decoder the Cortex-M4F images run (the default
+/// model, or the device model `DEVICE_HIDDEN` wide; widths up to the default's).
 #[derive(Debug, Clone, Copy)]
-pub struct Dsp<'m>(pub &'m DefaultQMlp);
+pub struct Dsp<'m, const H: usize = DEFAULT_HIDDEN>(pub &'m QMlp<DEFAULT_LATENT, H>);
 
 /// The kernels, for [`DefaultQMlp::forward_with`] and [`DefaultQMlp::backward_with`].
 #[derive(Debug, Clone, Copy, Default)]
@@ -74,14 +76,14 @@ impl IntKernels for DspKernels {
     }
 }
 
-impl SdfDecoder<64> for Dsp<'_> {
-    type Prepared = QCodeBias<DEFAULT_HIDDEN>;
-    type Scratch = QScratch<DEFAULT_HIDDEN>;
+impl<const H: usize> SdfDecoder<DEFAULT_LATENT> for Dsp<'_, H> {
+    type Prepared = QCodeBias<H>;
+    type Scratch = QScratch<H>;
 
     fn new_scratch() -> Self::Scratch {
         QScratch::new()
     }
-    fn prepare(&self, z: &[f32; 64]) -> Self::Prepared {
+    fn prepare(&self, z: &[f32; DEFAULT_LATENT]) -> Self::Prepared {
         self.0.prepare(z)
     }
     fn eval(&self, code: &Self::Prepared, points: &[[f32; 3]], out: &mut [f32]) {
@@ -92,14 +94,14 @@ impl SdfDecoder<64> for Dsp<'_> {
         code: &Self::Prepared,
         points: &[[f32; 3]],
         out: &mut [SdfGrad],
-        dz: Option<&mut [[f32; 64]]>,
+        dz: Option<&mut [[f32; DEFAULT_LATENT]]>,
         scratch: &mut Self::Scratch,
     ) {
         let path = DEFAULT_DZ_PATH;
         self.0
             .backward_with(&DspKernels, path, scratch, code, points, out, dz);
     }
-    fn mean_code(&self) -> [f32; 64] {
+    fn mean_code(&self) -> [f32; DEFAULT_LATENT] {
         self.0.mean_code()
     }
 }

@@ -260,7 +260,7 @@ pub fn run() -> Result<()> {
     match panic_check(&firmware_dir, &data_dir) {
         Ok(()) => println!(
             "  panic_check linked: no panic path in the decoder API nor in Tracker::init/step \
-             (f32 Mlp and int8 QMlp)"
+             (f32 Mlp, int8 QMlp, the DSP kernels at the default and the device width)"
         ),
         Err(e) => failures.push(format!("{e:#}")),
     }
@@ -313,11 +313,15 @@ pub fn run() -> Result<()> {
         measured.push((name, m));
     }
     println!("{}", footprint::table(&rows));
-    if let Some(r) = rows.iter().find(|r| r.image == "track_int8") {
+    for r in rows
+        .iter()
+        .filter(|r| r.image == "track_int8" || r.image == "track_device")
+    {
         let (flash, ram) = (r.fp.flash(), r.fp.ram() + r.stack.unwrap_or(0));
         println!(
-            "  track_int8 against the target of 512 KiB flash and 192 KiB RAM: flash {:.1} KiB \
+            "  {} against the target of 512 KiB flash and 192 KiB RAM: flash {:.1} KiB \
              ({}), RAM + stack {:.1} KiB ({})",
+            r.image,
             flash as f64 / 1024.0,
             if flash <= 512 * 1024 {
                 "meets"

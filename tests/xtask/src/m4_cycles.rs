@@ -233,11 +233,16 @@ fn report(name: &str, m: &Mix, step: f64) -> String {
             list.join(", ")
         );
     }
+    let share = step * m.cpi.typ * GOAL_FPS / CLOCK_HZ;
+    let verdict = if share <= 1.0 {
+        format!("meets {GOAL_FPS} frames/s ({share:.2} of its cycle budget)")
+    } else {
+        format!("{GOAL_FPS} frames/s is {share:.1}x away")
+    };
     s += &format!(
         "  conditional branches taken: {:.0} % (from the samples)\n  CPI {:.2} (bounds \
          {:.2}-{:.2}): the mean step's {:.1} M instructions are {:.1} M cycles, {:.2} frames/s \
-         at {:.0} MHz ({:.2}-{:.2}); {GOAL_FPS} frames/s is {:.1}x away\n  hottest functions \
-         (share of cycles):\n",
+         at {:.0} MHz ({:.2}-{:.2}); {verdict}\n  hottest functions (share of cycles):\n",
         100.0 * m.taken,
         m.cpi.typ,
         m.cpi.min,
@@ -248,7 +253,6 @@ fn report(name: &str, m: &Mix, step: f64) -> String {
         CLOCK_HZ / 1e6,
         CLOCK_HZ / (step * m.cpi.max),
         CLOCK_HZ / (step * m.cpi.min),
-        step * m.cpi.typ * GOAL_FPS / CLOCK_HZ,
     );
     let mut functions: Vec<_> = m.functions.iter().collect();
     functions.sort_by(|a, b| b.1.cycles.typ.total_cmp(&a.1.cycles.typ));

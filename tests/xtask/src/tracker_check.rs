@@ -6,14 +6,14 @@
 //! per frame, 1024 history voxels, 2048 slots), `TrackerConfig::fast()`, frame 0 as `init`
 //! with the first box and `step(points, None)` after it (the host through
 //! `sdftrack::pipeline::track_embedded`), on the same decoded points and the same models:
-//! the f32 model file, and the int8 model quantised from it here and read back from its blob
-//! as the device reads it.
+//! the f32 model file, the int8 model quantised from it here and read back from its blob
+//! as the device reads it, and the shipped int8 device model (narrower than the default).
 
 use crate::golden_stream::CaseValues;
 use crate::track_data::{self, CroppedTracklet};
 use anyhow::{bail, Context, Result};
 use sdftrack::core::golden;
-use sdftrack::core::model::{DefaultMlp, DefaultQMlp};
+use sdftrack::core::model::{DefaultMlp, DefaultQMlp, DeviceQMlp};
 use sdftrack::core::track::TrackerConfig;
 use sdftrack::model_io::{encode_model, load_model_file};
 use sdftrack::pipeline::{track_embedded, TrackOptions};
@@ -43,6 +43,10 @@ pub const CPI: f64 = 1.25;
 pub const TRACK_IMAGES: &[(&str, &str)] = &[
     ("track_f32", "f32 model in flash (.rodata)"),
     ("track_int8", "int8 blob in flash, loaded into RAM"),
+    (
+        "track_device",
+        "int8 device model in flash, loaded into RAM",
+    ),
 ];
 
 /// One tracked run of an image: its `track_NAME` cases.
@@ -72,6 +76,11 @@ pub const TRACK_RUNS: &[ImageRun] = &[
         image: "track_int8",
         config: TrackerConfig::embedded(),
     },
+    ImageRun {
+        name: "device_embedded",
+        image: "track_device",
+        config: TrackerConfig::embedded(),
+    },
 ];
 
 /// What the native side needs.
@@ -83,6 +92,8 @@ pub struct Prepared {
     pub f32_model: Box<DefaultMlp>,
     /// The int8 model, read back from its blob.
     pub int8_model: Box<DefaultQMlp>,
+    /// The shipped int8 device model.
+    pub device_model: Box<DeviceQMlp>,
     /// A line describing the data.
     pub summary: String,
 }
@@ -116,6 +127,12 @@ pub fn prepare(root: &Path, dir: &Path) -> Result<Prepared> {
     int8_model
         .load_blob(&int8_blob)
         .map_err(|e| anyhow::anyhow!("reading back the int8 blob: {e}"))?;
+    let device_rel = Path::new("core/models/device_int8.sdfm");
+    let device_path = root.join(device_rel);
+    let device_blob = std::fs::read(&device_path)
+        .with_context(|| format!("reading {}", device_path.display()))?;
+    let device_model = sdftrack::model_io::parse_qmodel_dims(&device_blob)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", device_rel.display()))?;
     let enc = track_data::encode_tracklet()?;
     let tracklet = track_data::decode_tracklet(&enc.bytes)?;
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -123,6 +140,7 @@ pub fn prepare(root: &Path, dir: &Path) -> Result<Prepared> {
         ("tracklet.sdtk", &enc.bytes),
         ("model_f32.sdfm", &f32_blob),
         ("model_int8.sdfm", &int8_blob),
+        ("model_device.sdfm", &device_blob),
     ] {
         let path = dir.join(name);
         if std::fs::read(&path).ok().as_ref() != Some(bytes) {
@@ -133,7 +151,7 @@ pub fn prepare(root: &Path, dir: &Path) -> Result<Prepared> {
     let summary = format!(
         "{model_note}\n  mini-suite tracklet 0, {} frames; every {}th point of each scan, cropped to the \
          first box x{} at each true pose: {} points ({}-{} a frame, {} before decimation), \
-         {} B as i16; int8 blob {} B",
+         {} B as i16; int8 blob {} B, device model {} B",
         tracklet.frames.len(),
         enc.decimation,
         track_data::CROP_SCALE,
@@ -142,12 +160,14 @@ pub fn prepare(root: &Path, dir: &Path) -> Result<Prepared> {
         counts.iter().max().copied().unwrap_or(0),
         enc.cropped_points,
         enc.bytes.len(),
-        int8_blob.len()
+        int8_blob.len(),
+        device_blob.len()
     );
     Ok(Prepared {
         tracklet,
         f32_model,
         int8_model,
+        device_model,
         summary,
     })
 }
@@ -190,10 +210,10 @@ pub fn native<D: sdftrack::accel::HostDecoder>(
 impl Prepared {
     /// [`native`] for `run`, with the model its image holds.
     pub fn native_run(&self, run: &ImageRun) -> Result<Vec<u32>> {
-        if run.image == "track_f32" {
-            native(&*self.f32_model, &self.tracklet, run.config)
-        } else {
-            native(&*self.int8_model, &self.tracklet, run.config)
+        match run.image {
+            "track_f32" => native(&*self.f32_model, &self.tracklet, run.config),
+            "track_device" => native(&*self.device_model, &self.tracklet, run.config),
+            _ => native(&*self.int8_model, &self.tracklet, run.config),
         }
     }
 }
@@ -309,12 +329,16 @@ pub fn speed_table(rows: &[(&str, &Measured)]) -> String {
     for (name, m) in rows {
         let steps = m.instructions.get(1..).unwrap_or(&[]);
         let mean = steps.iter().sum::<u64>() as f64 / steps.len().max(1) as f64;
+        let verdict = if mean <= budget {
+            format!("{:.2}x of it: within", mean / budget)
+        } else {
+            format!("{:.1}x over", mean / budget)
+        };
         s += &format!(
             "  {name}: {GOAL_FPS} frames/s needs <= {:.1} M instructions a frame; the mean step \
-             is {:.1} M = {:.1}x over ({:.0} backward-pass equivalents a frame)\n",
+             is {:.1} M = {verdict} ({:.0} backward-pass equivalents a frame)\n",
             budget / 1e6,
             mean / 1e6,
-            mean / budget,
             mean / m.per_point[1].max(1.0)
         );
     }

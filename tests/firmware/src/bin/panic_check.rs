@@ -1,6 +1,7 @@
 //! Proves the decoder's public API and the tracker's `Tracker::new`/`init`/`step` (with the
-//! f32 `Mlp`, the int8 `QMlp`, and the int8 model on the DSP kernels the tracker image runs,
-//! `sdftrack_firmware::dsp::Dsp`) have no reachable panic path: this image links the
+//! f32 `Mlp`, the int8 `QMlp`, and the int8 model on the DSP kernels the tracker images run,
+//! `sdftrack_firmware::dsp::Dsp`, at the default width and the device model's) have no
+//! reachable panic path: this image links the
 //! `panic-never` crate, whose panic handler is an undefined symbol, so any call to a panic
 //! function that survives optimisation makes the link fail.
 //!
@@ -21,10 +22,13 @@ use cortex_m::interrupt::{self, Mutex};
 use cortex_m_rt::entry;
 use cortex_m_semihosting::debug;
 use sdftrack_core::geometry::{BoundingBox, Pose};
-use sdftrack_core::model::{DefaultMlp, SdfDecoder, SdfGrad, DEFAULT_LATENT};
+use sdftrack_core::model::{DefaultMlp, DeviceQMlp, SdfDecoder, SdfGrad, DEFAULT_LATENT};
 use sdftrack_core::track::{EmbeddedTracker, FrameResult, Tracker, TrackerConfig};
 use sdftrack_firmware::dsp::Dsp;
 use sdftrack_firmware::model_cell::{with_model, with_qmodel};
+
+/// The device model (its width's own code paths), loaded from [`BLOB`] on first use.
+static DEVICE: Mutex<RefCell<Option<DeviceQMlp>>> = Mutex::new(RefCell::new(None));
 
 /// Bytes standing in for a model blob read from storage.
 static BLOB_BYTES: [u8; 64] = [0; 64];
@@ -182,6 +186,14 @@ fn main() -> ! {
         && with_qmodel(|q, _| {
             track(&*q);
             track(&Dsp(q));
+        })
+        .is_some()
+        && interrupt::free(|cs| {
+            let mut cell = DEVICE.borrow(cs).try_borrow_mut().ok()?;
+            let q = cell.get_or_insert_with(DeviceQMlp::zeroed);
+            let loaded = q.load_blob(hidden(&BLOB)).is_ok();
+            track(&Dsp(&*q));
+            Some(loaded)
         })
         .is_some();
     debug::exit(if ran {
