@@ -626,6 +626,8 @@ fn track_any(
     match model {
         AnyModel::F32(m) => track(&**m, log, opts),
         AnyModel::Int8(q) => track(&**q, log, opts),
+        AnyModel::DeviceF32(m) => track(&**m, log, opts),
+        AnyModel::DeviceInt8(q) => track(&**q, log, opts),
     }
 }
 
@@ -634,6 +636,8 @@ fn mesh_any(model: &AnyModel, run: &TrackRun) -> Option<Mesh> {
     match model {
         AnyModel::F32(m) => tracked_mesh(&**m, run.final_code(), size, run.model_scale),
         AnyModel::Int8(q) => tracked_mesh(&**q, run.final_code(), size, run.model_scale),
+        AnyModel::DeviceF32(m) => tracked_mesh(&**m, run.final_code(), size, run.model_scale),
+        AnyModel::DeviceInt8(q) => tracked_mesh(&**q, run.final_code(), size, run.model_scale),
     }
 }
 
@@ -964,6 +968,8 @@ pub fn score_result(
     match model {
         AnyModel::F32(m) => score_run(index, log, &r.run, &**m, shape),
         AnyModel::Int8(q) => score_run(index, log, &r.run, &**q, shape),
+        AnyModel::DeviceF32(m) => score_run(index, log, &r.run, &**m, shape),
+        AnyModel::DeviceInt8(q) => score_run(index, log, &r.run, &**q, shape),
     }
 }
 

@@ -6,7 +6,7 @@
 use sdftrack_core::model::quant::QMlp;
 use sdftrack_core::model::quant::FORMAT_INT8;
 use sdftrack_core::model::{
-    BlobHeader, DefaultMlp, DefaultQMlp, DeviceMlp, DeviceQMlp, Mlp, ModelError,
+    BlobHeader, DefaultMlp, DefaultQMlp, DeviceMlp, DeviceQMlp, Mlp, ModelError, DEVICE_HIDDEN,
 };
 use std::fmt;
 use std::path::Path;
@@ -151,21 +151,41 @@ pub fn load_model_file(path: &Path) -> Result<Box<DefaultMlp>, ModelFileError> {
 }
 
 /// A model file of either number format: f32, or int8 (from `sdftrack quantize`), which
-/// tracks with the int8 decoder.
+/// tracks with the int8 decoder; at the default width or the device model's.
 #[derive(Debug, Clone)]
 pub enum AnyModel {
     /// f32 weights.
     F32(Box<DefaultMlp>),
     /// int8 weights, int16 activations.
     Int8(Box<DefaultQMlp>),
+    /// The device model's width, f32 weights.
+    DeviceF32(Box<DeviceMlp>),
+    /// The device model's width, int8 weights.
+    DeviceInt8(Box<DeviceQMlp>),
 }
 
-/// Parses a blob as the number format its header names.
+impl AnyModel {
+    /// "f32" or "int8", with the width when it is not the default.
+    pub fn describe(&self) -> &'static str {
+        match self {
+            Self::F32(_) => "f32",
+            Self::Int8(_) => "int8",
+            Self::DeviceF32(_) => "f32, device width",
+            Self::DeviceInt8(_) => "int8, device width",
+        }
+    }
+}
+
+/// Parses a blob as the number format and width its header names (the default width, or
+/// the device model's; any other is [`ModelError::DimsMismatch`] against the default).
 pub fn parse_any_model(bytes: &[u8]) -> Result<AnyModel, ModelError> {
-    if BlobHeader::parse(bytes)?.format == FORMAT_INT8 {
-        parse_qmodel(bytes).map(AnyModel::Int8)
-    } else {
-        parse_model(bytes).map(AnyModel::F32)
+    let h = BlobHeader::parse(bytes)?;
+    let device = usize::from(h.hidden) == DEVICE_HIDDEN;
+    match (h.format == FORMAT_INT8, device) {
+        (true, true) => parse_qmodel_dims(bytes).map(AnyModel::DeviceInt8),
+        (true, false) => parse_qmodel(bytes).map(AnyModel::Int8),
+        (false, true) => parse_model_dims(bytes).map(AnyModel::DeviceF32),
+        (false, false) => parse_model(bytes).map(AnyModel::F32),
     }
 }
 
@@ -208,7 +228,6 @@ pub fn save_model_file<const L: usize, const H: usize>(
 mod tests {
     use super::*;
     use sdftrack_core::crc32::crc32;
-    use sdftrack_core::model::DEVICE_HIDDEN;
 
     #[test]
     fn shipped_model_loads_and_its_checksum_matches() {
@@ -246,6 +265,15 @@ mod tests {
             parse_qmodel(DEVICE_QMODEL),
             Err(ModelError::DimsMismatch { .. })
         ));
+        // A model file of either width and format parses as what its header says.
+        let kinds: Vec<&str> = [DEFAULT_MODEL, DEFAULT_QMODEL, DEVICE_MODEL, DEVICE_QMODEL]
+            .iter()
+            .map(|b| parse_any_model(b).unwrap().describe())
+            .collect();
+        assert_eq!(
+            kinds,
+            ["f32", "int8", "f32, device width", "int8, device width"]
+        );
     }
 
     #[test]

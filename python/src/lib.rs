@@ -22,7 +22,9 @@ use sdftrack::results::frame_record;
 use sdftrack::shape_eval::decoder_mesh;
 use sdftrack_core::geometry::{model_scale, BoundingBox, Pose};
 use sdftrack_core::metrics::{self, Accuracy, Robustness, SuccessPrecision, TrackingMetrics};
-use sdftrack_core::model::{DefaultMlp, DefaultQMlp, SdfDecoder, DEFAULT_LATENT};
+use sdftrack_core::model::{
+    DefaultMlp, DefaultQMlp, DeviceMlp, DeviceQMlp, SdfDecoder, DEFAULT_LATENT,
+};
 use sdftrack_core::track::{DefaultEngine, FrameResult as CoreResult, TrackerConfig};
 use std::path::PathBuf;
 use std::sync::Mutex;
@@ -304,6 +306,8 @@ fn mesh_any<'py>(
     match model {
         AnyModel::F32(m) => mesh_of(py, &**m, code, size, resolution),
         AnyModel::Int8(q) => mesh_of(py, &**q, code, size, resolution),
+        AnyModel::DeviceF32(m) => mesh_of(py, &**m, code, size, resolution),
+        AnyModel::DeviceInt8(q) => mesh_of(py, &**q, code, size, resolution),
     }
 }
 
@@ -433,6 +437,8 @@ pymethods_with_getters! {
 enum Inner {
     F32(Box<DefaultEngine<'static, DefaultMlp>>),
     Int8(Box<DefaultEngine<'static, DefaultQMlp>>),
+    DeviceF32(Box<DefaultEngine<'static, DeviceMlp>>),
+    DeviceInt8(Box<DefaultEngine<'static, DeviceQMlp>>),
 }
 
 macro_rules! with_tracker {
@@ -440,6 +446,8 @@ macro_rules! with_tracker {
         match $inner {
             Inner::F32($t) => $body,
             Inner::Int8($t) => $body,
+            Inner::DeviceF32($t) => $body,
+            Inner::DeviceInt8($t) => $body,
         }
     };
 }
@@ -508,6 +516,10 @@ impl Tracker {
         let inner = match m.model {
             AnyModel::F32(f) => Inner::F32(Box::new(DefaultEngine::new(&**f, config))),
             AnyModel::Int8(q) => Inner::Int8(Box::new(DefaultEngine::new(&**q, config))),
+            AnyModel::DeviceF32(f) => Inner::DeviceF32(Box::new(DefaultEngine::new(&**f, config))),
+            AnyModel::DeviceInt8(q) => {
+                Inner::DeviceInt8(Box::new(DefaultEngine::new(&**q, config)))
+            }
         };
         Ok(Self {
             inner,
@@ -615,8 +627,8 @@ impl Tracker {
     #[getter]
     fn model_format(&self) -> &'static str {
         match self.inner {
-            Inner::F32(_) => "f32",
-            Inner::Int8(_) => "int8",
+            Inner::F32(_) | Inner::DeviceF32(_) => "f32",
+            Inner::Int8(_) | Inner::DeviceInt8(_) => "int8",
         }
     }
     /// The CRC-32 of the model's blob (as the output logs' metadata name it).

@@ -98,6 +98,21 @@ def test_an_int8_model_gives_the_bits_of_track_with_that_model(cli, mini, tmp_pa
         assert [json.loads(r.json("target", t)) for r, t in zip(results, times)] == lines
 
 
+def test_the_device_model_gives_the_bits_of_track_with_it(cli, mini, tmp_path):
+    # The narrower int8 model the microcontroller image runs (core/models/README.md).
+    device = Path(__file__).resolve().parents[2] / "core" / "models" / "device_int8.sdfm"
+    log = sorted(mini.glob("*.mcap"))[1]
+    (tmp_path / "device").mkdir()
+    (tmp_path / "default").mkdir()
+    lines, _ = track_json(cli, log, tmp_path / "device", "--model", device, "--preset", "embedded")
+    default, _ = track_json(cli, log, tmp_path / "default", "--preset", "embedded")
+    assert lines != default
+    tracker = sdftrack.Tracker(model=device, preset="embedded")
+    assert tracker.model_format == "int8"
+    results, times = track_py(log, tracker)
+    assert [json.loads(r.json("target", t)) for r, t in zip(results, times)] == lines
+
+
 def test_points_in_any_layout_give_the_same_result(mini):
     log = sdftrack.read_log(sorted(mini.glob("*.mcap"))[1])
     s0, s1 = log[0], log[1]

@@ -92,15 +92,13 @@ pub fn run(a: TrackArgs) -> anyhow::Result<()> {
     match a.tracker.model.path() {
         Some(path) => {
             let label = path.display().to_string();
-            match read_model_file(path, parse_any_model)? {
-                (AnyModel::Int8(q), bytes) => {
-                    let prov = prov.with_model(format!("{label} (int8)"), blob_crc(&bytes));
-                    run_with(&a, staged, input, &*q, prov, timing)
-                }
-                (AnyModel::F32(m), bytes) => {
-                    let prov = prov.with_model(format!("{label} (f32)"), blob_crc(&bytes));
-                    run_with(&a, staged, input, &*m, prov, timing)
-                }
+            let (model, bytes) = read_model_file(path, parse_any_model)?;
+            let prov = prov.with_model(format!("{label} ({})", model.describe()), blob_crc(&bytes));
+            match model {
+                AnyModel::Int8(q) => run_with(&a, staged, input, &*q, prov, timing),
+                AnyModel::F32(m) => run_with(&a, staged, input, &*m, prov, timing),
+                AnyModel::DeviceInt8(q) => run_with(&a, staged, input, &*q, prov, timing),
+                AnyModel::DeviceF32(m) => run_with(&a, staged, input, &*m, prov, timing),
             }
         }
         None => {
