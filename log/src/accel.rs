@@ -259,50 +259,26 @@ macro_rules! baseline_kernels {
         impl HostDecoder for $model {
             type Extra = ();
             $($($more)*)?
-            fn eval_avx2(
-                &self,
-                _cpu: Avx2,
-                _extra: Option<&()>,
-                code: &$prepared,
-                p: &[[f32; 3]],
-                out: &mut [f32],
-            ) {
-                self.eval_baseline(code, p, out);
-            }
-            fn eval_avx512(
-                &self,
-                _cpu: Avx512,
-                _extra: Option<&()>,
-                code: &$prepared,
-                p: &[[f32; 3]],
-                out: &mut [f32],
-            ) {
-                self.eval_baseline(code, p, out);
-            }
-            fn eval_grad_avx2(
-                &self,
-                _cpu: Avx2,
-                _extra: Option<&()>,
-                code: &$prepared,
-                p: &[[f32; 3]],
-                out: &mut [SdfGrad],
-                dz: Option<&mut [[f32; 64]]>,
-                scratch: &mut $scratch,
-            ) {
-                self.eval_grad_baseline(code, p, out, dz, scratch);
-            }
-            fn eval_grad_avx512(
-                &self,
-                _cpu: Avx512,
-                _extra: Option<&()>,
-                code: &$prepared,
-                p: &[[f32; 3]],
-                out: &mut [SdfGrad],
-                dz: Option<&mut [[f32; 64]]>,
-                scratch: &mut $scratch,
-            ) {
-                self.eval_grad_baseline(code, p, out, dz, scratch);
-            }
+            baseline_kernels!(@level eval_avx2, eval_grad_avx2, Avx2, $prepared, $scratch);
+            baseline_kernels!(@level eval_avx512, eval_grad_avx512, Avx512, $prepared, $scratch);
+        }
+    };
+    // One level's two methods, both the baseline's.
+    (@level $eval:ident, $eval_grad:ident, $cpu:ty, $prepared:ty, $scratch:ty) => {
+        fn $eval(&self, _cpu: $cpu, _extra: Option<&()>, code: &$prepared, p: &[[f32; 3]], out: &mut [f32]) {
+            self.eval_baseline(code, p, out);
+        }
+        fn $eval_grad(
+            &self,
+            _cpu: $cpu,
+            _extra: Option<&()>,
+            code: &$prepared,
+            p: &[[f32; 3]],
+            out: &mut [SdfGrad],
+            dz: Option<&mut [[f32; 64]]>,
+            scratch: &mut $scratch,
+        ) {
+            self.eval_grad_baseline(code, p, out, dz, scratch);
         }
     };
 }
