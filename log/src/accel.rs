@@ -189,6 +189,36 @@ macro_rules! wide_kernels {
     };
 }
 
+/// The baseline level's two methods for an int8 model `$h` wide: its products in SSE2 on
+/// x86-64 (`sse2.rs`) and in wasm SIMD in the browser build (`simd128.rs`), where those are
+/// built; elsewhere the trait's defaults (the portable kernels).
+macro_rules! int8_baseline {
+    ($h:expr) => {
+        #[cfg(any(
+            target_arch = "x86_64",
+            all(target_arch = "wasm32", target_feature = "simd128")
+        ))]
+        fn eval_baseline(&self, code: &QCodeBias<{ $h }>, p: &[[f32; 3]], out: &mut [f32]) {
+            self.forward_with(&BaselineInt, code, p, out);
+        }
+        #[cfg(any(
+            target_arch = "x86_64",
+            all(target_arch = "wasm32", target_feature = "simd128")
+        ))]
+        fn eval_grad_baseline(
+            &self,
+            code: &QCodeBias<{ $h }>,
+            p: &[[f32; 3]],
+            out: &mut [SdfGrad],
+            dz: Option<&mut [[f32; 64]]>,
+            scratch: &mut QScratch<{ $h }>,
+        ) {
+            let path = sdftrack_core::model::quant::DEFAULT_DZ_PATH;
+            self.backward_with(&BaselineInt, path, scratch, code, p, out, dz);
+        }
+    };
+}
+
 wide_kernels!(
     DefaultMlp,
     CodeBias<128>,
@@ -223,30 +253,7 @@ wide_kernels!(
         fn extra(&self, level: Level) -> Option<int8::Transposed> {
             (level >= Level::Avx2).then(|| int8::Transposed::of(self))
         }
-        // The baseline's int8 products: SSE2 on x86-64 (`sse2.rs`), wasm SIMD in the browser
-        // build (`simd128.rs`).
-        #[cfg(any(
-            target_arch = "x86_64",
-            all(target_arch = "wasm32", target_feature = "simd128")
-        ))]
-        fn eval_baseline(&self, code: &QCodeBias<128>, p: &[[f32; 3]], out: &mut [f32]) {
-            self.forward_with(&BaselineInt, code, p, out);
-        }
-        #[cfg(any(
-            target_arch = "x86_64",
-            all(target_arch = "wasm32", target_feature = "simd128")
-        ))]
-        fn eval_grad_baseline(
-            &self,
-            code: &QCodeBias<128>,
-            p: &[[f32; 3]],
-            out: &mut [SdfGrad],
-            dz: Option<&mut [[f32; 64]]>,
-            scratch: &mut QScratch<128>,
-        ) {
-            let path = sdftrack_core::model::quant::DEFAULT_DZ_PATH;
-            self.backward_with(&BaselineInt, path, scratch, code, p, out, dz);
-        }
+        int8_baseline!(128);
     }
 );
 
@@ -289,29 +296,7 @@ baseline_kernels!(
     QCodeBias<DEVICE_HIDDEN>,
     QScratch<DEVICE_HIDDEN>,
     {
-        // The int8 products in SSE2 (x86-64) or wasm SIMD, as the default model's baseline.
-        #[cfg(any(
-            target_arch = "x86_64",
-            all(target_arch = "wasm32", target_feature = "simd128")
-        ))]
-        fn eval_baseline(&self, code: &QCodeBias<DEVICE_HIDDEN>, p: &[[f32; 3]], out: &mut [f32]) {
-            self.forward_with(&BaselineInt, code, p, out);
-        }
-        #[cfg(any(
-            target_arch = "x86_64",
-            all(target_arch = "wasm32", target_feature = "simd128")
-        ))]
-        fn eval_grad_baseline(
-            &self,
-            code: &QCodeBias<DEVICE_HIDDEN>,
-            p: &[[f32; 3]],
-            out: &mut [SdfGrad],
-            dz: Option<&mut [[f32; 64]]>,
-            scratch: &mut QScratch<DEVICE_HIDDEN>,
-        ) {
-            let path = sdftrack_core::model::quant::DEFAULT_DZ_PATH;
-            self.backward_with(&BaselineInt, path, scratch, code, p, out, dz);
-        }
+        int8_baseline!(DEVICE_HIDDEN);
     }
 );
 

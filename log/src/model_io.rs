@@ -85,9 +85,7 @@ pub fn load_default() -> Box<DefaultMlp> {
 
 /// Parses an int8 blob into a boxed default-size quantised model.
 pub fn parse_qmodel(bytes: &[u8]) -> Result<Box<DefaultQMlp>, ModelError> {
-    let mut m = Box::new(DefaultQMlp::zeroed());
-    m.load_blob(bytes)?;
-    Ok(m)
+    parse_qmodel_dims(bytes)
 }
 
 /// The shipped int8 model (checked by this crate's tests, as [`load_default`]).

@@ -3,10 +3,10 @@
 use super::args::{QuantizeArgs, RoundingArg};
 use super::model_arg::{load_model, stage_with_model};
 use anyhow::Context;
-use sdftrack::model_io::{parse_model_dims, read_model_file};
+use sdftrack::model_io::parse_model_dims;
 use sdftrack::quantize::{quantize_standard_with, QuantizeOptions, WeightRounding};
 use sdftrack_core::model::quant::QMlp;
-use sdftrack_core::model::{BlobHeader, DefaultMlp, Mlp, DEFAULT_HIDDEN};
+use sdftrack_core::model::{BlobHeader, DefaultMlp, Mlp};
 
 /// The int8 model of `model`: calibrated on points over the model cube with the mean code and
 /// 16 random codes around it (`sdftrack::quantize` defaults: int16 activations, 4x headroom).
@@ -25,28 +25,22 @@ pub fn quantize(a: QuantizeArgs) -> anyhow::Result<()> {
         },
         ..QuantizeOptions::default()
     };
-    // The decoder's width is a const generic: the widths `sdftrack train` builds are offered.
-    let hidden = match a.model.path() {
+    // The decoder's width is a const generic: the widths `sdftrack train` builds are offered,
+    // the one the file's header names is parsed.
+    let (blob, f32_len) = match a.model.path() {
         Some(p) => {
             let bytes =
                 std::fs::read(p).with_context(|| format!("{}: cannot read", p.display()))?;
-            BlobHeader::parse(&bytes)
-                .map_err(|e| anyhow::anyhow!("model file {}: {e}", p.display()))?
-                .hidden
+            let header = BlobHeader::parse(&bytes)
+                .map_err(|e| anyhow::anyhow!("model file {}: {e}", p.display()))?;
+            match header.hidden {
+                48 => int8_of_blob::<48>(p, &bytes, &options)?,
+                64 => int8_of_blob::<64>(p, &bytes, &options)?,
+                _ => int8_of_blob::<128>(p, &bytes, &options)?,
+            }
         }
-        None => DEFAULT_HIDDEN as u16,
-    };
-    let (blob, f32_len) = match (a.model.path(), hidden) {
-        (Some(p), 48) => {
-            let (model, _) = read_model_file(p, parse_model_dims::<64, 48>)?;
-            (int8_blob(&model, &options)?, Mlp::<64, 48>::BLOB_LEN)
-        }
-        (Some(p), 64) => {
-            let (model, _) = read_model_file(p, parse_model_dims::<64, 64>)?;
-            (int8_blob(&model, &options)?, Mlp::<64, 64>::BLOB_LEN)
-        }
-        _ => {
-            let (model, _) = load_model(a.model.path())?;
+        None => {
+            let (model, _) = load_model(None)?;
             (int8_blob(&*model, &options)?, DefaultMlp::BLOB_LEN)
         }
     };
@@ -60,6 +54,18 @@ pub fn quantize(a: QuantizeArgs) -> anyhow::Result<()> {
         f32_len
     );
     Ok(())
+}
+
+/// The int8 blob of the f32 model blob `bytes` (`H` wide) read from `path`, and the f32
+/// blob's length.
+fn int8_of_blob<const H: usize>(
+    path: &std::path::Path,
+    bytes: &[u8],
+    options: &QuantizeOptions,
+) -> anyhow::Result<(Vec<u8>, usize)> {
+    let model = parse_model_dims::<64, H>(bytes)
+        .map_err(|e| anyhow::anyhow!("model file {}: {e}", path.display()))?;
+    Ok((int8_blob(&model, options)?, Mlp::<64, H>::BLOB_LEN))
 }
 
 /// The int8 blob of `model` by the standard recipe with `options`.

@@ -11,6 +11,7 @@ use super::args::TrainArgs;
 use super::output::{check_input, check_outputs, Staged};
 use anyhow::Context;
 use sdftrack::train::{train_width, Progress, TrainOptions, TrainReport};
+use sdftrack_core::model::ModelError;
 use std::io::Write;
 
 pub fn run(a: TrainArgs) -> anyhow::Result<()> {
@@ -47,18 +48,9 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     );
     // The width is a const generic of the decoder: one instance per width offered.
     let (blob, r) = match a.hidden {
-        48 => {
-            let r = train_width::<48>(&o, Progress::Bar)?;
-            (sdftrack::model_io::encode_model(&r.model), summary(&r))
-        }
-        64 => {
-            let r = train_width::<64>(&o, Progress::Bar)?;
-            (sdftrack::model_io::encode_model(&r.model), summary(&r))
-        }
-        _ => {
-            let r = train_width::<128>(&o, Progress::Bar)?;
-            (sdftrack::model_io::encode_model(&r.model), summary(&r))
-        }
+        48 => train_blob::<48>(&o)?,
+        64 => train_blob::<64>(&o)?,
+        _ => train_blob::<128>(&o)?,
     };
     let blob = blob.map_err(|e| anyhow::anyhow!("{}: {e}", a.out.display()))?;
     let mut f = staged.file(0)?;
@@ -70,14 +62,19 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The run's losses, epochs and speed, for the last line.
-fn summary<const H: usize>(r: &TrainReport<H>) -> String {
-    format!(
+/// Trains a decoder `H` wide: its blob, and the run's losses, epochs and speed for the last
+/// line.
+fn train_blob<const H: usize>(
+    o: &TrainOptions,
+) -> anyhow::Result<(Result<Vec<u8>, ModelError>, String)> {
+    let r: TrainReport<H> = train_width(o, Progress::Bar)?;
+    let line = format!(
         "loss {:.5} -> {:.5} over {} epochs ({:.0} samples/s, {:.1} s)",
         r.initial_loss,
         r.final_loss,
         r.epochs_run,
         r.samples_per_second,
         r.data_seconds + r.train_seconds,
-    )
+    );
+    Ok((sdftrack::model_io::encode_model(&r.model), line))
 }

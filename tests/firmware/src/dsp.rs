@@ -32,10 +32,10 @@
 // `SMLABT` the compiler emits itself from the shifts and multiplies).
 #![allow(unsafe_code)]
 
+use sdftrack_core::model::quant::QMlp;
 use sdftrack_core::model::quant::{
     Dot, IntKernels, Matvec, Portable, QCodeBias, QScratch, DEFAULT_DZ_PATH,
 };
-use sdftrack_core::model::quant::QMlp;
 use sdftrack_core::model::{SdfDecoder, SdfGrad, BLOCK, DEFAULT_HIDDEN, DEFAULT_LATENT};
 
 /// The longest row [`Dsp::dot_block`] takes (the default model's width); longer ones, or
@@ -104,6 +104,19 @@ impl<const H: usize> SdfDecoder<DEFAULT_LATENT> for Dsp<'_, H> {
     fn mean_code(&self) -> [f32; DEFAULT_LATENT] {
         self.0.mean_code()
     }
+}
+
+/// Parses `blob` into `model` (a tracker image's static) and puts the model with the DSP
+/// kernels into `slot`: the decoder the image tracks with. `None` if either static was already
+/// taken or the blob is rejected.
+pub fn load<const H: usize>(
+    model: Option<&'static mut QMlp<DEFAULT_LATENT, H>>,
+    slot: Option<&'static mut Option<Dsp<'static, H>>>,
+    blob: &[u8],
+) -> Option<&'static Dsp<'static, H>> {
+    let q = model?;
+    q.load_blob(blob).ok()?;
+    Some(slot?.insert(Dsp(q)))
 }
 
 /// `acc[p][j] = bias[j] + sum_i x[p][i] * w[i][j]` for the first `n` points (`H` a multiple

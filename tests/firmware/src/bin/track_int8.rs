@@ -9,8 +9,8 @@
 use core::mem::MaybeUninit;
 use cortex_m_rt::entry;
 use sdftrack_core::model::DefaultQMlp;
-use sdftrack_firmware::dsp::Dsp;
 use sdftrack_core::track::{EmbeddedTracker, TrackerConfig};
+use sdftrack_firmware::dsp::{self, Dsp};
 use sdftrack_firmware::take_once::TakeOnce;
 use sdftrack_firmware::track_run::{track_main, FrameBuffer, TrackerSlots};
 use sdftrack_firmware::tracklet::MAX_FRAME_POINTS;
@@ -50,10 +50,7 @@ fn main() -> ! {
 
 /// The int8 model from its blob, with the DSP kernels; `None` if the blob is rejected.
 fn load_model() -> Option<&'static Dsp<'static>> {
-    let q = MODEL.take()?;
-    q.load_blob(data::MODEL_INT8).ok()?;
-    let decoder = DECODER.take()?;
-    Some(decoder.insert(Dsp(q)))
+    dsp::load(MODEL.take(), DECODER.take(), data::MODEL_INT8)
 }
 
 sdftrack_firmware::report_panics!();
